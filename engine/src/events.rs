@@ -1,0 +1,58 @@
+//! What a run reports as it goes. The CLI turns these into a progress display or NDJSON.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use crate::Digest;
+
+/// Version of the NDJSON event schema written by `--json`.
+pub const EVENT_SCHEMA_VERSION: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    RunStarted { graph: String, nodes: usize },
+    NodeCached { node: String, kind: String, key: Digest },
+    NodeStarted { node: String, kind: String, key: Digest, reason: String },
+    NodeProgress { node: String, done: u64, total: u64, message: String },
+    NodeFinished { node: String, kind: String, duration_ms: u64, outputs: BTreeMap<String, Digest> },
+    NodeFailed { node: String, kind: String, error: String, help: Option<String>, retryable: bool },
+    NodeSkipped { node: String, because: String },
+    Warning { message: String },
+    RunFinished { summary: Summary },
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Summary {
+    pub graph: String,
+    pub ran: usize,
+    pub cached: usize,
+    pub failed: usize,
+    pub skipped: usize,
+    pub cancelled: bool,
+    pub retryable_failures: usize,
+    pub duration_ms: u64,
+    /// The graph's declared outputs: name to digests (one per foreach item for gathered outputs).
+    pub outputs: BTreeMap<String, Vec<Digest>>,
+    pub failures: Vec<Failure>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Failure {
+    pub node: String,
+    pub error: String,
+    pub help: Option<String>,
+    pub retryable: bool,
+}
+
+pub trait EventSink: Send + Sync {
+    fn event(&self, event: &Event);
+}
+
+/// Discards events.
+pub struct NoEvents;
+
+impl EventSink for NoEvents {
+    fn event(&self, _: &Event) {}
+}

@@ -1,0 +1,528 @@
+//! The scheduler: runs a resolved graph against a store. Keys are computed when a node's
+//! inputs are known, from their actual content digests, so a re-run upstream that reproduces the
+//! same bytes stops there (early cutoff). Independent nodes run in parallel on crossbeam worker
+//! pools, one pool per resource class.
+
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use crossbeam_channel::{Receiver, Sender, unbounded};
+use tracing::{info_span, warn};
+
+use crate::Digest;
+use crate::events::{Event, EventSink, Failure, Summary};
+use crate::graph::ResolvedGraph;
+use crate::key::{Change, KeyComponents};
+use crate::registry::{Artifact, Determinism, NodeContext, NodeError, ProgressSink, Registry, Resource};
+use crate::store::{ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, Store, StoreError};
+
+#[derive(Debug, Clone)]
+pub struct ExecOptions {
+    /// Workers for cpu nodes.
+    pub jobs: usize,
+    /// Gpu nodes at once (1: kernels from two nodes would fight for one device).
+    pub gpu_slots: usize,
+    /// Network calls at once.
+    pub network_slots: usize,
+    /// Run everything that does not depend on a failure, in every scene.
+    pub keep_going: bool,
+    /// Node indices to run even if cached.
+    pub refresh: HashSet<usize>,
+}
+
+impl Default for ExecOptions {
+    fn default() -> Self {
+        Self {
+            jobs: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            gpu_slots: 1,
+            network_slots: 4,
+            keep_going: false,
+            refresh: HashSet::new(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum State {
+    Waiting,
+    Ready,
+    Running,
+    Done { outputs: BTreeMap<String, OutputRecord>, ran: bool },
+    Failed,
+    Skipped(String),
+}
+
+struct Job {
+    node: usize,
+    key: Digest,
+    components: KeyComponents,
+    /// Look the key up again after taking its lock: another process may have just computed it.
+    recheck: bool,
+    inputs: BTreeMap<String, Vec<(usize, OutputRecord)>>,
+}
+
+enum JobResult {
+    Done { node: usize, outputs: BTreeMap<String, OutputRecord>, duration_ms: u64, from_cache: bool },
+    Failed { node: usize, error: NodeError },
+    InputMissing { node: usize, producer: usize },
+    Store { node: usize, error: StoreError },
+}
+
+struct Forward<'a>(&'a dyn EventSink);
+
+impl ProgressSink for Forward<'_> {
+    fn progress(&self, node: &str, done: u64, total: u64, message: &str) {
+        self.0.event(&Event::NodeProgress { node: node.to_string(), done, total, message: message.to_string() });
+    }
+}
+
+/// Runs the graph. Returns the summary and the run record (already saved in the store).
+pub fn execute(
+    registry: &Registry,
+    store: &dyn Store,
+    graph: &ResolvedGraph,
+    previous: Option<&RunRecord>,
+    opts: &ExecOptions,
+    cancel: &AtomicBool,
+    events: &dyn EventSink,
+) -> Result<(Summary, RunRecord), StoreError> {
+    let started = Instant::now();
+    events.event(&Event::RunStarted { graph: graph.name.clone(), nodes: graph.nodes.len() });
+    let n = graph.nodes.len();
+    let dependents = graph.dependents();
+    let position: Vec<usize> = {
+        let mut p = vec![0; n];
+        for (pos, &i) in graph.order.iter().enumerate() {
+            p[i] = pos;
+        }
+        p
+    };
+    let mut state = vec![State::Waiting; n];
+    let mut reasons: Vec<(String, Vec<Change>)> = vec![(String::new(), Vec::new()); n];
+    let mut keys: Vec<Option<(Digest, KeyComponents)>> = vec![None; n];
+    let mut forced: HashSet<usize> = opts.refresh.clone();
+    let mut rerun_for_missing: HashMap<usize, usize> = HashMap::new();
+    let mut halted: HashMap<Option<String>, String> = HashMap::new();
+    let mut failures = Vec::new();
+    let mut ready: BTreeSet<(usize, usize)> = BTreeSet::new();
+    for i in 0..n {
+        if graph.nodes[i].inputs.values().all(Vec::is_empty) {
+            state[i] = State::Ready;
+            ready.insert((position[i], i));
+        }
+    }
+
+    let limits = BTreeMap::from([
+        (Resource::Cpu, opts.jobs.max(1)),
+        (Resource::Gpu, opts.gpu_slots.max(1)),
+        (Resource::Network, opts.network_slots.max(1)),
+    ]);
+    let mut running: BTreeMap<Resource, usize> = BTreeMap::new();
+    let (result_tx, result_rx) = unbounded::<JobResult>();
+    let progress = Forward(events);
+
+    std::thread::scope(|scope| -> Result<(), StoreError> {
+        let mut pools: BTreeMap<Resource, Sender<Job>> = BTreeMap::new();
+        for (&res, &count) in &limits {
+            let (tx, rx): (Sender<Job>, Receiver<Job>) = unbounded();
+            for _ in 0..count {
+                let rx = rx.clone();
+                let result_tx = result_tx.clone();
+                let progress = &progress;
+                scope.spawn(move || {
+                    for job in rx.iter() {
+                        let r = run_job(registry, store, graph, job, cancel, progress);
+                        if result_tx.send(r).is_err() {
+                            break;
+                        }
+                    }
+                });
+            }
+            pools.insert(res, tx);
+        }
+
+        loop {
+            let cancelled = cancel.load(Ordering::Relaxed);
+            let mut deferred = Vec::new();
+            while let Some((pos, i)) = ready.pop_first() {
+                let node = &graph.nodes[i];
+                if cancelled {
+                    skip(&mut state, i, "cancelled", events, &graph.nodes[i].id);
+                    continue;
+                }
+                if let Some(why) = halted.get(&node.group) {
+                    let why = why.clone();
+                    skip(&mut state, i, &why, events, &node.id);
+                    continue;
+                }
+                let Some(kind) = registry.get(&node.kind) else {
+                    // Resolution checked every kind; a registry without it is a programming error.
+                    skip(&mut state, i, "unknown node kind", events, &node.id);
+                    continue;
+                };
+                let schema = kind.schema();
+                let mut input_digests = BTreeMap::new();
+                let mut inputs = BTreeMap::new();
+                for (port, refs) in &node.inputs {
+                    let mut ds = Vec::new();
+                    let mut recs = Vec::new();
+                    for r in refs {
+                        if let State::Done { outputs, .. } = &state[r.node]
+                            && let Some(o) = outputs.get(&r.port)
+                        {
+                            ds.push(o.digest);
+                            recs.push((r.node, o.clone()));
+                        }
+                    }
+                    input_digests.insert(port.clone(), ds);
+                    inputs.insert(port.clone(), recs);
+                }
+                let components = KeyComponents::new(schema, &node.params, input_digests);
+                let key = components.key();
+                let is_forced = forced.contains(&i);
+                if schema.determinism != Determinism::Volatile && !is_forced {
+                    if let Some(rec) = store.get_action(&key)? {
+                        let complete = schema.outputs.iter().all(|o| rec.outputs.contains_key(&o.name));
+                        let mut present = true;
+                        for o in rec.outputs.values() {
+                            present &= store.has_blob(&o.digest)?;
+                        }
+                        if complete && present {
+                            events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key });
+                            reasons[i] = ("key unchanged".into(), Vec::new());
+                            keys[i] = Some((key, components));
+                            state[i] = State::Done { outputs: rec.outputs, ran: false };
+                            release(&mut state, &mut ready, &position, graph, &dependents[i]);
+                            continue;
+                        }
+                    }
+                }
+                let res = schema.resource;
+                if running.get(&res).copied().unwrap_or(0) >= limits[&res] {
+                    deferred.push((pos, i));
+                    continue;
+                }
+                let (reason, changes) = explain_run(i, graph, &components, schema.determinism, is_forced && opts.refresh.contains(&i), rerun_for_missing.get(&i).copied(), previous);
+                events.event(&Event::NodeStarted { node: node.id.clone(), kind: node.kind.clone(), key, reason: reason.clone() });
+                reasons[i] = (reason, changes);
+                keys[i] = Some((key, components.clone()));
+                state[i] = State::Running;
+                *running.entry(res).or_default() += 1;
+                let recheck = schema.determinism != Determinism::Volatile && !is_forced;
+                if pools[&res].send(Job { node: i, key, components, recheck, inputs }).is_err() {
+                    break;
+                }
+            }
+            ready.extend(deferred);
+
+            if running.values().all(|&c| c == 0) && (ready.is_empty() || cancelled) {
+                break;
+            }
+            let result = match result_rx.recv_timeout(Duration::from_millis(50)) {
+                Ok(r) => r,
+                Err(_) => continue,
+            };
+            let node_of = |r: &JobResult| match r {
+                JobResult::Done { node, .. } | JobResult::Failed { node, .. } | JobResult::InputMissing { node, .. } | JobResult::Store { node, .. } => *node,
+            };
+            let i = node_of(&result);
+            let node = &graph.nodes[i];
+            if let Some(kind) = registry.get(&node.kind) {
+                *running.entry(kind.schema().resource).or_default() -= 1;
+            }
+            match result {
+                JobResult::Done { outputs, duration_ms, from_cache, .. } => {
+                    let digests = outputs.iter().map(|(k, o)| (k.clone(), o.digest)).collect();
+                    if from_cache {
+                        let key = keys[i].as_ref().map(|k| k.0).unwrap_or(Digest([0; 32]));
+                        events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key });
+                        reasons[i] = ("computed meanwhile by another n2p process sharing the cache".into(), Vec::new());
+                    } else {
+                        events.event(&Event::NodeFinished { node: node.id.clone(), kind: node.kind.clone(), duration_ms, outputs: digests });
+                    }
+                    state[i] = State::Done { outputs, ran: !from_cache };
+                    release(&mut state, &mut ready, &position, graph, &dependents[i]);
+                }
+                JobResult::InputMissing { producer, .. } => {
+                    if rerun_for_missing.contains_key(&producer) {
+                        let error = NodeError::failed(format!(
+                            "input from `{}` vanished from the cache twice; is something else deleting files in {}?",
+                            graph.nodes[producer].id,
+                            store.location()
+                        ));
+                        fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
+                        continue;
+                    }
+                    warn!("output of `{}` is missing from the cache; running it again for `{}`", graph.nodes[producer].id, node.id);
+                    rerun_for_missing.insert(producer, i);
+                    forced.insert(producer);
+                    state[producer] = State::Ready;
+                    ready.insert((position[producer], producer));
+                    state[i] = State::Waiting;
+                }
+                JobResult::Failed { error: NodeError::Cancelled, .. } => {
+                    skip(&mut state, i, "cancelled", events, &node.id);
+                }
+                JobResult::Failed { error, .. } => {
+                    fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
+                }
+                JobResult::Store { error, .. } => {
+                    let error = NodeError::failed(format!("cache error: {error}"));
+                    fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
+                }
+            }
+        }
+        drop(pools);
+        Ok(())
+    })?;
+
+    // Anything never reached was stopped by a failure in its group or by Ctrl-C.
+    let cancelled = cancel.load(Ordering::Relaxed);
+    for i in 0..n {
+        if matches!(state[i], State::Waiting | State::Ready | State::Running) {
+            let why = if cancelled {
+                "cancelled".to_string()
+            } else {
+                halted.get(&graph.nodes[i].group).cloned().unwrap_or_else(|| "not reached".into())
+            };
+            skip(&mut state, i, &why, events, &graph.nodes[i].id);
+        }
+    }
+
+    let mut summary = Summary { graph: graph.name.clone(), cancelled, failures, ..Default::default() };
+    let mut records = Vec::with_capacity(n);
+    for i in 0..n {
+        let node = &graph.nodes[i];
+        let prev = previous.and_then(|p| p.node(&node.id));
+        let (status, outputs, reason) = match &state[i] {
+            State::Done { outputs, ran } => {
+                if *ran {
+                    summary.ran += 1;
+                } else {
+                    summary.cached += 1;
+                }
+                let status = if *ran { NodeStatus::Ran } else { NodeStatus::Cached };
+                (status, outputs.iter().map(|(k, o)| (k.clone(), o.digest)).collect(), reasons[i].0.clone())
+            }
+            State::Failed => {
+                summary.failed += 1;
+                (NodeStatus::Failed, BTreeMap::new(), reasons[i].0.clone())
+            }
+            State::Skipped(why) => {
+                summary.skipped += 1;
+                (NodeStatus::Skipped, BTreeMap::new(), why.clone())
+            }
+            State::Waiting | State::Ready | State::Running => (NodeStatus::Skipped, BTreeMap::new(), "not reached".into()),
+        };
+        // A node that did not complete keeps its previous outputs in the record, so GC goes on
+        // protecting them.
+        let (key, components, outputs) = match (status, prev) {
+            (NodeStatus::Failed | NodeStatus::Skipped, Some(p)) => (p.key, p.components.clone(), p.outputs.clone()),
+            _ => (keys[i].as_ref().map(|k| k.0), keys[i].as_ref().map(|k| k.1.clone()), outputs),
+        };
+        records.push(NodeRunRecord { id: node.id.clone(), status, key, components, outputs, reason, changes: reasons[i].1.clone() });
+    }
+    summary.retryable_failures = summary.failures.iter().filter(|f| f.retryable).count();
+    for (name, refs) in &graph.outputs {
+        let digests = refs
+            .iter()
+            .filter_map(|r| match &state[r.node] {
+                State::Done { outputs, .. } => outputs.get(&r.port).map(|o| o.digest),
+                _ => None,
+            })
+            .collect();
+        summary.outputs.insert(name.clone(), digests);
+    }
+    summary.duration_ms = started.elapsed().as_millis() as u64;
+    let record = RunRecord {
+        graph: graph.name.clone(),
+        nodes: records,
+        finished_unix: SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs()),
+    };
+    store.put_run(&record)?;
+    events.event(&Event::RunFinished { summary: summary.clone() });
+    Ok((summary, record))
+}
+
+fn release(state: &mut [State], ready: &mut BTreeSet<(usize, usize)>, position: &[usize], graph: &ResolvedGraph, dependents: &[usize]) {
+    for &d in dependents {
+        if state[d] != State::Waiting {
+            continue;
+        }
+        let all_done = graph.nodes[d].inputs.values().flatten().all(|r| matches!(state[r.node], State::Done { .. }));
+        if all_done {
+            state[d] = State::Ready;
+            ready.insert((position[d], d));
+        }
+    }
+}
+
+fn skip(state: &mut [State], i: usize, why: &str, events: &dyn EventSink, id: &str) {
+    state[i] = State::Skipped(why.to_string());
+    events.event(&Event::NodeSkipped { node: id.to_string(), because: why.to_string() });
+}
+
+#[allow(clippy::too_many_arguments)]
+fn fail(
+    i: usize,
+    error: NodeError,
+    graph: &ResolvedGraph,
+    state: &mut [State],
+    dependents: &[Vec<usize>],
+    halted: &mut HashMap<Option<String>, String>,
+    failures: &mut Vec<Failure>,
+    keep_going: bool,
+    events: &dyn EventSink,
+) {
+    let node = &graph.nodes[i];
+    let (message, help, retryable) = match &error {
+        NodeError::Failed { message, help } => (message.clone(), help.clone(), false),
+        NodeError::Retryable { message } => (message.clone(), None, true),
+        NodeError::Cancelled => ("cancelled".to_string(), None, false),
+    };
+    events.event(&Event::NodeFailed { node: node.id.clone(), kind: node.kind.clone(), error: message.clone(), help: help.clone(), retryable });
+    failures.push(Failure { node: node.id.clone(), error: message, help, retryable });
+    state[i] = State::Failed;
+    let mut stack = dependents[i].clone();
+    while let Some(d) = stack.pop() {
+        if matches!(state[d], State::Waiting | State::Ready) {
+            let why = format!("upstream `{}` failed", node.id);
+            skip(state, d, &why, events, &graph.nodes[d].id);
+            stack.extend(dependents[d].iter().copied());
+        }
+    }
+    if !keep_going {
+        halted.entry(node.group.clone()).or_insert_with(|| format!("stopped after `{}` failed (use --keep-going to run the rest)", node.id));
+    }
+}
+
+/// Why a node is about to run, in words, with the key changes since the previous run.
+#[allow(clippy::too_many_arguments)]
+fn explain_run(
+    i: usize,
+    graph: &ResolvedGraph,
+    components: &KeyComponents,
+    determinism: Determinism,
+    refreshed: bool,
+    missing_for: Option<usize>,
+    previous: Option<&RunRecord>,
+) -> (String, Vec<Change>) {
+    let node = &graph.nodes[i];
+    let changes = previous
+        .and_then(|p| p.node(&node.id))
+        .and_then(|p| p.components.as_ref())
+        .map(|old| components.changes_since(old));
+    let described = changes.as_ref().map(|c| describe_changes(c, i, graph)).unwrap_or_default();
+    let reason = if refreshed {
+        "forced by --refresh".to_string()
+    } else if let Some(consumer) = missing_for {
+        format!("its cached output was missing or corrupt and `{}` needs it", graph.nodes[consumer].id)
+    } else if determinism == Determinism::Volatile {
+        "volatile: reads data outside the cache, so it runs every time".to_string()
+    } else {
+        match &changes {
+            None => "no earlier run of this node: nothing cached for its key".to_string(),
+            Some(c) if c.is_empty() => "its key is unchanged but the cached result is gone (evicted, corrupt or never finished)".to_string(),
+            Some(_) => described,
+        }
+    };
+    (reason, changes.unwrap_or_default())
+}
+
+/// Change descriptions, naming the producer of a changed input.
+pub fn describe_changes(changes: &[Change], i: usize, graph: &ResolvedGraph) -> String {
+    let node = &graph.nodes[i];
+    changes
+        .iter()
+        .map(|c| match c {
+            Change::Input { port, .. } => {
+                let producers: Vec<String> = node.inputs.get(port).map(|refs| refs.iter().map(|r| format!("`{}`", graph.nodes[r.node].id)).collect()).unwrap_or_default();
+                if producers.is_empty() {
+                    c.to_string()
+                } else {
+                    format!("input `{port}` has new content from {}", producers.join(", "))
+                }
+            }
+            other => other.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+fn run_job(registry: &Registry, store: &dyn Store, graph: &ResolvedGraph, job: Job, cancel: &AtomicBool, progress: &dyn ProgressSink) -> JobResult {
+    let node = &graph.nodes[job.node];
+    let i = job.node;
+    let _span = info_span!("node", id = %node.id, kind = %node.kind).entered();
+    let Some(kind) = registry.get(&node.kind) else {
+        return JobResult::Failed { node: i, error: NodeError::failed(format!("unknown node kind `{}`", node.kind)) };
+    };
+    let schema = kind.schema();
+    let _lock = match store.lock_key(&job.key) {
+        Ok(l) => l,
+        Err(error) => return JobResult::Store { node: i, error },
+    };
+    if job.recheck {
+        match store.get_action(&job.key) {
+            Ok(Some(rec)) if rec.outputs.values().all(|o| store.has_blob(&o.digest).unwrap_or(false)) => {
+                return JobResult::Done { node: i, outputs: rec.outputs, duration_ms: 0, from_cache: true };
+            }
+            Ok(_) => {}
+            Err(error) => return JobResult::Store { node: i, error },
+        }
+    }
+    let mut inputs: BTreeMap<String, Vec<Artifact>> = BTreeMap::new();
+    for (port, recs) in &job.inputs {
+        let mut arts = Vec::with_capacity(recs.len());
+        for (producer, rec) in recs {
+            match store.get_blob(&rec.digest) {
+                Ok(Some(bytes)) => arts.push(Artifact { ty: rec.ty.clone(), digest: rec.digest, bytes: bytes.into() }),
+                Ok(None) => return JobResult::InputMissing { node: i, producer: *producer },
+                Err(error) => return JobResult::Store { node: i, error },
+            }
+        }
+        inputs.insert(port.clone(), arts);
+    }
+    let started = Instant::now();
+    let ctx = NodeContext::new(&node.id, &node.params, &inputs, cancel, progress);
+    let result = catch_unwind(AssertUnwindSafe(|| kind.run(&ctx)));
+    let produced = match result {
+        Ok(Ok(out)) => out,
+        Ok(Err(error)) => return JobResult::Failed { node: i, error },
+        Err(panic) => {
+            let msg = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            return JobResult::Failed {
+                node: i,
+                error: NodeError::failed_with_help(format!("node kind `{}` panicked: {msg}", node.kind), "this is a bug in the node kind; please report it"),
+            };
+        }
+    };
+    let duration_ms = started.elapsed().as_millis() as u64;
+    for name in produced.keys() {
+        if schema.find_output(name).is_none() {
+            return JobResult::Failed { node: i, error: NodeError::failed(format!("node kind `{}` produced output `{name}`, which it does not declare", node.kind)) };
+        }
+    }
+    let mut outputs = BTreeMap::new();
+    for spec in &schema.outputs {
+        let Some(bytes) = produced.get(&spec.name) else {
+            return JobResult::Failed { node: i, error: NodeError::failed(format!("node kind `{}` did not produce its output `{}`", node.kind, spec.name)) };
+        };
+        match store.put_blob(bytes) {
+            Ok(digest) => {
+                outputs.insert(spec.name.clone(), OutputRecord { digest, ty: spec.ty.clone(), size: bytes.len() as u64 });
+            }
+            Err(error) => return JobResult::Store { node: i, error },
+        }
+    }
+    let record = ActionRecord { key: job.key, components: job.components, determinism: schema.determinism, outputs: outputs.clone(), duration_ms };
+    if let Err(error) = store.put_action(&record) {
+        return JobResult::Store { node: i, error };
+    }
+    JobResult::Done { node: i, outputs, duration_ms, from_cache: false }
+}

@@ -1,0 +1,173 @@
+//! `evaluate`: the paper's metrics (REFERENCE section 5) over predicted and true values.
+//! ADE = |m - m̂|, ALDE = |ln m - ln m̂|, APE = |m - m̂| / m, MnRE = min(m/m̂, m̂/m), averaged over
+//! objects; predictions are the centres of their ranges, clamped (mass: [0.01, 100] kg).
+
+use serde::{Deserialize, Serialize};
+
+use n2p_engine::registry::{NodeContext, Outputs};
+use n2p_engine::{ArtifactType, NodeError, NodeKind, NodeSchema, ParamType, Value};
+
+use crate::artifacts::ScalarRange;
+
+pub struct Evaluate {
+    schema: NodeSchema,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObjectMetrics {
+    pub object: Option<String>,
+    pub truth: f64,
+    pub predicted: f64,
+    pub low: f64,
+    pub high: f64,
+    pub ade: f64,
+    pub alde: f64,
+    pub ape: f64,
+    pub mnre: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    pub format: u32,
+    pub property: String,
+    pub unit: String,
+    pub count: usize,
+    pub ade: f64,
+    pub alde: f64,
+    pub ape: f64,
+    pub mnre: f64,
+    pub objects: Vec<ObjectMetrics>,
+}
+
+/// Metrics of predictions against truths, pairwise in order. Predictions are clamped to
+/// `[clamp_low, clamp_high]`; truths must be positive (ALDE and MnRE need it).
+pub fn metrics(pairs: &[(ScalarRange, ScalarRange)], clamp_low: f64, clamp_high: f64) -> Result<Metrics, String> {
+    let mut objects = Vec::with_capacity(pairs.len());
+    for (pred, truth) in pairs {
+        let m = truth.point();
+        if !(m > 0.0 && m.is_finite()) {
+            return Err(format!("true value {m} of {} must be positive and finite", truth.object.as_deref().unwrap_or("an object")));
+        }
+        let raw = pred.point();
+        if !raw.is_finite() {
+            return Err(format!("prediction for {} is not finite", pred.object.as_deref().unwrap_or("an object")));
+        }
+        let p = raw.clamp(clamp_low, clamp_high);
+        objects.push(ObjectMetrics {
+            object: pred.object.clone().or_else(|| truth.object.clone()),
+            truth: m,
+            predicted: p,
+            low: pred.low,
+            high: pred.high,
+            ade: (m - p).abs(),
+            alde: (m.ln() - p.ln()).abs(),
+            ape: (m - p).abs() / m,
+            mnre: (m / p).min(p / m),
+        });
+    }
+    let n = objects.len();
+    let mean = |f: fn(&ObjectMetrics) -> f64| if n == 0 { f64::NAN } else { objects.iter().map(f).sum::<f64>() / n as f64 };
+    let (property, unit) = pairs.first().map_or((String::new(), String::new()), |(p, _)| (p.property.clone(), p.unit.clone()));
+    Ok(Metrics {
+        format: 1,
+        property,
+        unit,
+        count: n,
+        ade: mean(|o| o.ade),
+        alde: mean(|o| o.alde),
+        ape: mean(|o| o.ape),
+        mnre: mean(|o| o.mnre),
+        objects,
+    })
+}
+
+impl Evaluate {
+    pub fn new() -> Self {
+        let schema = NodeSchema::new("evaluate", 1, "ADE, ALDE, APE and MnRE of predictions against true values (the paper's metrics).")
+            .param("clamp_low", ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None }, Some(Value::Float(0.01)), "predictions below this are raised to it (mass: 0.01 kg)")
+            .param("clamp_high", ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None }, Some(Value::Float(100.0)), "predictions above this are lowered to it (mass: 100 kg)")
+            .many_input("predictions", ArtifactType::SCALAR_RANGE, "predicted values, one per object")
+            .many_input("truths", ArtifactType::SCALAR_RANGE, "true values, in the same order")
+            .output("metrics", ArtifactType::METRICS, "per-object and mean metrics (JSON)");
+        Self { schema }
+    }
+}
+
+impl Default for Evaluate {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl NodeKind for Evaluate {
+    fn schema(&self) -> &NodeSchema {
+        &self.schema
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let preds = ctx.inputs_of("predictions");
+        let truths = ctx.inputs_of("truths");
+        if preds.len() != truths.len() {
+            return Err(NodeError::failed_with_help(
+                format!("{} predictions but {} true values", preds.len(), truths.len()),
+                "wire one true value per prediction, in the same order",
+            ));
+        }
+        if preds.is_empty() {
+            return Err(NodeError::failed("nothing to evaluate: no predictions are wired"));
+        }
+        let mut pairs = Vec::with_capacity(preds.len());
+        for (k, (p, t)) in preds.iter().zip(truths).enumerate() {
+            let p = ScalarRange::from_artifact(p, &format!("prediction {k}"))?;
+            let t = ScalarRange::from_artifact(t, &format!("true value {k}"))?;
+            if p.unit != t.unit {
+                return Err(NodeError::failed(format!("prediction {k} is in `{}` but its true value is in `{}`", p.unit, t.unit)));
+            }
+            pairs.push((p, t));
+        }
+        let lo = ctx.f64_param("clamp_low")?;
+        let hi = ctx.f64_param("clamp_high")?;
+        if lo > hi {
+            return Err(NodeError::failed(format!("clamp_low {lo} is above clamp_high {hi}")));
+        }
+        let m = metrics(&pairs, lo, hi).map_err(NodeError::failed)?;
+        let bytes = serde_json::to_vec_pretty(&m).map_err(|e| NodeError::failed(format!("serialising metrics: {e}")))?;
+        Ok(Outputs::from([("metrics".to_string(), bytes)]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn r(v: f64) -> ScalarRange {
+        ScalarRange { format: 1, property: "mass".into(), unit: "kg".into(), low: v, high: v, object: None }
+    }
+
+    #[test]
+    fn metrics_match_hand_computed_values() {
+        // truth 2 kg, prediction range [1, 3] -> centre 2: perfect.
+        let mut p = r(0.0);
+        p.low = 1.0;
+        p.high = 3.0;
+        let m = metrics(&[(p, r(2.0)), (r(4.0), r(1.0))], 0.01, 100.0).expect("metrics");
+        assert_eq!(m.count, 2);
+        assert!((m.ade - 1.5).abs() < 1e-12); // (0 + 3) / 2
+        assert!((m.alde - 0.5 * 4f64.ln()).abs() < 1e-12);
+        assert!((m.ape - 1.5).abs() < 1e-12); // (0 + 3) / 2
+        assert!((m.mnre - 0.625).abs() < 1e-12); // (1 + 0.25) / 2
+    }
+
+    #[test]
+    fn predictions_are_clamped() {
+        let m = metrics(&[(r(1000.0), r(50.0)), (r(0.0), r(0.02))], 0.01, 100.0).expect("metrics");
+        assert_eq!(m.objects[0].predicted, 100.0);
+        assert_eq!(m.objects[1].predicted, 0.01);
+        assert!((m.objects[1].mnre - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn non_positive_truth_is_an_error() {
+        assert!(metrics(&[(r(1.0), r(0.0))], 0.01, 100.0).is_err());
+    }
+}

@@ -1,0 +1,28 @@
+//! The built-in node kinds of n2p. Each kind lives in its own module and registers in
+//! [`builtin_registry`]; artifact formats shared between kinds live in [`artifacts`].
+
+pub mod artifacts;
+mod evaluate;
+mod measured;
+
+use std::sync::Arc;
+
+use n2p_engine::Registry;
+use n2p_engine::registry::RegistryError;
+
+pub use evaluate::{Evaluate, Metrics, ObjectMetrics, metrics};
+pub use measured::Measured;
+
+/// Every built-in kind.
+pub fn builtin_registry() -> Result<Registry, RegistryError> {
+    let mut r = Registry::new();
+    register_builtins(&mut r)?;
+    Ok(r)
+}
+
+/// Adds the built-in kinds to an existing registry (plugins and tests add their own).
+pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
+    r.register(Arc::new(Evaluate::new()))?;
+    r.register(Arc::new(Measured::new()))?;
+    Ok(())
+}

@@ -1,0 +1,669 @@
+//! The `n2p` command line. The binary registers the built-in node kinds and calls [`main_with`];
+//! the test harness calls it with extra test-only kinds.
+
+mod output;
+pub mod render;
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::{Duration, SystemTime};
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use n2p_engine::diag::{Diagnostic, SourceFile, did_you_mean};
+use n2p_engine::events::{EventSink, Summary};
+use n2p_engine::exec::{ExecOptions, execute};
+use n2p_engine::graph::ResolvedGraph;
+use n2p_engine::plan::{PlanState, Planner, explain};
+use n2p_engine::store::{LocalStore, LockMode, RunRecord, Store};
+use n2p_engine::{Digest, Registry};
+
+/// Exit codes, documented in docs/cli.md.
+pub mod exit {
+    pub const OK: u8 = 0;
+    pub const ERROR: u8 = 1;
+    pub const GRAPH_ERROR: u8 = 2;
+    pub const NODE_FAILED: u8 = 3;
+    pub const RETRYABLE: u8 = 4;
+    pub const INTERRUPTED: u8 = 130;
+}
+
+#[derive(Parser)]
+#[command(name = "n2p", version, about = "Physical properties of real objects from posed photos, as an incremental dataflow graph")]
+struct Cli {
+    /// Cache directory (default: $N2P_CACHE, else the XDG cache directory).
+    #[arg(long, global = true, value_name = "DIR")]
+    cache: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check, plan, run, explain or watch a graph file.
+    #[command(subcommand)]
+    Graph(GraphCommand),
+    /// List and describe node kinds.
+    #[command(subcommand)]
+    Nodes(NodesCommand),
+    /// Inspect and trim the artifact cache.
+    #[command(subcommand)]
+    Cache(CacheCommand),
+}
+
+#[derive(clap::Args, Clone)]
+struct GraphArgs {
+    /// The graph file (RON).
+    file: PathBuf,
+    /// Override a graph parameter: --set name=value (repeatable).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    set: Vec<String>,
+}
+
+#[derive(clap::Args, Clone)]
+struct RunArgs {
+    #[command(flatten)]
+    graph: GraphArgs,
+    /// Run this node even if cached (an id, or the last part of ids inside a foreach; repeatable).
+    #[arg(long, value_name = "NODE")]
+    refresh: Vec<String>,
+    /// Run everything that does not depend on a failure, and report every failure at the end.
+    #[arg(long)]
+    keep_going: bool,
+    /// Workers for cpu nodes (default: the number of cores).
+    #[arg(long, short = 'j')]
+    jobs: Option<usize>,
+    /// Gpu nodes at once.
+    #[arg(long, default_value_t = 1)]
+    gpu_slots: usize,
+    /// Network calls at once.
+    #[arg(long, default_value_t = 4)]
+    network_slots: usize,
+    /// Write NDJSON events to stdout instead of a progress display.
+    #[arg(long)]
+    json: bool,
+    /// Also list cached nodes.
+    #[arg(long, short = 'v')]
+    verbose: bool,
+}
+
+#[derive(Subcommand)]
+enum GraphCommand {
+    /// Report every error in a graph (exit 2 if any).
+    Check(GraphArgs),
+    /// Show what would run, what is cached, and why; runs nothing.
+    Plan {
+        #[command(flatten)]
+        graph: GraphArgs,
+        #[arg(long, value_name = "NODE")]
+        refresh: Vec<String>,
+    },
+    /// Run a graph; only stale nodes run.
+    Run(RunArgs),
+    /// Explain why each node ran last time and whether it will run next time.
+    Explain {
+        #[command(flatten)]
+        graph: GraphArgs,
+        /// Only this node (or nodes whose id ends with it).
+        node: Option<String>,
+    },
+    /// Re-plan on every save and re-run only what changed.
+    Watch(RunArgs),
+}
+
+#[derive(Subcommand)]
+enum NodesCommand {
+    /// Every registered node kind.
+    List,
+    /// One kind's parameters, ports, determinism and resource class.
+    Describe {
+        kind: String,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Markdown reference of every kind (docs/nodes.md is generated with this).
+    Docs,
+}
+
+#[derive(Subcommand)]
+enum CacheCommand {
+    /// Sizes and counts.
+    Stats {
+        #[arg(long)]
+        json: bool,
+    },
+    /// Evict least-recently-used entries down to a size, keeping what each graph's latest run needs.
+    Gc {
+        /// Target size: bytes, or with a unit (500M, 10G, 1.5GiB).
+        #[arg(long, value_name = "SIZE")]
+        max_size: String,
+    },
+    /// Write an artifact's bytes to stdout.
+    Cat { digest: String },
+}
+
+static CANCEL: AtomicBool = AtomicBool::new(false);
+static INTERRUPTS: AtomicUsize = AtomicUsize::new(0);
+
+/// Runs the CLI with the given node kinds.
+pub fn main_with(registry: Registry) -> ExitCode {
+    init_tracing();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { exit::GRAPH_ERROR } else { exit::OK };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match dispatch(cli, Arc::new(registry)) {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            output::eprint_line(&format!("error: {e:#}"));
+            ExitCode::from(exit::ERROR)
+        }
+    }
+}
+
+fn init_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(|| output::StderrAroundProgress)
+        .without_time()
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .try_init();
+}
+
+fn install_ctrlc() {
+    let _ = ctrlc::set_handler(|| {
+        if INTERRUPTS.fetch_add(1, Ordering::SeqCst) == 0 {
+            CANCEL.store(true, Ordering::SeqCst);
+            output::eprint_line("interrupted: stopping running nodes (press Ctrl-C again to abort at once)");
+        } else {
+            std::process::exit(i32::from(exit::INTERRUPTED));
+        }
+    });
+}
+
+fn cache_dir(flag: Option<PathBuf>) -> Result<PathBuf> {
+    if let Some(d) = flag {
+        return Ok(d);
+    }
+    if let Some(d) = std::env::var_os("N2P_CACHE").filter(|d| !d.is_empty()) {
+        return Ok(PathBuf::from(d));
+    }
+    match dirs::cache_dir() {
+        Some(d) => Ok(d.join("n2p")),
+        None => bail!("no cache directory: pass --cache DIR or set N2P_CACHE"),
+    }
+}
+
+fn open_store(dir: Option<PathBuf>, mode: LockMode) -> Result<LocalStore> {
+    let dir = cache_dir(dir)?;
+    LocalStore::open(&dir, mode).with_context(|| format!("opening the cache at {}", dir.display()))
+}
+
+fn dispatch(cli: Cli, registry: Arc<Registry>) -> Result<u8> {
+    match cli.command {
+        Command::Graph(cmd) => graph_command(cmd, cli.cache, registry),
+        Command::Nodes(cmd) => nodes_command(cmd, &registry),
+        Command::Cache(cmd) => cache_command(cmd, cli.cache),
+    }
+}
+
+struct Loaded {
+    source: SourceFile,
+    overrides: Vec<SourceFile>,
+    planner: Planner,
+}
+
+fn load(args: &GraphArgs, registry: Arc<Registry>, refresh: Vec<String>) -> Result<Result<Loaded, u8>> {
+    let text = match std::fs::read_to_string(&args.file) {
+        Ok(t) => t,
+        Err(e) => {
+            output::eprint_line(&format!("error: cannot read graph file {}: {e}", args.file.display()));
+            return Ok(Err(exit::GRAPH_ERROR));
+        }
+    };
+    let source = SourceFile::new(args.file.display().to_string(), text);
+    let overrides: Vec<SourceFile> = args.set.iter().map(|s| SourceFile::new("--set", s.as_str())).collect();
+    let base_dir = absolute_parent(&args.file)?;
+    let planner = Planner::new(registry, source.clone(), base_dir, overrides.clone(), refresh);
+    Ok(Ok(Loaded { source, overrides, planner }))
+}
+
+fn absolute_parent(file: &Path) -> Result<PathBuf> {
+    let parent = file.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let cwd = std::env::current_dir().context("reading the current directory")?;
+    Ok(cwd.join(parent))
+}
+
+fn report_diags(l: &Loaded, diags: &[Diagnostic]) -> u8 {
+    render::to_stderr(&l.source, &l.overrides, diags);
+    let n = diags.len();
+    output::eprint_line(&format!("error: {} has {n} error{}", l.source.name, if n == 1 { "" } else { "s" }));
+    exit::GRAPH_ERROR
+}
+
+fn refresh_indices(graph: &ResolvedGraph, patterns: &[String]) -> Result<HashSet<usize>, String> {
+    let mut out = HashSet::new();
+    for p in patterns {
+        let found = graph.matching(p);
+        if found.is_empty() {
+            let mut msg = format!("--refresh {p}: graph `{}` has no such node", graph.name);
+            let last: Vec<&str> = graph.nodes.iter().map(|n| n.id.rsplit('/').next().unwrap_or(&n.id)).collect();
+            if let Some(s) = did_you_mean(p, last) {
+                msg.push_str(&format!(" (did you mean `{s}`?)"));
+            }
+            return Err(msg);
+        }
+        out.extend(found);
+    }
+    Ok(out)
+}
+
+fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry: Arc<Registry>) -> Result<u8> {
+    match cmd {
+        GraphCommand::Check(args) => {
+            let mut l = match load(&args, registry, Vec::new())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            match l.planner.resolved() {
+                Ok(g) => {
+                    let groups: HashSet<_> = g.nodes.iter().filter_map(|n| n.group.as_ref()).collect();
+                    println!("ok: graph `{}` in {}: {} nodes, {} foreach items", g.name, l.source.name, g.nodes.len(), groups.len());
+                    Ok(exit::OK)
+                }
+                Err(diags) => Ok(report_diags(&l, &diags)),
+            }
+        }
+        GraphCommand::Plan { graph, refresh } => {
+            let mut l = match load(&graph, registry, refresh.clone())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            let g = match l.planner.resolved() {
+                Ok(g) => g,
+                Err(diags) => return Ok(report_diags(&l, &diags)),
+            };
+            if let Err(msg) = refresh_indices(&g, &refresh) {
+                output::eprint_line(&format!("error: {msg}"));
+                return Ok(exit::GRAPH_ERROR);
+            }
+            let store = open_store(cache, LockMode::Shared)?;
+            let previous = store.get_run(&g.name)?;
+            let plan = match l.planner.plan(&store)? {
+                Ok(p) => p,
+                Err(diags) => return Ok(report_diags(&l, &diags)),
+            };
+            let width = g.nodes.iter().map(|n| n.id.len()).max().unwrap_or(4).max(4);
+            let mut to_run = 0;
+            for &i in &g.order {
+                let n = &g.nodes[i];
+                let state = match &plan.states[i] {
+                    PlanState::Cached { .. } => "cached",
+                    PlanState::Run { .. } => {
+                        to_run += 1;
+                        "run"
+                    }
+                };
+                println!("{state:<7} {:<width$}  {:<18} {}", n.id, n.kind, explain(&g, &plan, i, previous.as_ref()));
+            }
+            println!("{to_run} of {} nodes to run", g.nodes.len());
+            Ok(exit::OK)
+        }
+        GraphCommand::Run(args) => {
+            install_ctrlc();
+            let mut l = match load(&args.graph, registry.clone(), args.refresh.clone())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            let store = open_store(cache, LockMode::Shared)?;
+            run_once(&mut l, &args, &registry, &store)
+        }
+        GraphCommand::Explain { graph, node } => {
+            let mut l = match load(&graph, registry, Vec::new())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            let g = match l.planner.resolved() {
+                Ok(g) => g,
+                Err(diags) => return Ok(report_diags(&l, &diags)),
+            };
+            let store = open_store(cache, LockMode::Shared)?;
+            let previous = store.get_run(&g.name)?;
+            let plan = match l.planner.plan(&store)? {
+                Ok(p) => p,
+                Err(diags) => return Ok(report_diags(&l, &diags)),
+            };
+            let selected: Vec<usize> = match &node {
+                Some(p) => {
+                    let m = g.matching(p);
+                    if m.is_empty() {
+                        output::eprint_line(&format!("error: graph `{}` has no node `{p}`", g.name));
+                        return Ok(exit::GRAPH_ERROR);
+                    }
+                    g.order.iter().copied().filter(|i| m.contains(i)).collect()
+                }
+                None => g.order.clone(),
+            };
+            if previous.is_none() {
+                println!("graph `{}` has not run with this cache yet", g.name);
+            }
+            for i in selected {
+                let n = &g.nodes[i];
+                println!("{} ({})", n.id, n.kind);
+                if let Some(p) = previous.as_ref().and_then(|p| p.node(&n.id)) {
+                    let status = serde_json::to_value(p.status).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
+                    println!("  last run: {status}: {}", p.reason);
+                }
+                println!("  next run: {}", explain(&g, &plan, i, previous.as_ref()));
+            }
+            Ok(exit::OK)
+        }
+        GraphCommand::Watch(args) => {
+            install_ctrlc();
+            let mut l = match load(&args.graph, registry.clone(), args.refresh.clone())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            let store = open_store(cache, LockMode::Shared)?;
+            let mut last_seen = file_stamp(&args.graph.file);
+            loop {
+                let _ = run_once(&mut l, &args, &registry, &store)?;
+                // --refresh applies to the first run only.
+                l.planner.set_refresh(Vec::new());
+                output::eprint_line(&format!("watching {} for changes (Ctrl-C to stop)", args.graph.file.display()));
+                loop {
+                    if CANCEL.load(Ordering::SeqCst) {
+                        return Ok(exit::INTERRUPTED);
+                    }
+                    std::thread::sleep(Duration::from_millis(200));
+                    let now = file_stamp(&args.graph.file);
+                    if now != last_seen {
+                        last_seen = now;
+                        break;
+                    }
+                }
+                match std::fs::read_to_string(&args.graph.file) {
+                    Ok(text) => {
+                        l.source = SourceFile::new(args.graph.file.display().to_string(), text);
+                        l.planner.set_source(l.source.clone());
+                    }
+                    Err(e) => output::eprint_line(&format!("error: cannot read {}: {e}", args.graph.file.display())),
+                }
+            }
+        }
+    }
+}
+
+fn file_stamp(path: &Path) -> Option<(SystemTime, u64, Digest)> {
+    let meta = std::fs::metadata(path).ok()?;
+    let bytes = std::fs::read(path).ok()?;
+    Some((meta.modified().ok()?, meta.len(), Digest::of(&bytes)))
+}
+
+fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &LocalStore) -> Result<u8> {
+    let g = match l.planner.resolved() {
+        Ok(g) => g,
+        Err(diags) => return Ok(report_diags(l, &diags)),
+    };
+    let refresh = match refresh_indices(&g, &args.refresh) {
+        Ok(r) => r,
+        Err(msg) => {
+            output::eprint_line(&format!("error: {msg}"));
+            return Ok(exit::GRAPH_ERROR);
+        }
+    };
+    let previous: Option<RunRecord> = store.get_run(&g.name)?;
+    let opts = ExecOptions {
+        jobs: args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())),
+        gpu_slots: args.gpu_slots,
+        network_slots: args.network_slots,
+        keep_going: args.keep_going,
+        refresh,
+    };
+    let (summary, _) = if args.json {
+        let sink = output::Json::new();
+        execute(registry, store, &g, previous.as_ref(), &opts, &CANCEL, &sink)?
+    } else {
+        let sink = output::Human::new(g.nodes.len(), args.verbose);
+        let r = execute(registry, store, &g, previous.as_ref(), &opts, &CANCEL, &sink as &dyn EventSink);
+        sink.finish();
+        r?
+    };
+    if !args.json {
+        print_summary(&summary, g.nodes.len(), store);
+    }
+    Ok(if summary.cancelled {
+        exit::INTERRUPTED
+    } else if summary.failed > summary.retryable_failures {
+        exit::NODE_FAILED
+    } else if summary.failed > 0 {
+        exit::RETRYABLE
+    } else {
+        exit::OK
+    })
+}
+
+fn print_summary(s: &Summary, total: usize, store: &LocalStore) {
+    let secs = output::human_ms(s.duration_ms);
+    if s.ran == 0 && s.failed == 0 && s.skipped == 0 {
+        eprintln!("nothing to do: all {total} nodes cached ({secs})");
+    } else {
+        eprintln!("ran {}, cached {}, failed {}, skipped {} of {total} nodes in {secs}", s.ran, s.cached, s.failed, s.skipped);
+    }
+    if s.cancelled {
+        eprintln!("interrupted: finished nodes are cached; run again to continue");
+    }
+    for f in &s.failures {
+        eprintln!("error: node `{}` failed: {}", f.node, f.error);
+        if let Some(h) = &f.help {
+            eprintln!("  help: {h}");
+        }
+    }
+    if !s.outputs.is_empty() {
+        println!("outputs (in the cache at {}; `n2p cache cat DIGEST` prints one):", store.location());
+        for (name, digests) in &s.outputs {
+            let shown: Vec<String> = digests.iter().map(Digest::hex).collect();
+            println!("  {name}: {}", if shown.is_empty() { "(not produced)".to_string() } else { shown.join(" ") });
+        }
+    }
+}
+
+fn nodes_command(cmd: NodesCommand, registry: &Registry) -> Result<u8> {
+    match cmd {
+        NodesCommand::List => {
+            if registry.schemas().next().is_none() {
+                println!("no node kinds are registered");
+            }
+            let width = registry.names().map(str::len).max().unwrap_or(4);
+            for s in registry.schemas() {
+                let doc = s.doc.lines().next().unwrap_or("");
+                println!("{:<width$}  v{:<3} {:<9} {:<8} {doc}", s.kind, s.version, s.determinism.to_string(), s.resource.to_string());
+            }
+            Ok(exit::OK)
+        }
+        NodesCommand::Describe { kind, json } => {
+            let Some(k) = registry.get(&kind) else {
+                let mut msg = format!("error: no node kind `{kind}`");
+                if let Some(s) = did_you_mean(&kind, registry.names()) {
+                    msg.push_str(&format!(" (did you mean `{s}`?)"));
+                }
+                output::eprint_line(&msg);
+                return Ok(exit::GRAPH_ERROR);
+            };
+            if json {
+                println!("{}", serde_json::to_string_pretty(k.schema())?);
+            } else {
+                print!("{}", describe_markdown(k.schema()));
+            }
+            Ok(exit::OK)
+        }
+        NodesCommand::Docs => {
+            println!("# Node kinds\n");
+            println!("Generated by `n2p nodes docs`; do not edit by hand.\n");
+            if registry.schemas().next().is_none() {
+                println!("No node kinds are registered in this build yet.");
+            }
+            for s in registry.schemas() {
+                println!("{}", describe_markdown(s));
+            }
+            Ok(exit::OK)
+        }
+    }
+}
+
+fn describe_markdown(s: &n2p_engine::NodeSchema) -> String {
+    let mut out = format!("## `{}` (version {})\n\n{}\n\n", s.kind, s.version, s.doc);
+    out.push_str(&format!("- determinism: `{}`\n- resource: `{}`\n", s.determinism, s.resource));
+    if let Some(d) = &s.implementation {
+        out.push_str(&format!("- implementation digest: `{d}`\n"));
+    }
+    if !s.params.is_empty() {
+        out.push_str("\n| parameter | type | default | description |\n|---|---|---|---|\n");
+        for p in &s.params {
+            let ty = match p.ty.range() {
+                Some(r) => format!("{} {r}", p.ty.name()),
+                None => p.ty.name(),
+            };
+            let default = p.default.as_ref().map_or("required".to_string(), |d| format!("`{d}`"));
+            out.push_str(&format!("| `{}` | {ty} | {default} | {} |\n", p.name, p.doc));
+        }
+    }
+    for (title, ports) in [("input", &s.inputs), ("output", &s.outputs)] {
+        if ports.is_empty() {
+            continue;
+        }
+        out.push_str(&format!("\n| {title} | type | description |\n|---|---|---|\n"));
+        for p in ports {
+            let mut flags = Vec::new();
+            if p.many {
+                flags.push("many");
+            }
+            if p.optional {
+                flags.push("optional");
+            }
+            let flags = if flags.is_empty() { String::new() } else { format!(" ({})", flags.join(", ")) };
+            out.push_str(&format!("| `{}`{flags} | `{}` | {} |\n", p.name, p.ty, p.doc));
+        }
+    }
+    out
+}
+
+fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
+    match cmd {
+        CacheCommand::Stats { json } => {
+            let store = open_store(cache, LockMode::Shared)?;
+            let s = store.stats()?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&s)?);
+            } else {
+                println!("cache:    {}", s.location);
+                println!("blobs:    {} ({})", s.blobs, human_bytes(s.blob_bytes));
+                println!("actions:  {} ({} recorded)", s.actions, s.recorded_actions);
+                println!("runs:     {}", s.runs);
+                println!("temp:     {} files ({})", s.temp_files, human_bytes(s.temp_bytes));
+            }
+            Ok(exit::OK)
+        }
+        CacheCommand::Gc { max_size } => {
+            let max = match parse_size(&max_size) {
+                Some(m) => m,
+                None => {
+                    output::eprint_line(&format!("error: `{max_size}` is not a size; write e.g. 500M, 10G or 1.5GiB"));
+                    return Ok(exit::GRAPH_ERROR);
+                }
+            };
+            let store = open_store(cache, LockMode::Exclusive)?;
+            let r = store.gc(max)?;
+            println!(
+                "removed {} blobs, {} actions, {} temp files: {} -> {} ({} protected by the latest runs)",
+                r.blobs_removed,
+                r.actions_removed,
+                r.temp_removed,
+                human_bytes(r.bytes_before),
+                human_bytes(r.bytes_after),
+                human_bytes(r.protected_bytes)
+            );
+            if r.bytes_after > max {
+                println!("note: the latest runs need more than {}; nothing they need was removed", human_bytes(max));
+            }
+            Ok(exit::OK)
+        }
+        CacheCommand::Cat { digest } => {
+            let d: Digest = match digest.parse() {
+                Ok(d) => d,
+                Err(e) => {
+                    output::eprint_line(&format!("error: {e}"));
+                    return Ok(exit::GRAPH_ERROR);
+                }
+            };
+            let store = open_store(cache, LockMode::Shared)?;
+            match store.get_blob(&d)? {
+                Some(bytes) => {
+                    use std::io::Write;
+                    std::io::stdout().write_all(&bytes)?;
+                    Ok(exit::OK)
+                }
+                None => {
+                    output::eprint_line(&format!("error: no artifact {d} in the cache at {}", store.location()));
+                    Ok(exit::ERROR)
+                }
+            }
+        }
+    }
+}
+
+/// `500M`, `10G`, `1.5GiB`, `123`: decimal units for K/M/G/T, binary for KiB/MiB/GiB/TiB.
+pub fn parse_size(s: &str) -> Option<u64> {
+    let s = s.trim();
+    let split = s.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(s.len());
+    let (num, unit) = s.split_at(split);
+    let n: f64 = num.parse().ok()?;
+    let mult: f64 = match unit.trim().to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kb" => 1e3,
+        "m" | "mb" => 1e6,
+        "g" | "gb" => 1e9,
+        "t" | "tb" => 1e12,
+        "kib" => 1024.0,
+        "mib" => 1024.0 * 1024.0,
+        "gib" => 1024.0 * 1024.0 * 1024.0,
+        "tib" => 1024.0f64.powi(4),
+        _ => return None,
+    };
+    (n >= 0.0).then(|| (n * mult) as u64)
+}
+
+fn human_bytes(b: u64) -> String {
+    const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut v = b as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u < UNITS.len() - 1 {
+        v /= 1024.0;
+        u += 1;
+    }
+    if u == 0 { format!("{b} B") } else { format!("{v:.1} {}", UNITS[u]) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse() {
+        assert_eq!(parse_size("500M"), Some(500_000_000));
+        assert_eq!(parse_size("1.5GiB"), Some(1_610_612_736));
+        assert_eq!(parse_size("123"), Some(123));
+        assert_eq!(parse_size("10 G"), Some(10_000_000_000));
+        assert_eq!(parse_size("ten"), None);
+        assert_eq!(parse_size("5Q"), None);
+    }
+}

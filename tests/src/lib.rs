@@ -1,0 +1,4 @@
+//! Test support: test-only node kinds and a hermetic harness for driving the CLI.
+
+pub mod harness;
+pub mod kinds;
