@@ -64,6 +64,8 @@ struct Job {
 }
 
 enum JobResult {
+    /// Inputs are loaded and verified; the node is computing.
+    Started { node: usize },
     Done { node: usize, outputs: BTreeMap<String, OutputRecord>, duration_ms: u64, from_cache: bool },
     Failed { node: usize, error: NodeError },
     InputMissing { node: usize, producer: usize },
@@ -92,13 +94,8 @@ pub fn execute(
     events.event(&Event::RunStarted { graph: graph.name.clone(), nodes: graph.nodes.len() });
     let n = graph.nodes.len();
     let dependents = graph.dependents();
-    let position: Vec<usize> = {
-        let mut p = vec![0; n];
-        for (pos, &i) in graph.order.iter().enumerate() {
-            p[i] = pos;
-        }
-        p
-    };
+    // Ready nodes start in the order the graph file declares them.
+    let position: Vec<usize> = (0..n).collect();
     let mut state = vec![State::Waiting; n];
     let mut reasons: Vec<(String, Vec<Change>)> = vec![(String::new(), Vec::new()); n];
     let mut keys: Vec<Option<(Digest, KeyComponents)>> = vec![None; n];
@@ -133,7 +130,11 @@ pub fn execute(
                 let progress = &progress;
                 scope.spawn(move || {
                     for job in rx.iter() {
-                        let r = run_job(registry, store, graph, job, cancel, progress);
+                        let node = job.node;
+                        let on_start = || {
+                            let _ = result_tx.send(JobResult::Started { node });
+                        };
+                        let r = run_job(registry, store, graph, job, cancel, progress, &on_start);
                         if result_tx.send(r).is_err() {
                             break;
                         }
@@ -205,7 +206,6 @@ pub fn execute(
                     continue;
                 }
                 let (reason, changes) = explain_run(i, graph, &components, schema.determinism, is_forced && opts.refresh.contains(&i), rerun_for_missing.get(&i).copied(), previous);
-                events.event(&Event::NodeStarted { node: node.id.clone(), kind: node.kind.clone(), key, reason: reason.clone() });
                 reasons[i] = (reason, changes);
                 keys[i] = Some((key, components.clone()));
                 state[i] = State::Running;
@@ -224,8 +224,14 @@ pub fn execute(
                 Ok(r) => r,
                 Err(_) => continue,
             };
+            if let JobResult::Started { node: i } = result {
+                let node = &graph.nodes[i];
+                let key = keys[i].as_ref().map_or(Digest([0; 32]), |k| k.0);
+                events.event(&Event::NodeStarted { node: node.id.clone(), kind: node.kind.clone(), key, reason: reasons[i].0.clone() });
+                continue;
+            }
             let node_of = |r: &JobResult| match r {
-                JobResult::Done { node, .. } | JobResult::Failed { node, .. } | JobResult::InputMissing { node, .. } | JobResult::Store { node, .. } => *node,
+                JobResult::Started { node } | JobResult::Done { node, .. } | JobResult::Failed { node, .. } | JobResult::InputMissing { node, .. } | JobResult::Store { node, .. } => *node,
             };
             let i = node_of(&result);
             let node = &graph.nodes[i];
@@ -262,6 +268,7 @@ pub fn execute(
                     ready.insert((position[producer], producer));
                     state[i] = State::Waiting;
                 }
+                JobResult::Started { .. } => {}
                 JobResult::Failed { error: NodeError::Cancelled, .. } => {
                     skip(&mut state, i, "cancelled", events, &node.id);
                 }
@@ -451,7 +458,15 @@ pub fn describe_changes(changes: &[Change], i: usize, graph: &ResolvedGraph) -> 
         .join("; ")
 }
 
-fn run_job(registry: &Registry, store: &dyn Store, graph: &ResolvedGraph, job: Job, cancel: &AtomicBool, progress: &dyn ProgressSink) -> JobResult {
+fn run_job(
+    registry: &Registry,
+    store: &dyn Store,
+    graph: &ResolvedGraph,
+    job: Job,
+    cancel: &AtomicBool,
+    progress: &dyn ProgressSink,
+    on_start: &dyn Fn(),
+) -> JobResult {
     let node = &graph.nodes[job.node];
     let i = job.node;
     let _span = info_span!("node", id = %node.id, kind = %node.kind).entered();
@@ -484,6 +499,7 @@ fn run_job(registry: &Registry, store: &dyn Store, graph: &ResolvedGraph, job: J
         }
         inputs.insert(port.clone(), arts);
     }
+    on_start();
     let started = Instant::now();
     let ctx = NodeContext::new(&node.id, &node.params, &inputs, cancel, progress);
     let result = catch_unwind(AssertUnwindSafe(|| kind.run(&ctx)));

@@ -185,7 +185,7 @@ pub fn resolve(
                 let mut members: Vec<usize> = scc.iter().map(|n| g[*n]).collect();
                 members.sort_unstable();
                 let names: Vec<&str> = members.iter().map(|m| r.nodes[*m].id.as_str()).collect();
-                let mut diag = Diagnostic::error("E0011", format!("the graph has a cycle: {}", names.join(" -> ")))
+                let mut diag = Diagnostic::error("E0011", format!("the graph has a cycle through {}", names.join(", ")))
                     .with_help("a graph must be acyclic: remove one of the inputs on the cycle");
                 for (k, m) in members.iter().enumerate() {
                     let span = r.decls[*m].id.span.clone();
@@ -441,7 +441,7 @@ impl<'a> Resolver<'a> {
                         None => self.diags.push(
                             Diagnostic::error("E0004", format!("node `{}` is missing the required parameter `{}`", d.id.value, spec.name))
                                 .at(d.id.span.clone(), format!("`{}` needs `{}` ({})", schema.kind, spec.name, spec.ty.name()))
-                                .with_note(spec.doc.clone()),
+                                .with_note(format!("`{}`: {}", spec.name, spec.doc)),
                         ),
                     }
                 }

@@ -509,8 +509,8 @@ mod tests {
         let RonValue::List(nodes) = &fields[1].1.value else { panic!("list") };
         assert_eq!(&text[nodes[0].span.clone()], r#"Node(id: "a")"#);
         assert_eq!(fields[3].1.value, RonValue::Tuple(None, vec![
-            Spanned::new(RonValue::Int(1), 44..45),
-            Spanned::new(RonValue::Int(-2), 47..49),
+            Spanned::new(RonValue::Int(1), 60..61),
+            Spanned::new(RonValue::Int(-2), 63..65),
         ]));
         assert!(matches!(&fields[5].1.value, RonValue::Ident(n) if n == "None"));
     }

@@ -1,0 +1,77 @@
+//! The shipped `n2p` binary: only real node kinds, generated docs in sync, shipped graphs valid.
+
+use std::path::PathBuf;
+
+use n2p_tests::harness::Dir;
+
+use crate::dir;
+
+fn shipped() -> PathBuf {
+    Dir::shipped_binary(env!("CARGO_BIN_EXE_n2p-test"))
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+#[test]
+fn shipped_binary_has_no_test_kinds() {
+    let d = dir("shipped");
+    let r = d.cmd_with(&shipped(), &["nodes", "list"]).ok();
+    r.assert_stdout_has("evaluate").assert_stdout_has("measured");
+    for test_kind in ["slow", "oracle", "panic", "stamp_gpu", "read_file"] {
+        assert!(!r.stdout.lines().any(|l| l.starts_with(&format!("{test_kind} "))), "shipped binary lists test kind {test_kind}{}", r.dump());
+    }
+}
+
+#[test]
+fn describe_prints_the_schema() {
+    let d = dir("describe");
+    let r = d.cmd_with(&shipped(), &["nodes", "describe", "evaluate"]).ok();
+    r.assert_stdout_has("determinism: `pure`").assert_stdout_has("| `clamp_low` | float [").assert_stdout_has("`predictions` (many, optional) | `scalar_range`");
+    let j = d.cmd_with(&shipped(), &["nodes", "describe", "measured", "--json"]).ok();
+    let v: serde_json::Value = serde_json::from_str(&j.stdout).expect("json");
+    assert_eq!(v["kind"], "measured");
+    assert_eq!(v["outputs"][0]["type"], "scalar_range");
+    d.cmd_with(&shipped(), &["nodes", "describe", "evaluat"]).expect_code(2).assert_stderr_has("did you mean `evaluate`?");
+}
+
+#[test]
+fn docs_nodes_md_is_generated_from_the_registry() {
+    let d = dir("docs");
+    let generated = d.cmd_with(&shipped(), &["nodes", "docs"]).ok().stdout;
+    let committed = std::fs::read_to_string(repo().join("docs/nodes.md")).expect("docs/nodes.md");
+    assert_eq!(committed, generated, "docs/nodes.md is stale: run `cargo run -q -- nodes docs > docs/nodes.md`");
+}
+
+#[test]
+fn every_shipped_graph_checks() {
+    let d = dir("graphs");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(repo().join("graphs")).expect("graphs/") {
+        let path = entry.expect("entry").path();
+        if path.extension().is_some_and(|e| e == "ron") {
+            let p = path.to_string_lossy().into_owned();
+            d.cmd_with(&shipped(), &["graph", "check", &p]).ok();
+            checked += 1;
+        }
+    }
+    assert!(checked >= 1, "graphs/ holds no graph");
+}
+
+#[test]
+fn the_evaluate_node_computes_the_papers_metrics_end_to_end() {
+    let d = dir("evaluate");
+    d.create("g.ron", r#"Graph(name: "eval", nodes: [
+        Node(id: "pred", kind: "measured", params: { "value": 3.0, "tolerance": 1.0 }),
+        Node(id: "truth", kind: "measured", params: { "value": 1.0 }),
+        Node(id: "eval", kind: "evaluate", inputs: { "predictions": ["pred.value"], "truths": ["truth.value"] }),
+    ], outputs: { "metrics": "eval.metrics" })"#);
+    let r = d.cmd_with(&shipped(), &["graph", "run", "g.ron", "--json"]).ok();
+    let digest = r.summary()["outputs"]["metrics"][0].as_str().expect("digest").to_string();
+    let m: serde_json::Value = serde_json::from_str(&d.cmd_with(&shipped(), &["cache", "cat", &digest]).ok().stdout).expect("metrics json");
+    assert_eq!(m["ade"], 2.0);
+    assert_eq!(m["ape"], 2.0);
+    assert!((m["alde"].as_f64().expect("alde") - 3f64.ln()).abs() < 1e-12);
+    assert!((m["mnre"].as_f64().expect("mnre") - 1.0 / 3.0).abs() < 1e-12);
+}
