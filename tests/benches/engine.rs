@@ -19,14 +19,16 @@ use n2p_engine::store::{ActionRecord, LocalStore, LockMode, OutputRecord, Store}
 use n2p_engine::{ArtifactType, Determinism, Digest, NodeSchema};
 
 fn chain_graph(n: usize, width: usize) -> String {
-    // `width` independent chains of text -> upper -> lower -> upper ...
+    // `width` independent chains of text -> slow(0 ms) -> slow(0 ms) ..., every key distinct.
     let mut nodes = String::new();
     let per = n / width;
     for c in 0..width {
         nodes.push_str(&format!("Node(id: \"c{c}_0\", kind: \"text\", params: {{ \"text\": \"chain {c}\" }}),\n"));
         for k in 1..per {
-            let kind = if k % 2 == 1 { "upper" } else { "lower" };
-            nodes.push_str(&format!("Node(id: \"c{c}_{k}\", kind: \"{kind}\", inputs: {{ \"text\": \"c{c}_{}.text\" }}),\n", k - 1));
+            nodes.push_str(&format!(
+                "Node(id: \"c{c}_{k}\", kind: \"slow\", params: {{ \"millis\": 0, \"text\": \"{c}/{k}\" }}, inputs: {{ \"text\": \"c{c}_{}.text\" }}),\n",
+                k - 1
+            ));
         }
     }
     format!("Graph(name: \"bench{n}\", nodes: [\n{nodes}], outputs: {{ \"last\": \"c0_{}.text\" }})\n", per - 1)

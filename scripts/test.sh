@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# The test command (README; .ci/run calls exactly this): set up, build, run every test, check
+# every shipped graph with the shipped binary.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+export CARGO_INCREMENTAL=0
+cargo build --workspace --locked
+cargo test --workspace --locked
+for g in graphs/*.ron; do
+  ./target/debug/n2p graph check "$g"
+done
