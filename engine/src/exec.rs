@@ -15,8 +15,12 @@ use crate::Digest;
 use crate::events::{Event, EventSink, Failure, Summary};
 use crate::graph::ResolvedGraph;
 use crate::key::{Change, KeyComponents};
-use crate::registry::{Artifact, Determinism, NodeContext, NodeError, ProgressSink, Registry, Resource};
-use crate::store::{ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, Store, StoreError};
+use crate::registry::{
+    Artifact, Determinism, NodeContext, NodeError, ProgressSink, Registry, Resource,
+};
+use crate::store::{
+    ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, Store, StoreError,
+};
 
 #[derive(Debug, Clone)]
 pub struct ExecOptions {
@@ -49,7 +53,10 @@ enum State {
     Waiting,
     Ready,
     Running,
-    Done { outputs: BTreeMap<String, OutputRecord>, ran: bool },
+    Done {
+        outputs: BTreeMap<String, OutputRecord>,
+        ran: bool,
+    },
     Failed,
     Skipped(String),
 }
@@ -65,18 +72,39 @@ struct Job {
 
 enum JobResult {
     /// Inputs are loaded and verified; the node is computing.
-    Started { node: usize },
-    Done { node: usize, outputs: BTreeMap<String, OutputRecord>, duration_ms: u64, from_cache: bool },
-    Failed { node: usize, error: NodeError },
-    InputMissing { node: usize, producer: usize },
-    Store { node: usize, error: StoreError },
+    Started {
+        node: usize,
+    },
+    Done {
+        node: usize,
+        outputs: BTreeMap<String, OutputRecord>,
+        duration_ms: u64,
+        from_cache: bool,
+    },
+    Failed {
+        node: usize,
+        error: NodeError,
+    },
+    InputMissing {
+        node: usize,
+        producer: usize,
+    },
+    Store {
+        node: usize,
+        error: StoreError,
+    },
 }
 
 struct Forward<'a>(&'a dyn EventSink);
 
 impl ProgressSink for Forward<'_> {
     fn progress(&self, node: &str, done: u64, total: u64, message: &str) {
-        self.0.event(&Event::NodeProgress { node: node.to_string(), done, total, message: message.to_string() });
+        self.0.event(&Event::NodeProgress {
+            node: node.to_string(),
+            done,
+            total,
+            message: message.to_string(),
+        });
     }
 }
 
@@ -91,7 +119,10 @@ pub fn execute(
     events: &dyn EventSink,
 ) -> Result<(Summary, RunRecord), StoreError> {
     let started = Instant::now();
-    events.event(&Event::RunStarted { graph: graph.name.clone(), nodes: graph.nodes.len() });
+    events.event(&Event::RunStarted {
+        graph: graph.name.clone(),
+        nodes: graph.nodes.len(),
+    });
     let n = graph.nodes.len();
     let dependents = graph.dependents();
     // Ready nodes start in the order the graph file declares them.
@@ -183,21 +214,32 @@ pub fn execute(
                 let components = KeyComponents::new(schema, &node.params, input_digests);
                 let key = components.key();
                 let is_forced = forced.contains(&i);
-                if schema.determinism != Determinism::Volatile && !is_forced {
-                    if let Some(rec) = store.get_action(&key)? {
-                        let complete = schema.outputs.iter().all(|o| rec.outputs.contains_key(&o.name));
-                        let mut present = true;
-                        for o in rec.outputs.values() {
-                            present &= store.has_blob(&o.digest)?;
-                        }
-                        if complete && present {
-                            events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key });
-                            reasons[i] = ("key unchanged".into(), Vec::new());
-                            keys[i] = Some((key, components));
-                            state[i] = State::Done { outputs: rec.outputs, ran: false };
-                            release(&mut state, &mut ready, &position, graph, &dependents[i]);
-                            continue;
-                        }
+                if schema.determinism != Determinism::Volatile
+                    && !is_forced
+                    && let Some(rec) = store.get_action(&key)?
+                {
+                    let complete = schema
+                        .outputs
+                        .iter()
+                        .all(|o| rec.outputs.contains_key(&o.name));
+                    let mut present = true;
+                    for o in rec.outputs.values() {
+                        present &= store.has_blob(&o.digest)?;
+                    }
+                    if complete && present {
+                        events.event(&Event::NodeCached {
+                            node: node.id.clone(),
+                            kind: node.kind.clone(),
+                            key,
+                        });
+                        reasons[i] = ("key unchanged".into(), Vec::new());
+                        keys[i] = Some((key, components));
+                        state[i] = State::Done {
+                            outputs: rec.outputs,
+                            ran: false,
+                        };
+                        release(&mut state, &mut ready, &position, graph, &dependents[i]);
+                        continue;
                     }
                 }
                 let res = schema.resource;
@@ -205,13 +247,30 @@ pub fn execute(
                     deferred.push((pos, i));
                     continue;
                 }
-                let (reason, changes) = explain_run(i, graph, &components, schema.determinism, is_forced && opts.refresh.contains(&i), rerun_for_missing.get(&i).copied(), previous);
+                let (reason, changes) = explain_run(
+                    i,
+                    graph,
+                    &components,
+                    schema.determinism,
+                    is_forced && opts.refresh.contains(&i),
+                    rerun_for_missing.get(&i).copied(),
+                    previous,
+                );
                 reasons[i] = (reason, changes);
                 keys[i] = Some((key, components.clone()));
                 state[i] = State::Running;
                 *running.entry(res).or_default() += 1;
                 let recheck = schema.determinism != Determinism::Volatile && !is_forced;
-                if pools[&res].send(Job { node: i, key, components, recheck, inputs }).is_err() {
+                if pools[&res]
+                    .send(Job {
+                        node: i,
+                        key,
+                        components,
+                        recheck,
+                        inputs,
+                    })
+                    .is_err()
+                {
                     break;
                 }
             }
@@ -227,11 +286,20 @@ pub fn execute(
             if let JobResult::Started { node: i } = result {
                 let node = &graph.nodes[i];
                 let key = keys[i].as_ref().map_or(Digest([0; 32]), |k| k.0);
-                events.event(&Event::NodeStarted { node: node.id.clone(), kind: node.kind.clone(), key, reason: reasons[i].0.clone() });
+                events.event(&Event::NodeStarted {
+                    node: node.id.clone(),
+                    kind: node.kind.clone(),
+                    key,
+                    reason: reasons[i].0.clone(),
+                });
                 continue;
             }
             let node_of = |r: &JobResult| match r {
-                JobResult::Started { node } | JobResult::Done { node, .. } | JobResult::Failed { node, .. } | JobResult::InputMissing { node, .. } | JobResult::Store { node, .. } => *node,
+                JobResult::Started { node }
+                | JobResult::Done { node, .. }
+                | JobResult::Failed { node, .. }
+                | JobResult::InputMissing { node, .. }
+                | JobResult::Store { node, .. } => *node,
             };
             let i = node_of(&result);
             let node = &graph.nodes[i];
@@ -239,16 +307,36 @@ pub fn execute(
                 *running.entry(kind.schema().resource).or_default() -= 1;
             }
             match result {
-                JobResult::Done { outputs, duration_ms, from_cache, .. } => {
+                JobResult::Done {
+                    outputs,
+                    duration_ms,
+                    from_cache,
+                    ..
+                } => {
                     let digests = outputs.iter().map(|(k, o)| (k.clone(), o.digest)).collect();
                     if from_cache {
                         let key = keys[i].as_ref().map(|k| k.0).unwrap_or(Digest([0; 32]));
-                        events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key });
-                        reasons[i] = ("computed meanwhile by another n2p process sharing the cache".into(), Vec::new());
+                        events.event(&Event::NodeCached {
+                            node: node.id.clone(),
+                            kind: node.kind.clone(),
+                            key,
+                        });
+                        reasons[i] = (
+                            "computed meanwhile by another n2p process sharing the cache".into(),
+                            Vec::new(),
+                        );
                     } else {
-                        events.event(&Event::NodeFinished { node: node.id.clone(), kind: node.kind.clone(), duration_ms, outputs: digests });
+                        events.event(&Event::NodeFinished {
+                            node: node.id.clone(),
+                            kind: node.kind.clone(),
+                            duration_ms,
+                            outputs: digests,
+                        });
                     }
-                    state[i] = State::Done { outputs, ran: !from_cache };
+                    state[i] = State::Done {
+                        outputs,
+                        ran: !from_cache,
+                    };
                     release(&mut state, &mut ready, &position, graph, &dependents[i]);
                 }
                 JobResult::InputMissing { producer, .. } => {
@@ -258,10 +346,23 @@ pub fn execute(
                             graph.nodes[producer].id,
                             store.location()
                         ));
-                        fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
+                        fail(
+                            i,
+                            error,
+                            graph,
+                            &mut state,
+                            &dependents,
+                            &mut halted,
+                            &mut failures,
+                            opts.keep_going,
+                            events,
+                        );
                         continue;
                     }
-                    warn!("output of `{}` is missing from the cache; running it again for `{}`", graph.nodes[producer].id, node.id);
+                    warn!(
+                        "output of `{}` is missing from the cache; running it again for `{}`",
+                        graph.nodes[producer].id, node.id
+                    );
                     rerun_for_missing.insert(producer, i);
                     forced.insert(producer);
                     state[producer] = State::Ready;
@@ -269,15 +370,38 @@ pub fn execute(
                     state[i] = State::Waiting;
                 }
                 JobResult::Started { .. } => {}
-                JobResult::Failed { error: NodeError::Cancelled, .. } => {
+                JobResult::Failed {
+                    error: NodeError::Cancelled,
+                    ..
+                } => {
                     skip(&mut state, i, "cancelled", events, &node.id);
                 }
                 JobResult::Failed { error, .. } => {
-                    fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
+                    fail(
+                        i,
+                        error,
+                        graph,
+                        &mut state,
+                        &dependents,
+                        &mut halted,
+                        &mut failures,
+                        opts.keep_going,
+                        events,
+                    );
                 }
                 JobResult::Store { error, .. } => {
                     let error = NodeError::failed(format!("cache error: {error}"));
-                    fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
+                    fail(
+                        i,
+                        error,
+                        graph,
+                        &mut state,
+                        &dependents,
+                        &mut halted,
+                        &mut failures,
+                        opts.keep_going,
+                        events,
+                    );
                 }
             }
         }
@@ -292,13 +416,21 @@ pub fn execute(
             let why = if cancelled {
                 "cancelled".to_string()
             } else {
-                halted.get(&graph.nodes[i].group).cloned().unwrap_or_else(|| "not reached".into())
+                halted
+                    .get(&graph.nodes[i].group)
+                    .cloned()
+                    .unwrap_or_else(|| "not reached".into())
             };
             skip(&mut state, i, &why, events, &graph.nodes[i].id);
         }
     }
 
-    let mut summary = Summary { graph: graph.name.clone(), cancelled, failures, ..Default::default() };
+    let mut summary = Summary {
+        graph: graph.name.clone(),
+        cancelled,
+        failures,
+        ..Default::default()
+    };
     let mut records = Vec::with_capacity(n);
     for i in 0..n {
         let node = &graph.nodes[i];
@@ -310,8 +442,16 @@ pub fn execute(
                 } else {
                     summary.cached += 1;
                 }
-                let status = if *ran { NodeStatus::Ran } else { NodeStatus::Cached };
-                (status, outputs.iter().map(|(k, o)| (k.clone(), o.digest)).collect(), reasons[i].0.clone())
+                let status = if *ran {
+                    NodeStatus::Ran
+                } else {
+                    NodeStatus::Cached
+                };
+                (
+                    status,
+                    outputs.iter().map(|(k, o)| (k.clone(), o.digest)).collect(),
+                    reasons[i].0.clone(),
+                )
             }
             State::Failed => {
                 summary.failed += 1;
@@ -321,15 +461,31 @@ pub fn execute(
                 summary.skipped += 1;
                 (NodeStatus::Skipped, BTreeMap::new(), why.clone())
             }
-            State::Waiting | State::Ready | State::Running => (NodeStatus::Skipped, BTreeMap::new(), "not reached".into()),
+            State::Waiting | State::Ready | State::Running => {
+                (NodeStatus::Skipped, BTreeMap::new(), "not reached".into())
+            }
         };
         // A node that did not complete keeps its previous outputs in the record, so GC goes on
         // protecting them.
         let (key, components, outputs) = match (status, prev) {
-            (NodeStatus::Failed | NodeStatus::Skipped, Some(p)) => (p.key, p.components.clone(), p.outputs.clone()),
-            _ => (keys[i].as_ref().map(|k| k.0), keys[i].as_ref().map(|k| k.1.clone()), outputs),
+            (NodeStatus::Failed | NodeStatus::Skipped, Some(p)) => {
+                (p.key, p.components.clone(), p.outputs.clone())
+            }
+            _ => (
+                keys[i].as_ref().map(|k| k.0),
+                keys[i].as_ref().map(|k| k.1.clone()),
+                outputs,
+            ),
         };
-        records.push(NodeRunRecord { id: node.id.clone(), status, key, components, outputs, reason, changes: reasons[i].1.clone() });
+        records.push(NodeRunRecord {
+            id: node.id.clone(),
+            status,
+            key,
+            components,
+            outputs,
+            reason,
+            changes: reasons[i].1.clone(),
+        });
     }
     summary.retryable_failures = summary.failures.iter().filter(|f| f.retryable).count();
     for (name, refs) in &graph.outputs {
@@ -346,19 +502,33 @@ pub fn execute(
     let record = RunRecord {
         graph: graph.name.clone(),
         nodes: records,
-        finished_unix: SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs()),
+        finished_unix: SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs()),
     };
     store.put_run(&record)?;
-    events.event(&Event::RunFinished { summary: summary.clone() });
+    events.event(&Event::RunFinished {
+        summary: summary.clone(),
+    });
     Ok((summary, record))
 }
 
-fn release(state: &mut [State], ready: &mut BTreeSet<(usize, usize)>, position: &[usize], graph: &ResolvedGraph, dependents: &[usize]) {
+fn release(
+    state: &mut [State],
+    ready: &mut BTreeSet<(usize, usize)>,
+    position: &[usize],
+    graph: &ResolvedGraph,
+    dependents: &[usize],
+) {
     for &d in dependents {
         if state[d] != State::Waiting {
             continue;
         }
-        let all_done = graph.nodes[d].inputs.values().flatten().all(|r| matches!(state[r.node], State::Done { .. }));
+        let all_done = graph.nodes[d]
+            .inputs
+            .values()
+            .flatten()
+            .all(|r| matches!(state[r.node], State::Done { .. }));
         if all_done {
             state[d] = State::Ready;
             ready.insert((position[d], d));
@@ -368,7 +538,10 @@ fn release(state: &mut [State], ready: &mut BTreeSet<(usize, usize)>, position: 
 
 fn skip(state: &mut [State], i: usize, why: &str, events: &dyn EventSink, id: &str) {
     state[i] = State::Skipped(why.to_string());
-    events.event(&Event::NodeSkipped { node: id.to_string(), because: why.to_string() });
+    events.event(&Event::NodeSkipped {
+        node: id.to_string(),
+        because: why.to_string(),
+    });
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -389,8 +562,19 @@ fn fail(
         NodeError::Retryable { message } => (message.clone(), None, true),
         NodeError::Cancelled => ("cancelled".to_string(), None, false),
     };
-    events.event(&Event::NodeFailed { node: node.id.clone(), kind: node.kind.clone(), error: message.clone(), help: help.clone(), retryable });
-    failures.push(Failure { node: node.id.clone(), error: message, help, retryable });
+    events.event(&Event::NodeFailed {
+        node: node.id.clone(),
+        kind: node.kind.clone(),
+        error: message.clone(),
+        help: help.clone(),
+        retryable,
+    });
+    failures.push(Failure {
+        node: node.id.clone(),
+        error: message,
+        help,
+        retryable,
+    });
     state[i] = State::Failed;
     let mut stack = dependents[i].clone();
     while let Some(d) = stack.pop() {
@@ -401,7 +585,12 @@ fn fail(
         }
     }
     if !keep_going {
-        halted.entry(node.group.clone()).or_insert_with(|| format!("stopped after `{}` failed (use --keep-going to run the rest)", node.id));
+        halted.entry(node.group.clone()).or_insert_with(|| {
+            format!(
+                "stopped after `{}` failed (use --keep-going to run the rest)",
+                node.id
+            )
+        });
     }
 }
 
@@ -421,11 +610,17 @@ fn explain_run(
         .and_then(|p| p.node(&node.id))
         .and_then(|p| p.components.as_ref())
         .map(|old| components.changes_since(old));
-    let described = changes.as_ref().map(|c| describe_changes(c, i, graph)).unwrap_or_default();
+    let described = changes
+        .as_ref()
+        .map(|c| describe_changes(c, i, graph))
+        .unwrap_or_default();
     let reason = if refreshed {
         "forced by --refresh".to_string()
     } else if let Some(consumer) = missing_for {
-        format!("its cached output was missing or corrupt and `{}` needs it", graph.nodes[consumer].id)
+        format!(
+            "its cached output was missing or corrupt and `{}` needs it",
+            graph.nodes[consumer].id
+        )
     } else if determinism == Determinism::Volatile {
         "volatile: reads data outside the cache, so it runs every time".to_string()
     } else {
@@ -445,11 +640,22 @@ pub fn describe_changes(changes: &[Change], i: usize, graph: &ResolvedGraph) -> 
         .iter()
         .map(|c| match c {
             Change::Input { port, .. } => {
-                let producers: Vec<String> = node.inputs.get(port).map(|refs| refs.iter().map(|r| format!("`{}`", graph.nodes[r.node].id)).collect()).unwrap_or_default();
+                let producers: Vec<String> = node
+                    .inputs
+                    .get(port)
+                    .map(|refs| {
+                        refs.iter()
+                            .map(|r| format!("`{}`", graph.nodes[r.node].id))
+                            .collect()
+                    })
+                    .unwrap_or_default();
                 if producers.is_empty() {
                     c.to_string()
                 } else {
-                    format!("input `{port}` has new content from {}", producers.join(", "))
+                    format!(
+                        "input `{port}` has new content from {}",
+                        producers.join(", ")
+                    )
                 }
             }
             other => other.to_string(),
@@ -471,7 +677,10 @@ fn run_job(
     let i = job.node;
     let _span = info_span!("node", id = %node.id, kind = %node.kind).entered();
     let Some(kind) = registry.get(&node.kind) else {
-        return JobResult::Failed { node: i, error: NodeError::failed(format!("unknown node kind `{}`", node.kind)) };
+        return JobResult::Failed {
+            node: i,
+            error: NodeError::failed(format!("unknown node kind `{}`", node.kind)),
+        };
     };
     let schema = kind.schema();
     let _lock = match store.lock_key(&job.key) {
@@ -480,8 +689,18 @@ fn run_job(
     };
     if job.recheck {
         match store.get_action(&job.key) {
-            Ok(Some(rec)) if rec.outputs.values().all(|o| store.has_blob(&o.digest).unwrap_or(false)) => {
-                return JobResult::Done { node: i, outputs: rec.outputs, duration_ms: 0, from_cache: true };
+            Ok(Some(rec))
+                if rec
+                    .outputs
+                    .values()
+                    .all(|o| store.has_blob(&o.digest).unwrap_or(false)) =>
+            {
+                return JobResult::Done {
+                    node: i,
+                    outputs: rec.outputs,
+                    duration_ms: 0,
+                    from_cache: true,
+                };
             }
             Ok(_) => {}
             Err(error) => return JobResult::Store { node: i, error },
@@ -492,8 +711,17 @@ fn run_job(
         let mut arts = Vec::with_capacity(recs.len());
         for (producer, rec) in recs {
             match store.get_blob(&rec.digest) {
-                Ok(Some(bytes)) => arts.push(Artifact { ty: rec.ty.clone(), digest: rec.digest, bytes: bytes.into() }),
-                Ok(None) => return JobResult::InputMissing { node: i, producer: *producer },
+                Ok(Some(bytes)) => arts.push(Artifact {
+                    ty: rec.ty.clone(),
+                    digest: rec.digest,
+                    bytes: bytes.into(),
+                }),
+                Ok(None) => {
+                    return JobResult::InputMissing {
+                        node: i,
+                        producer: *producer,
+                    };
+                }
                 Err(error) => return JobResult::Store { node: i, error },
             }
         }
@@ -514,31 +742,64 @@ fn run_job(
                 .unwrap_or_else(|| "unknown panic".into());
             return JobResult::Failed {
                 node: i,
-                error: NodeError::failed_with_help(format!("node kind `{}` panicked: {msg}", node.kind), "this is a bug in the node kind; please report it"),
+                error: NodeError::failed_with_help(
+                    format!("node kind `{}` panicked: {msg}", node.kind),
+                    "this is a bug in the node kind; please report it",
+                ),
             };
         }
     };
     let duration_ms = started.elapsed().as_millis() as u64;
     for name in produced.keys() {
         if schema.find_output(name).is_none() {
-            return JobResult::Failed { node: i, error: NodeError::failed(format!("node kind `{}` produced output `{name}`, which it does not declare", node.kind)) };
+            return JobResult::Failed {
+                node: i,
+                error: NodeError::failed(format!(
+                    "node kind `{}` produced output `{name}`, which it does not declare",
+                    node.kind
+                )),
+            };
         }
     }
     let mut outputs = BTreeMap::new();
     for spec in &schema.outputs {
         let Some(bytes) = produced.get(&spec.name) else {
-            return JobResult::Failed { node: i, error: NodeError::failed(format!("node kind `{}` did not produce its output `{}`", node.kind, spec.name)) };
+            return JobResult::Failed {
+                node: i,
+                error: NodeError::failed(format!(
+                    "node kind `{}` did not produce its output `{}`",
+                    node.kind, spec.name
+                )),
+            };
         };
         match store.put_blob(bytes) {
             Ok(digest) => {
-                outputs.insert(spec.name.clone(), OutputRecord { digest, ty: spec.ty.clone(), size: bytes.len() as u64 });
+                outputs.insert(
+                    spec.name.clone(),
+                    OutputRecord {
+                        digest,
+                        ty: spec.ty.clone(),
+                        size: bytes.len() as u64,
+                    },
+                );
             }
             Err(error) => return JobResult::Store { node: i, error },
         }
     }
-    let record = ActionRecord { key: job.key, components: job.components, determinism: schema.determinism, outputs: outputs.clone(), duration_ms };
+    let record = ActionRecord {
+        key: job.key,
+        components: job.components,
+        determinism: schema.determinism,
+        outputs: outputs.clone(),
+        duration_ms,
+    };
     if let Err(error) = store.put_action(&record) {
         return JobResult::Store { node: i, error };
     }
-    JobResult::Done { node: i, outputs, duration_ms, from_cache: false }
+    JobResult::Done {
+        node: i,
+        outputs,
+        duration_ms,
+        from_cache: false,
+    }
 }

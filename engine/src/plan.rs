@@ -80,15 +80,27 @@ pub fn needed_files(db: &dyn Db, s: Session) -> Vec<String> {
 #[salsa::tracked(returns(ref), no_eq)]
 pub fn resolved(db: &dyn Db, s: Session) -> Result<ResolvedGraph, Vec<Diagnostic>> {
     let g = parsed(db, s).as_ref().map_err(Clone::clone)?;
-    resolve(g, s.overrides(db), s.base_dir(db), db.registry(), s.files(db))
+    resolve(
+        g,
+        s.overrides(db),
+        s.base_dir(db),
+        db.registry(),
+        s.files(db),
+    )
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum PlanState {
     /// Its key is known and the action cache has it.
-    Cached { key: Digest, outputs: BTreeMap<String, Digest> },
+    Cached {
+        key: Digest,
+        outputs: BTreeMap<String, Digest>,
+    },
     /// It will run. `key` is known when every input is cached.
-    Run { key: Option<(Digest, KeyComponents)>, reason: PlanReason },
+    Run {
+        key: Option<(Digest, KeyComponents)>,
+        reason: PlanReason,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -120,7 +132,9 @@ pub fn plan(db: &dyn Db, s: Session) -> Result<Plan, Vec<Diagnostic>> {
     let mut unknown = Vec::new();
     for &i in &graph.order {
         let node = &graph.nodes[i];
-        let Some(kind) = db.registry().get(&node.kind) else { continue };
+        let Some(kind) = db.registry().get(&node.kind) else {
+            continue;
+        };
         let schema = kind.schema();
         let mut inputs = BTreeMap::new();
         let mut upstream = Vec::new();
@@ -143,21 +157,39 @@ pub fn plan(db: &dyn Db, s: Session) -> Result<Plan, Vec<Diagnostic>> {
             inputs.insert(port.clone(), ds);
         }
         let state = if !upstream.is_empty() {
-            PlanState::Run { key: None, reason: PlanReason::Upstream(upstream) }
+            PlanState::Run {
+                key: None,
+                reason: PlanReason::Upstream(upstream),
+            }
         } else {
             let comps = KeyComponents::new(schema, &node.params, inputs);
             let key = comps.key();
             if refresh.contains(&i) {
-                PlanState::Run { key: Some((key, comps)), reason: PlanReason::Refresh }
+                PlanState::Run {
+                    key: Some((key, comps)),
+                    reason: PlanReason::Refresh,
+                }
             } else if schema.determinism == Determinism::Volatile {
-                PlanState::Run { key: Some((key, comps)), reason: PlanReason::Volatile }
+                PlanState::Run {
+                    key: Some((key, comps)),
+                    reason: PlanReason::Volatile,
+                }
             } else {
                 match known.get(&key) {
-                    Some(Some(outputs)) => PlanState::Cached { key, outputs: outputs.clone() },
-                    Some(None) => PlanState::Run { key: Some((key, comps)), reason: PlanReason::NotCached },
+                    Some(Some(outputs)) => PlanState::Cached {
+                        key,
+                        outputs: outputs.clone(),
+                    },
+                    Some(None) => PlanState::Run {
+                        key: Some((key, comps)),
+                        reason: PlanReason::NotCached,
+                    },
                     None => {
                         unknown.push(key);
-                        PlanState::Run { key: Some((key, comps)), reason: PlanReason::NotCached }
+                        PlanState::Run {
+                            key: Some((key, comps)),
+                            reason: PlanReason::NotCached,
+                        }
                     }
                 }
             }
@@ -166,7 +198,12 @@ pub fn plan(db: &dyn Db, s: Session) -> Result<Plan, Vec<Diagnostic>> {
     }
     let states = states
         .into_iter()
-        .map(|s| s.unwrap_or(PlanState::Run { key: None, reason: PlanReason::NotCached }))
+        .map(|s| {
+            s.unwrap_or(PlanState::Run {
+                key: None,
+                reason: PlanReason::NotCached,
+            })
+        })
         .collect();
     Ok(Plan { states, unknown })
 }
@@ -178,9 +215,26 @@ pub struct Planner {
 }
 
 impl Planner {
-    pub fn new(registry: Arc<Registry>, source: SourceFile, base_dir: PathBuf, overrides: Vec<SourceFile>, refresh: Vec<String>) -> Self {
-        let db = PlanDb { storage: salsa::Storage::default(), registry };
-        let session = Session::new(&db, source, base_dir, overrides, BTreeMap::new(), BTreeMap::new(), refresh);
+    pub fn new(
+        registry: Arc<Registry>,
+        source: SourceFile,
+        base_dir: PathBuf,
+        overrides: Vec<SourceFile>,
+        refresh: Vec<String>,
+    ) -> Self {
+        let db = PlanDb {
+            storage: salsa::Storage::default(),
+            registry,
+        };
+        let session = Session::new(
+            &db,
+            source,
+            base_dir,
+            overrides,
+            BTreeMap::new(),
+            BTreeMap::new(),
+            refresh,
+        );
         Self { db, session }
     }
 
@@ -213,11 +267,13 @@ impl Planner {
     /// Reads the files the graph names (re-reading them each call: they may have changed).
     pub fn load_files(&mut self) {
         let wanted = needed_files(&self.db, self.session).clone();
-        let files: BTreeMap<String, Result<String, String>> =
-            wanted.into_iter().map(|p| {
+        let files: BTreeMap<String, Result<String, String>> = wanted
+            .into_iter()
+            .map(|p| {
                 let r = std::fs::read_to_string(&p).map_err(|e| e.to_string());
                 (p, r)
-            }).collect();
+            })
+            .collect();
         if *self.session.files(&self.db) != files {
             self.session.set_files(&mut self.db).to(files);
         }
@@ -245,7 +301,12 @@ impl Planner {
                         for o in rec.outputs.values() {
                             present &= store.has_blob(&o.digest)?;
                         }
-                        present.then(|| rec.outputs.into_iter().map(|(k, o)| (k, o.digest)).collect())
+                        present.then(|| {
+                            rec.outputs
+                                .into_iter()
+                                .map(|(k, o)| (k, o.digest))
+                                .collect()
+                        })
                     }
                     None => None,
                 };
@@ -257,7 +318,12 @@ impl Planner {
 }
 
 /// Why a planned node will (or will not) run, against the graph's previous run, in words.
-pub fn explain(graph: &ResolvedGraph, plan: &Plan, i: usize, previous: Option<&RunRecord>) -> String {
+pub fn explain(
+    graph: &ResolvedGraph,
+    plan: &Plan,
+    i: usize,
+    previous: Option<&RunRecord>,
+) -> String {
     let node = &graph.nodes[i];
     let prev = previous.and_then(|p| p.node(&node.id));
     match &plan.states[i] {

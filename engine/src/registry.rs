@@ -144,27 +144,56 @@ impl NodeSchema {
     }
 
     pub fn param(mut self, name: &str, ty: ParamType, default: Option<Value>, doc: &str) -> Self {
-        self.params.push(ParamSpec { name: name.into(), ty, default, doc: doc.into() });
+        self.params.push(ParamSpec {
+            name: name.into(),
+            ty,
+            default,
+            doc: doc.into(),
+        });
         self
     }
 
     pub fn input(mut self, name: &str, ty: ArtifactType, doc: &str) -> Self {
-        self.inputs.push(PortSpec { name: name.into(), ty, doc: doc.into(), many: false, optional: false });
+        self.inputs.push(PortSpec {
+            name: name.into(),
+            ty,
+            doc: doc.into(),
+            many: false,
+            optional: false,
+        });
         self
     }
 
     pub fn optional_input(mut self, name: &str, ty: ArtifactType, doc: &str) -> Self {
-        self.inputs.push(PortSpec { name: name.into(), ty, doc: doc.into(), many: false, optional: true });
+        self.inputs.push(PortSpec {
+            name: name.into(),
+            ty,
+            doc: doc.into(),
+            many: false,
+            optional: true,
+        });
         self
     }
 
     pub fn many_input(mut self, name: &str, ty: ArtifactType, doc: &str) -> Self {
-        self.inputs.push(PortSpec { name: name.into(), ty, doc: doc.into(), many: true, optional: true });
+        self.inputs.push(PortSpec {
+            name: name.into(),
+            ty,
+            doc: doc.into(),
+            many: true,
+            optional: true,
+        });
         self
     }
 
     pub fn output(mut self, name: &str, ty: ArtifactType, doc: &str) -> Self {
-        self.outputs.push(PortSpec { name: name.into(), ty, doc: doc.into(), many: false, optional: false });
+        self.outputs.push(PortSpec {
+            name: name.into(),
+            ty,
+            doc: doc.into(),
+            many: false,
+            optional: false,
+        });
         self
     }
 
@@ -203,7 +232,10 @@ pub struct Artifact {
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum NodeError {
     #[error("{message}")]
-    Failed { message: String, help: Option<String> },
+    Failed {
+        message: String,
+        help: Option<String>,
+    },
     #[error("{message} (retryable)")]
     Retryable { message: String },
     #[error("cancelled")]
@@ -212,15 +244,23 @@ pub enum NodeError {
 
 impl NodeError {
     pub fn failed(message: impl Into<String>) -> Self {
-        NodeError::Failed { message: message.into(), help: None }
+        NodeError::Failed {
+            message: message.into(),
+            help: None,
+        }
     }
 
     pub fn failed_with_help(message: impl Into<String>, help: impl Into<String>) -> Self {
-        NodeError::Failed { message: message.into(), help: Some(help.into()) }
+        NodeError::Failed {
+            message: message.into(),
+            help: Some(help.into()),
+        }
     }
 
     pub fn retryable(message: impl Into<String>) -> Self {
-        NodeError::Retryable { message: message.into() }
+        NodeError::Retryable {
+            message: message.into(),
+        }
     }
 }
 
@@ -248,12 +288,22 @@ impl<'a> NodeContext<'a> {
         cancel: &'a AtomicBool,
         progress: &'a dyn ProgressSink,
     ) -> Self {
-        Self { node_id, params, inputs, cancel, progress }
+        Self {
+            node_id,
+            params,
+            inputs,
+            cancel,
+            progress,
+        }
     }
 
     /// Returns `Err(Cancelled)` once the user pressed Ctrl-C; long loops call this often.
     pub fn check_cancelled(&self) -> Result<(), NodeError> {
-        if self.cancel.load(Ordering::Relaxed) { Err(NodeError::Cancelled) } else { Ok(()) }
+        if self.cancel.load(Ordering::Relaxed) {
+            Err(NodeError::Cancelled)
+        } else {
+            Ok(())
+        }
     }
 
     pub fn progress(&self, done: u64, total: u64, message: &str) {
@@ -261,19 +311,27 @@ impl<'a> NodeContext<'a> {
     }
 
     pub fn param(&self, name: &str) -> Result<&Value, NodeError> {
-        self.params.get(name).ok_or_else(|| NodeError::failed(format!("parameter `{name}` is missing")))
+        self.params
+            .get(name)
+            .ok_or_else(|| NodeError::failed(format!("parameter `{name}` is missing")))
     }
 
     pub fn str_param(&self, name: &str) -> Result<&str, NodeError> {
-        self.param(name)?.as_str().ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not a string")))
+        self.param(name)?
+            .as_str()
+            .ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not a string")))
     }
 
     pub fn f64_param(&self, name: &str) -> Result<f64, NodeError> {
-        self.param(name)?.as_f64().ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not a number")))
+        self.param(name)?
+            .as_f64()
+            .ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not a number")))
     }
 
     pub fn i64_param(&self, name: &str) -> Result<i64, NodeError> {
-        self.param(name)?.as_i64().ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not an integer")))
+        self.param(name)?
+            .as_i64()
+            .ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not an integer")))
     }
 
     /// The single artifact on a port.
@@ -304,10 +362,16 @@ pub trait NodeKind: Send + Sync {
 pub enum RegistryError {
     #[error("node kind `{0}` is registered twice")]
     Duplicate(String),
-    #[error("node kind `{kind}` takes path parameter `{param}` but is not volatile; paths never enter cache keys")]
+    #[error(
+        "node kind `{kind}` takes path parameter `{param}` but is not volatile; paths never enter cache keys"
+    )]
     PathInCachedKind { kind: String, param: String },
     #[error("node kind `{kind}`: default of parameter `{param}` does not fit its type: {reason}")]
-    BadDefault { kind: String, param: String, reason: String },
+    BadDefault {
+        kind: String,
+        param: String,
+        reason: String,
+    },
 }
 
 /// All known node kinds, by name.
@@ -325,13 +389,18 @@ impl Registry {
         let schema = kind.schema();
         for p in &schema.params {
             if matches!(p.ty, ParamType::Path) && schema.determinism != Determinism::Volatile {
-                return Err(RegistryError::PathInCachedKind { kind: schema.kind.clone(), param: p.name.clone() });
-            }
-            if let Some(d) = &p.default {
-                crate::graph::coerce_value(d, &p.ty).map_err(|reason| RegistryError::BadDefault {
+                return Err(RegistryError::PathInCachedKind {
                     kind: schema.kind.clone(),
                     param: p.name.clone(),
-                    reason,
+                });
+            }
+            if let Some(d) = &p.default {
+                crate::graph::coerce_value(d, &p.ty).map_err(|reason| {
+                    RegistryError::BadDefault {
+                        kind: schema.kind.clone(),
+                        param: p.name.clone(),
+                        reason,
+                    }
                 })?;
             }
         }

@@ -106,32 +106,54 @@ impl fmt::Display for Value {
 #[serde(rename_all = "snake_case", tag = "type")]
 pub enum ParamType {
     Bool,
-    Int { min: Option<i64>, max: Option<i64> },
-    Float { min: Option<f64>, max: Option<f64> },
+    Int {
+        min: Option<i64>,
+        max: Option<i64>,
+    },
+    Float {
+        min: Option<f64>,
+        max: Option<f64>,
+    },
     Str,
     /// One of a fixed set of strings.
-    Choice { options: Vec<String> },
+    Choice {
+        options: Vec<String>,
+    },
     /// A file-system path, resolved against the graph file's folder. Paths never enter cache
     /// keys, so only `volatile` kinds (which read and hash what the path names) may take one.
     Path,
-    List { item: Box<ParamType> },
+    List {
+        item: Box<ParamType>,
+    },
 }
 
 impl ParamType {
     pub fn int() -> Self {
-        ParamType::Int { min: None, max: None }
+        ParamType::Int {
+            min: None,
+            max: None,
+        }
     }
 
     pub fn float() -> Self {
-        ParamType::Float { min: None, max: None }
+        ParamType::Float {
+            min: None,
+            max: None,
+        }
     }
 
     pub fn float_in(min: f64, max: f64) -> Self {
-        ParamType::Float { min: Some(min), max: Some(max) }
+        ParamType::Float {
+            min: Some(min),
+            max: Some(max),
+        }
     }
 
     pub fn int_at_least(min: i64) -> Self {
-        ParamType::Int { min: Some(min), max: None }
+        ParamType::Int {
+            min: Some(min),
+            max: None,
+        }
     }
 
     /// The name users see in schemas and errors.
@@ -166,15 +188,21 @@ impl ParamType {
     /// Checks a value's range or options (its shape has already been checked).
     pub fn check_range(&self, value: &Value) -> Result<(), String> {
         match (self, value) {
-            (ParamType::Int { min, max }, Value::Int(v)) => {
-                if min.is_some_and(|m| *v < m) || max.is_some_and(|m| *v > m) {
-                    return Err(format!("{v} is outside the allowed range {}", self.range().unwrap_or_default()));
-                }
+            (ParamType::Int { min, max }, Value::Int(v))
+                if (min.is_some_and(|m| *v < m) || max.is_some_and(|m| *v > m)) =>
+            {
+                return Err(format!(
+                    "{v} is outside the allowed range {}",
+                    self.range().unwrap_or_default()
+                ));
             }
-            (ParamType::Float { min, max }, Value::Float(v)) => {
-                if min.is_some_and(|m| *v < m) || max.is_some_and(|m| *v > m) {
-                    return Err(format!("{v:?} is outside the allowed range {}", self.range().unwrap_or_default()));
-                }
+            (ParamType::Float { min, max }, Value::Float(v))
+                if (min.is_some_and(|m| *v < m) || max.is_some_and(|m| *v > m)) =>
+            {
+                return Err(format!(
+                    "{v:?} is outside the allowed range {}",
+                    self.range().unwrap_or_default()
+                ));
             }
             (ParamType::Choice { options }, Value::Str(s)) if !options.contains(s) => {
                 return Err(format!("`{s}` is not one of {}", options.join(", ")));
@@ -232,10 +260,24 @@ mod tests {
 
     #[test]
     fn ranges_are_checked() {
-        assert!(ParamType::float_in(0.0, 1.0).check_range(&Value::Float(1.5)).is_err());
-        assert!(ParamType::int_at_least(1).check_range(&Value::Int(0)).is_err());
-        assert!(ParamType::int_at_least(1).check_range(&Value::Int(5)).is_ok());
-        let choice = ParamType::Choice { options: vec!["cpu".into(), "gpu".into()] };
+        assert!(
+            ParamType::float_in(0.0, 1.0)
+                .check_range(&Value::Float(1.5))
+                .is_err()
+        );
+        assert!(
+            ParamType::int_at_least(1)
+                .check_range(&Value::Int(0))
+                .is_err()
+        );
+        assert!(
+            ParamType::int_at_least(1)
+                .check_range(&Value::Int(5))
+                .is_ok()
+        );
+        let choice = ParamType::Choice {
+            options: vec!["cpu".into(), "gpu".into()],
+        };
         assert!(choice.check_range(&Value::Str("tpu".into())).is_err());
     }
 }

@@ -35,10 +35,17 @@ impl ScalarRange {
 
     pub fn from_artifact(a: &Artifact, what: &str) -> Result<Self, NodeError> {
         let v: Self = serde_json::from_slice(&a.bytes).map_err(|e| {
-            NodeError::failed(format!("{what} ({}) is not a scalar_range artifact: {e}", a.digest.short()))
+            NodeError::failed(format!(
+                "{what} ({}) is not a scalar_range artifact: {e}",
+                a.digest.short()
+            ))
         })?;
         if v.format != Self::FORMAT {
-            return Err(NodeError::failed(format!("{what} has scalar_range format {}, this n2p reads {}", v.format, Self::FORMAT)));
+            return Err(NodeError::failed(format!(
+                "{what} has scalar_range format {}, this n2p reads {}",
+                v.format,
+                Self::FORMAT
+            )));
         }
         Ok(v)
     }

@@ -16,17 +16,31 @@ pub struct Dir {
 impl Dir {
     /// A fresh directory; `bin` is the binary under test (`env!("CARGO_BIN_EXE_n2p-test")`).
     pub fn new(name: &str, bin: impl AsRef<Path>) -> Self {
-        let tmp = tempfile::Builder::new().prefix(&format!("n2p-{name}-")).tempdir().expect("creating a temp dir");
+        let tmp = tempfile::Builder::new()
+            .prefix(&format!("n2p-{name}-"))
+            .tempdir()
+            .expect("creating a temp dir");
         let root = tmp.path().join("work");
         std::fs::create_dir_all(&root).expect("creating the work dir");
         let cache = tmp.path().join("cache");
-        Self { root, cache, bin: bin.as_ref().to_path_buf(), _tmp: tmp }
+        Self {
+            root,
+            cache,
+            bin: bin.as_ref().to_path_buf(),
+            _tmp: tmp,
+        }
     }
 
     /// The shipped `n2p` binary, next to the test binary in the target directory.
     pub fn shipped_binary(test_bin: impl AsRef<Path>) -> PathBuf {
-        let p = test_bin.as_ref().with_file_name(format!("n2p{}", std::env::consts::EXE_SUFFIX));
-        assert!(p.is_file(), "the shipped binary {} is not built; run `cargo build --workspace` first", p.display());
+        let p = test_bin
+            .as_ref()
+            .with_file_name(format!("n2p{}", std::env::consts::EXE_SUFFIX));
+        assert!(
+            p.is_file(),
+            "the shipped binary {} is not built; run `cargo build --workspace` first",
+            p.display()
+        );
         p
     }
 
@@ -70,7 +84,9 @@ impl Dir {
 }
 
 fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in rd.flatten() {
         let p = e.path();
         if p.is_dir() {
@@ -105,25 +121,41 @@ impl Ran {
     /// Everything about the run, for failure messages.
     pub fn dump(&self) -> String {
         let mut s = String::new();
-        let _ = write!(s, "\n\ncommand: {}\nexit: {:?}\n--- stdout ---\n{}\n--- stderr ---\n{}\n", self.description, self.code, self.stdout, self.stderr);
+        let _ = write!(
+            s,
+            "\n\ncommand: {}\nexit: {:?}\n--- stdout ---\n{}\n--- stderr ---\n{}\n",
+            self.description, self.code, self.stdout, self.stderr
+        );
         s
     }
 
     #[track_caller]
     pub fn assert_stdout_has(&self, needle: &str) -> &Self {
-        assert!(self.stdout.contains(needle), "stdout lacks {needle:?}{}", self.dump());
+        assert!(
+            self.stdout.contains(needle),
+            "stdout lacks {needle:?}{}",
+            self.dump()
+        );
         self
     }
 
     #[track_caller]
     pub fn assert_stderr_has(&self, needle: &str) -> &Self {
-        assert!(self.stderr.contains(needle), "stderr lacks {needle:?}{}", self.dump());
+        assert!(
+            self.stderr.contains(needle),
+            "stderr lacks {needle:?}{}",
+            self.dump()
+        );
         self
     }
 
     #[track_caller]
     pub fn assert_stderr_lacks(&self, needle: &str) -> &Self {
-        assert!(!self.stderr.contains(needle), "stderr has {needle:?}{}", self.dump());
+        assert!(
+            !self.stderr.contains(needle),
+            "stderr has {needle:?}{}",
+            self.dump()
+        );
         self
     }
 
@@ -132,7 +164,10 @@ impl Ran {
         self.stdout
             .lines()
             .filter(|l| !l.trim().is_empty())
-            .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad NDJSON line {l:?}: {e}{}", self.dump())))
+            .map(|l| {
+                serde_json::from_str(l)
+                    .unwrap_or_else(|e| panic!("bad NDJSON line {l:?}: {e}{}", self.dump()))
+            })
             .collect()
     }
 
@@ -150,7 +185,11 @@ impl Ran {
 
     /// The `run_finished` summary.
     pub fn summary(&self) -> serde_json::Value {
-        self.events().into_iter().find(|e| e["event"] == "run_finished").map(|e| e["summary"].clone()).unwrap_or_else(|| panic!("no run_finished event{}", self.dump()))
+        self.events()
+            .into_iter()
+            .find(|e| e["event"] == "run_finished")
+            .map(|e| e["summary"].clone())
+            .unwrap_or_else(|| panic!("no run_finished event{}", self.dump()))
     }
 }
 
@@ -161,13 +200,24 @@ impl TestCommand {
     }
 
     fn describe(&self) -> String {
-        let args: Vec<String> = self.cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
-        format!("{} {}", self.cmd.get_program().to_string_lossy(), args.join(" "))
+        let args: Vec<String> = self
+            .cmd
+            .get_args()
+            .map(|a| a.to_string_lossy().into_owned())
+            .collect();
+        format!(
+            "{} {}",
+            self.cmd.get_program().to_string_lossy(),
+            args.join(" ")
+        )
     }
 
     pub fn run(mut self) -> Ran {
         let d = self.describe();
-        let o = self.cmd.output().unwrap_or_else(|e| panic!("could not run {d}: {e}"));
+        let o = self
+            .cmd
+            .output()
+            .unwrap_or_else(|e| panic!("could not run {d}: {e}"));
         Ran::from_output(d, o)
     }
 
@@ -187,7 +237,12 @@ impl TestCommand {
     /// Starts without waiting, capturing output.
     pub fn spawn(mut self) -> (Child, String) {
         let d = self.describe();
-        let child = self.cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap_or_else(|e| panic!("could not start {d}: {e}"));
+        let child = self
+            .cmd
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("could not start {d}: {e}"));
         (child, d)
     }
 }

@@ -14,7 +14,10 @@ use crate::diag::{Diagnostic, SourceFile};
 pub fn parse_graph(file: &SourceFile) -> Result<GraphFile, Vec<Diagnostic>> {
     if let Err(e) = ron::from_str::<ron::Value>(&file.text) {
         let start = file.offset_of(e.span.start.line, e.span.start.col);
-        let end = file.offset_of(e.span.end.line, e.span.end.col).max(start + 1).min(file.text.len().max(start));
+        let end = file
+            .offset_of(e.span.end.line, e.span.end.col)
+            .max(start + 1)
+            .min(file.text.len().max(start));
         return Err(vec![
             Diagnostic::error("E0001", format!("RON syntax error: {}", e.code))
                 .at(start..end.max(start), "here")
@@ -22,7 +25,10 @@ pub fn parse_graph(file: &SourceFile) -> Result<GraphFile, Vec<Diagnostic>> {
         ]);
     }
     let value = spanned::parse(&file.text).map_err(|e| {
-        vec![Diagnostic::error("E0001", format!("RON syntax error: {}", e.message)).at(e.span, "here")]
+        vec![
+            Diagnostic::error("E0001", format!("RON syntax error: {}", e.message))
+                .at(e.span, "here"),
+        ]
     })?;
     decode(&value)
 }

@@ -8,6 +8,9 @@ use std::ops::Range;
 
 pub type Span = Range<usize>;
 
+/// The entries of a RON map, in file order.
+pub type MapEntries = Vec<(Spanned<RonValue>, Spanned<RonValue>)>;
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spanned<T> {
     pub value: T,
@@ -32,9 +35,12 @@ pub enum RonValue {
     /// `Name(a, b)` or `(a, b)`; `()` is an anonymous empty tuple.
     Tuple(Option<Spanned<String>>, Vec<Spanned<RonValue>>),
     /// `Name(key: value, ..)` or `(key: value, ..)`.
-    Struct(Option<Spanned<String>>, Vec<(Spanned<String>, Spanned<RonValue>)>),
+    Struct(
+        Option<Spanned<String>>,
+        Vec<(Spanned<String>, Spanned<RonValue>)>,
+    ),
     List(Vec<Spanned<RonValue>>),
-    Map(Vec<(Spanned<RonValue>, Spanned<RonValue>)>),
+    Map(MapEntries),
 }
 
 impl RonValue {
@@ -62,7 +68,11 @@ pub struct SyntaxError {
 }
 
 pub fn parse(text: &str) -> Result<Spanned<RonValue>, SyntaxError> {
-    let mut p = Parser { s: text.as_bytes(), text, pos: 0 };
+    let mut p = Parser {
+        s: text.as_bytes(),
+        text,
+        pos: 0,
+    };
     p.skip_ws()?;
     // RON files may start with `#![enable(...)]` attributes.
     while p.peek() == Some(b'#') {
@@ -90,7 +100,10 @@ impl<'a> Parser<'a> {
 
     fn err_here(&self, message: impl Into<String>) -> SyntaxError {
         let end = (self.pos + 1).min(self.s.len()).max(self.pos);
-        SyntaxError { message: message.into(), span: self.pos..end }
+        SyntaxError {
+            message: message.into(),
+            span: self.pos..end,
+        }
     }
 
     fn skip_ws(&mut self) -> Result<(), SyntaxError> {
@@ -142,7 +155,10 @@ impl<'a> Parser<'a> {
                 return Ok(());
             }
         }
-        Err(SyntaxError { message: "unterminated attribute".into(), span: start..start + 1 })
+        Err(SyntaxError {
+            message: "unterminated attribute".into(),
+            span: start..start + 1,
+        })
     }
 
     fn expect(&mut self, c: u8, what: &str) -> Result<(), SyntaxError> {
@@ -163,7 +179,9 @@ impl<'a> Parser<'a> {
         };
         let value = match c {
             b'"' => RonValue::Str(self.string()?),
-            b'r' if matches!(self.s.get(self.pos + 1), Some(b'"' | b'#')) => RonValue::Str(self.raw_string()?),
+            b'r' if matches!(self.s.get(self.pos + 1), Some(b'"' | b'#')) => {
+                RonValue::Str(self.raw_string()?)
+            }
             b'\'' => RonValue::Char(self.char_lit()?),
             b'[' => RonValue::List(self.list()?),
             b'{' => RonValue::Map(self.map()?),
@@ -185,7 +203,9 @@ impl<'a> Parser<'a> {
                     _ => RonValue::Ident(ident.value),
                 }
             }
-            _ => return Err(self.err_here(format!("unexpected character `{}`", self.char_at_pos()))),
+            _ => {
+                return Err(self.err_here(format!("unexpected character `{}`", self.char_at_pos())));
+            }
         };
         Ok(Spanned::new(value, start..self.pos))
     }
@@ -211,7 +231,10 @@ impl<'a> Parser<'a> {
         if self.pos == name_start {
             return Err(self.err_here("expected an identifier"));
         }
-        Ok(Spanned::new(self.text[name_start..self.pos].to_string(), start..self.pos))
+        Ok(Spanned::new(
+            self.text[name_start..self.pos].to_string(),
+            start..self.pos,
+        ))
     }
 
     /// After an optional name, at `(`: a struct if the first item is `ident:`, else a tuple.
@@ -303,7 +326,7 @@ impl<'a> Parser<'a> {
         self.seq(b']')
     }
 
-    fn map(&mut self) -> Result<Vec<(Spanned<RonValue>, Spanned<RonValue>)>, SyntaxError> {
+    fn map(&mut self) -> Result<MapEntries, SyntaxError> {
         self.pos += 1;
         let mut entries = Vec::new();
         loop {
@@ -334,7 +357,10 @@ impl<'a> Parser<'a> {
         let mut out = String::new();
         loop {
             let Some(c) = self.peek() else {
-                return Err(SyntaxError { message: "unterminated string".into(), span: start..start + 1 });
+                return Err(SyntaxError {
+                    message: "unterminated string".into(),
+                    span: start..start + 1,
+                });
             };
             match c {
                 b'"' => {
@@ -375,10 +401,13 @@ impl<'a> Parser<'a> {
                 }
                 let hex = &self.text[start..self.pos];
                 self.expect(b'}', "`}` closing the unicode escape")?;
-                u32::from_str_radix(hex, 16).ok().and_then(char::from_u32).ok_or(SyntaxError {
-                    message: format!("invalid unicode escape `{hex}`"),
-                    span: start..self.pos,
-                })?
+                u32::from_str_radix(hex, 16)
+                    .ok()
+                    .and_then(char::from_u32)
+                    .ok_or(SyntaxError {
+                        message: format!("invalid unicode escape `{hex}`"),
+                        span: start..self.pos,
+                    })?
             }
             _ => {
                 return Err(SyntaxError {
@@ -402,13 +431,18 @@ impl<'a> Parser<'a> {
         }
         self.pos += 1;
         let body_start = self.pos;
-        let terminator: String = std::iter::once('"').chain(std::iter::repeat_n('#', hashes)).collect();
+        let terminator: String = std::iter::once('"')
+            .chain(std::iter::repeat_n('#', hashes))
+            .collect();
         match self.text[body_start..].find(&terminator) {
             Some(off) => {
                 self.pos = body_start + off + terminator.len();
                 Ok(self.text[body_start..body_start + off].to_string())
             }
-            None => Err(SyntaxError { message: "unterminated raw string".into(), span: start..start + 1 }),
+            None => Err(SyntaxError {
+                message: "unterminated raw string".into(),
+                span: start..start + 1,
+            }),
         }
     }
 
@@ -424,7 +458,10 @@ impl<'a> Parser<'a> {
             c
         };
         if self.peek() != Some(b'\'') {
-            return Err(SyntaxError { message: "unterminated char".into(), span: start..self.pos });
+            return Err(SyntaxError {
+                message: "unterminated char".into(),
+                span: start..self.pos,
+            });
         }
         self.pos += 1;
         Ok(c)
@@ -450,13 +487,25 @@ impl<'a> Parser<'a> {
         if radix != 10 {
             self.pos += 2;
             let digits_start = self.pos;
-            while self.peek().is_some_and(|c| c.is_ascii_hexdigit() || c == b'_') {
+            while self
+                .peek()
+                .is_some_and(|c| c.is_ascii_hexdigit() || c == b'_')
+            {
                 self.pos += 1;
             }
-            let digits: String = self.text[digits_start..self.pos].chars().filter(|c| *c != '_').collect();
-            let magnitude = i128::from_str_radix(&digits, radix)
-                .map_err(|e| SyntaxError { message: format!("invalid integer: {e}"), span: start..self.pos })?;
-            return Ok(RonValue::Int(if self.s[start] == b'-' { -magnitude } else { magnitude }));
+            let digits: String = self.text[digits_start..self.pos]
+                .chars()
+                .filter(|c| *c != '_')
+                .collect();
+            let magnitude = i128::from_str_radix(&digits, radix).map_err(|e| SyntaxError {
+                message: format!("invalid integer: {e}"),
+                span: start..self.pos,
+            })?;
+            return Ok(RonValue::Int(if self.s[start] == b'-' {
+                -magnitude
+            } else {
+                magnitude
+            }));
         }
         let mut is_float = false;
         while let Some(c) = self.peek() {
@@ -476,20 +525,30 @@ impl<'a> Parser<'a> {
                 _ => break,
             }
         }
-        let text: String = self.text[start..self.pos].chars().filter(|c| *c != '_').collect();
+        let text: String = self.text[start..self.pos]
+            .chars()
+            .filter(|c| *c != '_')
+            .collect();
         let span = start..self.pos;
         if is_float {
-            let v: f64 = text
-                .parse()
-                .map_err(|_| SyntaxError { message: format!("invalid number `{text}`"), span: span.clone() })?;
+            let v: f64 = text.parse().map_err(|_| SyntaxError {
+                message: format!("invalid number `{text}`"),
+                span: span.clone(),
+            })?;
             if !v.is_finite() {
-                return Err(SyntaxError { message: format!("number `{text}` is out of range"), span });
+                return Err(SyntaxError {
+                    message: format!("number `{text}` is out of range"),
+                    span,
+                });
             }
             Ok(RonValue::Float(v))
         } else {
             text.parse::<i128>()
                 .map(RonValue::Int)
-                .map_err(|_| SyntaxError { message: format!("invalid number `{text}`"), span })
+                .map_err(|_| SyntaxError {
+                    message: format!("invalid number `{text}`"),
+                    span,
+                })
         }
     }
 }
@@ -502,16 +561,26 @@ mod tests {
     fn parses_named_structs_lists_maps_with_spans() {
         let text = r#"Graph(name: "g", nodes: [Node(id: "a")], m: {"k": 1.5}, t: (1, -2), o: Some(x), n: None)"#;
         let v = parse(text).expect("parses");
-        let RonValue::Struct(Some(name), fields) = v.value else { panic!("struct") };
+        let RonValue::Struct(Some(name), fields) = v.value else {
+            panic!("struct")
+        };
         assert_eq!(name.value, "Graph");
         assert_eq!(fields.len(), 6);
         assert_eq!(&text[fields[0].1.span.clone()], "\"g\"");
-        let RonValue::List(nodes) = &fields[1].1.value else { panic!("list") };
+        let RonValue::List(nodes) = &fields[1].1.value else {
+            panic!("list")
+        };
         assert_eq!(&text[nodes[0].span.clone()], r#"Node(id: "a")"#);
-        assert_eq!(fields[3].1.value, RonValue::Tuple(None, vec![
-            Spanned::new(RonValue::Int(1), 60..61),
-            Spanned::new(RonValue::Int(-2), 63..65),
-        ]));
+        assert_eq!(
+            fields[3].1.value,
+            RonValue::Tuple(
+                None,
+                vec![
+                    Spanned::new(RonValue::Int(1), 60..61),
+                    Spanned::new(RonValue::Int(-2), 63..65),
+                ]
+            )
+        );
         assert!(matches!(&fields[5].1.value, RonValue::Ident(n) if n == "None"));
     }
 
@@ -519,17 +588,22 @@ mod tests {
     fn comments_escapes_raw_strings_and_numbers() {
         let v = parse("// c\n[ /* x /* nested */ */ \"a\\n\\u{e9}\", r#\"q\"\"#, 1_000, 0x1f, 2.5e3, 'c', true ]")
             .expect("parses");
-        let RonValue::List(items) = v.value else { panic!() };
+        let RonValue::List(items) = v.value else {
+            panic!()
+        };
         let values: Vec<_> = items.into_iter().map(|s| s.value).collect();
-        assert_eq!(values, vec![
-            RonValue::Str("a\né".into()),
-            RonValue::Str("q\"".into()),
-            RonValue::Int(1000),
-            RonValue::Int(31),
-            RonValue::Float(2500.0),
-            RonValue::Char('c'),
-            RonValue::Bool(true),
-        ]);
+        assert_eq!(
+            values,
+            vec![
+                RonValue::Str("a\né".into()),
+                RonValue::Str("q\"".into()),
+                RonValue::Int(1000),
+                RonValue::Int(31),
+                RonValue::Float(2500.0),
+                RonValue::Char('c'),
+                RonValue::Bool(true),
+            ]
+        );
     }
 
     #[test]

@@ -45,7 +45,10 @@ pub struct LocalStore {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
-    move |source| StoreError::Io { path: path.display().to_string(), source }
+    move |source| StoreError::Io {
+        path: path.display().to_string(),
+        source,
+    }
 }
 
 impl LocalStore {
@@ -58,22 +61,41 @@ impl LocalStore {
         let version = root.join("VERSION");
         match fs::read_to_string(&version) {
             Ok(found) if found.trim() == FORMAT => {}
-            Ok(found) => return Err(StoreError::Incompatible { path: root.display().to_string(), found: found.trim().to_string() }),
-            Err(e) if e.kind() == io::ErrorKind::NotFound => write_atomic(&root, &version, FORMAT.as_bytes())?,
+            Ok(found) => {
+                return Err(StoreError::Incompatible {
+                    path: root.display().to_string(),
+                    found: found.trim().to_string(),
+                });
+            }
+            Err(e) if e.kind() == io::ErrorKind::NotFound => {
+                write_atomic(&root, &version, FORMAT.as_bytes())?
+            }
             Err(e) => return Err(io_err(&version)(e)),
         }
         let lock_path = root.join("lock");
-        let lock = OpenOptions::new().create(true).truncate(false).write(true).open(&lock_path).map_err(io_err(&lock_path))?;
+        let lock = OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&lock_path)
+            .map_err(io_err(&lock_path))?;
         match mode {
             LockMode::Shared => lock.lock_shared().map_err(io_err(&lock_path))?,
             LockMode::Exclusive => {
                 if lock.try_lock().is_err() {
-                    warn!("waiting for other n2p processes to release the cache at {}", root.display());
+                    warn!(
+                        "waiting for other n2p processes to release the cache at {}",
+                        root.display()
+                    );
                     lock.lock().map_err(io_err(&lock_path))?;
                 }
             }
         }
-        Ok(Self { root, mode, _lock: lock })
+        Ok(Self {
+            root,
+            mode,
+            _lock: lock,
+        })
     }
 
     pub fn root(&self) -> &Path {
@@ -87,11 +109,16 @@ impl LocalStore {
 
     fn action_path(&self, key: &Digest) -> PathBuf {
         let hex = key.hex();
-        self.root.join("actions").join(&hex[..2]).join(format!("{hex}.json"))
+        self.root
+            .join("actions")
+            .join(&hex[..2])
+            .join(format!("{hex}.json"))
     }
 
     fn run_path(&self, graph: &str) -> PathBuf {
-        self.root.join("runs").join(format!("{}.json", Digest::of(graph.as_bytes()).hex()))
+        self.root
+            .join("runs")
+            .join(format!("{}.json", Digest::of(graph.as_bytes()).hex()))
     }
 
     fn write(&self, path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
@@ -151,14 +178,22 @@ fn walk(dir: &Path, out: &mut Vec<Entry>) -> Result<(), StoreError> {
         if meta.is_dir() {
             walk(&path, out)?;
         } else {
-            out.push(Entry { path, size: meta.len(), mtime: meta.modified().unwrap_or(SystemTime::UNIX_EPOCH) });
+            out.push(Entry {
+                path,
+                size: meta.len(),
+                mtime: meta.modified().unwrap_or(SystemTime::UNIX_EPOCH),
+            });
         }
     }
     Ok(())
 }
 
 fn digest_of_name(path: &Path) -> Option<Digest> {
-    path.file_name()?.to_str()?.trim_end_matches(".json").parse().ok()
+    path.file_name()?
+        .to_str()?
+        .trim_end_matches(".json")
+        .parse()
+        .ok()
 }
 
 impl Store for LocalStore {
@@ -168,7 +203,9 @@ impl Store for LocalStore {
 
     fn get_blob(&self, digest: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
         let path = self.blob_path(digest);
-        let Some(bytes) = read_if_exists(&path)? else { return Ok(None) };
+        let Some(bytes) = read_if_exists(&path)? else {
+            return Ok(None);
+        };
         let actual = Digest::of_large(&bytes);
         if actual != *digest {
             warn!(
@@ -202,19 +239,27 @@ impl Store for LocalStore {
 
     fn get_action(&self, key: &Digest) -> Result<Option<ActionRecord>, StoreError> {
         let path = self.action_path(key);
-        let Some(bytes) = read_if_exists(&path)? else { return Ok(None) };
+        let Some(bytes) = read_if_exists(&path)? else {
+            return Ok(None);
+        };
         match serde_json::from_slice::<ActionRecord>(&bytes) {
             Ok(rec) if rec.key == *key && rec.components.key() == *key => {
                 touch(&path);
                 Ok(Some(rec))
             }
             Ok(_) => {
-                warn!("action record {} does not match its key; discarding it", key.short());
+                warn!(
+                    "action record {} does not match its key; discarding it",
+                    key.short()
+                );
                 let _ = fs::remove_file(&path);
                 Ok(None)
             }
             Err(e) => {
-                warn!("unreadable action record {} ({e}); discarding it", key.short());
+                warn!(
+                    "unreadable action record {} ({e}); discarding it",
+                    key.short()
+                );
                 let _ = fs::remove_file(&path);
                 Ok(None)
             }
@@ -228,7 +273,9 @@ impl Store for LocalStore {
 
     fn get_run(&self, graph: &str) -> Result<Option<RunRecord>, StoreError> {
         let path = self.run_path(graph);
-        let Some(bytes) = read_if_exists(&path)? else { return Ok(None) };
+        let Some(bytes) = read_if_exists(&path)? else {
+            return Ok(None);
+        };
         match serde_json::from_slice(&bytes) {
             Ok(r) => Ok(Some(r)),
             Err(e) => {
@@ -245,13 +292,21 @@ impl Store for LocalStore {
 
     fn lock_key(&self, key: &Digest) -> Result<KeyLock, StoreError> {
         let path = self.root.join("locks").join(format!("{}.lock", key.hex()));
-        let f = OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(io_err(&path))?;
+        let f = OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(io_err(&path))?;
         f.lock().map_err(io_err(&path))?;
         Ok(Box::new(f))
     }
 
     fn stats(&self) -> Result<StoreStats, StoreError> {
-        let mut s = StoreStats { location: self.location(), ..Default::default() };
+        let mut s = StoreStats {
+            location: self.location(),
+            ..Default::default()
+        };
         let mut blobs = Vec::new();
         walk(&self.root.join("blobs"), &mut blobs)?;
         s.blobs = blobs.len() as u64;
@@ -260,10 +315,11 @@ impl Store for LocalStore {
         walk(&self.root.join("actions"), &mut actions)?;
         s.actions = actions.len() as u64;
         for a in &actions {
-            if let Some(Ok(rec)) = read_if_exists(&a.path)?.map(|b| serde_json::from_slice::<ActionRecord>(&b)) {
-                if rec.determinism == Determinism::Recorded {
-                    s.recorded_actions += 1;
-                }
+            if let Some(Ok(rec)) =
+                read_if_exists(&a.path)?.map(|b| serde_json::from_slice::<ActionRecord>(&b))
+                && rec.determinism == Determinism::Recorded
+            {
+                s.recorded_actions += 1;
             }
         }
         let mut runs = Vec::new();
@@ -278,7 +334,9 @@ impl Store for LocalStore {
 
     fn gc(&self, max_bytes: u64) -> Result<GcReport, StoreError> {
         if self.mode != LockMode::Exclusive {
-            return Err(StoreError::NotExclusive { path: self.location() });
+            return Err(StoreError::NotExclusive {
+                path: self.location(),
+            });
         }
         let mut report = GcReport::default();
         let now = SystemTime::now();
@@ -304,8 +362,12 @@ impl Store for LocalStore {
         let mut runs = Vec::new();
         walk(&self.root.join("runs"), &mut runs)?;
         for r in &runs {
-            let Some(bytes) = read_if_exists(&r.path)? else { continue };
-            let Ok(rec) = serde_json::from_slice::<RunRecord>(&bytes) else { continue };
+            let Some(bytes) = read_if_exists(&r.path)? else {
+                continue;
+            };
+            let Ok(rec) = serde_json::from_slice::<RunRecord>(&bytes) else {
+                continue;
+            };
             for n in rec.nodes {
                 if let Some(k) = n.key {
                     protected_keys.insert(k);
@@ -320,9 +382,13 @@ impl Store for LocalStore {
         walk(&self.root.join("actions"), &mut actions)?;
         let mut action_outputs: BTreeMap<PathBuf, (bool, Vec<Digest>)> = BTreeMap::new();
         for a in &actions {
-            let rec = read_if_exists(&a.path)?.and_then(|b| serde_json::from_slice::<ActionRecord>(&b).ok());
+            let rec = read_if_exists(&a.path)?
+                .and_then(|b| serde_json::from_slice::<ActionRecord>(&b).ok());
             let (recorded, outs) = rec.map_or((false, Vec::new()), |r| {
-                (r.determinism == Determinism::Recorded, r.outputs.values().map(|o| o.digest).collect())
+                (
+                    r.determinism == Determinism::Recorded,
+                    r.outputs.values().map(|o| o.digest).collect(),
+                )
             });
             action_outputs.insert(a.path.clone(), (recorded, outs));
         }
@@ -372,11 +438,12 @@ impl Store for LocalStore {
         for (path, (_, outs)) in &action_outputs {
             if outs.iter().any(|d| removed_blobs.contains(d)) && path.is_file() {
                 let protected = digest_of_name(path).is_some_and(|d| protected_keys.contains(&d));
-                if !protected && let Ok(meta) = fs::metadata(path) {
-                    if fs::remove_file(path).is_ok() {
-                        current -= meta.len();
-                        report.actions_removed += 1;
-                    }
+                if !protected
+                    && let Ok(meta) = fs::metadata(path)
+                    && fs::remove_file(path).is_ok()
+                {
+                    current -= meta.len();
+                    report.actions_removed += 1;
                 }
             }
         }
@@ -394,12 +461,23 @@ mod tests {
 
     fn action(store: &LocalStore, payload: &[u8], kind: &str) -> ActionRecord {
         let d = store.put_blob(payload).expect("put");
-        let comps = KeyComponents::new(&NodeSchema::new(kind, 1, ""), &BTreeMap::new(), BTreeMap::new());
+        let comps = KeyComponents::new(
+            &NodeSchema::new(kind, 1, ""),
+            &BTreeMap::new(),
+            BTreeMap::new(),
+        );
         let rec = ActionRecord {
             key: comps.key(),
             components: comps,
             determinism: Determinism::Pure,
-            outputs: BTreeMap::from([("out".into(), OutputRecord { digest: d, ty: ArtifactType::TEXT, size: payload.len() as u64 })]),
+            outputs: BTreeMap::from([(
+                "out".into(),
+                OutputRecord {
+                    digest: d,
+                    ty: ArtifactType::TEXT,
+                    size: payload.len() as u64,
+                },
+            )]),
             duration_ms: 0,
         };
         store.put_action(&rec).expect("put action");
@@ -411,10 +489,16 @@ mod tests {
         let dir = tempfile::tempdir().expect("tempdir");
         let store = LocalStore::open(dir.path(), LockMode::Shared).expect("open");
         let d = store.put_blob(b"hello").expect("put");
-        assert_eq!(store.get_blob(&d).expect("get").as_deref(), Some(&b"hello"[..]));
+        assert_eq!(
+            store.get_blob(&d).expect("get").as_deref(),
+            Some(&b"hello"[..])
+        );
         fs::write(store.blob_path(&d), b"jello").expect("corrupt");
         assert_eq!(store.get_blob(&d).expect("get"), None);
-        assert!(!store.has_blob(&d).expect("has"), "a corrupt blob is removed");
+        assert!(
+            !store.has_blob(&d).expect("has"),
+            "a corrupt blob is removed"
+        );
     }
 
     #[test]
@@ -434,12 +518,28 @@ mod tests {
         let old = action(&store, &[1u8; 4000], "old");
         let kept = action(&store, &[2u8; 4000], "kept");
         let past = SystemTime::now() - Duration::from_secs(1000);
-        for p in [store.action_path(&old.key), store.blob_path(&old.outputs["out"].digest)] {
-            File::options().write(true).open(&p).expect("open").set_modified(past).expect("mtime");
+        for p in [
+            store.action_path(&old.key),
+            store.blob_path(&old.outputs["out"].digest),
+        ] {
+            File::options()
+                .write(true)
+                .open(&p)
+                .expect("open")
+                .set_modified(past)
+                .expect("mtime");
         }
         let protected = action(&store, &[3u8; 4000], "protected");
-        for p in [store.action_path(&protected.key), store.blob_path(&protected.outputs["out"].digest)] {
-            File::options().write(true).open(&p).expect("open").set_modified(past - Duration::from_secs(1000)).expect("mtime");
+        for p in [
+            store.action_path(&protected.key),
+            store.blob_path(&protected.outputs["out"].digest),
+        ] {
+            File::options()
+                .write(true)
+                .open(&p)
+                .expect("open")
+                .set_modified(past - Duration::from_secs(1000))
+                .expect("mtime");
         }
         store
             .put_run(&RunRecord {
@@ -458,9 +558,19 @@ mod tests {
             .expect("run");
         let report = store.gc(10_000).expect("gc");
         assert!(report.bytes_after <= 10_000, "{report:?}");
-        assert_eq!(store.get_action(&old.key).expect("get"), None, "oldest evicted");
-        assert!(store.get_action(&protected.key).expect("get").is_some(), "protected kept");
-        assert!(store.get_action(&kept.key).expect("get").is_some(), "newer kept");
+        assert_eq!(
+            store.get_action(&old.key).expect("get"),
+            None,
+            "oldest evicted"
+        );
+        assert!(
+            store.get_action(&protected.key).expect("get").is_some(),
+            "protected kept"
+        );
+        assert!(
+            store.get_action(&kept.key).expect("get").is_some(),
+            "newer kept"
+        );
     }
 
     #[test]

@@ -105,7 +105,9 @@ pub enum StoreError {
     },
     #[error("cache at {path}: garbage collection needs the cache opened for exclusive use")]
     NotExclusive { path: String },
-    #[error("cache at {path} was written by an incompatible n2p ({found}); use another --cache directory or remove it")]
+    #[error(
+        "cache at {path} was written by an incompatible n2p ({found}); use another --cache directory or remove it"
+    )]
     Incompatible { path: String, found: String },
 }
 

@@ -18,22 +18,37 @@ fn repo() -> PathBuf {
 fn shipped_binary_has_no_test_kinds() {
     let d = dir("shipped");
     let r = d.cmd_with(&shipped(), &["nodes", "list"]).ok();
-    r.assert_stdout_has("evaluate").assert_stdout_has("measured");
+    r.assert_stdout_has("evaluate")
+        .assert_stdout_has("measured");
     for test_kind in ["slow", "oracle", "panic", "stamp_gpu", "read_file"] {
-        assert!(!r.stdout.lines().any(|l| l.starts_with(&format!("{test_kind} "))), "shipped binary lists test kind {test_kind}{}", r.dump());
+        assert!(
+            !r.stdout
+                .lines()
+                .any(|l| l.starts_with(&format!("{test_kind} "))),
+            "shipped binary lists test kind {test_kind}{}",
+            r.dump()
+        );
     }
 }
 
 #[test]
 fn describe_prints_the_schema() {
     let d = dir("describe");
-    let r = d.cmd_with(&shipped(), &["nodes", "describe", "evaluate"]).ok();
-    r.assert_stdout_has("determinism: `pure`").assert_stdout_has("| `clamp_low` | float [").assert_stdout_has("`predictions` (many, optional) | `scalar_range`");
-    let j = d.cmd_with(&shipped(), &["nodes", "describe", "measured", "--json"]).ok();
+    let r = d
+        .cmd_with(&shipped(), &["nodes", "describe", "evaluate"])
+        .ok();
+    r.assert_stdout_has("determinism: `pure`")
+        .assert_stdout_has("| `clamp_low` | float [")
+        .assert_stdout_has("`predictions` (many, optional) | `scalar_range`");
+    let j = d
+        .cmd_with(&shipped(), &["nodes", "describe", "measured", "--json"])
+        .ok();
     let v: serde_json::Value = serde_json::from_str(&j.stdout).expect("json");
     assert_eq!(v["kind"], "measured");
     assert_eq!(v["outputs"][0]["type"], "scalar_range");
-    d.cmd_with(&shipped(), &["nodes", "describe", "evaluat"]).expect_code(2).assert_stderr_has("did you mean `evaluate`?");
+    d.cmd_with(&shipped(), &["nodes", "describe", "evaluat"])
+        .expect_code(2)
+        .assert_stderr_has("did you mean `evaluate`?");
 }
 
 #[test]
@@ -41,7 +56,10 @@ fn docs_nodes_md_is_generated_from_the_registry() {
     let d = dir("docs");
     let generated = d.cmd_with(&shipped(), &["nodes", "docs"]).ok().stdout;
     let committed = std::fs::read_to_string(repo().join("docs/nodes.md")).expect("docs/nodes.md");
-    assert_eq!(committed, generated, "docs/nodes.md is stale: run `cargo run -q -- nodes docs > docs/nodes.md`");
+    assert_eq!(
+        committed, generated,
+        "docs/nodes.md is stale: run `cargo run -q -- nodes docs > docs/nodes.md`"
+    );
 }
 
 #[test]
@@ -67,9 +85,19 @@ fn the_evaluate_node_computes_the_papers_metrics_end_to_end() {
         Node(id: "truth", kind: "measured", params: { "value": 1.0 }),
         Node(id: "eval", kind: "evaluate", inputs: { "predictions": ["pred.value"], "truths": ["truth.value"] }),
     ], outputs: { "metrics": "eval.metrics" })"#);
-    let r = d.cmd_with(&shipped(), &["graph", "run", "g.ron", "--json"]).ok();
-    let digest = r.summary()["outputs"]["metrics"][0].as_str().expect("digest").to_string();
-    let m: serde_json::Value = serde_json::from_str(&d.cmd_with(&shipped(), &["cache", "cat", &digest]).ok().stdout).expect("metrics json");
+    let r = d
+        .cmd_with(&shipped(), &["graph", "run", "g.ron", "--json"])
+        .ok();
+    let digest = r.summary()["outputs"]["metrics"][0]
+        .as_str()
+        .expect("digest")
+        .to_string();
+    let m: serde_json::Value = serde_json::from_str(
+        &d.cmd_with(&shipped(), &["cache", "cat", &digest])
+            .ok()
+            .stdout,
+    )
+    .expect("metrics json");
     assert_eq!(m["ade"], 2.0);
     assert_eq!(m["ape"], 2.0);
     assert!((m["alde"].as_f64().expect("alde") - 3f64.ln()).abs() < 1e-12);
