@@ -56,6 +56,30 @@ enum Command {
     /// Inspect and trim the artifact cache.
     #[command(subcommand)]
     Cache(CacheCommand),
+    /// Make and inspect scenes.
+    #[command(subcommand)]
+    Scene(SceneCommand),
+}
+
+#[derive(Subcommand)]
+enum SceneCommand {
+    /// Render a synthetic scene with exact ground truth from a RON description (graphs/scenes/).
+    Synth {
+        /// The scene description.
+        desc: PathBuf,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 30)]
+        views: usize,
+        /// Image width and height in pixels.
+        #[arg(long, default_value_t = 256)]
+        size: u32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Load a nerfstudio scene directory, check it, and summarise it.
+    Check { dir: PathBuf },
 }
 
 #[derive(clap::Args, Clone)]
@@ -223,6 +247,7 @@ fn dispatch(cli: Cli, registry: Arc<Registry>) -> Result<u8> {
         Command::Graph(cmd) => graph_command(cmd, cli.cache, registry),
         Command::Nodes(cmd) => nodes_command(cmd, &registry),
         Command::Cache(cmd) => cache_command(cmd, cli.cache),
+        Command::Scene(cmd) => scene_command(cmd),
     }
 }
 
@@ -750,6 +775,65 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
                     Ok(exit::ERROR)
                 }
             }
+        }
+    }
+}
+
+fn scene_command(cmd: SceneCommand) -> Result<u8> {
+    match cmd {
+        SceneCommand::Synth { desc, out, views, size, seed } => {
+            let object = match n2p_nodes::synth::Object::load(&desc) {
+                Ok(o) => o,
+                Err(e) => {
+                    output::eprint_line(&format!("error: {e}"));
+                    return Ok(exit::GRAPH_ERROR);
+                }
+            };
+            let opts = n2p_nodes::synth::SynthOptions { views, width: size, height: size, seed, ..Default::default() };
+            let bar = indicatif::ProgressBar::new(views as u64);
+            if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+                bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+            }
+            bar.set_message("rendering views");
+            let started = std::time::Instant::now();
+            let gt = n2p_nodes::synth::write_scene(&object, &out, &opts, |done, _| bar.set_position(done as u64))
+                .with_context(|| format!("writing the scene to {}", out.display()))?;
+            bar.finish_and_clear();
+            println!(
+                "wrote {} ({views} views of {size}x{size}) to {} in {:.1} s: mass {:.4} kg, volume {:.6} m^3",
+                gt.name,
+                out.display(),
+                started.elapsed().as_secs_f64(),
+                gt.mass_kg,
+                gt.volume_m3
+            );
+            Ok(exit::OK)
+        }
+        SceneCommand::Check { dir } => {
+            let scene = match n2p_nodes::scene::nerfstudio::load(&dir, &Default::default()) {
+                Ok(s) => s,
+                Err(e) => {
+                    output::eprint_line(&format!("error: {e}"));
+                    return Ok(exit::GRAPH_ERROR);
+                }
+            };
+            let h = &scene.header;
+            println!("scene `{}`: {} views", h.name, h.views.len());
+            if let Some(v) = h.views.first() {
+                let k = v.camera.intrinsics;
+                println!("  first view {}: {}x{}, fx {:.1} fy {:.1} cx {:.1} cy {:.1}, mask from {:?}", v.name, k.width, k.height, k.fx, k.fy, k.cx, k.cy, v.mask);
+            }
+            let with_depth = h.views.iter().filter(|v| v.depth.is_some()).count();
+            println!("  depth maps: {with_depth} of {}", h.views.len());
+            println!("  world to field: scale {:.4} (1 field unit = {:.4} world units)", h.transform.scale, 1.0 / h.transform.scale);
+            match &h.ground_truth {
+                Some(gt) => println!("  ground truth: mass {} kg (from {})", gt.mass_kg.map_or("unknown".into(), |m| format!("{m:.4}")), gt.source),
+                None => println!("  ground truth: none"),
+            }
+            if let Some(d) = &h.description {
+                println!("  description: {d}");
+            }
+            Ok(exit::OK)
         }
     }
 }

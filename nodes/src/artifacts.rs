@@ -50,3 +50,221 @@ impl ScalarRange {
         Ok(v)
     }
 }
+
+/// A container for artifacts with bulk data: a JSON header and named binary sections.
+///
+/// ```text
+/// b"N2PBNDL1" | u64 header length | header JSON | u64 section count |
+///   per section: u64 name length | name | u64 data length | data        (all little-endian)
+/// ```
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Bundle {
+    pub header: Vec<u8>,
+    pub sections: Vec<(String, Vec<u8>)>,
+}
+
+const BUNDLE_MAGIC: &[u8; 8] = b"N2PBNDL1";
+
+impl Bundle {
+    pub fn new<T: Serialize>(header: &T) -> Result<Self, NodeError> {
+        let header = serde_json::to_vec(header).map_err(|e| NodeError::failed(format!("serialising an artifact header: {e}")))?;
+        Ok(Self { header, sections: Vec::new() })
+    }
+
+    pub fn push(&mut self, name: impl Into<String>, data: Vec<u8>) {
+        self.sections.push((name.into(), data));
+    }
+
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let total: usize = 24 + self.header.len() + self.sections.iter().map(|(n, d)| 16 + n.len() + d.len()).sum::<usize>();
+        let mut out = Vec::with_capacity(total);
+        out.extend_from_slice(BUNDLE_MAGIC);
+        out.extend_from_slice(&(self.header.len() as u64).to_le_bytes());
+        out.extend_from_slice(&self.header);
+        out.extend_from_slice(&(self.sections.len() as u64).to_le_bytes());
+        for (name, data) in &self.sections {
+            out.extend_from_slice(&(name.len() as u64).to_le_bytes());
+            out.extend_from_slice(name.as_bytes());
+            out.extend_from_slice(&(data.len() as u64).to_le_bytes());
+            out.extend_from_slice(data);
+        }
+        out
+    }
+
+    pub fn from_bytes(bytes: &[u8], what: &str) -> Result<Self, NodeError> {
+        let bad = |why: &str| NodeError::failed(format!("{what} is not a valid n2p bundle: {why}"));
+        let mut r = Reader { bytes, pos: 0 };
+        if r.take(8).ok_or_else(|| bad("too short"))? != BUNDLE_MAGIC {
+            return Err(bad("wrong magic"));
+        }
+        let hl = r.u64().ok_or_else(|| bad("truncated header length"))? as usize;
+        let header = r.take(hl).ok_or_else(|| bad("truncated header"))?.to_vec();
+        let n = r.u64().ok_or_else(|| bad("truncated section count"))? as usize;
+        let mut sections = Vec::with_capacity(n.min(1 << 16));
+        for _ in 0..n {
+            let nl = r.u64().ok_or_else(|| bad("truncated section"))? as usize;
+            let name = String::from_utf8(r.take(nl).ok_or_else(|| bad("truncated section name"))?.to_vec()).map_err(|_| bad("section name is not UTF-8"))?;
+            let dl = r.u64().ok_or_else(|| bad("truncated section"))? as usize;
+            let data = r.take(dl).ok_or_else(|| bad("truncated section data"))?.to_vec();
+            sections.push((name, data));
+        }
+        if r.pos != bytes.len() {
+            return Err(bad("trailing bytes"));
+        }
+        Ok(Self { header, sections })
+    }
+
+    pub fn header<T: for<'de> Deserialize<'de>>(&self, what: &str) -> Result<T, NodeError> {
+        serde_json::from_slice(&self.header).map_err(|e| NodeError::failed(format!("{what} has an unreadable header: {e}")))
+    }
+
+    pub fn section(&self, name: &str) -> Option<&[u8]> {
+        self.sections.iter().find(|(n, _)| n == name).map(|(_, d)| d.as_slice())
+    }
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        let end = self.pos.checked_add(n)?;
+        let s = self.bytes.get(self.pos..end)?;
+        self.pos = end;
+        Some(s)
+    }
+
+    fn u64(&mut self) -> Option<u64> {
+        self.take(8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
+    }
+}
+
+/// f32 slices as little-endian bytes and back.
+pub fn f32s_to_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+pub fn bytes_to_f32s(b: &[u8]) -> Option<Vec<f32>> {
+    if b.len() % 4 != 0 {
+        return None;
+    }
+    Some(b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bundles_round_trip_and_reject_truncation() {
+        let mut b = Bundle::new(&serde_json::json!({"a": 1})).expect("header");
+        b.push("x", vec![1, 2, 3]);
+        b.push("empty", Vec::new());
+        let bytes = b.to_bytes();
+        assert_eq!(Bundle::from_bytes(&bytes, "t").expect("parses"), b);
+        assert_eq!(b.section("x"), Some(&[1u8, 2, 3][..]));
+        for cut in [0, 7, 12, bytes.len() - 1] {
+            assert!(Bundle::from_bytes(&bytes[..cut], "t").is_err(), "cut at {cut}");
+        }
+        let floats = [1.5f32, -2.0, 0.0];
+        assert_eq!(bytes_to_f32s(&f32s_to_bytes(&floats)).as_deref(), Some(&floats[..]));
+    }
+}
+
+/// Which space positions are in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Space {
+    /// The capture's own units (metres for real data).
+    World,
+    /// The normalised space a field trains in (see `scene::FieldTransform`).
+    Field,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct PointCloudHeader {
+    format: u32,
+    space: Space,
+    count: usize,
+    colors: bool,
+}
+
+/// `point_cloud` artifacts: positions (f32) and optional RGB colours.
+pub fn point_cloud_to_bytes(cloud: &crate::geometry::PointCloud, space: Space) -> Result<Vec<u8>, NodeError> {
+    let mut b = Bundle::new(&PointCloudHeader { format: 1, space, count: cloud.len(), colors: cloud.colors.is_some() })?;
+    b.push("positions", f32s_to_bytes(&cloud.positions.iter().flatten().copied().collect::<Vec<f32>>()));
+    if let Some(c) = &cloud.colors {
+        b.push("colors", c.iter().flatten().copied().collect());
+    }
+    Ok(b.to_bytes())
+}
+
+pub fn point_cloud_from_artifact(a: &Artifact) -> Result<(crate::geometry::PointCloud, Space), NodeError> {
+    let what = format!("point cloud {}", a.digest.short());
+    let b = Bundle::from_bytes(&a.bytes, &what)?;
+    let h: PointCloudHeader = b.header(&what)?;
+    let flat = b.section("positions").and_then(bytes_to_f32s).ok_or_else(|| NodeError::failed(format!("{what} has no positions")))?;
+    if flat.len() != h.count * 3 {
+        return Err(NodeError::failed(format!("{what} holds {} coordinates for {} points", flat.len(), h.count)));
+    }
+    let positions = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let colors = match (h.colors, b.section("colors")) {
+        (true, Some(c)) if c.len() == h.count * 3 => Some(c.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()),
+        (true, _) => return Err(NodeError::failed(format!("{what} lacks its colours"))),
+        (false, _) => None,
+    };
+    Ok((crate::geometry::PointCloud { positions, colors }, h.space))
+}
+
+/// `depth_maps` artifacts: one map per view of Euclidean distance from the camera centre, in
+/// world units (the convention the NeRF path's rendered depth uses), 0 where unknown, with the
+/// accumulated opacity where a field rendered it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthMaps {
+    pub sizes: Vec<(u32, u32)>,
+    pub distance: Vec<Vec<f32>>,
+    pub opacity: Option<Vec<Vec<f32>>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct DepthMapsHeader {
+    format: u32,
+    convention: String,
+    space: Space,
+    sizes: Vec<(u32, u32)>,
+    opacity: bool,
+}
+
+impl DepthMaps {
+    pub fn to_bytes(&self) -> Result<Vec<u8>, NodeError> {
+        let header = DepthMapsHeader { format: 1, convention: "distance".into(), space: Space::World, sizes: self.sizes.clone(), opacity: self.opacity.is_some() };
+        let mut b = Bundle::new(&header)?;
+        for (i, d) in self.distance.iter().enumerate() {
+            b.push(format!("distance/{i}"), f32s_to_bytes(d));
+        }
+        if let Some(op) = &self.opacity {
+            for (i, o) in op.iter().enumerate() {
+                b.push(format!("opacity/{i}"), f32s_to_bytes(o));
+            }
+        }
+        Ok(b.to_bytes())
+    }
+
+    pub fn from_artifact(a: &Artifact) -> Result<Self, NodeError> {
+        let what = format!("depth maps {}", a.digest.short());
+        let b = Bundle::from_bytes(&a.bytes, &what)?;
+        let h: DepthMapsHeader = b.header(&what)?;
+        let read = |prefix: &str, i: usize, (w, hgt): (u32, u32)| -> Result<Vec<f32>, NodeError> {
+            let v = b.section(&format!("{prefix}/{i}")).and_then(bytes_to_f32s).ok_or_else(|| NodeError::failed(format!("{what} lacks {prefix} {i}")))?;
+            if v.len() != (w * hgt) as usize {
+                return Err(NodeError::failed(format!("{what}: {prefix} {i} has {} values for {w}x{hgt}", v.len())));
+            }
+            Ok(v)
+        };
+        let distance = h.sizes.iter().enumerate().map(|(i, s)| read("distance", i, *s)).collect::<Result<_, _>>()?;
+        let opacity = if h.opacity { Some(h.sizes.iter().enumerate().map(|(i, s)| read("opacity", i, *s)).collect::<Result<_, _>>()?) } else { None };
+        Ok(Self { sizes: h.sizes, distance, opacity })
+    }
+}

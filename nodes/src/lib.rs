@@ -2,7 +2,13 @@
 //! [`builtin_registry`]; artifact formats shared between kinds live in [`artifacts`].
 
 pub mod artifacts;
+mod depth_points;
 mod evaluate;
+mod load_scene;
+pub mod geometry;
+pub mod ply;
+pub mod scene;
+pub mod synth;
 mod measured;
 
 use std::sync::Arc;
@@ -11,6 +17,8 @@ use n2p_engine::Registry;
 use n2p_engine::registry::RegistryError;
 
 pub use evaluate::{Evaluate, Metrics, ObjectMetrics, metrics};
+pub use depth_points::DepthPoints;
+pub use load_scene::LoadScene;
 pub use measured::Measured;
 
 /// Every built-in kind.
@@ -22,7 +30,9 @@ pub fn builtin_registry() -> Result<Registry, RegistryError> {
 
 /// Adds the built-in kinds to an existing registry (plugins and tests add their own).
 pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
+    r.register(Arc::new(DepthPoints::new()))?;
     r.register(Arc::new(Evaluate::new()))?;
+    r.register(Arc::new(LoadScene::new()))?;
     r.register(Arc::new(Measured::new()))?;
     Ok(())
 }

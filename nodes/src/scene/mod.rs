@@ -1,0 +1,180 @@
+//! Scenes: posed views with intrinsics, masks and optional depth, loaded from nerfstudio's
+//! `transforms.json` (and ABO-500 datasets of them), carried between nodes as one artifact.
+
+pub mod camera;
+pub mod dataset;
+pub mod depth;
+pub mod nerfstudio;
+pub mod normalize;
+
+use image::{GrayImage, RgbaImage};
+use serde::{Deserialize, Serialize};
+
+use n2p_engine::NodeError;
+use n2p_engine::registry::Artifact;
+
+pub use camera::{Camera, Distortion, Intrinsics};
+pub use normalize::FieldTransform;
+
+use crate::artifacts::Bundle;
+
+/// Where a view's object mask comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MaskSource {
+    /// The image's alpha channel (alpha > 0 is the object).
+    Alpha,
+    /// A separate mask image (value > 0 is the object).
+    File,
+    /// No mask: the whole image.
+    None,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthEncoding {
+    /// 16-bit PNG, multiplied by the scene's depth scale (nerfstudio: millimetres, 1e-3).
+    Png16,
+    /// NumPy `.npy` of little-endian f32, multiplied by the depth scale.
+    NpyF32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ViewMeta {
+    /// The frame's `file_path`, as written in transforms.json.
+    pub name: String,
+    pub camera: Camera,
+    pub mask: MaskSource,
+    /// Object pixels (the whole image without a mask).
+    pub mask_area: u64,
+    pub depth: Option<DepthEncoding>,
+}
+
+/// What is known to be true about the object, when anything is.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GroundTruth {
+    pub mass_kg: Option<f64>,
+    /// Where it came from: `filtered_product_weights.json`, `ground_truth.json`.
+    pub source: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneHeader {
+    pub format: u32,
+    pub name: String,
+    /// World to field (ns) space; positions in this artifact are world space.
+    pub transform: FieldTransform,
+    /// Multiplies stored depth values to give world units.
+    pub depth_scale: f64,
+    pub views: Vec<ViewMeta>,
+    pub ground_truth: Option<GroundTruth>,
+    /// A description of the object, when the data has one (synthetic scenes do).
+    pub description: Option<String>,
+}
+
+/// A loaded scene: the header and the original encoded bytes of each view's files, decoded on
+/// demand, so holding a scene costs its compressed size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    pub header: SceneHeader,
+    pub images: Vec<Vec<u8>>,
+    pub masks: Vec<Option<Vec<u8>>>,
+    pub depths: Vec<Option<Vec<u8>>>,
+}
+
+impl Scene {
+    pub const FORMAT: u32 = 1;
+
+    pub fn to_bytes(&self) -> Result<Vec<u8>, NodeError> {
+        let mut b = Bundle::new(&self.header)?;
+        for (i, img) in self.images.iter().enumerate() {
+            b.push(format!("image/{i}"), img.clone());
+            if let Some(m) = &self.masks[i] {
+                b.push(format!("mask/{i}"), m.clone());
+            }
+            if let Some(d) = &self.depths[i] {
+                b.push(format!("depth/{i}"), d.clone());
+            }
+        }
+        Ok(b.to_bytes())
+    }
+
+    pub fn from_artifact(a: &Artifact) -> Result<Self, NodeError> {
+        let what = format!("scene artifact {}", a.digest.short());
+        let b = Bundle::from_bytes(&a.bytes, &what)?;
+        let header: SceneHeader = b.header(&what)?;
+        if header.format != Self::FORMAT {
+            return Err(NodeError::failed(format!("{what} has format {}, this n2p reads {}", header.format, Self::FORMAT)));
+        }
+        let n = header.views.len();
+        let mut images = Vec::with_capacity(n);
+        let mut masks = Vec::with_capacity(n);
+        let mut depths = Vec::with_capacity(n);
+        for i in 0..n {
+            images.push(b.section(&format!("image/{i}")).ok_or_else(|| NodeError::failed(format!("{what} lacks image {i}")))?.to_vec());
+            masks.push(b.section(&format!("mask/{i}")).map(<[u8]>::to_vec));
+            depths.push(b.section(&format!("depth/{i}")).map(<[u8]>::to_vec));
+        }
+        Ok(Self { header, images, masks, depths })
+    }
+
+    pub fn len(&self) -> usize {
+        self.header.views.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.header.views.is_empty()
+    }
+
+    /// View `i`'s RGBA pixels, with background pixels (outside the mask) set to opaque white as
+    /// the reference does.
+    pub fn image(&self, i: usize) -> Result<RgbaImage, NodeError> {
+        let name = &self.header.views[i].name;
+        let mut img = image::load_from_memory(&self.images[i]).map_err(|e| NodeError::failed(format!("decoding {name}: {e}")))?.to_rgba8();
+        let mask = self.mask(i)?;
+        for (p, m) in img.pixels_mut().zip(mask.pixels()) {
+            if m.0[0] == 0 {
+                *p = image::Rgba([255, 255, 255, 255]);
+            } else {
+                p.0[3] = 255;
+            }
+        }
+        Ok(img)
+    }
+
+    /// View `i`'s object mask: 255 for the object, 0 elsewhere.
+    pub fn mask(&self, i: usize) -> Result<GrayImage, NodeError> {
+        let v = &self.header.views[i];
+        let (w, h) = (v.camera.intrinsics.width, v.camera.intrinsics.height);
+        match v.mask {
+            MaskSource::None => Ok(GrayImage::from_pixel(w, h, image::Luma([255]))),
+            MaskSource::Alpha => {
+                let img = image::load_from_memory(&self.images[i]).map_err(|e| NodeError::failed(format!("decoding {}: {e}", v.name)))?.to_rgba8();
+                Ok(GrayImage::from_fn(w, h, |x, y| image::Luma([if img.get_pixel(x, y).0[3] > 0 { 255 } else { 0 }])))
+            }
+            MaskSource::File => {
+                let bytes = self.masks[i].as_ref().ok_or_else(|| NodeError::failed(format!("the mask of {} is missing from the scene", v.name)))?;
+                let m = image::load_from_memory(bytes).map_err(|e| NodeError::failed(format!("decoding the mask of {}: {e}", v.name)))?.to_luma8();
+                Ok(GrayImage::from_fn(w, h, |x, y| image::Luma([if m.get_pixel(x, y).0[0] > 0 { 255 } else { 0 }])))
+            }
+        }
+    }
+
+    /// View `i`'s depth map in world units along the camera's optical axis (z-depth), row-major;
+    /// 0 where no depth was measured.
+    pub fn depth(&self, i: usize) -> Result<Option<Vec<f32>>, NodeError> {
+        let v = &self.header.views[i];
+        let (Some(enc), Some(bytes)) = (v.depth, &self.depths[i]) else { return Ok(None) };
+        let (w, h) = (v.camera.intrinsics.width, v.camera.intrinsics.height);
+        let raw = depth::decode(enc, bytes, w, h).map_err(|e| NodeError::failed(format!("depth of {}: {e}", v.name)))?;
+        let s = self.header.depth_scale as f32;
+        Ok(Some(raw.into_iter().map(|d| if d.is_finite() && d > 0.0 { d * s } else { 0.0 }).collect()))
+    }
+
+    pub fn cameras(&self) -> Vec<Camera> {
+        self.header.views.iter().map(|v| v.camera).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests;
