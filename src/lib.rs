@@ -171,6 +171,12 @@ enum CacheCommand {
     },
     /// Write an artifact's bytes to stdout.
     Cat { digest: String },
+    /// Write a `point_cloud` artifact as a binary PLY file (Open3D, MeshLab, CloudCompare).
+    Ply {
+        digest: String,
+        /// The .ply file to write.
+        out: PathBuf,
+    },
 }
 
 static CANCEL: AtomicBool = AtomicBool::new(false);
@@ -565,6 +571,9 @@ fn print_summary(s: &Summary, total: usize, store: &LocalStore) {
     let secs = output::human_ms(s.duration_ms);
     if s.ran == 0 && s.failed == 0 && s.skipped == 0 {
         eprintln!("nothing to do: all {total} nodes cached ({secs})");
+    } else if s.ran == s.ran_unchanged && s.failed == 0 && s.skipped == 0 {
+        let n = s.ran_unchanged;
+        eprintln!("nothing changed: all {total} nodes up to date; {n} volatile node{} re-read unchanged data ({secs})", if n == 1 { "" } else { "s" });
     } else {
         eprintln!(
             "ran {}, cached {}, failed {}, skipped {} of {total} nodes in {secs}",
@@ -750,6 +759,36 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
                     human_bytes(max)
                 );
             }
+            Ok(exit::OK)
+        }
+        CacheCommand::Ply { digest, out } => {
+            let d: Digest = match digest.parse() {
+                Ok(d) => d,
+                Err(e) => {
+                    output::eprint_line(&format!("error: {e}"));
+                    return Ok(exit::GRAPH_ERROR);
+                }
+            };
+            let store = open_store(cache, LockMode::Shared)?;
+            let Some(bytes) = store.get_blob(&d)? else {
+                output::eprint_line(&format!("error: no artifact {d} in the cache at {}", store.location()));
+                return Ok(exit::ERROR);
+            };
+            let art = n2p_engine::registry::Artifact { ty: n2p_engine::ArtifactType::POINT_CLOUD, digest: d, bytes: bytes.into() };
+            let (cloud, space) = match n2p_nodes::artifacts::point_cloud_from_artifact(&art) {
+                Ok(c) => c,
+                Err(e) => {
+                    output::eprint_line(&format!("error: artifact {} is not a point cloud: {e}", d.short()));
+                    return Ok(exit::ERROR);
+                }
+            };
+            let mut ply = n2p_nodes::ply::PlyCloud { positions: cloud.positions.clone(), columns: Vec::new() };
+            if let Some(c) = &cloud.colors {
+                ply = ply.with_colors(c);
+            }
+            let bytes = ply.to_binary().map_err(|e| anyhow::anyhow!("{e}"))?;
+            std::fs::write(&out, bytes).with_context(|| format!("writing {}", out.display()))?;
+            println!("wrote {} points ({:?} space) to {}", cloud.len(), space, out.display());
             Ok(exit::OK)
         }
         CacheCommand::Cat { digest } => {

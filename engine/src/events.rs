@@ -62,6 +62,8 @@ pub enum Event {
 pub struct Summary {
     pub graph: String,
     pub ran: usize,
+    /// Of `ran`: volatile nodes that re-read their data and produced the same output as before.
+    pub ran_unchanged: usize,
     pub cached: usize,
     pub failed: usize,
     pub skipped: usize,

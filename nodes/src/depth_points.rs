@@ -144,3 +144,55 @@ impl NodeKind for DepthPoints {
         Ok(Outputs::from([("points".to_string(), point_cloud_to_bytes(&cloud, Space::World)?), ("depths".to_string(), depths.to_bytes()?)]))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+    use std::sync::atomic::AtomicBool;
+
+    use n2p_engine::registry::{Artifact, ProgressSink};
+    use n2p_engine::{Digest, NodeContext, Value};
+
+    use super::*;
+    use crate::artifacts::point_cloud_from_artifact;
+    use crate::geometry::Knn;
+
+    struct Quiet;
+    impl ProgressSink for Quiet {
+        fn progress(&self, _: &str, _: u64, _: u64, _: &str) {}
+    }
+
+    #[test]
+    fn points_from_depth_lie_on_the_true_surface() {
+        let d = tempfile::tempdir().expect("tmp");
+        let gt = crate::scene::tests::scene_with_points("mug.ron", d.path(), 12, 128, 50_000);
+        let scene = crate::scene::nerfstudio::load(d.path(), &Default::default()).expect("loads");
+        let bytes = scene.to_bytes().expect("bytes");
+        let art = Artifact { ty: ArtifactType::SCENE, digest: Digest::of(&bytes), bytes: bytes.into() };
+        let kind = DepthPoints::new();
+        let mut params = BTreeMap::new();
+        for p in &kind.schema().params {
+            params.insert(p.name.clone(), p.default.clone().expect("defaults"));
+        }
+        params.insert("samples".into(), Value::Int(20_000));
+        let inputs = BTreeMap::from([("scene".to_string(), vec![art])]);
+        let cancel = AtomicBool::new(false);
+        let out = kind.run(&NodeContext::new("t", &params, &inputs, &cancel, &Quiet)).expect("runs");
+        let pts_bytes = &out["points"];
+        let pts_art = Artifact { ty: ArtifactType::POINT_CLOUD, digest: Digest::of(pts_bytes), bytes: pts_bytes.clone().into() };
+        let (cloud, space) = point_cloud_from_artifact(&pts_art).expect("decodes");
+        assert_eq!(space, Space::World);
+        assert!(cloud.len() > 500, "{} points", cloud.len());
+        let truth: Vec<[f32; 3]> = gt.points.iter().map(|p| p.position.map(|c| c as f32)).collect();
+        let knn = Knn::new(&truth);
+        let mut dists: Vec<f32> = cloud.positions.iter().map(|p| knn.nearest_one(p).expect("nn").1).collect();
+        dists.sort_by(f32::total_cmp);
+        let median = dists[dists.len() / 2];
+        assert!(median < 0.002, "median distance to the true surface {median} m");
+        let depths = DepthMaps::from_artifact(&Artifact { ty: ArtifactType::DEPTH_MAPS, digest: Digest::of(&out["depths"]), bytes: out["depths"].clone().into() }).expect("depths");
+        assert_eq!(depths.distance.len(), 12);
+        // Same input, same output: the node is pure.
+        let again = kind.run(&NodeContext::new("t", &params, &inputs, &cancel, &Quiet)).expect("runs");
+        assert_eq!(again, out);
+    }
+}
