@@ -573,7 +573,10 @@ fn print_summary(s: &Summary, total: usize, store: &LocalStore) {
         eprintln!("nothing to do: all {total} nodes cached ({secs})");
     } else if s.ran == s.ran_unchanged && s.failed == 0 && s.skipped == 0 {
         let n = s.ran_unchanged;
-        eprintln!("nothing changed: all {total} nodes up to date; {n} volatile node{} re-read unchanged data ({secs})", if n == 1 { "" } else { "s" });
+        eprintln!(
+            "nothing changed: all {total} nodes up to date; {n} volatile node{} re-read unchanged data ({secs})",
+            if n == 1 { "" } else { "s" }
+        );
     } else {
         eprintln!(
             "ran {}, cached {}, failed {}, skipped {} of {total} nodes in {secs}",
@@ -771,24 +774,42 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
             };
             let store = open_store(cache, LockMode::Shared)?;
             let Some(bytes) = store.get_blob(&d)? else {
-                output::eprint_line(&format!("error: no artifact {d} in the cache at {}", store.location()));
+                output::eprint_line(&format!(
+                    "error: no artifact {d} in the cache at {}",
+                    store.location()
+                ));
                 return Ok(exit::ERROR);
             };
-            let art = n2p_engine::registry::Artifact { ty: n2p_engine::ArtifactType::POINT_CLOUD, digest: d, bytes: bytes.into() };
+            let art = n2p_engine::registry::Artifact {
+                ty: n2p_engine::ArtifactType::POINT_CLOUD,
+                digest: d,
+                bytes: bytes.into(),
+            };
             let (cloud, space) = match n2p_nodes::artifacts::point_cloud_from_artifact(&art) {
                 Ok(c) => c,
                 Err(e) => {
-                    output::eprint_line(&format!("error: artifact {} is not a point cloud: {e}", d.short()));
+                    output::eprint_line(&format!(
+                        "error: artifact {} is not a point cloud: {e}",
+                        d.short()
+                    ));
                     return Ok(exit::ERROR);
                 }
             };
-            let mut ply = n2p_nodes::ply::PlyCloud { positions: cloud.positions.clone(), columns: Vec::new() };
+            let mut ply = n2p_nodes::ply::PlyCloud {
+                positions: cloud.positions.clone(),
+                columns: Vec::new(),
+            };
             if let Some(c) = &cloud.colors {
                 ply = ply.with_colors(c);
             }
             let bytes = ply.to_binary().map_err(|e| anyhow::anyhow!("{e}"))?;
             std::fs::write(&out, bytes).with_context(|| format!("writing {}", out.display()))?;
-            println!("wrote {} points ({:?} space) to {}", cloud.len(), space, out.display());
+            println!(
+                "wrote {} points ({:?} space) to {}",
+                cloud.len(),
+                space,
+                out.display()
+            );
             Ok(exit::OK)
         }
         CacheCommand::Cat { digest } => {
@@ -820,7 +841,13 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
 
 fn scene_command(cmd: SceneCommand) -> Result<u8> {
     match cmd {
-        SceneCommand::Synth { desc, out, views, size, seed } => {
+        SceneCommand::Synth {
+            desc,
+            out,
+            views,
+            size,
+            seed,
+        } => {
             let object = match n2p_nodes::synth::Object::load(&desc) {
                 Ok(o) => o,
                 Err(e) => {
@@ -828,15 +855,23 @@ fn scene_command(cmd: SceneCommand) -> Result<u8> {
                     return Ok(exit::GRAPH_ERROR);
                 }
             };
-            let opts = n2p_nodes::synth::SynthOptions { views, width: size, height: size, seed, ..Default::default() };
+            let opts = n2p_nodes::synth::SynthOptions {
+                views,
+                width: size,
+                height: size,
+                seed,
+                ..Default::default()
+            };
             let bar = indicatif::ProgressBar::new(views as u64);
             if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
                 bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
             }
             bar.set_message("rendering views");
             let started = std::time::Instant::now();
-            let gt = n2p_nodes::synth::write_scene(&object, &out, &opts, |done, _| bar.set_position(done as u64))
-                .with_context(|| format!("writing the scene to {}", out.display()))?;
+            let gt = n2p_nodes::synth::write_scene(&object, &out, &opts, |done, _| {
+                bar.set_position(done as u64)
+            })
+            .with_context(|| format!("writing the scene to {}", out.display()))?;
             bar.finish_and_clear();
             println!(
                 "wrote {} ({views} views of {size}x{size}) to {} in {:.1} s: mass {:.4} kg, volume {:.6} m^3",
@@ -860,13 +895,24 @@ fn scene_command(cmd: SceneCommand) -> Result<u8> {
             println!("scene `{}`: {} views", h.name, h.views.len());
             if let Some(v) = h.views.first() {
                 let k = v.camera.intrinsics;
-                println!("  first view {}: {}x{}, fx {:.1} fy {:.1} cx {:.1} cy {:.1}, mask from {:?}", v.name, k.width, k.height, k.fx, k.fy, k.cx, k.cy, v.mask);
+                println!(
+                    "  first view {}: {}x{}, fx {:.1} fy {:.1} cx {:.1} cy {:.1}, mask from {:?}",
+                    v.name, k.width, k.height, k.fx, k.fy, k.cx, k.cy, v.mask
+                );
             }
             let with_depth = h.views.iter().filter(|v| v.depth.is_some()).count();
             println!("  depth maps: {with_depth} of {}", h.views.len());
-            println!("  world to field: scale {:.4} (1 field unit = {:.4} world units)", h.transform.scale, 1.0 / h.transform.scale);
+            println!(
+                "  world to field: scale {:.4} (1 field unit = {:.4} world units)",
+                h.transform.scale,
+                1.0 / h.transform.scale
+            );
             match &h.ground_truth {
-                Some(gt) => println!("  ground truth: mass {} kg (from {})", gt.mass_kg.map_or("unknown".into(), |m| format!("{m:.4}")), gt.source),
+                Some(gt) => println!(
+                    "  ground truth: mass {} kg (from {})",
+                    gt.mass_kg.map_or("unknown".into(), |m| format!("{m:.4}")),
+                    gt.source
+                ),
                 None => println!("  ground truth: none"),
             }
             if let Some(d) = &h.description {

@@ -439,8 +439,16 @@ pub fn execute(
             State::Done { outputs, ran } => {
                 if *ran {
                     summary.ran += 1;
-                    let same = prev.is_some_and(|p| outputs.iter().all(|(k, o)| p.outputs.get(k) == Some(&o.digest)));
-                    if same && registry.get(&node.kind).is_some_and(|k| k.schema().determinism == Determinism::Volatile) {
+                    let same = prev.is_some_and(|p| {
+                        outputs
+                            .iter()
+                            .all(|(k, o)| p.outputs.get(k) == Some(&o.digest))
+                    });
+                    if same
+                        && registry
+                            .get(&node.kind)
+                            .is_some_and(|k| k.schema().determinism == Determinism::Volatile)
+                    {
                         summary.ran_unchanged += 1;
                     }
                 } else {

@@ -4,20 +4,20 @@
 pub mod artifacts;
 mod depth_points;
 mod evaluate;
-mod load_scene;
 pub mod geometry;
+mod load_scene;
+mod measured;
 pub mod ply;
 pub mod scene;
 pub mod synth;
-mod measured;
 
 use std::sync::Arc;
 
 use n2p_engine::Registry;
 use n2p_engine::registry::RegistryError;
 
-pub use evaluate::{Evaluate, Metrics, ObjectMetrics, metrics};
 pub use depth_points::DepthPoints;
+pub use evaluate::{Evaluate, Metrics, ObjectMetrics, metrics};
 pub use load_scene::LoadScene;
 pub use measured::Measured;
 

@@ -104,18 +104,31 @@ impl Scene {
         let b = Bundle::from_bytes(&a.bytes, &what)?;
         let header: SceneHeader = b.header(&what)?;
         if header.format != Self::FORMAT {
-            return Err(NodeError::failed(format!("{what} has format {}, this n2p reads {}", header.format, Self::FORMAT)));
+            return Err(NodeError::failed(format!(
+                "{what} has format {}, this n2p reads {}",
+                header.format,
+                Self::FORMAT
+            )));
         }
         let n = header.views.len();
         let mut images = Vec::with_capacity(n);
         let mut masks = Vec::with_capacity(n);
         let mut depths = Vec::with_capacity(n);
         for i in 0..n {
-            images.push(b.section(&format!("image/{i}")).ok_or_else(|| NodeError::failed(format!("{what} lacks image {i}")))?.to_vec());
+            images.push(
+                b.section(&format!("image/{i}"))
+                    .ok_or_else(|| NodeError::failed(format!("{what} lacks image {i}")))?
+                    .to_vec(),
+            );
             masks.push(b.section(&format!("mask/{i}")).map(<[u8]>::to_vec));
             depths.push(b.section(&format!("depth/{i}")).map(<[u8]>::to_vec));
         }
-        Ok(Self { header, images, masks, depths })
+        Ok(Self {
+            header,
+            images,
+            masks,
+            depths,
+        })
     }
 
     pub fn len(&self) -> usize {
@@ -130,7 +143,9 @@ impl Scene {
     /// the reference does.
     pub fn image(&self, i: usize) -> Result<RgbaImage, NodeError> {
         let name = &self.header.views[i].name;
-        let mut img = image::load_from_memory(&self.images[i]).map_err(|e| NodeError::failed(format!("decoding {name}: {e}")))?.to_rgba8();
+        let mut img = image::load_from_memory(&self.images[i])
+            .map_err(|e| NodeError::failed(format!("decoding {name}: {e}")))?
+            .to_rgba8();
         let mask = self.mask(i)?;
         for (p, m) in img.pixels_mut().zip(mask.pixels()) {
             if m.0[0] == 0 {
@@ -149,13 +164,25 @@ impl Scene {
         match v.mask {
             MaskSource::None => Ok(GrayImage::from_pixel(w, h, image::Luma([255]))),
             MaskSource::Alpha => {
-                let img = image::load_from_memory(&self.images[i]).map_err(|e| NodeError::failed(format!("decoding {}: {e}", v.name)))?.to_rgba8();
-                Ok(GrayImage::from_fn(w, h, |x, y| image::Luma([if img.get_pixel(x, y).0[3] > 0 { 255 } else { 0 }])))
+                let img = image::load_from_memory(&self.images[i])
+                    .map_err(|e| NodeError::failed(format!("decoding {}: {e}", v.name)))?
+                    .to_rgba8();
+                Ok(GrayImage::from_fn(w, h, |x, y| {
+                    image::Luma([if img.get_pixel(x, y).0[3] > 0 { 255 } else { 0 }])
+                }))
             }
             MaskSource::File => {
-                let bytes = self.masks[i].as_ref().ok_or_else(|| NodeError::failed(format!("the mask of {} is missing from the scene", v.name)))?;
-                let m = image::load_from_memory(bytes).map_err(|e| NodeError::failed(format!("decoding the mask of {}: {e}", v.name)))?.to_luma8();
-                Ok(GrayImage::from_fn(w, h, |x, y| image::Luma([if m.get_pixel(x, y).0[0] > 0 { 255 } else { 0 }])))
+                let bytes = self.masks[i].as_ref().ok_or_else(|| {
+                    NodeError::failed(format!("the mask of {} is missing from the scene", v.name))
+                })?;
+                let m = image::load_from_memory(bytes)
+                    .map_err(|e| {
+                        NodeError::failed(format!("decoding the mask of {}: {e}", v.name))
+                    })?
+                    .to_luma8();
+                Ok(GrayImage::from_fn(w, h, |x, y| {
+                    image::Luma([if m.get_pixel(x, y).0[0] > 0 { 255 } else { 0 }])
+                }))
             }
         }
     }
@@ -164,11 +191,18 @@ impl Scene {
     /// 0 where no depth was measured.
     pub fn depth(&self, i: usize) -> Result<Option<Vec<f32>>, NodeError> {
         let v = &self.header.views[i];
-        let (Some(enc), Some(bytes)) = (v.depth, &self.depths[i]) else { return Ok(None) };
+        let (Some(enc), Some(bytes)) = (v.depth, &self.depths[i]) else {
+            return Ok(None);
+        };
         let (w, h) = (v.camera.intrinsics.width, v.camera.intrinsics.height);
-        let raw = depth::decode(enc, bytes, w, h).map_err(|e| NodeError::failed(format!("depth of {}: {e}", v.name)))?;
+        let raw = depth::decode(enc, bytes, w, h)
+            .map_err(|e| NodeError::failed(format!("depth of {}: {e}", v.name)))?;
         let s = self.header.depth_scale as f32;
-        Ok(Some(raw.into_iter().map(|d| if d.is_finite() && d > 0.0 { d * s } else { 0.0 }).collect()))
+        Ok(Some(
+            raw.into_iter()
+                .map(|d| if d.is_finite() && d > 0.0 { d * s } else { 0.0 })
+                .collect(),
+        ))
     }
 
     pub fn cameras(&self) -> Vec<Camera> {

@@ -49,14 +49,30 @@ pub struct Part {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Shape {
     /// Full side lengths along local x, y, z.
-    Box { size: (f64, f64, f64) },
+    Box {
+        size: (f64, f64, f64),
+    },
     /// Axis along local z.
-    Cylinder { radius: f64, height: f64 },
-    Sphere { radius: f64 },
+    Cylinder {
+        radius: f64,
+        height: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
     /// An open-topped cup along local z: outer radius, wall thickness, bottom thickness.
-    Cup { radius: f64, height: f64, wall: f64, bottom: f64 },
+    Cup {
+        radius: f64,
+        height: f64,
+        wall: f64,
+        bottom: f64,
+    },
     /// A closed triangle mesh from an OBJ file (relative to the description), scaled.
-    Mesh { obj: String, #[serde(default = "one")] scale: f64 },
+    Mesh {
+        obj: String,
+        #[serde(default = "one")]
+        scale: f64,
+    },
 }
 
 fn one() -> f64 {
@@ -67,15 +83,32 @@ fn one() -> f64 {
 pub enum Texture {
     #[default]
     Default,
-    Solid { color: (f64, f64, f64) },
+    Solid {
+        color: (f64, f64, f64),
+    },
     /// Rings around local z with grain noise.
-    Wood { light: (f64, f64, f64), dark: (f64, f64, f64), ring: f64 },
+    Wood {
+        light: (f64, f64, f64),
+        dark: (f64, f64, f64),
+        ring: f64,
+    },
     /// Streaks along local x.
-    BrushedMetal { color: (f64, f64, f64) },
+    BrushedMetal {
+        color: (f64, f64, f64),
+    },
     /// A plain weave of two thread colours with the given period (m).
-    Fabric { warp: (f64, f64, f64), weft: (f64, f64, f64), period: f64 },
+    Fabric {
+        warp: (f64, f64, f64),
+        weft: (f64, f64, f64),
+        period: f64,
+    },
     /// Smooth and shiny.
-    Plastic { color: (f64, f64, f64) },
+    Plastic {
+        color: (f64, f64, f64),
+    },
     /// An image file (relative to the description), box-projected with `scale` metres per tile.
-    Image { path: String, scale: f64 },
+    Image {
+        path: String,
+        scale: f64,
+    },
 }

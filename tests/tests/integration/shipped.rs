@@ -107,22 +107,55 @@ fn the_evaluate_node_computes_the_papers_metrics_end_to_end() {
 #[test]
 fn a_synthetic_scene_runs_through_the_rgbd_graph_and_exports_ply() {
     let d = dir("rgbd");
-    let desc = repo().join("graphs/scenes/plastic_box.ron").to_string_lossy().into_owned();
-    d.cmd_with(&shipped(), &["scene", "synth", &desc, "--out", "box", "--views", "8", "--size", "64"]).ok().assert_stdout_has("mass 1.3827 kg");
+    let desc = repo()
+        .join("graphs/scenes/plastic_box.ron")
+        .to_string_lossy()
+        .into_owned();
+    d.cmd_with(
+        &shipped(),
+        &[
+            "scene", "synth", &desc, "--out", "box", "--views", "8", "--size", "64",
+        ],
+    )
+    .ok()
+    .assert_stdout_has("mass 1.3827 kg");
     let check = d.cmd_with(&shipped(), &["scene", "check", "box"]).ok();
-    check.assert_stdout_has("8 views").assert_stdout_has("depth maps: 8 of 8").assert_stdout_has("from ground_truth.json");
-    let graph = repo().join("graphs/rgbd-points.ron").to_string_lossy().into_owned();
+    check
+        .assert_stdout_has("8 views")
+        .assert_stdout_has("depth maps: 8 of 8")
+        .assert_stdout_has("from ground_truth.json");
+    let graph = repo()
+        .join("graphs/rgbd-points.ron")
+        .to_string_lossy()
+        .into_owned();
     let scene = d.root.join("box").to_string_lossy().into_owned();
     let set = format!("scene={scene}");
-    let r = d.cmd_with(&shipped(), &["graph", "run", &graph, "--set", &set, "--json"]).ok();
-    let points = r.summary()["outputs"]["points"][0].as_str().expect("points").to_string();
-    d.cmd_with(&shipped(), &["graph", "run", &graph, "--set", &set]).ok().assert_stderr_has("nothing changed: all 2 nodes up to date; 1 volatile node re-read unchanged data");
-    d.cmd_with(&shipped(), &["cache", "ply", &points, "box.ply"]).ok().assert_stdout_has("World");
-    let ply = n2p_nodes::ply::PlyCloud::read(&std::fs::read(d.root.join("box.ply")).expect("ply")).expect("parses");
+    let r = d
+        .cmd_with(
+            &shipped(),
+            &["graph", "run", &graph, "--set", &set, "--json"],
+        )
+        .ok();
+    let points = r.summary()["outputs"]["points"][0]
+        .as_str()
+        .expect("points")
+        .to_string();
+    d.cmd_with(&shipped(), &["graph", "run", &graph, "--set", &set])
+        .ok()
+        .assert_stderr_has(
+            "nothing changed: all 2 nodes up to date; 1 volatile node re-read unchanged data",
+        );
+    d.cmd_with(&shipped(), &["cache", "ply", &points, "box.ply"])
+        .ok()
+        .assert_stdout_has("World");
+    let ply = n2p_nodes::ply::PlyCloud::read(&std::fs::read(d.root.join("box.ply")).expect("ply"))
+        .expect("parses");
     assert!(ply.positions.len() > 50, "{} points", ply.positions.len());
     assert!(ply.colors().is_some());
     // A broken scene fails the node with the file named.
     std::fs::remove_file(d.root.join("box/images/frame_00003.png")).expect("rm");
-    let r = d.cmd_with(&shipped(), &["graph", "run", &graph, "--set", &set]).expect_code(3);
+    let r = d
+        .cmd_with(&shipped(), &["graph", "run", &graph, "--set", &set])
+        .expect_code(3);
     r.assert_stderr_has("frame 3 (images/frame_00003.png)");
 }
