@@ -6,6 +6,7 @@ mod depth_points;
 mod evaluate;
 pub mod geometry;
 mod load_scene;
+pub mod materials;
 mod measured;
 pub mod ply;
 pub mod scene;
