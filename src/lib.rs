@@ -32,11 +32,7 @@ pub mod exit {
 }
 
 #[derive(Parser)]
-#[command(
-    name = "n2p",
-    version,
-    about = "Physical properties of real objects from posed photos, as an incremental dataflow graph"
-)]
+#[command(name = "n2p", version, about = "Physical properties of real objects from posed photos, as an incremental dataflow graph")]
 struct Cli {
     /// Cache directory (default: $N2P_CACHE, else the XDG cache directory).
     #[arg(long, global = true, value_name = "DIR")]
@@ -188,11 +184,7 @@ pub fn main_with(registry: Registry) -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
-            let code = if e.use_stderr() {
-                exit::GRAPH_ERROR
-            } else {
-                exit::OK
-            };
+            let code = if e.use_stderr() { exit::GRAPH_ERROR } else { exit::OK };
             let _ = e.print();
             return ExitCode::from(code);
         }
@@ -221,9 +213,7 @@ fn install_ctrlc() {
     let _ = ctrlc::set_handler(|| {
         if INTERRUPTS.fetch_add(1, Ordering::SeqCst) == 0 {
             CANCEL.store(true, Ordering::SeqCst);
-            output::eprint_line(
-                "interrupted: stopping running nodes (press Ctrl-C again to abort at once)",
-            );
+            output::eprint_line("interrupted: stopping running nodes (press Ctrl-C again to abort at once)");
         } else {
             std::process::exit(i32::from(exit::INTERRUPTED));
         }
@@ -263,47 +253,23 @@ struct Loaded {
     planner: Planner,
 }
 
-fn load(
-    args: &GraphArgs,
-    registry: Arc<Registry>,
-    refresh: Vec<String>,
-) -> Result<Result<Loaded, u8>> {
+fn load(args: &GraphArgs, registry: Arc<Registry>, refresh: Vec<String>) -> Result<Result<Loaded, u8>> {
     let text = match std::fs::read_to_string(&args.file) {
         Ok(t) => t,
         Err(e) => {
-            output::eprint_line(&format!(
-                "error: cannot read graph file {}: {e}",
-                args.file.display()
-            ));
+            output::eprint_line(&format!("error: cannot read graph file {}: {e}", args.file.display()));
             return Ok(Err(exit::GRAPH_ERROR));
         }
     };
     let source = SourceFile::new(args.file.display().to_string(), text);
-    let overrides: Vec<SourceFile> = args
-        .set
-        .iter()
-        .map(|s| SourceFile::new("--set", s.as_str()))
-        .collect();
+    let overrides: Vec<SourceFile> = args.set.iter().map(|s| SourceFile::new("--set", s.as_str())).collect();
     let base_dir = absolute_parent(&args.file)?;
-    let planner = Planner::new(
-        registry,
-        source.clone(),
-        base_dir,
-        overrides.clone(),
-        refresh,
-    );
-    Ok(Ok(Loaded {
-        source,
-        overrides,
-        planner,
-    }))
+    let planner = Planner::new(registry, source.clone(), base_dir, overrides.clone(), refresh);
+    Ok(Ok(Loaded { source, overrides, planner }))
 }
 
 fn absolute_parent(file: &Path) -> Result<PathBuf> {
-    let parent = file
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
+    let parent = file.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let cwd = std::env::current_dir().context("reading the current directory")?;
     Ok(cwd.join(parent))
 }
@@ -311,11 +277,7 @@ fn absolute_parent(file: &Path) -> Result<PathBuf> {
 fn report_diags(l: &Loaded, diags: &[Diagnostic]) -> u8 {
     render::to_stderr(&l.source, &l.overrides, diags);
     let n = diags.len();
-    output::eprint_line(&format!(
-        "error: {} has {n} error{}",
-        l.source.name,
-        if n == 1 { "" } else { "s" }
-    ));
+    output::eprint_line(&format!("error: {} has {n} error{}", l.source.name, if n == 1 { "" } else { "s" }));
     exit::GRAPH_ERROR
 }
 
@@ -325,11 +287,7 @@ fn refresh_indices(graph: &ResolvedGraph, patterns: &[String]) -> Result<HashSet
         let found = graph.matching(p);
         if found.is_empty() {
             let mut msg = format!("--refresh {p}: graph `{}` has no such node", graph.name);
-            let last: Vec<&str> = graph
-                .nodes
-                .iter()
-                .map(|n| n.id.rsplit('/').next().unwrap_or(&n.id))
-                .collect();
+            let last: Vec<&str> = graph.nodes.iter().map(|n| n.id.rsplit('/').next().unwrap_or(&n.id)).collect();
             if let Some(s) = did_you_mean(p, last) {
                 msg.push_str(&format!(" (did you mean `{s}`?)"));
             }
@@ -349,15 +307,8 @@ fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry: Arc<Regist
             };
             match l.planner.resolved() {
                 Ok(g) => {
-                    let groups: HashSet<_> =
-                        g.nodes.iter().filter_map(|n| n.group.as_ref()).collect();
-                    println!(
-                        "ok: graph `{}` in {}: {} nodes, {} foreach items",
-                        g.name,
-                        l.source.name,
-                        g.nodes.len(),
-                        groups.len()
-                    );
+                    let groups: HashSet<_> = g.nodes.iter().filter_map(|n| n.group.as_ref()).collect();
+                    println!("ok: graph `{}` in {}: {} nodes, {} foreach items", g.name, l.source.name, g.nodes.len(), groups.len());
                     Ok(exit::OK)
                 }
                 Err(diags) => Ok(report_diags(&l, &diags)),
@@ -393,12 +344,7 @@ fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry: Arc<Regist
                         "run"
                     }
                 };
-                println!(
-                    "{state:<7} {:<width$}  {:<18} {}",
-                    n.id,
-                    n.kind,
-                    explain(&g, &plan, i, previous.as_ref())
-                );
+                println!("{state:<7} {:<width$}  {:<18} {}", n.id, n.kind, explain(&g, &plan, i, previous.as_ref()));
             }
             println!("{to_run} of {} nodes to run", g.nodes.len());
             Ok(exit::OK)
@@ -431,10 +377,7 @@ fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry: Arc<Regist
                 Some(p) => {
                     let m = g.matching(p);
                     if m.is_empty() {
-                        output::eprint_line(&format!(
-                            "error: graph `{}` has no node `{p}`",
-                            g.name
-                        ));
+                        output::eprint_line(&format!("error: graph `{}` has no node `{p}`", g.name));
                         return Ok(exit::GRAPH_ERROR);
                     }
                     g.order.iter().copied().filter(|i| m.contains(i)).collect()
@@ -448,10 +391,7 @@ fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry: Arc<Regist
                 let n = &g.nodes[i];
                 println!("{} ({})", n.id, n.kind);
                 if let Some(p) = previous.as_ref().and_then(|p| p.node(&n.id)) {
-                    let status = serde_json::to_value(p.status)
-                        .ok()
-                        .and_then(|v| v.as_str().map(String::from))
-                        .unwrap_or_default();
+                    let status = serde_json::to_value(p.status).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
                     println!("  last run: {status}: {}", p.reason);
                 }
                 println!("  next run: {}", explain(&g, &plan, i, previous.as_ref()));
@@ -470,10 +410,7 @@ fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry: Arc<Regist
                 let _ = run_once(&mut l, &args, &registry, &store)?;
                 // --refresh applies to the first run only.
                 l.planner.set_refresh(Vec::new());
-                output::eprint_line(&format!(
-                    "watching {} for changes (Ctrl-C to stop)",
-                    args.graph.file.display()
-                ));
+                output::eprint_line(&format!("watching {} for changes (Ctrl-C to stop)", args.graph.file.display()));
                 loop {
                     if CANCEL.load(Ordering::SeqCst) {
                         return Ok(exit::INTERRUPTED);
@@ -490,10 +427,7 @@ fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry: Arc<Regist
                         l.source = SourceFile::new(args.graph.file.display().to_string(), text);
                         l.planner.set_source(l.source.clone());
                     }
-                    Err(e) => output::eprint_line(&format!(
-                        "error: cannot read {}: {e}",
-                        args.graph.file.display()
-                    )),
+                    Err(e) => output::eprint_line(&format!("error: cannot read {}: {e}", args.graph.file.display())),
                 }
             }
         }
@@ -520,9 +454,7 @@ fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &LocalSt
     };
     let previous: Option<RunRecord> = store.get_run(&g.name)?;
     let opts = ExecOptions {
-        jobs: args
-            .jobs
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())),
+        jobs: args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())),
         gpu_slots: args.gpu_slots,
         network_slots: args.network_slots,
         keep_going: args.keep_going,
@@ -530,26 +462,10 @@ fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &LocalSt
     };
     let (summary, _) = if args.json {
         let sink = output::Json::new();
-        execute(
-            registry,
-            store,
-            &g,
-            previous.as_ref(),
-            &opts,
-            &CANCEL,
-            &sink,
-        )?
+        execute(registry, store, &g, previous.as_ref(), &opts, &CANCEL, &sink)?
     } else {
         let sink = output::Human::new(g.nodes.len(), args.verbose);
-        let r = execute(
-            registry,
-            store,
-            &g,
-            previous.as_ref(),
-            &opts,
-            &CANCEL,
-            &sink as &dyn EventSink,
-        );
+        let r = execute(registry, store, &g, previous.as_ref(), &opts, &CANCEL, &sink as &dyn EventSink);
         sink.finish();
         r?
     };
@@ -578,13 +494,13 @@ fn print_summary(s: &Summary, total: usize, store: &LocalStore) {
             if n == 1 { "" } else { "s" }
         );
     } else {
-        eprintln!(
-            "ran {}, cached {}, failed {}, skipped {} of {total} nodes in {secs}",
-            s.ran, s.cached, s.failed, s.skipped
-        );
+        eprintln!("ran {}, cached {}, failed {}, skipped {} of {total} nodes in {secs}", s.ran, s.cached, s.failed, s.skipped);
     }
     if s.cancelled {
         eprintln!("interrupted: finished nodes are cached; run again to continue");
+    }
+    for (node, note) in &s.notes {
+        eprintln!("note: {node}: {note}");
     }
     for f in &s.failures {
         eprintln!("error: node `{}` failed: {}", f.node, f.error);
@@ -593,20 +509,10 @@ fn print_summary(s: &Summary, total: usize, store: &LocalStore) {
         }
     }
     if !s.outputs.is_empty() {
-        println!(
-            "outputs (in the cache at {}; `n2p cache cat DIGEST` prints one):",
-            store.location()
-        );
+        println!("outputs (in the cache at {}; `n2p cache cat DIGEST` prints one):", store.location());
         for (name, digests) in &s.outputs {
             let shown: Vec<String> = digests.iter().map(Digest::hex).collect();
-            println!(
-                "  {name}: {}",
-                if shown.is_empty() {
-                    "(not produced)".to_string()
-                } else {
-                    shown.join(" ")
-                }
-            );
+            println!("  {name}: {}", if shown.is_empty() { "(not produced)".to_string() } else { shown.join(" ") });
         }
     }
 }
@@ -620,13 +526,7 @@ fn nodes_command(cmd: NodesCommand, registry: &Registry) -> Result<u8> {
             let width = registry.names().map(str::len).max().unwrap_or(4);
             for s in registry.schemas() {
                 let doc = s.doc.lines().next().unwrap_or("");
-                println!(
-                    "{:<width$}  v{:<3} {:<9} {:<8} {doc}",
-                    s.kind,
-                    s.version,
-                    s.determinism.to_string(),
-                    s.resource.to_string()
-                );
+                println!("{:<width$}  v{:<3} {:<9} {:<8} {doc}", s.kind, s.version, s.determinism.to_string(), s.resource.to_string());
             }
             Ok(exit::OK)
         }
@@ -662,10 +562,7 @@ fn nodes_command(cmd: NodesCommand, registry: &Registry) -> Result<u8> {
 
 fn describe_markdown(s: &n2p_engine::NodeSchema) -> String {
     let mut out = format!("## `{}` (version {})\n\n{}\n\n", s.kind, s.version, s.doc);
-    out.push_str(&format!(
-        "- determinism: `{}`\n- resource: `{}`\n",
-        s.determinism, s.resource
-    ));
+    out.push_str(&format!("- determinism: `{}`\n- resource: `{}`\n", s.determinism, s.resource));
     if let Some(d) = &s.implementation {
         out.push_str(&format!("- implementation digest: `{d}`\n"));
     }
@@ -676,23 +573,15 @@ fn describe_markdown(s: &n2p_engine::NodeSchema) -> String {
                 Some(r) => format!("{} {r}", p.ty.name()),
                 None => p.ty.name(),
             };
-            let default = p
-                .default
-                .as_ref()
-                .map_or("required".to_string(), |d| format!("`{d}`"));
-            out.push_str(&format!(
-                "| `{}` | {ty} | {default} | {} |\n",
-                p.name, p.doc
-            ));
+            let default = p.default.as_ref().map_or("required".to_string(), |d| format!("`{d}`"));
+            out.push_str(&format!("| `{}` | {ty} | {default} | {} |\n", p.name, p.doc));
         }
     }
     for (title, ports) in [("input", &s.inputs), ("output", &s.outputs)] {
         if ports.is_empty() {
             continue;
         }
-        out.push_str(&format!(
-            "\n| {title} | type | description |\n|---|---|---|\n"
-        ));
+        out.push_str(&format!("\n| {title} | type | description |\n|---|---|---|\n"));
         for p in ports {
             let mut flags = Vec::new();
             if p.many {
@@ -701,15 +590,8 @@ fn describe_markdown(s: &n2p_engine::NodeSchema) -> String {
             if p.optional {
                 flags.push("optional");
             }
-            let flags = if flags.is_empty() {
-                String::new()
-            } else {
-                format!(" ({})", flags.join(", "))
-            };
-            out.push_str(&format!(
-                "| `{}`{flags} | `{}` | {} |\n",
-                p.name, p.ty, p.doc
-            ));
+            let flags = if flags.is_empty() { String::new() } else { format!(" ({})", flags.join(", ")) };
+            out.push_str(&format!("| `{}`{flags} | `{}` | {} |\n", p.name, p.ty, p.doc));
         }
     }
     out
@@ -727,11 +609,7 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
                 println!("blobs:    {} ({})", s.blobs, human_bytes(s.blob_bytes));
                 println!("actions:  {} ({} recorded)", s.actions, s.recorded_actions);
                 println!("runs:     {}", s.runs);
-                println!(
-                    "temp:     {} files ({})",
-                    s.temp_files,
-                    human_bytes(s.temp_bytes)
-                );
+                println!("temp:     {} files ({})", s.temp_files, human_bytes(s.temp_bytes));
             }
             Ok(exit::OK)
         }
@@ -739,9 +617,7 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
             let max = match parse_size(&max_size) {
                 Some(m) => m,
                 None => {
-                    output::eprint_line(&format!(
-                        "error: `{max_size}` is not a size; write e.g. 500M, 10G or 1.5GiB"
-                    ));
+                    output::eprint_line(&format!("error: `{max_size}` is not a size; write e.g. 500M, 10G or 1.5GiB"));
                     return Ok(exit::GRAPH_ERROR);
                 }
             };
@@ -757,10 +633,7 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
                 human_bytes(r.protected_bytes)
             );
             if r.bytes_after > max {
-                println!(
-                    "note: the latest runs need more than {}; nothing they need was removed",
-                    human_bytes(max)
-                );
+                println!("note: the latest runs need more than {}; nothing they need was removed", human_bytes(max));
             }
             Ok(exit::OK)
         }
@@ -774,42 +647,24 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
             };
             let store = open_store(cache, LockMode::Shared)?;
             let Some(bytes) = store.get_blob(&d)? else {
-                output::eprint_line(&format!(
-                    "error: no artifact {d} in the cache at {}",
-                    store.location()
-                ));
+                output::eprint_line(&format!("error: no artifact {d} in the cache at {}", store.location()));
                 return Ok(exit::ERROR);
             };
-            let art = n2p_engine::registry::Artifact {
-                ty: n2p_engine::ArtifactType::POINT_CLOUD,
-                digest: d,
-                bytes: bytes.into(),
-            };
+            let art = n2p_engine::registry::Artifact { ty: n2p_engine::ArtifactType::POINT_CLOUD, digest: d, bytes: bytes.into() };
             let (cloud, space) = match n2p_nodes::artifacts::point_cloud_from_artifact(&art) {
                 Ok(c) => c,
                 Err(e) => {
-                    output::eprint_line(&format!(
-                        "error: artifact {} is not a point cloud: {e}",
-                        d.short()
-                    ));
+                    output::eprint_line(&format!("error: artifact {} is not a point cloud: {e}", d.short()));
                     return Ok(exit::ERROR);
                 }
             };
-            let mut ply = n2p_nodes::ply::PlyCloud {
-                positions: cloud.positions.clone(),
-                columns: Vec::new(),
-            };
+            let mut ply = n2p_nodes::ply::PlyCloud { positions: cloud.positions.clone(), columns: Vec::new() };
             if let Some(c) = &cloud.colors {
                 ply = ply.with_colors(c);
             }
             let bytes = ply.to_binary().map_err(|e| anyhow::anyhow!("{e}"))?;
             std::fs::write(&out, bytes).with_context(|| format!("writing {}", out.display()))?;
-            println!(
-                "wrote {} points ({:?} space) to {}",
-                cloud.len(),
-                space,
-                out.display()
-            );
+            println!("wrote {} points ({:?} space) to {}", cloud.len(), space, out.display());
             Ok(exit::OK)
         }
         CacheCommand::Cat { digest } => {
@@ -828,10 +683,7 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
                     Ok(exit::OK)
                 }
                 None => {
-                    output::eprint_line(&format!(
-                        "error: no artifact {d} in the cache at {}",
-                        store.location()
-                    ));
+                    output::eprint_line(&format!("error: no artifact {d} in the cache at {}", store.location()));
                     Ok(exit::ERROR)
                 }
             }
@@ -841,13 +693,7 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
 
 fn scene_command(cmd: SceneCommand) -> Result<u8> {
     match cmd {
-        SceneCommand::Synth {
-            desc,
-            out,
-            views,
-            size,
-            seed,
-        } => {
+        SceneCommand::Synth { desc, out, views, size, seed } => {
             let object = match n2p_nodes::synth::Object::load(&desc) {
                 Ok(o) => o,
                 Err(e) => {
@@ -855,23 +701,15 @@ fn scene_command(cmd: SceneCommand) -> Result<u8> {
                     return Ok(exit::GRAPH_ERROR);
                 }
             };
-            let opts = n2p_nodes::synth::SynthOptions {
-                views,
-                width: size,
-                height: size,
-                seed,
-                ..Default::default()
-            };
+            let opts = n2p_nodes::synth::SynthOptions { views, width: size, height: size, seed, ..Default::default() };
             let bar = indicatif::ProgressBar::new(views as u64);
             if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
                 bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
             }
             bar.set_message("rendering views");
             let started = std::time::Instant::now();
-            let gt = n2p_nodes::synth::write_scene(&object, &out, &opts, |done, _| {
-                bar.set_position(done as u64)
-            })
-            .with_context(|| format!("writing the scene to {}", out.display()))?;
+            let gt = n2p_nodes::synth::write_scene(&object, &out, &opts, |done, _| bar.set_position(done as u64))
+                .with_context(|| format!("writing the scene to {}", out.display()))?;
             bar.finish_and_clear();
             println!(
                 "wrote {} ({views} views of {size}x{size}) to {} in {:.1} s: mass {:.4} kg, volume {:.6} m^3",
@@ -902,17 +740,11 @@ fn scene_command(cmd: SceneCommand) -> Result<u8> {
             }
             let with_depth = h.views.iter().filter(|v| v.depth.is_some()).count();
             println!("  depth maps: {with_depth} of {}", h.views.len());
-            println!(
-                "  world to field: scale {:.4} (1 field unit = {:.4} world units)",
-                h.transform.scale,
-                1.0 / h.transform.scale
-            );
+            println!("  world to field: scale {:.4} (1 field unit = {:.4} world units)", h.transform.scale, 1.0 / h.transform.scale);
             match &h.ground_truth {
-                Some(gt) => println!(
-                    "  ground truth: mass {} kg (from {})",
-                    gt.mass_kg.map_or("unknown".into(), |m| format!("{m:.4}")),
-                    gt.source
-                ),
+                Some(gt) => {
+                    println!("  ground truth: mass {} kg (from {})", gt.mass_kg.map_or("unknown".into(), |m| format!("{m:.4}")), gt.source)
+                }
                 None => println!("  ground truth: none"),
             }
             if let Some(d) = &h.description {
@@ -926,9 +758,7 @@ fn scene_command(cmd: SceneCommand) -> Result<u8> {
 /// `500M`, `10G`, `1.5GiB`, `123`: decimal units for K/M/G/T, binary for KiB/MiB/GiB/TiB.
 pub fn parse_size(s: &str) -> Option<u64> {
     let s = s.trim();
-    let split = s
-        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
-        .unwrap_or(s.len());
+    let split = s.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(s.len());
     let (num, unit) = s.split_at(split);
     let n: f64 = num.parse().ok()?;
     let mult: f64 = match unit.trim().to_ascii_lowercase().as_str() {
@@ -954,11 +784,7 @@ fn human_bytes(b: u64) -> String {
         v /= 1024.0;
         u += 1;
     }
-    if u == 0 {
-        format!("{b} B")
-    } else {
-        format!("{v:.1} {}", UNITS[u])
-    }
+    if u == 0 { format!("{b} B") } else { format!("{v:.1} {}", UNITS[u]) }
 }
 
 #[cfg(test)]

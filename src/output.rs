@@ -44,29 +44,21 @@ pub struct Json {
 
 impl Json {
     pub fn new() -> Self {
-        Self {
-            out: Mutex::new(std::io::stdout()),
-            last_progress: Mutex::new(HashMap::new()),
-        }
+        Self { out: Mutex::new(std::io::stdout()), last_progress: Mutex::new(HashMap::new()) }
     }
 }
 
 impl EventSink for Json {
     fn event(&self, event: &Event) {
         // Progress is throttled to 10 events a second per node.
-        if let Event::NodeProgress {
-            node, done, total, ..
-        } = event
+        if let Event::NodeProgress { node, done, total, .. } = event
             && done < total
         {
             let Ok(mut last) = self.last_progress.lock() else {
                 return;
             };
             let now = Instant::now();
-            if last
-                .get(node)
-                .is_some_and(|t| now.duration_since(*t) < Duration::from_millis(100))
-            {
+            if last.get(node).is_some_and(|t| now.duration_since(*t) < Duration::from_millis(100)) {
                 return;
             }
             last.insert(node.clone(), now);
@@ -101,27 +93,16 @@ impl Human {
     pub fn new(total_nodes: usize, show_cached: bool) -> Self {
         let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
         let live = tty.then(|| {
-            let multi = MULTI
-                .get_or_init(|| MultiProgress::with_draw_target(ProgressDrawTarget::stderr()))
-                .clone();
+            let multi = MULTI.get_or_init(|| MultiProgress::with_draw_target(ProgressDrawTarget::stderr())).clone();
             let overall = multi.add(ProgressBar::new(total_nodes as u64));
             overall.set_style(
-                ProgressStyle::with_template(
-                    "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} nodes {msg}",
-                )
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} nodes {msg}")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
             );
             overall.enable_steady_tick(Duration::from_millis(120));
-            Live {
-                multi,
-                overall,
-                bars: Mutex::new(HashMap::new()),
-            }
+            Live { multi, overall, bars: Mutex::new(HashMap::new()) }
         });
-        Self {
-            live,
-            verbose_cached: show_cached,
-        }
+        Self { live, verbose_cached: show_cached }
     }
 
     fn line(&self, s: &str) {
@@ -160,14 +141,10 @@ impl EventSink for Human {
                 }
                 self.settle(node);
             }
-            Event::NodeStarted {
-                node, kind, reason, ..
-            } => {
+            Event::NodeStarted { node, kind, reason, .. } => {
                 self.line(&format!("  running  {node} ({kind}): {reason}"));
                 if let Some(l) = &self.live {
-                    let bar = l
-                        .multi
-                        .insert_before(&l.overall, ProgressBar::new_spinner());
+                    let bar = l.multi.insert_before(&l.overall, ProgressBar::new_spinner());
                     bar.set_style(
                         ProgressStyle::with_template("  {spinner} {prefix} {wide_msg} [{elapsed}]")
                             .unwrap_or_else(|_| ProgressStyle::default_spinner()),
@@ -179,12 +156,7 @@ impl EventSink for Human {
                     }
                 }
             }
-            Event::NodeProgress {
-                node,
-                done,
-                total,
-                message,
-            } => {
+            Event::NodeProgress { node, done, total, message } => {
                 if let Some(l) = &self.live
                     && let Ok(bars) = l.bars.lock()
                     && let Some(b) = bars.get(node)
@@ -196,19 +168,11 @@ impl EventSink for Human {
                     }
                 }
             }
-            Event::NodeFinished {
-                node, duration_ms, ..
-            } => {
+            Event::NodeFinished { node, duration_ms, .. } => {
                 self.line(&format!("  done     {node} in {}", human_ms(*duration_ms)));
                 self.settle(node);
             }
-            Event::NodeFailed {
-                node,
-                error,
-                help,
-                retryable,
-                ..
-            } => {
+            Event::NodeFailed { node, error, help, retryable, .. } => {
                 let tag = if *retryable { "retryable" } else { "FAILED" };
                 self.line(&format!("  {tag:<8} {node}: {error}"));
                 if let Some(h) = help {
@@ -221,14 +185,11 @@ impl EventSink for Human {
                 self.settle(node);
             }
             Event::Warning { message } => self.line(&format!("warning: {message}")),
+            Event::NodeNote { .. } => {}
         }
     }
 }
 
 pub fn human_ms(ms: u64) -> String {
-    if ms < 1000 {
-        format!("{ms} ms")
-    } else {
-        format!("{:.1} s", ms as f64 / 1000.0)
-    }
+    if ms < 1000 { format!("{ms} ms") } else { format!("{:.1} s", ms as f64 / 1000.0) }
 }

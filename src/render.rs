@@ -1,8 +1,6 @@
 //! Renders engine diagnostics like rustc, with codespan-reporting.
 
-use codespan_reporting::diagnostic::{
-    Diagnostic as CsDiagnostic, Label as CsLabel, LabelStyle, Severity as CsSeverity,
-};
+use codespan_reporting::diagnostic::{Diagnostic as CsDiagnostic, Label as CsLabel, LabelStyle, Severity as CsSeverity};
 use codespan_reporting::files::SimpleFiles;
 use codespan_reporting::term::termcolor::{ColorChoice, NoColor, StandardStream, WriteColor};
 use codespan_reporting::term::{self, Config};
@@ -17,9 +15,7 @@ pub fn to_string(graph: &SourceFile, overrides: &[SourceFile], diags: &[Diagnost
 
 /// Renders to stderr, coloured when it is a terminal.
 pub fn to_stderr(graph: &SourceFile, overrides: &[SourceFile], diags: &[Diagnostic]) {
-    let choice = if std::io::IsTerminal::is_terminal(&std::io::stderr())
-        && std::env::var_os("NO_COLOR").is_none()
-    {
+    let choice = if std::io::IsTerminal::is_terminal(&std::io::stderr()) && std::env::var_os("NO_COLOR").is_none() {
         ColorChoice::Auto
     } else {
         ColorChoice::Never
@@ -28,18 +24,10 @@ pub fn to_stderr(graph: &SourceFile, overrides: &[SourceFile], diags: &[Diagnost
     emit(&mut w, graph, overrides, diags);
 }
 
-fn emit(
-    w: &mut dyn WriteColor,
-    graph: &SourceFile,
-    overrides: &[SourceFile],
-    diags: &[Diagnostic],
-) {
+fn emit(w: &mut dyn WriteColor, graph: &SourceFile, overrides: &[SourceFile], diags: &[Diagnostic]) {
     let mut files = SimpleFiles::new();
     let graph_id = files.add(graph.name.clone(), graph.text.to_string());
-    let override_ids: Vec<usize> = overrides
-        .iter()
-        .map(|o| files.add(o.name.clone(), o.text.to_string()))
-        .collect();
+    let override_ids: Vec<usize> = overrides.iter().map(|o| files.add(o.name.clone(), o.text.to_string())).collect();
     let config = Config::default();
     for d in diags {
         let severity = match d.severity {
@@ -54,11 +42,7 @@ fn emit(
                     SourceId::Graph => graph_id,
                     SourceId::Override(i) => override_ids.get(i).copied().unwrap_or(graph_id),
                 };
-                let style = if l.primary {
-                    LabelStyle::Primary
-                } else {
-                    LabelStyle::Secondary
-                };
+                let style = if l.primary { LabelStyle::Primary } else { LabelStyle::Secondary };
                 CsLabel::new(style, file, l.span.clone()).with_message(l.message.clone())
             })
             .collect();
@@ -66,11 +50,7 @@ fn emit(
         if let Some(h) = &d.help {
             notes.push(format!("help: {h}"));
         }
-        let cs = CsDiagnostic::new(severity)
-            .with_code(d.code)
-            .with_message(d.message.clone())
-            .with_labels(labels)
-            .with_notes(notes);
+        let cs = CsDiagnostic::new(severity).with_code(d.code).with_message(d.message.clone()).with_labels(labels).with_notes(notes);
         // A rendering failure (a span past the end of a file) falls back to the plain message.
         if term::emit(w, &config, &files, &cs).is_err() {
             let _ = writeln!(w, "{d}");

@@ -15,10 +15,7 @@ pub struct SourceFile {
 
 impl SourceFile {
     pub fn new(name: impl Into<String>, text: impl Into<Arc<str>>) -> Self {
-        Self {
-            name: name.into(),
-            text: text.into(),
-        }
+        Self { name: name.into(), text: text.into() }
     }
 
     /// 1-based line and column (in characters) of a byte offset.
@@ -35,11 +32,7 @@ impl SourceFile {
         let mut offset = 0;
         for (i, l) in self.text.split_inclusive('\n').enumerate() {
             if i + 1 == line {
-                let within: usize = l
-                    .chars()
-                    .take(col.saturating_sub(1))
-                    .map(char::len_utf8)
-                    .sum();
+                let within: usize = l.chars().take(col.saturating_sub(1)).map(char::len_utf8).sum();
                 return offset + within;
             }
             offset += l.len();
@@ -92,43 +85,16 @@ pub struct Diagnostic {
 
 impl Diagnostic {
     pub fn error(code: &'static str, message: impl Into<String>) -> Self {
-        Self {
-            severity: Severity::Error,
-            code,
-            message: message.into(),
-            labels: Vec::new(),
-            notes: Vec::new(),
-            help: None,
-        }
+        Self { severity: Severity::Error, code, message: message.into(), labels: Vec::new(), notes: Vec::new(), help: None }
     }
 
-    pub fn with_primary(
-        mut self,
-        source: SourceId,
-        span: Range<usize>,
-        message: impl Into<String>,
-    ) -> Self {
-        self.labels.push(Label {
-            source,
-            span,
-            message: message.into(),
-            primary: true,
-        });
+    pub fn with_primary(mut self, source: SourceId, span: Range<usize>, message: impl Into<String>) -> Self {
+        self.labels.push(Label { source, span, message: message.into(), primary: true });
         self
     }
 
-    pub fn with_secondary(
-        mut self,
-        source: SourceId,
-        span: Range<usize>,
-        message: impl Into<String>,
-    ) -> Self {
-        self.labels.push(Label {
-            source,
-            span,
-            message: message.into(),
-            primary: false,
-        });
+    pub fn with_secondary(mut self, source: SourceId, span: Range<usize>, message: impl Into<String>) -> Self {
+        self.labels.push(Label { source, span, message: message.into(), primary: false });
         self
     }
 
@@ -155,10 +121,7 @@ impl fmt::Display for Diagnostic {
 }
 
 /// "did you mean" for a misspelt name, if any candidate is close enough.
-pub fn did_you_mean<'a>(
-    given: &str,
-    candidates: impl IntoIterator<Item = &'a str>,
-) -> Option<String> {
+pub fn did_you_mean<'a>(given: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<String> {
     candidates
         .into_iter()
         .map(|c| (strsim::jaro_winkler(given, c), c))
@@ -183,10 +146,7 @@ mod tests {
 
     #[test]
     fn suggests_close_names_only() {
-        assert_eq!(
-            did_you_mean("iteratons", ["iterations", "seed"]),
-            Some("iterations".into())
-        );
+        assert_eq!(did_you_mean("iteratons", ["iterations", "seed"]), Some("iterations".into()));
         assert_eq!(did_you_mean("zzz", ["iterations", "seed"]), None);
     }
 }

@@ -89,10 +89,7 @@ mod tests {
     fn hex_round_trips() {
         let d = Digest::of(b"abc");
         assert_eq!(d.hex().parse::<Digest>(), Ok(d));
-        assert_eq!(
-            d.hex(),
-            "6437b3ac38465133ffb63b75273a8db548c558465d79db03fd359c6cd5bd9d85"
-        );
+        assert_eq!(d.hex(), "6437b3ac38465133ffb63b75273a8db548c558465d79db03fd359c6cd5bd9d85");
         assert!("zz".parse::<Digest>().is_err());
         let big = vec![7u8; 3 << 20];
         assert_eq!(Digest::of_large(&big), Digest::of(&big));

@@ -12,50 +12,16 @@ pub const EVENT_SCHEMA_VERSION: u32 = 1;
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
-    RunStarted {
-        graph: String,
-        nodes: usize,
-    },
-    NodeCached {
-        node: String,
-        kind: String,
-        key: Digest,
-    },
-    NodeStarted {
-        node: String,
-        kind: String,
-        key: Digest,
-        reason: String,
-    },
-    NodeProgress {
-        node: String,
-        done: u64,
-        total: u64,
-        message: String,
-    },
-    NodeFinished {
-        node: String,
-        kind: String,
-        duration_ms: u64,
-        outputs: BTreeMap<String, Digest>,
-    },
-    NodeFailed {
-        node: String,
-        kind: String,
-        error: String,
-        help: Option<String>,
-        retryable: bool,
-    },
-    NodeSkipped {
-        node: String,
-        because: String,
-    },
-    Warning {
-        message: String,
-    },
-    RunFinished {
-        summary: Summary,
-    },
+    RunStarted { graph: String, nodes: usize },
+    NodeCached { node: String, kind: String, key: Digest },
+    NodeStarted { node: String, kind: String, key: Digest, reason: String },
+    NodeProgress { node: String, done: u64, total: u64, message: String },
+    NodeFinished { node: String, kind: String, duration_ms: u64, outputs: BTreeMap<String, Digest> },
+    NodeFailed { node: String, kind: String, error: String, help: Option<String>, retryable: bool },
+    NodeSkipped { node: String, because: String },
+    NodeNote { node: String, message: String },
+    Warning { message: String },
+    RunFinished { summary: Summary },
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -73,6 +39,8 @@ pub struct Summary {
     /// The graph's declared outputs: name to digests (one per foreach item for gathered outputs).
     pub outputs: BTreeMap<String, Vec<Digest>>,
     pub failures: Vec<Failure>,
+    /// Notes nodes left (node, message), from this run or from their cached result.
+    pub notes: Vec<(String, String)>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -15,12 +15,8 @@ use crate::Digest;
 use crate::events::{Event, EventSink, Failure, Summary};
 use crate::graph::ResolvedGraph;
 use crate::key::{Change, KeyComponents};
-use crate::registry::{
-    Artifact, Determinism, NodeContext, NodeError, ProgressSink, Registry, Resource,
-};
-use crate::store::{
-    ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, Store, StoreError,
-};
+use crate::registry::{Artifact, Determinism, NodeContext, NodeError, ProgressSink, Registry, Resource};
+use crate::store::{ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, Store, StoreError};
 
 #[derive(Debug, Clone)]
 pub struct ExecOptions {
@@ -53,10 +49,7 @@ enum State {
     Waiting,
     Ready,
     Running,
-    Done {
-        outputs: BTreeMap<String, OutputRecord>,
-        ran: bool,
-    },
+    Done { outputs: BTreeMap<String, OutputRecord>, ran: bool },
     Failed,
     Skipped(String),
 }
@@ -80,6 +73,7 @@ enum JobResult {
         outputs: BTreeMap<String, OutputRecord>,
         duration_ms: u64,
         from_cache: bool,
+        notes: Vec<String>,
     },
     Failed {
         node: usize,
@@ -99,12 +93,7 @@ struct Forward<'a>(&'a dyn EventSink);
 
 impl ProgressSink for Forward<'_> {
     fn progress(&self, node: &str, done: u64, total: u64, message: &str) {
-        self.0.event(&Event::NodeProgress {
-            node: node.to_string(),
-            done,
-            total,
-            message: message.to_string(),
-        });
+        self.0.event(&Event::NodeProgress { node: node.to_string(), done, total, message: message.to_string() });
     }
 }
 
@@ -119,10 +108,7 @@ pub fn execute(
     events: &dyn EventSink,
 ) -> Result<(Summary, RunRecord), StoreError> {
     let started = Instant::now();
-    events.event(&Event::RunStarted {
-        graph: graph.name.clone(),
-        nodes: graph.nodes.len(),
-    });
+    events.event(&Event::RunStarted { graph: graph.name.clone(), nodes: graph.nodes.len() });
     let n = graph.nodes.len();
     let dependents = graph.dependents();
     // Ready nodes start in the order the graph file declares them.
@@ -134,6 +120,7 @@ pub fn execute(
     let mut rerun_for_missing: HashMap<usize, usize> = HashMap::new();
     let mut halted: HashMap<Option<String>, String> = HashMap::new();
     let mut failures = Vec::new();
+    let mut notes: Vec<(String, String)> = Vec::new();
     let mut ready: BTreeSet<(usize, usize)> = BTreeSet::new();
     for i in 0..n {
         if graph.nodes[i].inputs.values().all(Vec::is_empty) {
@@ -218,26 +205,20 @@ pub fn execute(
                     && !is_forced
                     && let Some(rec) = store.get_action(&key)?
                 {
-                    let complete = schema
-                        .outputs
-                        .iter()
-                        .all(|o| rec.outputs.contains_key(&o.name));
+                    let complete = schema.outputs.iter().all(|o| rec.outputs.contains_key(&o.name));
                     let mut present = true;
                     for o in rec.outputs.values() {
                         present &= store.has_blob(&o.digest)?;
                     }
                     if complete && present {
-                        events.event(&Event::NodeCached {
-                            node: node.id.clone(),
-                            kind: node.kind.clone(),
-                            key,
-                        });
+                        events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key });
+                        for n in &rec.notes {
+                            events.event(&Event::NodeNote { node: node.id.clone(), message: n.clone() });
+                            notes.push((node.id.clone(), n.clone()));
+                        }
                         reasons[i] = ("key unchanged".into(), Vec::new());
                         keys[i] = Some((key, components));
-                        state[i] = State::Done {
-                            outputs: rec.outputs,
-                            ran: false,
-                        };
+                        state[i] = State::Done { outputs: rec.outputs, ran: false };
                         release(&mut state, &mut ready, &position, graph, &dependents[i]);
                         continue;
                     }
@@ -261,16 +242,7 @@ pub fn execute(
                 state[i] = State::Running;
                 *running.entry(res).or_default() += 1;
                 let recheck = schema.determinism != Determinism::Volatile && !is_forced;
-                if pools[&res]
-                    .send(Job {
-                        node: i,
-                        key,
-                        components,
-                        recheck,
-                        inputs,
-                    })
-                    .is_err()
-                {
+                if pools[&res].send(Job { node: i, key, components, recheck, inputs }).is_err() {
                     break;
                 }
             }
@@ -286,12 +258,7 @@ pub fn execute(
             if let JobResult::Started { node: i } = result {
                 let node = &graph.nodes[i];
                 let key = keys[i].as_ref().map_or(Digest([0; 32]), |k| k.0);
-                events.event(&Event::NodeStarted {
-                    node: node.id.clone(),
-                    kind: node.kind.clone(),
-                    key,
-                    reason: reasons[i].0.clone(),
-                });
+                events.event(&Event::NodeStarted { node: node.id.clone(), kind: node.kind.clone(), key, reason: reasons[i].0.clone() });
                 continue;
             }
             let node_of = |r: &JobResult| match r {
@@ -307,24 +274,16 @@ pub fn execute(
                 *running.entry(kind.schema().resource).or_default() -= 1;
             }
             match result {
-                JobResult::Done {
-                    outputs,
-                    duration_ms,
-                    from_cache,
-                    ..
-                } => {
+                JobResult::Done { outputs, duration_ms, from_cache, notes: node_notes, .. } => {
+                    for n in node_notes {
+                        events.event(&Event::NodeNote { node: node.id.clone(), message: n.clone() });
+                        notes.push((node.id.clone(), n));
+                    }
                     let digests = outputs.iter().map(|(k, o)| (k.clone(), o.digest)).collect();
                     if from_cache {
                         let key = keys[i].as_ref().map(|k| k.0).unwrap_or(Digest([0; 32]));
-                        events.event(&Event::NodeCached {
-                            node: node.id.clone(),
-                            kind: node.kind.clone(),
-                            key,
-                        });
-                        reasons[i] = (
-                            "computed meanwhile by another n2p process sharing the cache".into(),
-                            Vec::new(),
-                        );
+                        events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key });
+                        reasons[i] = ("computed meanwhile by another n2p process sharing the cache".into(), Vec::new());
                     } else {
                         events.event(&Event::NodeFinished {
                             node: node.id.clone(),
@@ -333,10 +292,7 @@ pub fn execute(
                             outputs: digests,
                         });
                     }
-                    state[i] = State::Done {
-                        outputs,
-                        ran: !from_cache,
-                    };
+                    state[i] = State::Done { outputs, ran: !from_cache };
                     release(&mut state, &mut ready, &position, graph, &dependents[i]);
                 }
                 JobResult::InputMissing { producer, .. } => {
@@ -346,23 +302,10 @@ pub fn execute(
                             graph.nodes[producer].id,
                             store.location()
                         ));
-                        fail(
-                            i,
-                            error,
-                            graph,
-                            &mut state,
-                            &dependents,
-                            &mut halted,
-                            &mut failures,
-                            opts.keep_going,
-                            events,
-                        );
+                        fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
                         continue;
                     }
-                    warn!(
-                        "output of `{}` is missing from the cache; running it again for `{}`",
-                        graph.nodes[producer].id, node.id
-                    );
+                    warn!("output of `{}` is missing from the cache; running it again for `{}`", graph.nodes[producer].id, node.id);
                     rerun_for_missing.insert(producer, i);
                     forced.insert(producer);
                     state[producer] = State::Ready;
@@ -370,38 +313,15 @@ pub fn execute(
                     state[i] = State::Waiting;
                 }
                 JobResult::Started { .. } => {}
-                JobResult::Failed {
-                    error: NodeError::Cancelled,
-                    ..
-                } => {
+                JobResult::Failed { error: NodeError::Cancelled, .. } => {
                     skip(&mut state, i, "cancelled", events, &node.id);
                 }
                 JobResult::Failed { error, .. } => {
-                    fail(
-                        i,
-                        error,
-                        graph,
-                        &mut state,
-                        &dependents,
-                        &mut halted,
-                        &mut failures,
-                        opts.keep_going,
-                        events,
-                    );
+                    fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
                 }
                 JobResult::Store { error, .. } => {
                     let error = NodeError::failed(format!("cache error: {error}"));
-                    fail(
-                        i,
-                        error,
-                        graph,
-                        &mut state,
-                        &dependents,
-                        &mut halted,
-                        &mut failures,
-                        opts.keep_going,
-                        events,
-                    );
+                    fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
                 }
             }
         }
@@ -416,21 +336,13 @@ pub fn execute(
             let why = if cancelled {
                 "cancelled".to_string()
             } else {
-                halted
-                    .get(&graph.nodes[i].group)
-                    .cloned()
-                    .unwrap_or_else(|| "not reached".into())
+                halted.get(&graph.nodes[i].group).cloned().unwrap_or_else(|| "not reached".into())
             };
             skip(&mut state, i, &why, events, &graph.nodes[i].id);
         }
     }
 
-    let mut summary = Summary {
-        graph: graph.name.clone(),
-        cancelled,
-        failures,
-        ..Default::default()
-    };
+    let mut summary = Summary { graph: graph.name.clone(), cancelled, failures, notes, ..Default::default() };
     let mut records = Vec::with_capacity(n);
     for i in 0..n {
         let node = &graph.nodes[i];
@@ -439,31 +351,15 @@ pub fn execute(
             State::Done { outputs, ran } => {
                 if *ran {
                     summary.ran += 1;
-                    let same = prev.is_some_and(|p| {
-                        outputs
-                            .iter()
-                            .all(|(k, o)| p.outputs.get(k) == Some(&o.digest))
-                    });
-                    if same
-                        && registry
-                            .get(&node.kind)
-                            .is_some_and(|k| k.schema().determinism == Determinism::Volatile)
-                    {
+                    let same = prev.is_some_and(|p| outputs.iter().all(|(k, o)| p.outputs.get(k) == Some(&o.digest)));
+                    if same && registry.get(&node.kind).is_some_and(|k| k.schema().determinism == Determinism::Volatile) {
                         summary.ran_unchanged += 1;
                     }
                 } else {
                     summary.cached += 1;
                 }
-                let status = if *ran {
-                    NodeStatus::Ran
-                } else {
-                    NodeStatus::Cached
-                };
-                (
-                    status,
-                    outputs.iter().map(|(k, o)| (k.clone(), o.digest)).collect(),
-                    reasons[i].0.clone(),
-                )
+                let status = if *ran { NodeStatus::Ran } else { NodeStatus::Cached };
+                (status, outputs.iter().map(|(k, o)| (k.clone(), o.digest)).collect(), reasons[i].0.clone())
             }
             State::Failed => {
                 summary.failed += 1;
@@ -473,31 +369,15 @@ pub fn execute(
                 summary.skipped += 1;
                 (NodeStatus::Skipped, BTreeMap::new(), why.clone())
             }
-            State::Waiting | State::Ready | State::Running => {
-                (NodeStatus::Skipped, BTreeMap::new(), "not reached".into())
-            }
+            State::Waiting | State::Ready | State::Running => (NodeStatus::Skipped, BTreeMap::new(), "not reached".into()),
         };
         // A node that did not complete keeps its previous outputs in the record, so GC goes on
         // protecting them.
         let (key, components, outputs) = match (status, prev) {
-            (NodeStatus::Failed | NodeStatus::Skipped, Some(p)) => {
-                (p.key, p.components.clone(), p.outputs.clone())
-            }
-            _ => (
-                keys[i].as_ref().map(|k| k.0),
-                keys[i].as_ref().map(|k| k.1.clone()),
-                outputs,
-            ),
+            (NodeStatus::Failed | NodeStatus::Skipped, Some(p)) => (p.key, p.components.clone(), p.outputs.clone()),
+            _ => (keys[i].as_ref().map(|k| k.0), keys[i].as_ref().map(|k| k.1.clone()), outputs),
         };
-        records.push(NodeRunRecord {
-            id: node.id.clone(),
-            status,
-            key,
-            components,
-            outputs,
-            reason,
-            changes: reasons[i].1.clone(),
-        });
+        records.push(NodeRunRecord { id: node.id.clone(), status, key, components, outputs, reason, changes: reasons[i].1.clone() });
     }
     summary.retryable_failures = summary.failures.iter().filter(|f| f.retryable).count();
     for (name, refs) in &graph.outputs {
@@ -514,33 +394,19 @@ pub fn execute(
     let record = RunRecord {
         graph: graph.name.clone(),
         nodes: records,
-        finished_unix: SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs()),
+        finished_unix: SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs()),
     };
     store.put_run(&record)?;
-    events.event(&Event::RunFinished {
-        summary: summary.clone(),
-    });
+    events.event(&Event::RunFinished { summary: summary.clone() });
     Ok((summary, record))
 }
 
-fn release(
-    state: &mut [State],
-    ready: &mut BTreeSet<(usize, usize)>,
-    position: &[usize],
-    graph: &ResolvedGraph,
-    dependents: &[usize],
-) {
+fn release(state: &mut [State], ready: &mut BTreeSet<(usize, usize)>, position: &[usize], graph: &ResolvedGraph, dependents: &[usize]) {
     for &d in dependents {
         if state[d] != State::Waiting {
             continue;
         }
-        let all_done = graph.nodes[d]
-            .inputs
-            .values()
-            .flatten()
-            .all(|r| matches!(state[r.node], State::Done { .. }));
+        let all_done = graph.nodes[d].inputs.values().flatten().all(|r| matches!(state[r.node], State::Done { .. }));
         if all_done {
             state[d] = State::Ready;
             ready.insert((position[d], d));
@@ -550,10 +416,7 @@ fn release(
 
 fn skip(state: &mut [State], i: usize, why: &str, events: &dyn EventSink, id: &str) {
     state[i] = State::Skipped(why.to_string());
-    events.event(&Event::NodeSkipped {
-        node: id.to_string(),
-        because: why.to_string(),
-    });
+    events.event(&Event::NodeSkipped { node: id.to_string(), because: why.to_string() });
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -581,12 +444,7 @@ fn fail(
         help: help.clone(),
         retryable,
     });
-    failures.push(Failure {
-        node: node.id.clone(),
-        error: message,
-        help,
-        retryable,
-    });
+    failures.push(Failure { node: node.id.clone(), error: message, help, retryable });
     state[i] = State::Failed;
     let mut stack = dependents[i].clone();
     while let Some(d) = stack.pop() {
@@ -597,12 +455,9 @@ fn fail(
         }
     }
     if !keep_going {
-        halted.entry(node.group.clone()).or_insert_with(|| {
-            format!(
-                "stopped after `{}` failed (use --keep-going to run the rest)",
-                node.id
-            )
-        });
+        halted
+            .entry(node.group.clone())
+            .or_insert_with(|| format!("stopped after `{}` failed (use --keep-going to run the rest)", node.id));
     }
 }
 
@@ -618,27 +473,20 @@ fn explain_run(
     previous: Option<&RunRecord>,
 ) -> (String, Vec<Change>) {
     let node = &graph.nodes[i];
-    let changes = previous
-        .and_then(|p| p.node(&node.id))
-        .and_then(|p| p.components.as_ref())
-        .map(|old| components.changes_since(old));
-    let described = changes
-        .as_ref()
-        .map(|c| describe_changes(c, i, graph))
-        .unwrap_or_default();
+    let changes = previous.and_then(|p| p.node(&node.id)).and_then(|p| p.components.as_ref()).map(|old| components.changes_since(old));
+    let described = changes.as_ref().map(|c| describe_changes(c, i, graph)).unwrap_or_default();
     let reason = if refreshed {
         "forced by --refresh".to_string()
     } else if let Some(consumer) = missing_for {
-        format!(
-            "its cached output was missing or corrupt and `{}` needs it",
-            graph.nodes[consumer].id
-        )
+        format!("its cached output was missing or corrupt and `{}` needs it", graph.nodes[consumer].id)
     } else if determinism == Determinism::Volatile {
         "volatile: reads data outside the cache, so it runs every time".to_string()
     } else {
         match &changes {
             None => "no earlier run of this node: nothing cached for its key".to_string(),
-            Some(c) if c.is_empty() => "its key is unchanged but the cached result is gone (evicted, corrupt or never finished)".to_string(),
+            Some(c) if c.is_empty() => {
+                "its key is unchanged but the cached result is gone (evicted, corrupt or never finished)".to_string()
+            }
             Some(_) => described,
         }
     };
@@ -655,20 +503,9 @@ pub fn describe_changes(changes: &[Change], i: usize, graph: &ResolvedGraph) -> 
                 let producers: Vec<String> = node
                     .inputs
                     .get(port)
-                    .map(|refs| {
-                        refs.iter()
-                            .map(|r| format!("`{}`", graph.nodes[r.node].id))
-                            .collect()
-                    })
+                    .map(|refs| refs.iter().map(|r| format!("`{}`", graph.nodes[r.node].id)).collect())
                     .unwrap_or_default();
-                if producers.is_empty() {
-                    c.to_string()
-                } else {
-                    format!(
-                        "input `{port}` has new content from {}",
-                        producers.join(", ")
-                    )
-                }
+                if producers.is_empty() { c.to_string() } else { format!("input `{port}` has new content from {}", producers.join(", ")) }
             }
             other => other.to_string(),
         })
@@ -689,10 +526,7 @@ fn run_job(
     let i = job.node;
     let _span = info_span!("node", id = %node.id, kind = %node.kind).entered();
     let Some(kind) = registry.get(&node.kind) else {
-        return JobResult::Failed {
-            node: i,
-            error: NodeError::failed(format!("unknown node kind `{}`", node.kind)),
-        };
+        return JobResult::Failed { node: i, error: NodeError::failed(format!("unknown node kind `{}`", node.kind)) };
     };
     let schema = kind.schema();
     let _lock = match store.lock_key(&job.key) {
@@ -701,18 +535,8 @@ fn run_job(
     };
     if job.recheck {
         match store.get_action(&job.key) {
-            Ok(Some(rec))
-                if rec
-                    .outputs
-                    .values()
-                    .all(|o| store.has_blob(&o.digest).unwrap_or(false)) =>
-            {
-                return JobResult::Done {
-                    node: i,
-                    outputs: rec.outputs,
-                    duration_ms: 0,
-                    from_cache: true,
-                };
+            Ok(Some(rec)) if rec.outputs.values().all(|o| store.has_blob(&o.digest).unwrap_or(false)) => {
+                return JobResult::Done { node: i, outputs: rec.outputs, duration_ms: 0, from_cache: true, notes: rec.notes };
             }
             Ok(_) => {}
             Err(error) => return JobResult::Store { node: i, error },
@@ -723,16 +547,9 @@ fn run_job(
         let mut arts = Vec::with_capacity(recs.len());
         for (producer, rec) in recs {
             match store.get_blob(&rec.digest) {
-                Ok(Some(bytes)) => arts.push(Artifact {
-                    ty: rec.ty.clone(),
-                    digest: rec.digest,
-                    bytes: bytes.into(),
-                }),
+                Ok(Some(bytes)) => arts.push(Artifact { ty: rec.ty.clone(), digest: rec.digest, bytes: bytes.into() }),
                 Ok(None) => {
-                    return JobResult::InputMissing {
-                        node: i,
-                        producer: *producer,
-                    };
+                    return JobResult::InputMissing { node: i, producer: *producer };
                 }
                 Err(error) => return JobResult::Store { node: i, error },
             }
@@ -766,10 +583,7 @@ fn run_job(
         if schema.find_output(name).is_none() {
             return JobResult::Failed {
                 node: i,
-                error: NodeError::failed(format!(
-                    "node kind `{}` produced output `{name}`, which it does not declare",
-                    node.kind
-                )),
+                error: NodeError::failed(format!("node kind `{}` produced output `{name}`, which it does not declare", node.kind)),
             };
         }
     }
@@ -778,40 +592,27 @@ fn run_job(
         let Some(bytes) = produced.get(&spec.name) else {
             return JobResult::Failed {
                 node: i,
-                error: NodeError::failed(format!(
-                    "node kind `{}` did not produce its output `{}`",
-                    node.kind, spec.name
-                )),
+                error: NodeError::failed(format!("node kind `{}` did not produce its output `{}`", node.kind, spec.name)),
             };
         };
         match store.put_blob(bytes) {
             Ok(digest) => {
-                outputs.insert(
-                    spec.name.clone(),
-                    OutputRecord {
-                        digest,
-                        ty: spec.ty.clone(),
-                        size: bytes.len() as u64,
-                    },
-                );
+                outputs.insert(spec.name.clone(), OutputRecord { digest, ty: spec.ty.clone(), size: bytes.len() as u64 });
             }
             Err(error) => return JobResult::Store { node: i, error },
         }
     }
+    let notes = ctx.take_notes();
     let record = ActionRecord {
         key: job.key,
         components: job.components,
         determinism: schema.determinism,
         outputs: outputs.clone(),
         duration_ms,
+        notes: notes.clone(),
     };
     if let Err(error) = store.put_action(&record) {
         return JobResult::Store { node: i, error };
     }
-    JobResult::Done {
-        node: i,
-        outputs,
-        duration_ms,
-        from_cache: false,
-    }
+    JobResult::Done { node: i, outputs, duration_ms, from_cache: false, notes }
 }

@@ -46,23 +46,12 @@ impl ResolvedGraph {
     /// Nodes matching a user-given name: an exact id, or the last segments of ids (`nerf`
     /// matches `scenes/a/nerf` and `scenes/b/nerf`).
     pub fn matching(&self, pattern: &str) -> Vec<usize> {
-        let exact: Vec<usize> = self
-            .nodes
-            .iter()
-            .enumerate()
-            .filter(|(_, n)| n.id == pattern)
-            .map(|(i, _)| i)
-            .collect();
+        let exact: Vec<usize> = self.nodes.iter().enumerate().filter(|(_, n)| n.id == pattern).map(|(i, _)| i).collect();
         if !exact.is_empty() {
             return exact;
         }
         let suffix = format!("/{pattern}");
-        self.nodes
-            .iter()
-            .enumerate()
-            .filter(|(_, n)| n.id.ends_with(&suffix))
-            .map(|(i, _)| i)
-            .collect()
+        self.nodes.iter().enumerate().filter(|(_, n)| n.id.ends_with(&suffix)).map(|(i, _)| i).collect()
     }
 
     /// Direct dependents of every node.
@@ -95,10 +84,7 @@ pub fn required_files(file: &GraphFile, overrides: &[SourceFile], base_dir: &Pat
 }
 
 fn split_file(dataset: &str) -> String {
-    Path::new(dataset)
-        .join("splits.json")
-        .to_string_lossy()
-        .into_owned()
+    Path::new(dataset).join("splits.json").to_string_lossy().into_owned()
 }
 
 /// Resolves a parsed graph. `files` holds the text of every path [`required_files`] named, or
@@ -111,22 +97,12 @@ pub fn resolve(
     files: &BTreeMap<String, Result<String, String>>,
 ) -> Result<ResolvedGraph, Vec<Diagnostic>> {
     let (params, mut diags) = graph_params(file, overrides, base_dir);
-    let mut r = Resolver {
-        registry,
-        base_dir,
-        diags: Vec::new(),
-        nodes: Vec::new(),
-        decls: Vec::new(),
-    };
+    let mut r = Resolver { registry, base_dir, diags: Vec::new(), nodes: Vec::new(), decls: Vec::new() };
     r.diags.append(&mut diags);
 
     // Top-level node ids, then foreach ids, must be unique.
     let mut seen: HashMap<&str, &Span> = HashMap::new();
-    let scope_ids = file
-        .nodes
-        .iter()
-        .map(|n| &n.id)
-        .chain(file.foreach.iter().map(|f| &f.id));
+    let scope_ids = file.nodes.iter().map(|n| &n.id).chain(file.foreach.iter().map(|f| &f.id));
     for id in scope_ids {
         if let Some(first) = seen.get(id.value.as_str()) {
             r.diags.push(
@@ -139,17 +115,8 @@ pub fn resolve(
         }
     }
 
-    let top: Vec<usize> = file
-        .nodes
-        .iter()
-        .map(|d| r.add_node(d, d.id.value.clone(), None, &params))
-        .collect();
-    let top_scope: HashMap<&str, usize> = file
-        .nodes
-        .iter()
-        .zip(&top)
-        .map(|(d, i)| (d.id.value.as_str(), *i))
-        .collect();
+    let top: Vec<usize> = file.nodes.iter().map(|d| r.add_node(d, d.id.value.clone(), None, &params)).collect();
+    let top_scope: HashMap<&str, usize> = file.nodes.iter().zip(&top).map(|(d, i)| (d.id.value.as_str(), *i)).collect();
 
     let mut instances: HashMap<&str, Vec<HashMap<&str, usize>>> = HashMap::new();
     // For each node inside a foreach: which foreach and which item's scope it resolves names in.
@@ -159,16 +126,9 @@ pub fn resolve(
         for d in &f.nodes {
             if let Some(first) = inner_seen.get(d.id.value.as_str()) {
                 r.diags.push(
-                    Diagnostic::error(
-                        "E0010",
-                        format!("duplicate id `{}` in foreach `{}`", d.id.value, f.id.value),
-                    )
-                    .at(d.id.span.clone(), "declared again here")
-                    .with_secondary(
-                        SourceId::Graph,
-                        (*first).clone(),
-                        "first declared here",
-                    ),
+                    Diagnostic::error("E0010", format!("duplicate id `{}` in foreach `{}`", d.id.value, f.id.value))
+                        .at(d.id.span.clone(), "declared again here")
+                        .with_secondary(SourceId::Graph, (*first).clone(), "first declared here"),
                 );
             } else {
                 inner_seen.insert(&d.id.value, &d.id.span);
@@ -182,12 +142,7 @@ pub fn resolve(
             scoped.insert(f.var.value.clone(), Value::Str(item.clone()));
             let mut scope = HashMap::new();
             for d in &f.nodes {
-                let idx = r.add_node(
-                    d,
-                    format!("{group}/{}", d.id.value),
-                    Some(group.clone()),
-                    &scoped,
-                );
+                let idx = r.add_node(d, format!("{group}/{}", d.id.value), Some(group.clone()), &scoped);
                 scope.insert(d.id.value.as_str(), idx);
                 scope_of.insert(idx, (f.id.value.as_str(), item_index));
             }
@@ -199,9 +154,7 @@ pub fn resolve(
     // Wire inputs now that every node exists.
     for idx in 0..r.nodes.len() {
         let decl = r.decls[idx];
-        let local = scope_of
-            .get(&idx)
-            .and_then(|(fid, item)| instances.get(fid).and_then(|s| s.get(*item)));
+        let local = scope_of.get(&idx).and_then(|(fid, item)| instances.get(fid).and_then(|s| s.get(*item)));
         r.wire(idx, decl, local, &top_scope, &instances);
     }
 
@@ -232,11 +185,8 @@ pub fn resolve(
                 let mut members: Vec<usize> = scc.iter().map(|n| g[*n]).collect();
                 members.sort_unstable();
                 let names: Vec<&str> = members.iter().map(|m| r.nodes[*m].id.as_str()).collect();
-                let mut diag = Diagnostic::error(
-                    "E0011",
-                    format!("the graph has a cycle through {}", names.join(", ")),
-                )
-                .with_help("a graph must be acyclic: remove one of the inputs on the cycle");
+                let mut diag = Diagnostic::error("E0011", format!("the graph has a cycle through {}", names.join(", ")))
+                    .with_help("a graph must be acyclic: remove one of the inputs on the cycle");
                 for (k, m) in members.iter().enumerate() {
                     let span = r.decls[*m].id.span.clone();
                     diag = if k == 0 {
@@ -252,12 +202,7 @@ pub fn resolve(
     };
 
     if r.diags.is_empty() {
-        Ok(ResolvedGraph {
-            name: file.name.value.clone(),
-            nodes: r.nodes,
-            order,
-            outputs,
-        })
+        Ok(ResolvedGraph { name: file.name.value.clone(), nodes: r.nodes, order, outputs })
     } else {
         let mut unique: Vec<Diagnostic> = Vec::new();
         for d in r.diags {
@@ -270,31 +215,18 @@ pub fn resolve(
 }
 
 /// Effective graph parameters: defaults, then `--set` overrides.
-fn graph_params(
-    file: &GraphFile,
-    overrides: &[SourceFile],
-    base_dir: &Path,
-) -> (BTreeMap<String, Value>, Vec<Diagnostic>) {
+fn graph_params(file: &GraphFile, overrides: &[SourceFile], base_dir: &Path) -> (BTreeMap<String, Value>, Vec<Diagnostic>) {
     let mut diags = Vec::new();
     let mut values = BTreeMap::new();
     for p in &file.params {
         if let Some(d) = &p.default {
-            match literal(&d.value)
-                .ok_or_else(|| "a default must be a literal".to_string())
-                .and_then(|v| coerce_value(&v, &p.ty))
-            {
+            match literal(&d.value).ok_or_else(|| "a default must be a literal".to_string()).and_then(|v| coerce_value(&v, &p.ty)) {
                 Ok(v) => {
                     values.insert(p.name.value.clone(), resolve_path(v, &p.ty, base_dir));
                 }
                 Err(e) => diags.push(
-                    Diagnostic::error(
-                        "E0005",
-                        format!(
-                            "default of graph parameter `{}` is invalid: {e}",
-                            p.name.value
-                        ),
-                    )
-                    .at(d.span.clone(), format!("expected {}", p.ty.name())),
+                    Diagnostic::error("E0005", format!("default of graph parameter `{}` is invalid: {e}", p.name.value))
+                        .at(d.span.clone(), format!("expected {}", p.ty.name())),
                 ),
             }
         }
@@ -303,23 +235,21 @@ fn graph_params(
         let src = SourceId::Override(i);
         let text: &str = &o.text;
         let Some((name, raw)) = text.split_once('=') else {
-            diags.push(
-                Diagnostic::error(
-                    "E0012",
-                    format!("`--set {text}` is not of the form name=value"),
-                )
-                .with_primary(src, 0..text.len(), "expected name=value"),
-            );
+            diags.push(Diagnostic::error("E0012", format!("`--set {text}` is not of the form name=value")).with_primary(
+                src,
+                0..text.len(),
+                "expected name=value",
+            ));
             continue;
         };
         let name_span = 0..name.len();
         let value_span = name.len() + 1..text.len();
         let Some(decl) = file.params.iter().find(|p| p.name.value == name) else {
-            let mut diag = Diagnostic::error(
-                "E0012",
-                format!("graph `{}` has no parameter `{name}`", file.name.value),
-            )
-            .with_primary(src, name_span, "unknown parameter");
+            let mut diag = Diagnostic::error("E0012", format!("graph `{}` has no parameter `{name}`", file.name.value)).with_primary(
+                src,
+                name_span,
+                "unknown parameter",
+            );
             if let Some(s) = did_you_mean(name, file.params.iter().map(|p| p.name.value.as_str())) {
                 diag = diag.with_help(format!("did you mean `{s}`?"));
             } else if file.params.is_empty() {
@@ -335,13 +265,11 @@ fn graph_params(
             Ok(v) => {
                 values.insert(name.to_string(), resolve_path(v, &decl.ty, base_dir));
             }
-            Err(e) => diags.push(
-                Diagnostic::error("E0005", format!("`--set {name}`: {e}")).with_primary(
-                    src,
-                    value_span,
-                    format!("expected {}", decl.ty.name()),
-                ),
-            ),
+            Err(e) => diags.push(Diagnostic::error("E0005", format!("`--set {name}`: {e}")).with_primary(
+                src,
+                value_span,
+                format!("expected {}", decl.ty.name()),
+            )),
         }
     }
     (values, diags)
@@ -349,13 +277,8 @@ fn graph_params(
 
 /// An override's text as a value of the declared type; strings may be written without quotes.
 fn parse_override(raw: &str, ty: &ParamType) -> Result<Value, String> {
-    let parsed = crate::dsl::spanned::parse(raw)
-        .ok()
-        .and_then(|v| literal(&v.value));
-    let stringy = matches!(
-        ty,
-        ParamType::Str | ParamType::Path | ParamType::Choice { .. }
-    );
+    let parsed = crate::dsl::spanned::parse(raw).ok().and_then(|v| literal(&v.value));
+    let stringy = matches!(ty, ParamType::Str | ParamType::Path | ParamType::Choice { .. });
     match parsed {
         Some(Value::Str(s)) if stringy => coerce_value(&Value::Str(s), ty),
         _ if stringy => coerce_value(&Value::Str(raw.to_string()), ty),
@@ -366,15 +289,8 @@ fn parse_override(raw: &str, ty: &ParamType) -> Result<Value, String> {
 
 fn resolve_path(v: Value, ty: &ParamType, base_dir: &Path) -> Value {
     match (ty, v) {
-        (ParamType::Path, Value::Str(s)) => {
-            Value::Str(base_dir.join(s).to_string_lossy().into_owned())
-        }
-        (ParamType::List { item }, Value::List(items)) => Value::List(
-            items
-                .into_iter()
-                .map(|v| resolve_path(v, item, base_dir))
-                .collect(),
-        ),
+        (ParamType::Path, Value::Str(s)) => Value::Str(base_dir.join(s).to_string_lossy().into_owned()),
+        (ParamType::List { item }, Value::List(items)) => Value::List(items.into_iter().map(|v| resolve_path(v, item, base_dir)).collect()),
         (_, v) => v,
     }
 }
@@ -388,12 +304,9 @@ pub fn coerce_value(v: &Value, ty: &ParamType) -> Result<Value, String> {
         (ParamType::Float { .. }, Value::Float(_)) => v.clone(),
         (ParamType::Float { .. }, Value::Int(i)) => Value::Float(*i as f64),
         (ParamType::Str | ParamType::Path | ParamType::Choice { .. }, Value::Str(_)) => v.clone(),
-        (ParamType::List { item }, Value::List(items)) => Value::List(
-            items
-                .iter()
-                .map(|i| coerce_value(i, item))
-                .collect::<Result<_, _>>()?,
-        ),
+        (ParamType::List { item }, Value::List(items)) => {
+            Value::List(items.iter().map(|i| coerce_value(i, item)).collect::<Result<_, _>>()?)
+        }
         _ => return Err(format!("expected {}, found {}", ty.name(), value_kind(v))),
     };
     ty.check_range(&out)?;
@@ -411,28 +324,19 @@ fn value_kind(v: &Value) -> &'static str {
 }
 
 /// Evaluates a parameter expression: a literal, `Param("name")`, or `Fmt("{a}/{b}")`.
-fn eval_expr(
-    v: &Spanned<RonValue>,
-    params: &BTreeMap<String, Value>,
-    ty: &ParamType,
-    base_dir: &Path,
-) -> Result<Value, Diagnostic> {
+fn eval_expr(v: &Spanned<RonValue>, params: &BTreeMap<String, Value>, ty: &ParamType, base_dir: &Path) -> Result<Value, Diagnostic> {
     let value = match &v.value {
         RonValue::Tuple(Some(n), args) if n.value == "Param" => {
             let Some(RonValue::Str(name)) = args.first().map(|a| &a.value) else {
-                return Err(Diagnostic::error(
-                    "E0006",
-                    "`Param` takes the parameter's name as a string",
-                )
-                .at(v.span.clone(), "expected `Param(\"name\")`"));
+                return Err(Diagnostic::error("E0006", "`Param` takes the parameter's name as a string")
+                    .at(v.span.clone(), "expected `Param(\"name\")`"));
             };
             match params.get(name) {
                 // Graph parameters of type Path are already resolved.
                 Some(p) => return coerce_value(p, ty).map_err(|e| type_error(v, ty, &e)),
                 None => {
-                    let mut diag =
-                        Diagnostic::error("E0006", format!("unknown graph parameter `{name}`"))
-                            .at(v.span.clone(), "not declared in `params`");
+                    let mut diag = Diagnostic::error("E0006", format!("unknown graph parameter `{name}`"))
+                        .at(v.span.clone(), "not declared in `params`");
                     if let Some(s) = did_you_mean(name, params.keys().map(String::as_str)) {
                         diag = diag.with_help(format!("did you mean `{s}`?"));
                     }
@@ -442,13 +346,11 @@ fn eval_expr(
         }
         RonValue::Tuple(Some(n), args) if n.value == "Fmt" => {
             let Some(RonValue::Str(template)) = args.first().map(|a| &a.value) else {
-                return Err(Diagnostic::error("E0006", "`Fmt` takes a template string")
-                    .at(v.span.clone(), "expected `Fmt(\"{a}/{b}\")`"));
+                return Err(Diagnostic::error("E0006", "`Fmt` takes a template string").at(v.span.clone(), "expected `Fmt(\"{a}/{b}\")`"));
             };
             Value::Str(format_template(template, params).map_err(|name| {
                 let mut diag =
-                    Diagnostic::error("E0006", format!("`Fmt` names unknown parameter `{name}`"))
-                        .at(v.span.clone(), "in this template");
+                    Diagnostic::error("E0006", format!("`Fmt` names unknown parameter `{name}`")).at(v.span.clone(), "in this template");
                 if let Some(s) = did_you_mean(&name, params.keys().map(String::as_str)) {
                     diag = diag.with_help(format!("did you mean `{s}`?"));
                 }
@@ -456,12 +358,9 @@ fn eval_expr(
             })?)
         }
         other => literal(other).ok_or_else(|| {
-            Diagnostic::error(
-                "E0005",
-                format!("expected {}, found {}", ty.name(), other.describe()),
-            )
-            .at(v.span.clone(), "not a value")
-            .with_help("a parameter is a literal, `Param(\"name\")` or `Fmt(\"{name}/..\")`")
+            Diagnostic::error("E0005", format!("expected {}, found {}", ty.name(), other.describe()))
+                .at(v.span.clone(), "not a value")
+                .with_help("a parameter is a literal, `Param(\"name\")` or `Fmt(\"{name}/..\")`")
         })?,
     };
     let coerced = coerce_value(&value, ty).map_err(|e| type_error(v, ty, &e))?;
@@ -469,8 +368,7 @@ fn eval_expr(
 }
 
 fn type_error(v: &Spanned<RonValue>, ty: &ParamType, e: &str) -> Diagnostic {
-    Diagnostic::error("E0005", format!("invalid parameter value: {e}"))
-        .at(v.span.clone(), format!("expected {}", ty.name()))
+    Diagnostic::error("E0005", format!("invalid parameter value: {e}")).at(v.span.clone(), format!("expected {}", ty.name()))
 }
 
 fn format_template(template: &str, params: &BTreeMap<String, Value>) -> Result<String, String> {
@@ -508,19 +406,12 @@ impl<'a> Resolver<'a> {
         self.registry.get(kind).map(|k| k.schema())
     }
 
-    fn add_node(
-        &mut self,
-        d: &'a NodeDecl,
-        id: String,
-        group: Option<String>,
-        params: &BTreeMap<String, Value>,
-    ) -> usize {
+    fn add_node(&mut self, d: &'a NodeDecl, id: String, group: Option<String>, params: &BTreeMap<String, Value>) -> usize {
         let mut values = BTreeMap::new();
         match self.schema(&d.kind.value) {
             None => {
                 let mut diag =
-                    Diagnostic::error("E0003", format!("unknown node kind `{}`", d.kind.value))
-                        .at(d.kind.span.clone(), "no such kind");
+                    Diagnostic::error("E0003", format!("unknown node kind `{}`", d.kind.value)).at(d.kind.span.clone(), "no such kind");
                 diag = match did_you_mean(&d.kind.value, self.registry.names()) {
                     Some(s) => diag.with_help(format!("did you mean `{s}`?")),
                     None => diag.with_help("`n2p nodes list` shows every kind"),
@@ -530,23 +421,11 @@ impl<'a> Resolver<'a> {
             Some(schema) => {
                 for (name, expr) in &d.params {
                     let Some(spec) = schema.find_param(&name.value) else {
-                        let mut diag = Diagnostic::error(
-                            "E0004",
-                            format!(
-                                "node kind `{}` has no parameter `{}`",
-                                schema.kind, name.value
-                            ),
-                        )
-                        .at(name.span.clone(), "unknown parameter");
-                        diag = match did_you_mean(
-                            &name.value,
-                            schema.params.iter().map(|p| p.name.as_str()),
-                        ) {
+                        let mut diag = Diagnostic::error("E0004", format!("node kind `{}` has no parameter `{}`", schema.kind, name.value))
+                            .at(name.span.clone(), "unknown parameter");
+                        diag = match did_you_mean(&name.value, schema.params.iter().map(|p| p.name.as_str())) {
                             Some(s) => diag.with_help(format!("did you mean `{s}`?")),
-                            None => diag.with_help(format!(
-                                "`n2p nodes describe {}` lists its parameters",
-                                schema.kind
-                            )),
+                            None => diag.with_help(format!("`n2p nodes describe {}` lists its parameters", schema.kind)),
                         };
                         self.diags.push(diag);
                         continue;
@@ -559,36 +438,17 @@ impl<'a> Resolver<'a> {
                     }
                 }
                 for spec in &schema.params {
-                    if values.contains_key(&spec.name)
-                        || d.params.iter().any(|(n, _)| n.value == spec.name)
-                    {
+                    if values.contains_key(&spec.name) || d.params.iter().any(|(n, _)| n.value == spec.name) {
                         continue;
                     }
                     match &spec.default {
                         Some(v) => {
-                            values.insert(
-                                spec.name.clone(),
-                                resolve_path(v.clone(), &spec.ty, self.base_dir),
-                            );
+                            values.insert(spec.name.clone(), resolve_path(v.clone(), &spec.ty, self.base_dir));
                         }
                         None => self.diags.push(
-                            Diagnostic::error(
-                                "E0004",
-                                format!(
-                                    "node `{}` is missing the required parameter `{}`",
-                                    d.id.value, spec.name
-                                ),
-                            )
-                            .at(
-                                d.id.span.clone(),
-                                format!(
-                                    "`{}` needs `{}` ({})",
-                                    schema.kind,
-                                    spec.name,
-                                    spec.ty.name()
-                                ),
-                            )
-                            .with_note(format!("`{}`: {}", spec.name, spec.doc)),
+                            Diagnostic::error("E0004", format!("node `{}` is missing the required parameter `{}`", d.id.value, spec.name))
+                                .at(d.id.span.clone(), format!("`{}` needs `{}` ({})", schema.kind, spec.name, spec.ty.name()))
+                                .with_note(format!("`{}`: {}", spec.name, spec.doc)),
                         ),
                     }
                 }
@@ -615,16 +475,14 @@ impl<'a> Resolver<'a> {
         let items = match &f.over.value {
             Over::Items(items) => items
                 .iter()
-                .filter_map(
-                    |i| match eval_expr(i, params, &ParamType::Str, self.base_dir) {
-                        Ok(Value::Str(s)) => Some(s),
-                        Ok(_) => None,
-                        Err(d) => {
-                            self.diags.push(d);
-                            None
-                        }
-                    },
-                )
+                .filter_map(|i| match eval_expr(i, params, &ParamType::Str, self.base_dir) {
+                    Ok(Value::Str(s)) => Some(s),
+                    Ok(_) => None,
+                    Err(d) => {
+                        self.diags.push(d);
+                        None
+                    }
+                })
                 .collect(),
             Over::Split { dataset, split } => {
                 let dataset = match eval_expr(dataset, params, &ParamType::Path, self.base_dir) {
@@ -645,34 +503,28 @@ impl<'a> Resolver<'a> {
                 };
                 let path = split_file(&dataset);
                 match files.get(&path) {
-                    Some(Ok(text)) => {
-                        match serde_json::from_str::<BTreeMap<String, Vec<String>>>(text) {
-                            Ok(splits) => match splits.get(&split_name) {
-                                Some(list) => list.clone(),
-                                None => {
-                                    let names: Vec<&str> =
-                                        splits.keys().map(String::as_str).collect();
-                                    self.diags.push(
-                                        Diagnostic::error(
-                                            "E0013",
-                                            format!("`{path}` has no split `{split_name}`"),
-                                        )
+                    Some(Ok(text)) => match serde_json::from_str::<BTreeMap<String, Vec<String>>>(text) {
+                        Ok(splits) => match splits.get(&split_name) {
+                            Some(list) => list.clone(),
+                            None => {
+                                let names: Vec<&str> = splits.keys().map(String::as_str).collect();
+                                self.diags.push(
+                                    Diagnostic::error("E0013", format!("`{path}` has no split `{split_name}`"))
                                         .at(split.span.clone(), "no such split")
                                         .with_note(format!("its splits are: {}", names.join(", "))),
-                                    );
-                                    Vec::new()
-                                }
-                            },
-                            Err(e) => {
-                                self.diags.push(
+                                );
+                                Vec::new()
+                            }
+                        },
+                        Err(e) => {
+                            self.diags.push(
                                 Diagnostic::error("E0013", format!("`{path}` is not a split list: {e}"))
                                     .at(f.over.span.clone(), "reading this dataset")
                                     .with_help("splits.json maps split names to lists of scene names: {\"test\": [\"a\", \"b\"]}"),
                             );
-                                Vec::new()
-                            }
+                            Vec::new()
                         }
-                    }
+                    },
                     Some(Err(e)) => {
                         self.diags.push(
                             Diagnostic::error("E0013", format!("cannot read `{path}`: {e}"))
@@ -688,19 +540,13 @@ impl<'a> Resolver<'a> {
         for i in items {
             if unique.contains(&i) {
                 self.diags.push(
-                    Diagnostic::error(
-                        "E0010",
-                        format!("foreach `{}` lists `{i}` twice", f.id.value),
-                    )
-                    .at(f.over.span.clone(), "in this list"),
+                    Diagnostic::error("E0010", format!("foreach `{}` lists `{i}` twice", f.id.value))
+                        .at(f.over.span.clone(), "in this list"),
                 );
             } else if i.is_empty() || i.contains('/') {
                 self.diags.push(
-                    Diagnostic::error(
-                        "E0013",
-                        format!("foreach item `{i}` must be a non-empty name without `/`"),
-                    )
-                    .at(f.over.span.clone(), "in this list"),
+                    Diagnostic::error("E0013", format!("foreach item `{i}` must be a non-empty name without `/`"))
+                        .at(f.over.span.clone(), "in this list"),
                 );
             } else {
                 unique.push(i);
@@ -730,10 +576,7 @@ impl<'a> Resolver<'a> {
         };
         let (targets, port, many): (Vec<usize>, &str, bool) = match parts.as_slice() {
             [node, port] => {
-                let found = local
-                    .and_then(|l| l.get(node))
-                    .or_else(|| top.get(node))
-                    .copied();
+                let found = local.and_then(|l| l.get(node)).or_else(|| top.get(node)).copied();
                 match found {
                     Some(i) => (vec![i], port, false),
                     None if instances.contains_key(node) => {
@@ -749,8 +592,7 @@ impl<'a> Resolver<'a> {
                         if let Some(l) = local {
                             names.extend(l.keys().copied());
                         }
-                        let help =
-                            did_you_mean(node, names).map(|s| format!("did you mean `{s}`?"));
+                        let help = did_you_mean(node, names).map(|s| format!("did you mean `{s}`?"));
                         return bad(self, format!("no node `{node}`"), "unknown node", help);
                     }
                 }
@@ -762,12 +604,7 @@ impl<'a> Resolver<'a> {
                     match s.get(node) {
                         Some(i) => targets.push(*i),
                         None => {
-                            return bad(
-                                self,
-                                format!("foreach `{fid}` has no node `{node}`"),
-                                "unknown node",
-                                None,
-                            );
+                            return bad(self, format!("foreach `{fid}` has no node `{node}`"), "unknown node", None);
                         }
                     }
                 }
@@ -788,50 +625,27 @@ impl<'a> Resolver<'a> {
         let first = &self.nodes[targets[0]];
         let schema = self.schema(&first.kind)?;
         let Some(out) = schema.find_output(port) else {
-            let help = did_you_mean(port, schema.outputs.iter().map(|o| o.name.as_str()))
-                .map(|s| format!("did you mean `{s}`?"))
-                .or_else(|| {
+            let help =
+                did_you_mean(port, schema.outputs.iter().map(|o| o.name.as_str())).map(|s| format!("did you mean `{s}`?")).or_else(|| {
                     Some(format!(
                         "`{}` has the outputs: {}",
                         schema.kind,
-                        schema
-                            .outputs
-                            .iter()
-                            .map(|o| o.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", ")
+                        schema.outputs.iter().map(|o| o.name.as_str()).collect::<Vec<_>>().join(", ")
                     ))
                 });
-            return bad(
-                self,
-                format!("node kind `{}` has no output `{port}`", schema.kind),
-                "unknown output",
-                help,
-            );
+            return bad(self, format!("node kind `{}` has no output `{port}`", schema.kind), "unknown output", help);
         };
         if let Some((ty, port_name)) = expected
             && &out.ty != ty
         {
             return bad(
                 self,
-                format!(
-                    "input `{port_name}` takes `{ty}`, but `{}` is `{}`",
-                    r.value, out.ty
-                ),
+                format!("input `{port_name}` takes `{ty}`, but `{}` is `{}`", r.value, out.ty),
                 &format!("this is `{}`", out.ty),
                 None,
             );
         }
-        Some((
-            targets
-                .into_iter()
-                .map(|node| OutRef {
-                    node,
-                    port: port.to_string(),
-                })
-                .collect(),
-            many,
-        ))
+        Some((targets.into_iter().map(|node| OutRef { node, port: port.to_string() }).collect(), many))
     }
 
     fn wire(
@@ -848,14 +662,9 @@ impl<'a> Resolver<'a> {
         let mut inputs = BTreeMap::new();
         for (port, refs) in &d.inputs {
             let Some(spec) = schema.find_input(&port.value) else {
-                let mut diag = Diagnostic::error(
-                    "E0008",
-                    format!("node kind `{}` has no input `{}`", schema.kind, port.value),
-                )
-                .at(port.span.clone(), "unknown input");
-                if let Some(s) =
-                    did_you_mean(&port.value, schema.inputs.iter().map(|p| p.name.as_str()))
-                {
+                let mut diag = Diagnostic::error("E0008", format!("node kind `{}` has no input `{}`", schema.kind, port.value))
+                    .at(port.span.clone(), "unknown input");
+                if let Some(s) = did_you_mean(&port.value, schema.inputs.iter().map(|p| p.name.as_str())) {
                     diag = diag.with_help(format!("did you mean `{s}`?"));
                 }
                 self.diags.push(diag);
@@ -863,13 +672,14 @@ impl<'a> Resolver<'a> {
             };
             let mut wired = Vec::new();
             for r in refs {
-                if let Some((mut targets, many)) =
-                    self.reference(r, local, top, instances, Some((&spec.ty, &spec.name)))
-                {
+                if let Some((mut targets, many)) = self.reference(r, local, top, instances, Some((&spec.ty, &spec.name))) {
                     if many && !spec.many {
                         self.diags.push(
-                            Diagnostic::error("E0009", format!("input `{}` takes one artifact, but `{}` names one per foreach item", spec.name, r.value))
-                                .at(r.span.clone(), "many artifacts"),
+                            Diagnostic::error(
+                                "E0009",
+                                format!("input `{}` takes one artifact, but `{}` names one per foreach item", spec.name, r.value),
+                            )
+                            .at(r.span.clone(), "many artifacts"),
                         );
                     }
                     wired.append(&mut targets);
@@ -877,15 +687,8 @@ impl<'a> Resolver<'a> {
             }
             if !spec.many && refs.len() > 1 {
                 self.diags.push(
-                    Diagnostic::error(
-                        "E0009",
-                        format!(
-                            "input `{}` takes one artifact, but {} are wired",
-                            spec.name,
-                            refs.len()
-                        ),
-                    )
-                    .at(port.span.clone(), "too many"),
+                    Diagnostic::error("E0009", format!("input `{}` takes one artifact, but {} are wired", spec.name, refs.len()))
+                        .at(port.span.clone(), "too many"),
                 );
             }
             inputs.insert(spec.name.clone(), wired);
@@ -893,14 +696,8 @@ impl<'a> Resolver<'a> {
         for spec in &schema.inputs {
             if !spec.optional && !inputs.contains_key(&spec.name) {
                 self.diags.push(
-                    Diagnostic::error(
-                        "E0008",
-                        format!("node `{}` is missing its input `{}`", d.id.value, spec.name),
-                    )
-                    .at(
-                        d.id.span.clone(),
-                        format!("`{}` needs `{}` ({})", schema.kind, spec.name, spec.ty),
-                    ),
+                    Diagnostic::error("E0008", format!("node `{}` is missing its input `{}`", d.id.value, spec.name))
+                        .at(d.id.span.clone(), format!("`{}` needs `{}` ({})", schema.kind, spec.name, spec.ty)),
                 );
             }
         }

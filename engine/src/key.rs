@@ -27,11 +27,7 @@ pub struct KeyComponents {
 }
 
 impl KeyComponents {
-    pub fn new(
-        schema: &NodeSchema,
-        params: &BTreeMap<String, Value>,
-        inputs: BTreeMap<String, Vec<Digest>>,
-    ) -> Self {
+    pub fn new(schema: &NodeSchema, params: &BTreeMap<String, Value>, inputs: BTreeMap<String, Vec<Digest>>) -> Self {
         let params = params
             .iter()
             .filter(|(name, _)| !schema.find_param(name).is_some_and(|p| is_path(&p.ty)))
@@ -79,10 +75,7 @@ impl KeyComponents {
     pub fn changes_since(&self, old: &KeyComponents) -> Vec<Change> {
         let mut out = Vec::new();
         if old.key_schema != self.key_schema {
-            out.push(Change::KeySchema {
-                old: old.key_schema,
-                new: self.key_schema,
-            });
+            out.push(Change::KeySchema { old: old.key_schema, new: self.key_schema });
         }
         if old.kind != self.kind || old.kind_version != self.kind_version {
             out.push(Change::Kind {
@@ -91,46 +84,27 @@ impl KeyComponents {
             });
         }
         if old.implementation != self.implementation {
-            out.push(Change::Implementation {
-                old: old.implementation,
-                new: self.implementation,
-            });
+            out.push(Change::Implementation { old: old.implementation, new: self.implementation });
         }
         for (name, new) in &self.params {
             match old.params.get(name) {
                 Some(o) if o == new => {}
-                o => out.push(Change::Param {
-                    name: name.clone(),
-                    old: o.cloned(),
-                    new: Some(new.clone()),
-                }),
+                o => out.push(Change::Param { name: name.clone(), old: o.cloned(), new: Some(new.clone()) }),
             }
         }
         for (name, o) in &old.params {
             if !self.params.contains_key(name) {
-                out.push(Change::Param {
-                    name: name.clone(),
-                    old: Some(o.clone()),
-                    new: None,
-                });
+                out.push(Change::Param { name: name.clone(), old: Some(o.clone()), new: None });
             }
         }
         for (port, new) in &self.inputs {
             if old.inputs.get(port) != Some(new) {
-                out.push(Change::Input {
-                    port: port.clone(),
-                    old: old.inputs.get(port).cloned().unwrap_or_default(),
-                    new: new.clone(),
-                });
+                out.push(Change::Input { port: port.clone(), old: old.inputs.get(port).cloned().unwrap_or_default(), new: new.clone() });
             }
         }
         for (port, o) in &old.inputs {
             if !self.inputs.contains_key(port) {
-                out.push(Change::Input {
-                    port: port.clone(),
-                    old: o.clone(),
-                    new: Vec::new(),
-                });
+                out.push(Change::Input { port: port.clone(), old: o.clone(), new: Vec::new() });
             }
         }
         out
@@ -149,28 +123,11 @@ fn is_path(ty: &ParamType) -> bool {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "what", rename_all = "snake_case")]
 pub enum Change {
-    KeySchema {
-        old: u32,
-        new: u32,
-    },
-    Kind {
-        old: String,
-        new: String,
-    },
-    Implementation {
-        old: Option<Digest>,
-        new: Option<Digest>,
-    },
-    Param {
-        name: String,
-        old: Option<Value>,
-        new: Option<Value>,
-    },
-    Input {
-        port: String,
-        old: Vec<Digest>,
-        new: Vec<Digest>,
-    },
+    KeySchema { old: u32, new: u32 },
+    Kind { old: String, new: String },
+    Implementation { old: Option<Digest>, new: Option<Digest> },
+    Param { name: String, old: Option<Value>, new: Option<Value> },
+    Input { port: String, old: Vec<Digest>, new: Vec<Digest> },
 }
 
 impl fmt::Display for Change {
@@ -195,18 +152,8 @@ impl fmt::Display for Change {
                 old.map_or("built-in".into(), |d| d.short()),
                 new.map_or("built-in".into(), |d| d.short())
             ),
-            Change::Param { name, old, new } => write!(
-                f,
-                "parameter `{name}` changed: {} -> {}",
-                opt(old),
-                opt(new)
-            ),
-            Change::Input { port, old, new } => write!(
-                f,
-                "input `{port}` changed: {} -> {}",
-                digests(old),
-                digests(new)
-            ),
+            Change::Param { name, old, new } => write!(f, "parameter `{name}` changed: {} -> {}", opt(old), opt(new)),
+            Change::Input { port, old, new } => write!(f, "input `{port}` changed: {} -> {}", digests(old), digests(new)),
         }
     }
 }
@@ -239,14 +186,7 @@ mod tests {
         let k3 = KeyComponents::new(&s, &p2, BTreeMap::new());
         assert_ne!(k1.key(), k3.key());
         let changes = k3.changes_since(&k1);
-        assert_eq!(
-            changes,
-            vec![Change::Param {
-                name: "a".into(),
-                old: Some(Value::Float(1.0)),
-                new: Some(Value::Float(1.5))
-            }]
-        );
+        assert_eq!(changes, vec![Change::Param { name: "a".into(), old: Some(Value::Float(1.0)), new: Some(Value::Float(1.5)) }]);
         assert_eq!(changes[0].to_string(), "parameter `a` changed: 1.0 -> 1.5");
     }
 
@@ -254,30 +194,16 @@ mod tests {
     fn inputs_kind_version_and_implementation_enter_the_key() {
         let s = schema();
         let p = BTreeMap::from([("a".to_string(), Value::Float(1.0))]);
-        let base = KeyComponents::new(
-            &s,
-            &p,
-            BTreeMap::from([("x".to_string(), vec![Digest::of(b"1")])]),
-        );
-        let other_input = KeyComponents::new(
-            &s,
-            &p,
-            BTreeMap::from([("x".to_string(), vec![Digest::of(b"2")])]),
-        );
+        let base = KeyComponents::new(&s, &p, BTreeMap::from([("x".to_string(), vec![Digest::of(b"1")])]));
+        let other_input = KeyComponents::new(&s, &p, BTreeMap::from([("x".to_string(), vec![Digest::of(b"2")])]));
         assert_ne!(base.key(), other_input.key());
         let mut s2 = s.clone();
         s2.version = 2;
-        assert_ne!(
-            base.key(),
-            KeyComponents::new(&s2, &p, base.inputs.clone()).key()
-        );
+        assert_ne!(base.key(), KeyComponents::new(&s2, &p, base.inputs.clone()).key());
         let mut s3 = s.clone();
         s3.implementation = Some(Digest::of(b"plugin"));
         let k3 = KeyComponents::new(&s3, &p, base.inputs.clone());
         assert_ne!(base.key(), k3.key());
-        assert!(matches!(
-            k3.changes_since(&base)[0],
-            Change::Implementation { .. }
-        ));
+        assert!(matches!(k3.changes_since(&base)[0], Change::Implementation { .. }));
     }
 }

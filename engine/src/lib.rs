@@ -18,8 +18,5 @@ pub mod store;
 pub mod value;
 
 pub use digest::{BadDigest, Digest};
-pub use registry::{
-    ArtifactType, Determinism, NodeContext, NodeError, NodeKind, NodeSchema, Outputs, Registry,
-    Resource,
-};
+pub use registry::{ArtifactType, Determinism, NodeContext, NodeError, NodeKind, NodeSchema, Outputs, Registry, Resource};
 pub use value::{ParamType, Value};

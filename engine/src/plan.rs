@@ -80,27 +80,15 @@ pub fn needed_files(db: &dyn Db, s: Session) -> Vec<String> {
 #[salsa::tracked(returns(ref), no_eq)]
 pub fn resolved(db: &dyn Db, s: Session) -> Result<ResolvedGraph, Vec<Diagnostic>> {
     let g = parsed(db, s).as_ref().map_err(Clone::clone)?;
-    resolve(
-        g,
-        s.overrides(db),
-        s.base_dir(db),
-        db.registry(),
-        s.files(db),
-    )
+    resolve(g, s.overrides(db), s.base_dir(db), db.registry(), s.files(db))
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum PlanState {
     /// Its key is known and the action cache has it.
-    Cached {
-        key: Digest,
-        outputs: BTreeMap<String, Digest>,
-    },
+    Cached { key: Digest, outputs: BTreeMap<String, Digest> },
     /// It will run. `key` is known when every input is cached.
-    Run {
-        key: Option<(Digest, KeyComponents)>,
-        reason: PlanReason,
-    },
+    Run { key: Option<(Digest, KeyComponents)>, reason: PlanReason },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -157,54 +145,28 @@ pub fn plan(db: &dyn Db, s: Session) -> Result<Plan, Vec<Diagnostic>> {
             inputs.insert(port.clone(), ds);
         }
         let state = if !upstream.is_empty() {
-            PlanState::Run {
-                key: None,
-                reason: PlanReason::Upstream(upstream),
-            }
+            PlanState::Run { key: None, reason: PlanReason::Upstream(upstream) }
         } else {
             let comps = KeyComponents::new(schema, &node.params, inputs);
             let key = comps.key();
             if refresh.contains(&i) {
-                PlanState::Run {
-                    key: Some((key, comps)),
-                    reason: PlanReason::Refresh,
-                }
+                PlanState::Run { key: Some((key, comps)), reason: PlanReason::Refresh }
             } else if schema.determinism == Determinism::Volatile {
-                PlanState::Run {
-                    key: Some((key, comps)),
-                    reason: PlanReason::Volatile,
-                }
+                PlanState::Run { key: Some((key, comps)), reason: PlanReason::Volatile }
             } else {
                 match known.get(&key) {
-                    Some(Some(outputs)) => PlanState::Cached {
-                        key,
-                        outputs: outputs.clone(),
-                    },
-                    Some(None) => PlanState::Run {
-                        key: Some((key, comps)),
-                        reason: PlanReason::NotCached,
-                    },
+                    Some(Some(outputs)) => PlanState::Cached { key, outputs: outputs.clone() },
+                    Some(None) => PlanState::Run { key: Some((key, comps)), reason: PlanReason::NotCached },
                     None => {
                         unknown.push(key);
-                        PlanState::Run {
-                            key: Some((key, comps)),
-                            reason: PlanReason::NotCached,
-                        }
+                        PlanState::Run { key: Some((key, comps)), reason: PlanReason::NotCached }
                     }
                 }
             }
         };
         states[i] = Some(state);
     }
-    let states = states
-        .into_iter()
-        .map(|s| {
-            s.unwrap_or(PlanState::Run {
-                key: None,
-                reason: PlanReason::NotCached,
-            })
-        })
-        .collect();
+    let states = states.into_iter().map(|s| s.unwrap_or(PlanState::Run { key: None, reason: PlanReason::NotCached })).collect();
     Ok(Plan { states, unknown })
 }
 
@@ -215,26 +177,9 @@ pub struct Planner {
 }
 
 impl Planner {
-    pub fn new(
-        registry: Arc<Registry>,
-        source: SourceFile,
-        base_dir: PathBuf,
-        overrides: Vec<SourceFile>,
-        refresh: Vec<String>,
-    ) -> Self {
-        let db = PlanDb {
-            storage: salsa::Storage::default(),
-            registry,
-        };
-        let session = Session::new(
-            &db,
-            source,
-            base_dir,
-            overrides,
-            BTreeMap::new(),
-            BTreeMap::new(),
-            refresh,
-        );
+    pub fn new(registry: Arc<Registry>, source: SourceFile, base_dir: PathBuf, overrides: Vec<SourceFile>, refresh: Vec<String>) -> Self {
+        let db = PlanDb { storage: salsa::Storage::default(), registry };
+        let session = Session::new(&db, source, base_dir, overrides, BTreeMap::new(), BTreeMap::new(), refresh);
         Self { db, session }
     }
 
@@ -301,12 +246,7 @@ impl Planner {
                         for o in rec.outputs.values() {
                             present &= store.has_blob(&o.digest)?;
                         }
-                        present.then(|| {
-                            rec.outputs
-                                .into_iter()
-                                .map(|(k, o)| (k, o.digest))
-                                .collect()
-                        })
+                        present.then(|| rec.outputs.into_iter().map(|(k, o)| (k, o.digest)).collect())
                     }
                     None => None,
                 };
@@ -318,18 +258,15 @@ impl Planner {
 }
 
 /// Why a planned node will (or will not) run, against the graph's previous run, in words.
-pub fn explain(
-    graph: &ResolvedGraph,
-    plan: &Plan,
-    i: usize,
-    previous: Option<&RunRecord>,
-) -> String {
+pub fn explain(graph: &ResolvedGraph, plan: &Plan, i: usize, previous: Option<&RunRecord>) -> String {
     let node = &graph.nodes[i];
     let prev = previous.and_then(|p| p.node(&node.id));
     match &plan.states[i] {
         PlanState::Cached { key, .. } => format!("cached (key {})", key.short()),
         PlanState::Run { reason: PlanReason::Refresh, .. } => "will run: forced by --refresh".into(),
-        PlanState::Run { reason: PlanReason::Volatile, .. } => "will run: volatile, runs every time (its dependents stay cached if its output is unchanged)".into(),
+        PlanState::Run { reason: PlanReason::Volatile, .. } => {
+            "will run: volatile, runs every time (its dependents stay cached if its output is unchanged)".into()
+        }
         PlanState::Run { reason: PlanReason::Upstream(up), .. } => {
             let names: Vec<String> = up.iter().map(|u| format!("`{}`", graph.nodes[*u].id)).collect();
             let verb = if names.len() == 1 { "reproduces its" } else { "reproduce their" };

@@ -144,56 +144,27 @@ impl NodeSchema {
     }
 
     pub fn param(mut self, name: &str, ty: ParamType, default: Option<Value>, doc: &str) -> Self {
-        self.params.push(ParamSpec {
-            name: name.into(),
-            ty,
-            default,
-            doc: doc.into(),
-        });
+        self.params.push(ParamSpec { name: name.into(), ty, default, doc: doc.into() });
         self
     }
 
     pub fn input(mut self, name: &str, ty: ArtifactType, doc: &str) -> Self {
-        self.inputs.push(PortSpec {
-            name: name.into(),
-            ty,
-            doc: doc.into(),
-            many: false,
-            optional: false,
-        });
+        self.inputs.push(PortSpec { name: name.into(), ty, doc: doc.into(), many: false, optional: false });
         self
     }
 
     pub fn optional_input(mut self, name: &str, ty: ArtifactType, doc: &str) -> Self {
-        self.inputs.push(PortSpec {
-            name: name.into(),
-            ty,
-            doc: doc.into(),
-            many: false,
-            optional: true,
-        });
+        self.inputs.push(PortSpec { name: name.into(), ty, doc: doc.into(), many: false, optional: true });
         self
     }
 
     pub fn many_input(mut self, name: &str, ty: ArtifactType, doc: &str) -> Self {
-        self.inputs.push(PortSpec {
-            name: name.into(),
-            ty,
-            doc: doc.into(),
-            many: true,
-            optional: true,
-        });
+        self.inputs.push(PortSpec { name: name.into(), ty, doc: doc.into(), many: true, optional: true });
         self
     }
 
     pub fn output(mut self, name: &str, ty: ArtifactType, doc: &str) -> Self {
-        self.outputs.push(PortSpec {
-            name: name.into(),
-            ty,
-            doc: doc.into(),
-            many: false,
-            optional: false,
-        });
+        self.outputs.push(PortSpec { name: name.into(), ty, doc: doc.into(), many: false, optional: false });
         self
     }
 
@@ -232,10 +203,7 @@ pub struct Artifact {
 #[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum NodeError {
     #[error("{message}")]
-    Failed {
-        message: String,
-        help: Option<String>,
-    },
+    Failed { message: String, help: Option<String> },
     #[error("{message} (retryable)")]
     Retryable { message: String },
     #[error("cancelled")]
@@ -244,23 +212,15 @@ pub enum NodeError {
 
 impl NodeError {
     pub fn failed(message: impl Into<String>) -> Self {
-        NodeError::Failed {
-            message: message.into(),
-            help: None,
-        }
+        NodeError::Failed { message: message.into(), help: None }
     }
 
     pub fn failed_with_help(message: impl Into<String>, help: impl Into<String>) -> Self {
-        NodeError::Failed {
-            message: message.into(),
-            help: Some(help.into()),
-        }
+        NodeError::Failed { message: message.into(), help: Some(help.into()) }
     }
 
     pub fn retryable(message: impl Into<String>) -> Self {
-        NodeError::Retryable {
-            message: message.into(),
-        }
+        NodeError::Retryable { message: message.into() }
     }
 }
 
@@ -278,6 +238,7 @@ pub struct NodeContext<'a> {
     pub inputs: &'a BTreeMap<String, Vec<Artifact>>,
     pub(crate) cancel: &'a AtomicBool,
     pub(crate) progress: &'a dyn ProgressSink,
+    notes: std::sync::Mutex<Vec<String>>,
 }
 
 impl<'a> NodeContext<'a> {
@@ -288,22 +249,22 @@ impl<'a> NodeContext<'a> {
         cancel: &'a AtomicBool,
         progress: &'a dyn ProgressSink,
     ) -> Self {
-        Self {
-            node_id,
-            params,
-            inputs,
-            cancel,
-            progress,
-        }
+        Self { node_id, params, inputs, cancel, progress, notes: std::sync::Mutex::new(Vec::new()) }
+    }
+
+    /// Something the user should know about this result (which provider answered, what was
+    /// assumed). Kept with the cached result and shown in every run's summary.
+    pub fn note(&self, message: impl Into<String>) {
+        self.notes.lock().unwrap_or_else(|p| p.into_inner()).push(message.into());
+    }
+
+    pub fn take_notes(&self) -> Vec<String> {
+        std::mem::take(&mut *self.notes.lock().unwrap_or_else(|p| p.into_inner()))
     }
 
     /// Returns `Err(Cancelled)` once the user pressed Ctrl-C; long loops call this often.
     pub fn check_cancelled(&self) -> Result<(), NodeError> {
-        if self.cancel.load(Ordering::Relaxed) {
-            Err(NodeError::Cancelled)
-        } else {
-            Ok(())
-        }
+        if self.cancel.load(Ordering::Relaxed) { Err(NodeError::Cancelled) } else { Ok(()) }
     }
 
     pub fn progress(&self, done: u64, total: u64, message: &str) {
@@ -311,35 +272,24 @@ impl<'a> NodeContext<'a> {
     }
 
     pub fn param(&self, name: &str) -> Result<&Value, NodeError> {
-        self.params
-            .get(name)
-            .ok_or_else(|| NodeError::failed(format!("parameter `{name}` is missing")))
+        self.params.get(name).ok_or_else(|| NodeError::failed(format!("parameter `{name}` is missing")))
     }
 
     pub fn str_param(&self, name: &str) -> Result<&str, NodeError> {
-        self.param(name)?
-            .as_str()
-            .ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not a string")))
+        self.param(name)?.as_str().ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not a string")))
     }
 
     pub fn f64_param(&self, name: &str) -> Result<f64, NodeError> {
-        self.param(name)?
-            .as_f64()
-            .ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not a number")))
+        self.param(name)?.as_f64().ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not a number")))
     }
 
     pub fn i64_param(&self, name: &str) -> Result<i64, NodeError> {
-        self.param(name)?
-            .as_i64()
-            .ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not an integer")))
+        self.param(name)?.as_i64().ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not an integer")))
     }
 
     /// The single artifact on a port.
     pub fn input(&self, port: &str) -> Result<&Artifact, NodeError> {
-        self.inputs
-            .get(port)
-            .and_then(|v| v.first())
-            .ok_or_else(|| NodeError::failed(format!("input `{port}` is not connected")))
+        self.inputs.get(port).and_then(|v| v.first()).ok_or_else(|| NodeError::failed(format!("input `{port}` is not connected")))
     }
 
     /// Every artifact on a `many` port, in the order the graph lists them.
@@ -362,16 +312,10 @@ pub trait NodeKind: Send + Sync {
 pub enum RegistryError {
     #[error("node kind `{0}` is registered twice")]
     Duplicate(String),
-    #[error(
-        "node kind `{kind}` takes path parameter `{param}` but is not volatile; paths never enter cache keys"
-    )]
+    #[error("node kind `{kind}` takes path parameter `{param}` but is not volatile; paths never enter cache keys")]
     PathInCachedKind { kind: String, param: String },
     #[error("node kind `{kind}`: default of parameter `{param}` does not fit its type: {reason}")]
-    BadDefault {
-        kind: String,
-        param: String,
-        reason: String,
-    },
+    BadDefault { kind: String, param: String, reason: String },
 }
 
 /// All known node kinds, by name.
@@ -389,18 +333,13 @@ impl Registry {
         let schema = kind.schema();
         for p in &schema.params {
             if matches!(p.ty, ParamType::Path) && schema.determinism != Determinism::Volatile {
-                return Err(RegistryError::PathInCachedKind {
-                    kind: schema.kind.clone(),
-                    param: p.name.clone(),
-                });
+                return Err(RegistryError::PathInCachedKind { kind: schema.kind.clone(), param: p.name.clone() });
             }
             if let Some(d) = &p.default {
-                crate::graph::coerce_value(d, &p.ty).map_err(|reason| {
-                    RegistryError::BadDefault {
-                        kind: schema.kind.clone(),
-                        param: p.name.clone(),
-                        reason,
-                    }
+                crate::graph::coerce_value(d, &p.ty).map_err(|reason| RegistryError::BadDefault {
+                    kind: schema.kind.clone(),
+                    param: p.name.clone(),
+                    reason,
                 })?;
             }
         }

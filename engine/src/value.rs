@@ -129,31 +129,19 @@ pub enum ParamType {
 
 impl ParamType {
     pub fn int() -> Self {
-        ParamType::Int {
-            min: None,
-            max: None,
-        }
+        ParamType::Int { min: None, max: None }
     }
 
     pub fn float() -> Self {
-        ParamType::Float {
-            min: None,
-            max: None,
-        }
+        ParamType::Float { min: None, max: None }
     }
 
     pub fn float_in(min: f64, max: f64) -> Self {
-        ParamType::Float {
-            min: Some(min),
-            max: Some(max),
-        }
+        ParamType::Float { min: Some(min), max: Some(max) }
     }
 
     pub fn int_at_least(min: i64) -> Self {
-        ParamType::Int {
-            min: Some(min),
-            max: None,
-        }
+        ParamType::Int { min: Some(min), max: None }
     }
 
     /// The name users see in schemas and errors.
@@ -175,12 +163,8 @@ impl ParamType {
             v.as_ref().map_or("..".into(), |v| format!("{v:?}"))
         }
         match self {
-            ParamType::Int { min, max } if min.is_some() || max.is_some() => {
-                Some(format!("[{}, {}]", show(min), show(max)))
-            }
-            ParamType::Float { min, max } if min.is_some() || max.is_some() => {
-                Some(format!("[{}, {}]", show(min), show(max)))
-            }
+            ParamType::Int { min, max } if min.is_some() || max.is_some() => Some(format!("[{}, {}]", show(min), show(max))),
+            ParamType::Float { min, max } if min.is_some() || max.is_some() => Some(format!("[{}, {}]", show(min), show(max))),
             _ => None,
         }
     }
@@ -188,21 +172,11 @@ impl ParamType {
     /// Checks a value's range or options (its shape has already been checked).
     pub fn check_range(&self, value: &Value) -> Result<(), String> {
         match (self, value) {
-            (ParamType::Int { min, max }, Value::Int(v))
-                if (min.is_some_and(|m| *v < m) || max.is_some_and(|m| *v > m)) =>
-            {
-                return Err(format!(
-                    "{v} is outside the allowed range {}",
-                    self.range().unwrap_or_default()
-                ));
+            (ParamType::Int { min, max }, Value::Int(v)) if (min.is_some_and(|m| *v < m) || max.is_some_and(|m| *v > m)) => {
+                return Err(format!("{v} is outside the allowed range {}", self.range().unwrap_or_default()));
             }
-            (ParamType::Float { min, max }, Value::Float(v))
-                if (min.is_some_and(|m| *v < m) || max.is_some_and(|m| *v > m)) =>
-            {
-                return Err(format!(
-                    "{v:?} is outside the allowed range {}",
-                    self.range().unwrap_or_default()
-                ));
+            (ParamType::Float { min, max }, Value::Float(v)) if (min.is_some_and(|m| *v < m) || max.is_some_and(|m| *v > m)) => {
+                return Err(format!("{v:?} is outside the allowed range {}", self.range().unwrap_or_default()));
             }
             (ParamType::Choice { options }, Value::Str(s)) if !options.contains(s) => {
                 return Err(format!("`{s}` is not one of {}", options.join(", ")));
@@ -260,24 +234,10 @@ mod tests {
 
     #[test]
     fn ranges_are_checked() {
-        assert!(
-            ParamType::float_in(0.0, 1.0)
-                .check_range(&Value::Float(1.5))
-                .is_err()
-        );
-        assert!(
-            ParamType::int_at_least(1)
-                .check_range(&Value::Int(0))
-                .is_err()
-        );
-        assert!(
-            ParamType::int_at_least(1)
-                .check_range(&Value::Int(5))
-                .is_ok()
-        );
-        let choice = ParamType::Choice {
-            options: vec!["cpu".into(), "gpu".into()],
-        };
+        assert!(ParamType::float_in(0.0, 1.0).check_range(&Value::Float(1.5)).is_err());
+        assert!(ParamType::int_at_least(1).check_range(&Value::Int(0)).is_err());
+        assert!(ParamType::int_at_least(1).check_range(&Value::Int(5)).is_ok());
+        let choice = ParamType::Choice { options: vec!["cpu".into(), "gpu".into()] };
         assert!(choice.check_range(&Value::Str("tpu".into())).is_err());
     }
 }

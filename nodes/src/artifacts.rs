@@ -34,18 +34,10 @@ impl ScalarRange {
     }
 
     pub fn from_artifact(a: &Artifact, what: &str) -> Result<Self, NodeError> {
-        let v: Self = serde_json::from_slice(&a.bytes).map_err(|e| {
-            NodeError::failed(format!(
-                "{what} ({}) is not a scalar_range artifact: {e}",
-                a.digest.short()
-            ))
-        })?;
+        let v: Self = serde_json::from_slice(&a.bytes)
+            .map_err(|e| NodeError::failed(format!("{what} ({}) is not a scalar_range artifact: {e}", a.digest.short())))?;
         if v.format != Self::FORMAT {
-            return Err(NodeError::failed(format!(
-                "{what} has scalar_range format {}, this n2p reads {}",
-                v.format,
-                Self::FORMAT
-            )));
+            return Err(NodeError::failed(format!("{what} has scalar_range format {}, this n2p reads {}", v.format, Self::FORMAT)));
         }
         Ok(v)
     }
@@ -67,12 +59,8 @@ const BUNDLE_MAGIC: &[u8; 8] = b"N2PBNDL1";
 
 impl Bundle {
     pub fn new<T: Serialize>(header: &T) -> Result<Self, NodeError> {
-        let header = serde_json::to_vec(header)
-            .map_err(|e| NodeError::failed(format!("serialising an artifact header: {e}")))?;
-        Ok(Self {
-            header,
-            sections: Vec::new(),
-        })
+        let header = serde_json::to_vec(header).map_err(|e| NodeError::failed(format!("serialising an artifact header: {e}")))?;
+        Ok(Self { header, sections: Vec::new() })
     }
 
     pub fn push(&mut self, name: impl Into<String>, data: Vec<u8>) {
@@ -80,13 +68,7 @@ impl Bundle {
     }
 
     pub fn to_bytes(&self) -> Vec<u8> {
-        let total: usize = 24
-            + self.header.len()
-            + self
-                .sections
-                .iter()
-                .map(|(n, d)| 16 + n.len() + d.len())
-                .sum::<usize>();
+        let total: usize = 24 + self.header.len() + self.sections.iter().map(|(n, d)| 16 + n.len() + d.len()).sum::<usize>();
         let mut out = Vec::with_capacity(total);
         out.extend_from_slice(BUNDLE_MAGIC);
         out.extend_from_slice(&(self.header.len() as u64).to_le_bytes());
@@ -113,17 +95,10 @@ impl Bundle {
         let mut sections = Vec::with_capacity(n.min(1 << 16));
         for _ in 0..n {
             let nl = r.u64().ok_or_else(|| bad("truncated section"))? as usize;
-            let name = String::from_utf8(
-                r.take(nl)
-                    .ok_or_else(|| bad("truncated section name"))?
-                    .to_vec(),
-            )
-            .map_err(|_| bad("section name is not UTF-8"))?;
+            let name = String::from_utf8(r.take(nl).ok_or_else(|| bad("truncated section name"))?.to_vec())
+                .map_err(|_| bad("section name is not UTF-8"))?;
             let dl = r.u64().ok_or_else(|| bad("truncated section"))? as usize;
-            let data = r
-                .take(dl)
-                .ok_or_else(|| bad("truncated section data"))?
-                .to_vec();
+            let data = r.take(dl).ok_or_else(|| bad("truncated section data"))?.to_vec();
             sections.push((name, data));
         }
         if r.pos != bytes.len() {
@@ -133,15 +108,11 @@ impl Bundle {
     }
 
     pub fn header<T: for<'de> Deserialize<'de>>(&self, what: &str) -> Result<T, NodeError> {
-        serde_json::from_slice(&self.header)
-            .map_err(|e| NodeError::failed(format!("{what} has an unreadable header: {e}")))
+        serde_json::from_slice(&self.header).map_err(|e| NodeError::failed(format!("{what} has an unreadable header: {e}")))
     }
 
     pub fn section(&self, name: &str) -> Option<&[u8]> {
-        self.sections
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, d)| d.as_slice())
+        self.sections.iter().find(|(n, _)| n == name).map(|(_, d)| d.as_slice())
     }
 }
 
@@ -159,8 +130,7 @@ impl<'a> Reader<'a> {
     }
 
     fn u64(&mut self) -> Option<u64> {
-        self.take(8)
-            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
+        self.take(8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
     }
 }
 
@@ -173,11 +143,7 @@ pub fn bytes_to_f32s(b: &[u8]) -> Option<Vec<f32>> {
     if !b.len().is_multiple_of(4) {
         return None;
     }
-    Some(
-        b.chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect(),
-    )
+    Some(b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
 }
 
 #[cfg(test)]
@@ -193,16 +159,10 @@ mod tests {
         assert_eq!(Bundle::from_bytes(&bytes, "t").expect("parses"), b);
         assert_eq!(b.section("x"), Some(&[1u8, 2, 3][..]));
         for cut in [0, 7, 12, bytes.len() - 1] {
-            assert!(
-                Bundle::from_bytes(&bytes[..cut], "t").is_err(),
-                "cut at {cut}"
-            );
+            assert!(Bundle::from_bytes(&bytes[..cut], "t").is_err(), "cut at {cut}");
         }
         let floats = [1.5f32, -2.0, 0.0];
-        assert_eq!(
-            bytes_to_f32s(&f32s_to_bytes(&floats)).as_deref(),
-            Some(&floats[..])
-        );
+        assert_eq!(bytes_to_f32s(&f32s_to_bytes(&floats)).as_deref(), Some(&floats[..]));
     }
 }
 
@@ -225,55 +185,26 @@ struct PointCloudHeader {
 }
 
 /// `point_cloud` artifacts: positions (f32) and optional RGB colours.
-pub fn point_cloud_to_bytes(
-    cloud: &crate::geometry::PointCloud,
-    space: Space,
-) -> Result<Vec<u8>, NodeError> {
-    let mut b = Bundle::new(&PointCloudHeader {
-        format: 1,
-        space,
-        count: cloud.len(),
-        colors: cloud.colors.is_some(),
-    })?;
-    b.push(
-        "positions",
-        f32s_to_bytes(
-            &cloud
-                .positions
-                .iter()
-                .flatten()
-                .copied()
-                .collect::<Vec<f32>>(),
-        ),
-    );
+pub fn point_cloud_to_bytes(cloud: &crate::geometry::PointCloud, space: Space) -> Result<Vec<u8>, NodeError> {
+    let mut b = Bundle::new(&PointCloudHeader { format: 1, space, count: cloud.len(), colors: cloud.colors.is_some() })?;
+    b.push("positions", f32s_to_bytes(&cloud.positions.iter().flatten().copied().collect::<Vec<f32>>()));
     if let Some(c) = &cloud.colors {
         b.push("colors", c.iter().flatten().copied().collect());
     }
     Ok(b.to_bytes())
 }
 
-pub fn point_cloud_from_artifact(
-    a: &Artifact,
-) -> Result<(crate::geometry::PointCloud, Space), NodeError> {
+pub fn point_cloud_from_artifact(a: &Artifact) -> Result<(crate::geometry::PointCloud, Space), NodeError> {
     let what = format!("point cloud {}", a.digest.short());
     let b = Bundle::from_bytes(&a.bytes, &what)?;
     let h: PointCloudHeader = b.header(&what)?;
-    let flat = b
-        .section("positions")
-        .and_then(bytes_to_f32s)
-        .ok_or_else(|| NodeError::failed(format!("{what} has no positions")))?;
+    let flat = b.section("positions").and_then(bytes_to_f32s).ok_or_else(|| NodeError::failed(format!("{what} has no positions")))?;
     if flat.len() != h.count * 3 {
-        return Err(NodeError::failed(format!(
-            "{what} holds {} coordinates for {} points",
-            flat.len(),
-            h.count
-        )));
+        return Err(NodeError::failed(format!("{what} holds {} coordinates for {} points", flat.len(), h.count)));
     }
     let positions = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let colors = match (h.colors, b.section("colors")) {
-        (true, Some(c)) if c.len() == h.count * 3 => {
-            Some(c.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
-        }
+        (true, Some(c)) if c.len() == h.count * 3 => Some(c.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()),
         (true, _) => return Err(NodeError::failed(format!("{what} lacks its colours"))),
         (false, _) => None,
     };
@@ -330,34 +261,13 @@ impl DepthMaps {
                 .and_then(bytes_to_f32s)
                 .ok_or_else(|| NodeError::failed(format!("{what} lacks {prefix} {i}")))?;
             if v.len() != (w * hgt) as usize {
-                return Err(NodeError::failed(format!(
-                    "{what}: {prefix} {i} has {} values for {w}x{hgt}",
-                    v.len()
-                )));
+                return Err(NodeError::failed(format!("{what}: {prefix} {i} has {} values for {w}x{hgt}", v.len())));
             }
             Ok(v)
         };
-        let distance = h
-            .sizes
-            .iter()
-            .enumerate()
-            .map(|(i, s)| read("distance", i, *s))
-            .collect::<Result<_, _>>()?;
-        let opacity = if h.opacity {
-            Some(
-                h.sizes
-                    .iter()
-                    .enumerate()
-                    .map(|(i, s)| read("opacity", i, *s))
-                    .collect::<Result<_, _>>()?,
-            )
-        } else {
-            None
-        };
-        Ok(Self {
-            sizes: h.sizes,
-            distance,
-            opacity,
-        })
+        let distance = h.sizes.iter().enumerate().map(|(i, s)| read("distance", i, *s)).collect::<Result<_, _>>()?;
+        let opacity =
+            if h.opacity { Some(h.sizes.iter().enumerate().map(|(i, s)| read("opacity", i, *s)).collect::<Result<_, _>>()?) } else { None };
+        Ok(Self { sizes: h.sizes, distance, opacity })
     }
 }

@@ -18,67 +18,37 @@ pub struct DepthPoints {
 
 impl DepthPoints {
     pub fn new() -> Self {
-        let schema = NodeSchema::new(
-            "depth_points",
-            1,
-            "Source point cloud and per-view depth maps from the scene's depth maps (no NeRF).",
-        )
-        .param(
-            "samples",
-            ParamType::int_at_least(1),
-            Some(Value::Int(100_000)),
-            "object pixels sampled across all views (the reference samples 100 000 rays)",
-        )
-        .param(
-            "seed",
-            ParamType::int_at_least(0),
-            Some(Value::Int(0)),
-            "which pixels are sampled",
-        )
-        .param(
-            "crop_ns",
-            ParamType::Float {
-                min: Some(0.0),
-                max: None,
-            },
-            Some(Value::Float(0.0)),
-            "keep points in [-c, c]^3 of field space; 0 keeps all (the NeRF path crops at 0.5)",
-        )
-        .param(
-            "outlier_neighbors",
-            ParamType::int_at_least(1),
-            Some(Value::Int(20)),
-            "statistical outlier removal: neighbours",
-        )
-        .param(
-            "outlier_std_ratio",
-            ParamType::Float {
-                min: Some(0.0),
-                max: None,
-            },
-            Some(Value::Float(10.0)),
-            "statistical outlier removal: std ratio",
-        )
-        .param(
-            "voxel_ns",
-            ParamType::Float {
-                min: Some(0.0),
-                max: None,
-            },
-            Some(Value::Float(0.01)),
-            "voxel down-sampling cell in field units (0: none)",
-        )
-        .input("scene", ArtifactType::SCENE, "a scene with depth maps")
-        .output(
-            "points",
-            ArtifactType::POINT_CLOUD,
-            "source points with colours (world space)",
-        )
-        .output(
-            "depths",
-            ArtifactType::DEPTH_MAPS,
-            "per-view distance from the camera centre (world units)",
-        );
+        let schema =
+            NodeSchema::new("depth_points", 1, "Source point cloud and per-view depth maps from the scene's depth maps (no NeRF).")
+                .param(
+                    "samples",
+                    ParamType::int_at_least(1),
+                    Some(Value::Int(100_000)),
+                    "object pixels sampled across all views (the reference samples 100 000 rays)",
+                )
+                .param("seed", ParamType::int_at_least(0), Some(Value::Int(0)), "which pixels are sampled")
+                .param(
+                    "crop_ns",
+                    ParamType::Float { min: Some(0.0), max: None },
+                    Some(Value::Float(0.0)),
+                    "keep points in [-c, c]^3 of field space; 0 keeps all (the NeRF path crops at 0.5)",
+                )
+                .param("outlier_neighbors", ParamType::int_at_least(1), Some(Value::Int(20)), "statistical outlier removal: neighbours")
+                .param(
+                    "outlier_std_ratio",
+                    ParamType::Float { min: Some(0.0), max: None },
+                    Some(Value::Float(10.0)),
+                    "statistical outlier removal: std ratio",
+                )
+                .param(
+                    "voxel_ns",
+                    ParamType::Float { min: Some(0.0), max: None },
+                    Some(Value::Float(0.01)),
+                    "voxel down-sampling cell in field units (0: none)",
+                )
+                .input("scene", ArtifactType::SCENE, "a scene with depth maps")
+                .output("points", ArtifactType::POINT_CLOUD, "source points with colours (world space)")
+                .output("depths", ArtifactType::DEPTH_MAPS, "per-view distance from the camera centre (world units)");
         Self { schema }
     }
 }
@@ -94,9 +64,7 @@ type ViewSamples = (Vec<f32>, (u32, u32), Vec<([f32; 3], [u8; 3])>);
 
 /// Deterministic pixel sampling: a 64-bit LCG.
 fn lcg(state: &mut u64) -> u64 {
-    *state = state
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
+    *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
     *state >> 16
 }
 
@@ -134,9 +102,7 @@ impl NodeKind for DepthPoints {
                         if z[k] <= 0.0 {
                             continue;
                         }
-                        let dir_cv = cam
-                            .intrinsics
-                            .unproject_cv(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
+                        let dir_cv = cam.intrinsics.unproject_cv(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
                         dist[k] = (z[k] as f64 * dir_cv.length()) as f32;
                         if mask.get_pixel(x, y).0[0] > 0 {
                             let (o, d) = cam.ray(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
@@ -159,9 +125,7 @@ impl NodeKind for DepthPoints {
             candidates.extend(p);
         }
         if candidates.is_empty() {
-            return Err(NodeError::failed(
-                "no object pixel has a depth value: the masks and depth maps do not overlap",
-            ));
+            return Err(NodeError::failed("no object pixel has a depth value: the masks and depth maps do not overlap"));
         }
         ctx.progress(1, 3, "sampling");
         let samples = ctx.i64_param("samples")? as usize;
@@ -177,10 +141,7 @@ impl NodeKind for DepthPoints {
             candidates.truncate(samples);
             candidates
         };
-        let mut cloud = PointCloud {
-            positions: chosen.iter().map(|c| c.0).collect(),
-            colors: Some(chosen.iter().map(|c| c.1).collect()),
-        };
+        let mut cloud = PointCloud { positions: chosen.iter().map(|c| c.0).collect(), colors: Some(chosen.iter().map(|c| c.1).collect()) };
         let t = scene.header.transform;
         let crop_ns = ctx.f64_param("crop_ns")?;
         if crop_ns > 0.0 {
@@ -195,34 +156,18 @@ impl NodeKind for DepthPoints {
         }
         ctx.check_cancelled()?;
         ctx.progress(2, 3, "removing outliers");
-        let kept = statistical_outlier_removal(
-            &cloud,
-            ctx.i64_param("outlier_neighbors")? as usize,
-            ctx.f64_param("outlier_std_ratio")?,
-        );
+        let kept = statistical_outlier_removal(&cloud, ctx.i64_param("outlier_neighbors")? as usize, ctx.f64_param("outlier_std_ratio")?);
         cloud = cloud.select(&kept);
         let voxel = t.length_to_world(ctx.f64_param("voxel_ns")?) as f32;
         if voxel > 0.0 {
             cloud = voxel_downsample(&cloud, voxel);
         }
         if cloud.is_empty() {
-            return Err(NodeError::failed(
-                "no points are left after cropping and outlier removal",
-            ));
+            return Err(NodeError::failed("no points are left after cropping and outlier removal"));
         }
         ctx.progress(3, 3, "done");
-        let depths = DepthMaps {
-            sizes,
-            distance,
-            opacity: None,
-        };
-        Ok(Outputs::from([
-            (
-                "points".to_string(),
-                point_cloud_to_bytes(&cloud, Space::World)?,
-            ),
-            ("depths".to_string(), depths.to_bytes()?),
-        ]))
+        let depths = DepthMaps { sizes, distance, opacity: None };
+        Ok(Outputs::from([("points".to_string(), point_cloud_to_bytes(&cloud, Space::World)?), ("depths".to_string(), depths.to_bytes()?)]))
     }
 }
 
@@ -249,11 +194,7 @@ mod tests {
         let gt = crate::scene::tests::scene_with_points("mug.ron", d.path(), 12, 128, 50_000);
         let scene = crate::scene::nerfstudio::load(d.path(), &Default::default()).expect("loads");
         let bytes = scene.to_bytes().expect("bytes");
-        let art = Artifact {
-            ty: ArtifactType::SCENE,
-            digest: Digest::of(&bytes),
-            bytes: bytes.into(),
-        };
+        let art = Artifact { ty: ArtifactType::SCENE, digest: Digest::of(&bytes), bytes: bytes.into() };
         let kind = DepthPoints::new();
         let mut params = BTreeMap::new();
         for p in &kind.schema().params {
@@ -262,35 +203,18 @@ mod tests {
         params.insert("samples".into(), Value::Int(20_000));
         let inputs = BTreeMap::from([("scene".to_string(), vec![art])]);
         let cancel = AtomicBool::new(false);
-        let out = kind
-            .run(&NodeContext::new("t", &params, &inputs, &cancel, &Quiet))
-            .expect("runs");
+        let out = kind.run(&NodeContext::new("t", &params, &inputs, &cancel, &Quiet)).expect("runs");
         let pts_bytes = &out["points"];
-        let pts_art = Artifact {
-            ty: ArtifactType::POINT_CLOUD,
-            digest: Digest::of(pts_bytes),
-            bytes: pts_bytes.clone().into(),
-        };
+        let pts_art = Artifact { ty: ArtifactType::POINT_CLOUD, digest: Digest::of(pts_bytes), bytes: pts_bytes.clone().into() };
         let (cloud, space) = point_cloud_from_artifact(&pts_art).expect("decodes");
         assert_eq!(space, Space::World);
         assert!(cloud.len() > 500, "{} points", cloud.len());
-        let truth: Vec<[f32; 3]> = gt
-            .points
-            .iter()
-            .map(|p| p.position.map(|c| c as f32))
-            .collect();
+        let truth: Vec<[f32; 3]> = gt.points.iter().map(|p| p.position.map(|c| c as f32)).collect();
         let knn = Knn::new(&truth);
-        let mut dists: Vec<f32> = cloud
-            .positions
-            .iter()
-            .map(|p| knn.nearest_one(p).expect("nn").1)
-            .collect();
+        let mut dists: Vec<f32> = cloud.positions.iter().map(|p| knn.nearest_one(p).expect("nn").1).collect();
         dists.sort_by(f32::total_cmp);
         let median = dists[dists.len() / 2];
-        assert!(
-            median < 0.002,
-            "median distance to the true surface {median} m"
-        );
+        assert!(median < 0.002, "median distance to the true surface {median} m");
         let depths = DepthMaps::from_artifact(&Artifact {
             ty: ArtifactType::DEPTH_MAPS,
             digest: Digest::of(&out["depths"]),
@@ -299,9 +223,7 @@ mod tests {
         .expect("depths");
         assert_eq!(depths.distance.len(), 12);
         // Same input, same output: the node is pure.
-        let again = kind
-            .run(&NodeContext::new("t", &params, &inputs, &cancel, &Quiet))
-            .expect("runs");
+        let again = kind.run(&NodeContext::new("t", &params, &inputs, &cancel, &Quiet)).expect("runs");
         assert_eq!(again, out);
     }
 }

@@ -41,26 +41,16 @@ pub struct Metrics {
 
 /// Metrics of predictions against truths, pairwise in order. Predictions are clamped to
 /// `[clamp_low, clamp_high]`; truths must be positive (ALDE and MnRE need it).
-pub fn metrics(
-    pairs: &[(ScalarRange, ScalarRange)],
-    clamp_low: f64,
-    clamp_high: f64,
-) -> Result<Metrics, String> {
+pub fn metrics(pairs: &[(ScalarRange, ScalarRange)], clamp_low: f64, clamp_high: f64) -> Result<Metrics, String> {
     let mut objects = Vec::with_capacity(pairs.len());
     for (pred, truth) in pairs {
         let m = truth.point();
         if !(m > 0.0 && m.is_finite()) {
-            return Err(format!(
-                "true value {m} of {} must be positive and finite",
-                truth.object.as_deref().unwrap_or("an object")
-            ));
+            return Err(format!("true value {m} of {} must be positive and finite", truth.object.as_deref().unwrap_or("an object")));
         }
         let raw = pred.point();
         if !raw.is_finite() {
-            return Err(format!(
-                "prediction for {} is not finite",
-                pred.object.as_deref().unwrap_or("an object")
-            ));
+            return Err(format!("prediction for {} is not finite", pred.object.as_deref().unwrap_or("an object")));
         }
         let p = raw.clamp(clamp_low, clamp_high);
         objects.push(ObjectMetrics {
@@ -77,17 +67,9 @@ pub fn metrics(
     }
     let n = objects.len();
     let mean = |f: fn(&ObjectMetrics) -> f64| {
-        if n == 0 {
-            f64::NAN
-        } else {
-            objects.iter().map(f).sum::<f64>() / n as f64
-        }
+        if n == 0 { f64::NAN } else { objects.iter().map(f).sum::<f64>() / n as f64 }
     };
-    let (property, unit) = pairs
-        .first()
-        .map_or((String::new(), String::new()), |(p, _)| {
-            (p.property.clone(), p.unit.clone())
-        });
+    let (property, unit) = pairs.first().map_or((String::new(), String::new()), |(p, _)| (p.property.clone(), p.unit.clone()));
     Ok(Metrics {
         format: 1,
         property,
@@ -103,44 +85,22 @@ pub fn metrics(
 
 impl Evaluate {
     pub fn new() -> Self {
-        let schema = NodeSchema::new(
-            "evaluate",
-            1,
-            "ADE, ALDE, APE and MnRE of predictions against true values (the paper's metrics).",
-        )
-        .param(
-            "clamp_low",
-            ParamType::Float {
-                min: Some(f64::MIN_POSITIVE),
-                max: None,
-            },
-            Some(Value::Float(0.01)),
-            "predictions below this are raised to it (mass: 0.01 kg)",
-        )
-        .param(
-            "clamp_high",
-            ParamType::Float {
-                min: Some(f64::MIN_POSITIVE),
-                max: None,
-            },
-            Some(Value::Float(100.0)),
-            "predictions above this are lowered to it (mass: 100 kg)",
-        )
-        .many_input(
-            "predictions",
-            ArtifactType::SCALAR_RANGE,
-            "predicted values, one per object",
-        )
-        .many_input(
-            "truths",
-            ArtifactType::SCALAR_RANGE,
-            "true values, in the same order",
-        )
-        .output(
-            "metrics",
-            ArtifactType::METRICS,
-            "per-object and mean metrics (JSON)",
-        );
+        let schema = NodeSchema::new("evaluate", 1, "ADE, ALDE, APE and MnRE of predictions against true values (the paper's metrics).")
+            .param(
+                "clamp_low",
+                ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None },
+                Some(Value::Float(0.01)),
+                "predictions below this are raised to it (mass: 0.01 kg)",
+            )
+            .param(
+                "clamp_high",
+                ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None },
+                Some(Value::Float(100.0)),
+                "predictions above this are lowered to it (mass: 100 kg)",
+            )
+            .many_input("predictions", ArtifactType::SCALAR_RANGE, "predicted values, one per object")
+            .many_input("truths", ArtifactType::SCALAR_RANGE, "true values, in the same order")
+            .output("metrics", ArtifactType::METRICS, "per-object and mean metrics (JSON)");
         Self { schema }
     }
 }
@@ -161,41 +121,29 @@ impl NodeKind for Evaluate {
         let truths = ctx.inputs_of("truths");
         if preds.len() != truths.len() {
             return Err(NodeError::failed_with_help(
-                format!(
-                    "{} predictions but {} true values",
-                    preds.len(),
-                    truths.len()
-                ),
+                format!("{} predictions but {} true values", preds.len(), truths.len()),
                 "wire one true value per prediction, in the same order",
             ));
         }
         if preds.is_empty() {
-            return Err(NodeError::failed(
-                "nothing to evaluate: no predictions are wired",
-            ));
+            return Err(NodeError::failed("nothing to evaluate: no predictions are wired"));
         }
         let mut pairs = Vec::with_capacity(preds.len());
         for (k, (p, t)) in preds.iter().zip(truths).enumerate() {
             let p = ScalarRange::from_artifact(p, &format!("prediction {k}"))?;
             let t = ScalarRange::from_artifact(t, &format!("true value {k}"))?;
             if p.unit != t.unit {
-                return Err(NodeError::failed(format!(
-                    "prediction {k} is in `{}` but its true value is in `{}`",
-                    p.unit, t.unit
-                )));
+                return Err(NodeError::failed(format!("prediction {k} is in `{}` but its true value is in `{}`", p.unit, t.unit)));
             }
             pairs.push((p, t));
         }
         let lo = ctx.f64_param("clamp_low")?;
         let hi = ctx.f64_param("clamp_high")?;
         if lo > hi {
-            return Err(NodeError::failed(format!(
-                "clamp_low {lo} is above clamp_high {hi}"
-            )));
+            return Err(NodeError::failed(format!("clamp_low {lo} is above clamp_high {hi}")));
         }
         let m = metrics(&pairs, lo, hi).map_err(NodeError::failed)?;
-        let bytes = serde_json::to_vec_pretty(&m)
-            .map_err(|e| NodeError::failed(format!("serialising metrics: {e}")))?;
+        let bytes = serde_json::to_vec_pretty(&m).map_err(|e| NodeError::failed(format!("serialising metrics: {e}")))?;
         Ok(Outputs::from([("metrics".to_string(), bytes)]))
     }
 }
@@ -205,14 +153,7 @@ mod tests {
     use super::*;
 
     fn r(v: f64) -> ScalarRange {
-        ScalarRange {
-            format: 1,
-            property: "mass".into(),
-            unit: "kg".into(),
-            low: v,
-            high: v,
-            object: None,
-        }
+        ScalarRange { format: 1, property: "mass".into(), unit: "kg".into(), low: v, high: v, object: None }
     }
 
     #[test]

@@ -41,10 +41,7 @@ impl NodeKind for LoadScene {
         let path = ctx.str_param("path")?;
         ctx.check_cancelled()?;
         let scene = load(Path::new(path), &LoadOptions::default()).map_err(|e| {
-            NodeError::failed_with_help(
-                e.to_string(),
-                "fix the file named above; nerfstudio's data format is described in docs/scenes.md",
-            )
+            NodeError::failed_with_help(e.to_string(), "fix the file named above; nerfstudio's data format is described in docs/scenes.md")
         })?;
         ctx.progress(scene.len() as u64, scene.len() as u64, "views loaded");
         Ok(Outputs::from([("scene".to_string(), scene.to_bytes()?)]))

@@ -12,44 +12,13 @@ pub struct Measured {
 
 impl Measured {
     pub fn new() -> Self {
-        let schema = NodeSchema::new(
-            "measured",
-            1,
-            "A measured value (with an optional tolerance) to evaluate predictions against.",
-        )
-        .param(
-            "property",
-            ParamType::Str,
-            Some(Value::Str("mass".into())),
-            "what was measured",
-        )
-        .param(
-            "unit",
-            ParamType::Str,
-            Some(Value::Str("kg".into())),
-            "its unit",
-        )
-        .param("value", ParamType::float(), None, "the measured value")
-        .param(
-            "tolerance",
-            ParamType::Float {
-                min: Some(0.0),
-                max: None,
-            },
-            Some(Value::Float(0.0)),
-            "± this much around the value",
-        )
-        .param(
-            "object",
-            ParamType::Str,
-            Some(Value::Str(String::new())),
-            "the object's name, if any",
-        )
-        .output(
-            "value",
-            ArtifactType::SCALAR_RANGE,
-            "the value as a range [value - tolerance, value + tolerance]",
-        );
+        let schema = NodeSchema::new("measured", 1, "A measured value (with an optional tolerance) to evaluate predictions against.")
+            .param("property", ParamType::Str, Some(Value::Str("mass".into())), "what was measured")
+            .param("unit", ParamType::Str, Some(Value::Str("kg".into())), "its unit")
+            .param("value", ParamType::float(), None, "the measured value")
+            .param("tolerance", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "± this much around the value")
+            .param("object", ParamType::Str, Some(Value::Str(String::new())), "the object's name, if any")
+            .output("value", ArtifactType::SCALAR_RANGE, "the value as a range [value - tolerance, value + tolerance]");
         Self { schema }
     }
 }

@@ -43,11 +43,7 @@ pub enum PlyError {
     #[error("PLY data is truncated: expected {expected} vertices, read {read}")]
     Truncated { expected: usize, read: usize },
     #[error("PLY attribute `{name}` has {len} values for {points} points")]
-    Length {
-        name: String,
-        len: usize,
-        points: usize,
-    },
+    Length { name: String, len: usize, points: usize },
     #[error("PLY value: {0}")]
     Value(String),
 }
@@ -60,27 +56,14 @@ impl PlyCloud {
     /// Adds RGB colour columns.
     pub fn with_colors(mut self, colors: &[[u8; 3]]) -> Self {
         for (a, name) in ["red", "green", "blue"].iter().enumerate() {
-            self.columns.push((
-                name.to_string(),
-                Column::U8(colors.iter().map(|c| c[a]).collect()),
-            ));
+            self.columns.push((name.to_string(), Column::U8(colors.iter().map(|c| c[a]).collect())));
         }
         self
     }
 
     pub fn colors(&self) -> Option<Vec<[u8; 3]>> {
-        match (
-            self.column("red")?,
-            self.column("green")?,
-            self.column("blue")?,
-        ) {
-            (Column::U8(r), Column::U8(g), Column::U8(b)) => Some(
-                r.iter()
-                    .zip(g)
-                    .zip(b)
-                    .map(|((r, g), b)| [*r, *g, *b])
-                    .collect(),
-            ),
+        match (self.column("red")?, self.column("green")?, self.column("blue")?) {
+            (Column::U8(r), Column::U8(g), Column::U8(b)) => Some(r.iter().zip(g).zip(b).map(|((r, g), b)| [*r, *g, *b]).collect()),
             _ => None,
         }
     }
@@ -89,15 +72,10 @@ impl PlyCloud {
         let n = self.positions.len();
         for (name, c) in &self.columns {
             if c.len() != n {
-                return Err(PlyError::Length {
-                    name: name.clone(),
-                    len: c.len(),
-                    points: n,
-                });
+                return Err(PlyError::Length { name: name.clone(), len: c.len(), points: n });
             }
         }
-        let mut header =
-            String::from("ply\nformat binary_little_endian 1.0\ncomment written by n2p\n");
+        let mut header = String::from("ply\nformat binary_little_endian 1.0\ncomment written by n2p\n");
         let _ = writeln!(header, "element vertex {n}");
         header.push_str("property float x\nproperty float y\nproperty float z\n");
         for (name, c) in &self.columns {
@@ -124,15 +102,13 @@ impl PlyCloud {
     /// (faces) are skipped. `x`, `y`, `z` become positions; other scalar properties become columns
     /// (floats as F32, 8-bit unsigned as U8, other integers as I32).
     pub fn read(bytes: &[u8]) -> Result<Self, PlyError> {
-        let end =
-            find(bytes, b"end_header").ok_or_else(|| PlyError::Header("no end_header".into()))?;
+        let end = find(bytes, b"end_header").ok_or_else(|| PlyError::Header("no end_header".into()))?;
         let header_end = bytes[end..]
             .iter()
             .position(|b| *b == b'\n')
             .map(|p| end + p + 1)
             .ok_or_else(|| PlyError::Header("no newline after end_header".into()))?;
-        let header = std::str::from_utf8(&bytes[..header_end])
-            .map_err(|_| PlyError::Header("header is not text".into()))?;
+        let header = std::str::from_utf8(&bytes[..header_end]).map_err(|_| PlyError::Header("header is not text".into()))?;
         let mut lines = header.lines();
         if lines.next().map(str::trim) != Some("ply") {
             return Err(PlyError::Header("does not start with `ply`".into()));
@@ -145,45 +121,25 @@ impl PlyCloud {
                 ["format", f, _] => format = Some(f.to_string()),
                 ["element", name, count] => elements.push(Element {
                     name: name.to_string(),
-                    count: count
-                        .parse()
-                        .map_err(|_| PlyError::Header(format!("bad element count `{count}`")))?,
+                    count: count.parse().map_err(|_| PlyError::Header(format!("bad element count `{count}`")))?,
                     props: Vec::new(),
                 }),
                 ["property", "list", count_ty, item_ty, name] => {
-                    let e = elements
-                        .last_mut()
-                        .ok_or_else(|| PlyError::Header("property before element".into()))?;
-                    e.props.push(Prop {
-                        name: name.to_string(),
-                        ty: scalar(item_ty)?,
-                        list: Some(scalar(count_ty)?),
-                    });
+                    let e = elements.last_mut().ok_or_else(|| PlyError::Header("property before element".into()))?;
+                    e.props.push(Prop { name: name.to_string(), ty: scalar(item_ty)?, list: Some(scalar(count_ty)?) });
                 }
                 ["property", ty, name] => {
-                    let e = elements
-                        .last_mut()
-                        .ok_or_else(|| PlyError::Header("property before element".into()))?;
-                    e.props.push(Prop {
-                        name: name.to_string(),
-                        ty: scalar(ty)?,
-                        list: None,
-                    });
+                    let e = elements.last_mut().ok_or_else(|| PlyError::Header("property before element".into()))?;
+                    e.props.push(Prop { name: name.to_string(), ty: scalar(ty)?, list: None });
                 }
                 _ => {}
             }
         }
         let format = format.ok_or_else(|| PlyError::Header("no format line".into()))?;
-        let mut data = Data {
-            bytes: &bytes[header_end..],
-            pos: 0,
-            ascii_tokens: None,
-            big_endian: false,
-        };
+        let mut data = Data { bytes: &bytes[header_end..], pos: 0, ascii_tokens: None, big_endian: false };
         match format.as_str() {
             "ascii" => {
-                let text = std::str::from_utf8(data.bytes)
-                    .map_err(|_| PlyError::Value("ASCII body is not text".into()))?;
+                let text = std::str::from_utf8(data.bytes).map_err(|_| PlyError::Value("ASCII body is not text".into()))?;
                 data.ascii_tokens = Some(text.split_whitespace().collect::<Vec<_>>().into_iter());
             }
             "binary_little_endian" => {}
@@ -198,24 +154,15 @@ impl PlyCloud {
                 for (k, p) in e.props.iter().enumerate() {
                     let Some(v) = (match p.list {
                         Some(count_ty) => {
-                            let n = data.value(count_ty).ok_or(PlyError::Truncated {
-                                expected: e.count,
-                                read,
-                            })? as usize;
+                            let n = data.value(count_ty).ok_or(PlyError::Truncated { expected: e.count, read })? as usize;
                             for _ in 0..n {
-                                data.value(p.ty).ok_or(PlyError::Truncated {
-                                    expected: e.count,
-                                    read,
-                                })?;
+                                data.value(p.ty).ok_or(PlyError::Truncated { expected: e.count, read })?;
                             }
                             Some(n as f64)
                         }
                         None => data.value(p.ty),
                     }) else {
-                        return Err(PlyError::Truncated {
-                            expected: e.count,
-                            read,
-                        });
+                        return Err(PlyError::Truncated { expected: e.count, read });
                     };
                     if is_vertex {
                         cols[k].push(v);
@@ -229,18 +176,14 @@ impl PlyCloud {
             let (Some(x), Some(y), Some(z)) = (idx("x"), idx("y"), idx("z")) else {
                 return Err(PlyError::Header("vertices have no x, y, z".into()));
             };
-            out.positions = (0..e.count)
-                .map(|i| [cols[x][i] as f32, cols[y][i] as f32, cols[z][i] as f32])
-                .collect();
+            out.positions = (0..e.count).map(|i| [cols[x][i] as f32, cols[y][i] as f32, cols[z][i] as f32]).collect();
             for (k, p) in e.props.iter().enumerate() {
                 if k == x || k == y || k == z || p.list.is_some() {
                     continue;
                 }
                 let c = std::mem::take(&mut cols[k]);
                 let column = match p.ty {
-                    Scalar::F32 | Scalar::F64 => {
-                        Column::F32(c.into_iter().map(|v| v as f32).collect())
-                    }
+                    Scalar::F32 | Scalar::F64 => Column::F32(c.into_iter().map(|v| v as f32).collect()),
                     Scalar::U8 => Column::U8(c.into_iter().map(|v| v as u8).collect()),
                     _ => Column::I32(c.into_iter().map(|v| v as i32).collect()),
                 };
@@ -337,10 +280,7 @@ mod tests {
     fn sample() -> PlyCloud {
         PlyCloud {
             positions: vec![[0.0, 1.0, 2.0], [-1.5, 0.25, 1e-3]],
-            columns: vec![
-                ("density_low".into(), Column::F32(vec![600.0, 7800.0])),
-                ("material".into(), Column::I32(vec![0, 3])),
-            ],
+            columns: vec![("density_low".into(), Column::F32(vec![600.0, 7800.0])), ("material".into(), Column::I32(vec![0, 3]))],
         }
         .with_colors(&[[255, 0, 10], [1, 2, 3]])
     }
@@ -351,38 +291,23 @@ mod tests {
         let bytes = c.to_binary().expect("write");
         assert!(bytes.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
         assert_eq!(PlyCloud::read(&bytes).expect("read"), c);
-        assert_eq!(
-            PlyCloud::read(&bytes).expect("read").colors(),
-            Some(vec![[255, 0, 10], [1, 2, 3]])
-        );
+        assert_eq!(PlyCloud::read(&bytes).expect("read").colors(), Some(vec![[255, 0, 10], [1, 2, 3]]));
     }
 
     #[test]
     fn reads_ascii_with_doubles_and_faces() {
         let text = "ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0 255 0 0\n1 0 0 0 255 0\n0 1 0 0 0 255\n3 0 1 2\n";
         let c = PlyCloud::read(text.as_bytes()).expect("read");
-        assert_eq!(
-            c.positions,
-            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
-        );
-        assert_eq!(
-            c.colors(),
-            Some(vec![[255, 0, 0], [0, 255, 0], [0, 0, 255]])
-        );
+        assert_eq!(c.positions, vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]);
+        assert_eq!(c.colors(), Some(vec![[255, 0, 0], [0, 255, 0], [0, 0, 255]]));
     }
 
     #[test]
     fn rejects_truncated_and_malformed_files() {
         let bytes = sample().to_binary().expect("write");
-        assert!(matches!(
-            PlyCloud::read(&bytes[..bytes.len() - 3]),
-            Err(PlyError::Truncated { .. })
-        ));
+        assert!(matches!(PlyCloud::read(&bytes[..bytes.len() - 3]), Err(PlyError::Truncated { .. })));
         assert!(PlyCloud::read(b"not a ply").is_err());
-        let bad = PlyCloud {
-            positions: vec![[0.0; 3]],
-            columns: vec![("a".into(), Column::F32(vec![]))],
-        };
+        let bad = PlyCloud { positions: vec![[0.0; 3]], columns: vec![("a".into(), Column::F32(vec![]))] };
         assert!(matches!(bad.to_binary(), Err(PlyError::Length { .. })));
     }
 }

@@ -23,9 +23,7 @@ fn chain_graph(n: usize, width: usize) -> String {
     let mut nodes = String::new();
     let per = n / width;
     for c in 0..width {
-        nodes.push_str(&format!(
-            "Node(id: \"c{c}_0\", kind: \"text\", params: {{ \"text\": \"chain {c}\" }}),\n"
-        ));
+        nodes.push_str(&format!("Node(id: \"c{c}_0\", kind: \"text\", params: {{ \"text\": \"chain {c}\" }}),\n"));
         for k in 1..per {
             nodes.push_str(&format!(
                 "Node(id: \"c{c}_{k}\", kind: \"slow\", params: {{ \"millis\": 0, \"text\": \"{c}/{k}\" }}, inputs: {{ \"text\": \"c{c}_{}.text\" }}),\n",
@@ -33,10 +31,7 @@ fn chain_graph(n: usize, width: usize) -> String {
             ));
         }
     }
-    format!(
-        "Graph(name: \"bench{n}\", nodes: [\n{nodes}], outputs: {{ \"last\": \"c0_{}.text\" }})\n",
-        per - 1
-    )
+    format!("Graph(name: \"bench{n}\", nodes: [\n{nodes}], outputs: {{ \"last\": \"c0_{}.text\" }})\n", per - 1)
 }
 
 fn median(mut v: Vec<Duration>) -> Duration {
@@ -50,42 +45,21 @@ fn bench_rerun_process(bin: &Path, dir: &Path) {
     let cache = dir.join("cache-proc");
     let run = || {
         let t = Instant::now();
-        let out = Command::new(bin)
-            .args(["graph", "run"])
-            .arg(&graph)
-            .env("N2P_CACHE", &cache)
-            .output()
-            .expect("run n2p-test");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        (
-            t.elapsed(),
-            String::from_utf8_lossy(&out.stderr).into_owned(),
-        )
+        let out = Command::new(bin).args(["graph", "run"]).arg(&graph).env("N2P_CACHE", &cache).output().expect("run n2p-test");
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        (t.elapsed(), String::from_utf8_lossy(&out.stderr).into_owned())
     };
     let (first, _) = run();
     let mut times = Vec::new();
     for _ in 0..20 {
         let (t, err) = run();
-        assert!(
-            err.contains("nothing to do"),
-            "re-run was not fully cached: {err}"
-        );
+        assert!(err.contains("nothing to do"), "re-run was not fully cached: {err}");
         times.push(t);
     }
     println!(
         "no-change re-run, 50-node graph, whole process: median {:.1} ms, min {:.1} ms (first run {:.1} ms; target < 100 ms)",
         median(times.clone()).as_secs_f64() * 1e3,
-        times
-            .iter()
-            .min()
-            .copied()
-            .unwrap_or_default()
-            .as_secs_f64()
-            * 1e3,
+        times.iter().min().copied().unwrap_or_default().as_secs_f64() * 1e3,
         first.as_secs_f64() * 1e3
     );
 }
@@ -95,40 +69,21 @@ fn bench_scheduler(dir: &Path) {
     let n = 1000;
     let text = chain_graph(n, 10);
     let source = SourceFile::new("g1000.ron", text);
-    let mut planner = n2p_engine::plan::Planner::new(
-        std::sync::Arc::new(registry.clone()),
-        source,
-        dir.to_path_buf(),
-        Vec::new(),
-        Vec::new(),
-    );
+    let mut planner =
+        n2p_engine::plan::Planner::new(std::sync::Arc::new(registry.clone()), source, dir.to_path_buf(), Vec::new(), Vec::new());
     let t = Instant::now();
     let graph = planner.resolved().expect("resolves");
     let resolve_time = t.elapsed();
     let cancel = AtomicBool::new(false);
     for jobs in [1, 2] {
-        let store = LocalStore::open(dir.join(format!("cache-sched-{jobs}")), LockMode::Shared)
-            .expect("store");
-        let opts = ExecOptions {
-            jobs,
-            ..ExecOptions::default()
-        };
+        let store = LocalStore::open(dir.join(format!("cache-sched-{jobs}")), LockMode::Shared).expect("store");
+        let opts = ExecOptions { jobs, ..ExecOptions::default() };
         let t = Instant::now();
-        let (s, rec) =
-            execute(&registry, &store, &graph, None, &opts, &cancel, &NoEvents).expect("run");
+        let (s, rec) = execute(&registry, &store, &graph, None, &opts, &cancel, &NoEvents).expect("run");
         let cold = t.elapsed();
         assert_eq!(s.ran, n);
         let t = Instant::now();
-        let (s, _) = execute(
-            &registry,
-            &store,
-            &graph,
-            Some(&rec),
-            &opts,
-            &cancel,
-            &NoEvents,
-        )
-        .expect("rerun");
+        let (s, _) = execute(&registry, &store, &graph, Some(&rec), &opts, &cancel, &NoEvents).expect("rerun");
         let warm = t.elapsed();
         assert_eq!(s.cached, n);
         println!(
@@ -137,17 +92,12 @@ fn bench_scheduler(dir: &Path) {
             warm.as_secs_f64() * 1e3 / n as f64
         );
     }
-    println!(
-        "parse + resolve of the {n}-node graph: {:.1} ms",
-        resolve_time.as_secs_f64() * 1e3
-    );
+    println!("parse + resolve of the {n}-node graph: {:.1} ms", resolve_time.as_secs_f64() * 1e3);
 }
 
 fn bench_hashing() {
     let size = 256 << 20;
-    let buf: Vec<u8> = (0..size)
-        .map(|i| (i as u32).wrapping_mul(2654435761) as u8)
-        .collect();
+    let buf: Vec<u8> = (0..size).map(|i| (i as u32).wrapping_mul(2654435761) as u8).collect();
     let mut dst = vec![0u8; size];
     // Memory bandwidth: a large copy reads and writes every byte once.
     let mut copies = Vec::new();
@@ -182,24 +132,14 @@ fn bench_cache_hits(dir: &Path) {
     let store = LocalStore::open(dir.join("cache-hits"), LockMode::Shared).expect("store");
     let blob = vec![42u8; 1 << 20];
     let digest = store.put_blob(&blob).expect("put");
-    let comps = KeyComponents::new(
-        &NodeSchema::new("k", 1, ""),
-        &BTreeMap::new(),
-        BTreeMap::new(),
-    );
+    let comps = KeyComponents::new(&NodeSchema::new("k", 1, ""), &BTreeMap::new(), BTreeMap::new());
     let rec = ActionRecord {
         key: comps.key(),
         components: comps,
         determinism: Determinism::Pure,
-        outputs: BTreeMap::from([(
-            "out".to_string(),
-            OutputRecord {
-                digest,
-                ty: ArtifactType::TEXT,
-                size: blob.len() as u64,
-            },
-        )]),
+        outputs: BTreeMap::from([("out".to_string(), OutputRecord { digest, ty: ArtifactType::TEXT, size: blob.len() as u64 })]),
         duration_ms: 0,
+        notes: Vec::new(),
     };
     store.put_action(&rec).expect("put action");
     let n = 2000;
@@ -225,10 +165,7 @@ fn main() {
     // `cargo bench` passes `--bench`; ignore arguments.
     let dir = tempfile::tempdir().expect("tempdir");
     let bin = env!("CARGO_BIN_EXE_n2p-test");
-    println!(
-        "n2p engine benchmarks ({} cores)",
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    );
+    println!("n2p engine benchmarks ({} cores)", std::thread::available_parallelism().map_or(1, |n| n.get()));
     bench_rerun_process(Path::new(bin), dir.path());
     bench_scheduler(dir.path());
     bench_cache_hits(dir.path());

@@ -16,31 +16,17 @@ pub struct Dir {
 impl Dir {
     /// A fresh directory; `bin` is the binary under test (`env!("CARGO_BIN_EXE_n2p-test")`).
     pub fn new(name: &str, bin: impl AsRef<Path>) -> Self {
-        let tmp = tempfile::Builder::new()
-            .prefix(&format!("n2p-{name}-"))
-            .tempdir()
-            .expect("creating a temp dir");
+        let tmp = tempfile::Builder::new().prefix(&format!("n2p-{name}-")).tempdir().expect("creating a temp dir");
         let root = tmp.path().join("work");
         std::fs::create_dir_all(&root).expect("creating the work dir");
         let cache = tmp.path().join("cache");
-        Self {
-            root,
-            cache,
-            bin: bin.as_ref().to_path_buf(),
-            _tmp: tmp,
-        }
+        Self { root, cache, bin: bin.as_ref().to_path_buf(), _tmp: tmp }
     }
 
     /// The shipped `n2p` binary, next to the test binary in the target directory.
     pub fn shipped_binary(test_bin: impl AsRef<Path>) -> PathBuf {
-        let p = test_bin
-            .as_ref()
-            .with_file_name(format!("n2p{}", std::env::consts::EXE_SUFFIX));
-        assert!(
-            p.is_file(),
-            "the shipped binary {} is not built; run `cargo build --workspace` first",
-            p.display()
-        );
+        let p = test_bin.as_ref().with_file_name(format!("n2p{}", std::env::consts::EXE_SUFFIX));
+        assert!(p.is_file(), "the shipped binary {} is not built; run `cargo build --workspace` first", p.display());
         p
     }
 
@@ -131,31 +117,19 @@ impl Ran {
 
     #[track_caller]
     pub fn assert_stdout_has(&self, needle: &str) -> &Self {
-        assert!(
-            self.stdout.contains(needle),
-            "stdout lacks {needle:?}{}",
-            self.dump()
-        );
+        assert!(self.stdout.contains(needle), "stdout lacks {needle:?}{}", self.dump());
         self
     }
 
     #[track_caller]
     pub fn assert_stderr_has(&self, needle: &str) -> &Self {
-        assert!(
-            self.stderr.contains(needle),
-            "stderr lacks {needle:?}{}",
-            self.dump()
-        );
+        assert!(self.stderr.contains(needle), "stderr lacks {needle:?}{}", self.dump());
         self
     }
 
     #[track_caller]
     pub fn assert_stderr_lacks(&self, needle: &str) -> &Self {
-        assert!(
-            !self.stderr.contains(needle),
-            "stderr has {needle:?}{}",
-            self.dump()
-        );
+        assert!(!self.stderr.contains(needle), "stderr has {needle:?}{}", self.dump());
         self
     }
 
@@ -164,21 +138,14 @@ impl Ran {
         self.stdout
             .lines()
             .filter(|l| !l.trim().is_empty())
-            .map(|l| {
-                serde_json::from_str(l)
-                    .unwrap_or_else(|e| panic!("bad NDJSON line {l:?}: {e}{}", self.dump()))
-            })
+            .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad NDJSON line {l:?}: {e}{}", self.dump())))
             .collect()
     }
 
     /// Ids of nodes with the given event (`node_started`, `node_cached`, ...), sorted.
     pub fn nodes_with(&self, event: &str) -> Vec<String> {
-        let mut v: Vec<String> = self
-            .events()
-            .iter()
-            .filter(|e| e["event"] == event)
-            .filter_map(|e| e["node"].as_str().map(String::from))
-            .collect();
+        let mut v: Vec<String> =
+            self.events().iter().filter(|e| e["event"] == event).filter_map(|e| e["node"].as_str().map(String::from)).collect();
         v.sort();
         v
     }
@@ -200,24 +167,13 @@ impl TestCommand {
     }
 
     fn describe(&self) -> String {
-        let args: Vec<String> = self
-            .cmd
-            .get_args()
-            .map(|a| a.to_string_lossy().into_owned())
-            .collect();
-        format!(
-            "{} {}",
-            self.cmd.get_program().to_string_lossy(),
-            args.join(" ")
-        )
+        let args: Vec<String> = self.cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
+        format!("{} {}", self.cmd.get_program().to_string_lossy(), args.join(" "))
     }
 
     pub fn run(mut self) -> Ran {
         let d = self.describe();
-        let o = self
-            .cmd
-            .output()
-            .unwrap_or_else(|e| panic!("could not run {d}: {e}"));
+        let o = self.cmd.output().unwrap_or_else(|e| panic!("could not run {d}: {e}"));
         Ran::from_output(d, o)
     }
 
@@ -237,12 +193,7 @@ impl TestCommand {
     /// Starts without waiting, capturing output.
     pub fn spawn(mut self) -> (Child, String) {
         let d = self.describe();
-        let child = self
-            .cmd
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap_or_else(|e| panic!("could not start {d}: {e}"));
+        let child = self.cmd.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap_or_else(|e| panic!("could not start {d}: {e}"));
         (child, d)
     }
 }

@@ -5,10 +5,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use n2p_engine::registry::{NodeContext, Outputs, RegistryError};
-use n2p_engine::{
-    ArtifactType, Determinism, NodeError, NodeKind, NodeSchema, ParamType, Registry, Resource,
-    Value,
-};
+use n2p_engine::{ArtifactType, Determinism, NodeError, NodeKind, NodeSchema, ParamType, Registry, Resource, Value};
 
 type RunFn = dyn Fn(&NodeContext<'_>) -> Result<Outputs, NodeError> + Send + Sync;
 
@@ -26,14 +23,8 @@ impl NodeKind for Kind {
     }
 }
 
-fn kind(
-    schema: NodeSchema,
-    run: impl Fn(&NodeContext<'_>) -> Result<Outputs, NodeError> + Send + Sync + 'static,
-) -> Arc<dyn NodeKind> {
-    Arc::new(Kind {
-        schema,
-        run: Box::new(run),
-    })
+fn kind(schema: NodeSchema, run: impl Fn(&NodeContext<'_>) -> Result<Outputs, NodeError> + Send + Sync + 'static) -> Arc<dyn NodeKind> {
+    Arc::new(Kind { schema, run: Box::new(run) })
 }
 
 fn text_out(s: impl Into<String>) -> Outputs {
@@ -46,9 +37,7 @@ fn input_text(ctx: &NodeContext<'_>, port: &str) -> Result<String, NodeError> {
 }
 
 fn now_ns() -> u128 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos())
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos())
 }
 
 /// Sleeps `millis` in small steps, honouring cancellation and reporting progress.
@@ -59,9 +48,7 @@ fn sleep_steps(ctx: &NodeContext<'_>, millis: i64) -> Result<(), NodeError> {
         ctx.check_cancelled()?;
         let left = end.saturating_duration_since(Instant::now()).as_millis() as u64;
         ctx.progress(total.saturating_sub(left), total, "sleeping");
-        std::thread::sleep(
-            Duration::from_millis(5).min(end.saturating_duration_since(Instant::now())),
-        );
+        std::thread::sleep(Duration::from_millis(5).min(end.saturating_duration_since(Instant::now())));
     }
     Ok(())
 }
@@ -72,90 +59,49 @@ pub fn registry() -> Result<Registry, RegistryError> {
     let text = ArtifactType::TEXT;
 
     r.register(kind(
-        NodeSchema::new("text", 1, "Outputs its `text` parameter.")
-            .param("text", ParamType::Str, None, "the text")
-            .output("text", text.clone(), "the text"),
+        NodeSchema::new("text", 1, "Outputs its `text` parameter.").param("text", ParamType::Str, None, "the text").output(
+            "text",
+            text.clone(),
+            "the text",
+        ),
         |ctx| Ok(text_out(ctx.str_param("text")?)),
     ))?;
     r.register(kind(
-        NodeSchema::new("upper", 1, "Upper-cases its input.")
-            .input("text", text.clone(), "in")
-            .output("text", text.clone(), "out"),
+        NodeSchema::new("upper", 1, "Upper-cases its input.").input("text", text.clone(), "in").output("text", text.clone(), "out"),
         |ctx| Ok(text_out(input_text(ctx, "text")?.to_uppercase())),
     ))?;
     r.register(kind(
-        NodeSchema::new(
-            "lower",
-            1,
-            "Lower-cases its input (so `A` and `a` upstream give the same output: early cutoff).",
-        )
-        .input("text", text.clone(), "in")
-        .output("text", text.clone(), "out"),
+        NodeSchema::new("lower", 1, "Lower-cases its input (so `A` and `a` upstream give the same output: early cutoff).")
+            .input("text", text.clone(), "in")
+            .output("text", text.clone(), "out"),
         |ctx| Ok(text_out(input_text(ctx, "text")?.to_lowercase())),
     ))?;
     r.register(kind(
         NodeSchema::new("concat", 1, "Joins every input with `sep`.")
-            .param(
-                "sep",
-                ParamType::Str,
-                Some(Value::Str(",".into())),
-                "separator",
-            )
+            .param("sep", ParamType::Str, Some(Value::Str(",".into())), "separator")
             .many_input("parts", text.clone(), "the parts")
             .output("text", text.clone(), "joined"),
         |ctx| {
-            let parts: Vec<String> = ctx
-                .inputs_of("parts")
-                .iter()
-                .map(|a| String::from_utf8_lossy(&a.bytes).into_owned())
-                .collect();
+            let parts: Vec<String> = ctx.inputs_of("parts").iter().map(|a| String::from_utf8_lossy(&a.bytes).into_owned()).collect();
             Ok(text_out(parts.join(ctx.str_param("sep")?)))
         },
     ))?;
     r.register(kind(
-        NodeSchema::new(
-            "slow",
-            1,
-            "Sleeps, then passes its input (or `text`) through.",
-        )
-        .param(
-            "millis",
-            ParamType::int_at_least(0),
-            Some(Value::Int(100)),
-            "how long",
-        )
-        .param(
-            "text",
-            ParamType::Str,
-            Some(Value::Str("slow".into())),
-            "output when no input is wired",
-        )
-        .optional_input("text", text.clone(), "in")
-        .output("text", text.clone(), "out"),
+        NodeSchema::new("slow", 1, "Sleeps, then passes its input (or `text`) through.")
+            .param("millis", ParamType::int_at_least(0), Some(Value::Int(100)), "how long")
+            .param("text", ParamType::Str, Some(Value::Str("slow".into())), "output when no input is wired")
+            .optional_input("text", text.clone(), "in")
+            .output("text", text.clone(), "out"),
         |ctx| {
             sleep_steps(ctx, ctx.i64_param("millis")?)?;
-            let t = if ctx.inputs_of("text").is_empty() {
-                ctx.str_param("text")?.to_string()
-            } else {
-                input_text(ctx, "text")?
-            };
+            let t = if ctx.inputs_of("text").is_empty() { ctx.str_param("text")?.to_string() } else { input_text(ctx, "text")? };
             Ok(text_out(t))
         },
     ))?;
     r.register(kind(
         NodeSchema::new("fail", 1, "Always fails.")
-            .param(
-                "message",
-                ParamType::Str,
-                Some(Value::Str("it failed".into())),
-                "the error",
-            )
-            .param(
-                "retryable",
-                ParamType::Bool,
-                Some(Value::Bool(false)),
-                "fail as retryable",
-            )
+            .param("message", ParamType::Str, Some(Value::Str("it failed".into())), "the error")
+            .param("retryable", ParamType::Bool, Some(Value::Bool(false)), "fail as retryable")
             .optional_input("text", text.clone(), "ignored")
             .output("text", text.clone(), "never produced"),
         |ctx| {
@@ -167,10 +113,9 @@ pub fn registry() -> Result<Registry, RegistryError> {
             }
         },
     ))?;
-    r.register(kind(
-        NodeSchema::new("panic", 1, "Panics.").output("text", text.clone(), "never produced"),
-        |_| panic!("deliberate test panic"),
-    ))?;
+    r.register(kind(NodeSchema::new("panic", 1, "Panics.").output("text", text.clone(), "never produced"), |_| {
+        panic!("deliberate test panic")
+    }))?;
     r.register(kind(
         NodeSchema::new("read_file", 1, "Reads a file (volatile: runs every time).")
             .param("path", ParamType::Path, None, "the file")
@@ -178,50 +123,24 @@ pub fn registry() -> Result<Registry, RegistryError> {
             .determinism(Determinism::Volatile),
         |ctx| {
             let p = ctx.str_param("path")?;
-            std::fs::read_to_string(p)
-                .map(text_out)
-                .map_err(|e| NodeError::failed(format!("cannot read {p}: {e}")))
+            std::fs::read_to_string(p).map(text_out).map_err(|e| NodeError::failed(format!("cannot read {p}: {e}")))
         },
     ))?;
     r.register(kind(
-        NodeSchema::new(
-            "oracle",
-            1,
-            "Answers with a fresh nonce each time it runs, like an LLM: recorded.",
-        )
-        .param("prompt", ParamType::Str, None, "the question")
-        .output("text", text.clone(), "prompt and nonce")
-        .determinism(Determinism::Recorded)
-        .resource(Resource::Network),
-        |ctx| {
-            Ok(text_out(format!(
-                "{} #{}",
-                ctx.str_param("prompt")?,
-                now_ns()
-            )))
-        },
+        NodeSchema::new("oracle", 1, "Answers with a fresh nonce each time it runs, like an LLM: recorded.")
+            .param("prompt", ParamType::Str, None, "the question")
+            .output("text", text.clone(), "prompt and nonce")
+            .determinism(Determinism::Recorded)
+            .resource(Resource::Network),
+        |ctx| Ok(text_out(format!("{} #{}", ctx.str_param("prompt")?, now_ns()))),
     ))?;
     for (name, res) in [("stamp_cpu", Resource::Cpu), ("stamp_gpu", Resource::Gpu)] {
         r.register(kind(
-            NodeSchema::new(
-                name,
-                1,
-                "Sleeps and outputs its start and end times in ns, to observe parallelism.",
-            )
-            .param(
-                "millis",
-                ParamType::int_at_least(0),
-                Some(Value::Int(200)),
-                "how long",
-            )
-            .param(
-                "tag",
-                ParamType::Str,
-                Some(Value::Str(String::new())),
-                "makes keys distinct",
-            )
-            .output("text", text.clone(), "`start end`")
-            .resource(res),
+            NodeSchema::new(name, 1, "Sleeps and outputs its start and end times in ns, to observe parallelism.")
+                .param("millis", ParamType::int_at_least(0), Some(Value::Int(200)), "how long")
+                .param("tag", ParamType::Str, Some(Value::Str(String::new())), "makes keys distinct")
+                .output("text", text.clone(), "`start end`")
+                .resource(res),
             |ctx| {
                 let start = now_ns();
                 sleep_steps(ctx, ctx.i64_param("millis")?)?;

@@ -50,10 +50,7 @@ pub enum Over {
     /// A literal list of items.
     Items(Vec<Spanned<RonValue>>),
     /// A split of an ABO-style dataset: `<dataset>/splits.json`, key `split`.
-    Split {
-        dataset: Spanned<RonValue>,
-        split: Spanned<RonValue>,
-    },
+    Split { dataset: Spanned<RonValue>, split: Spanned<RonValue> },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -76,11 +73,7 @@ pub struct OutputDecl {
 pub fn decode(v: &Spanned<RonValue>) -> Result<GraphFile, Vec<Diagnostic>> {
     let mut d = Decoder { diags: Vec::new() };
     let g = d.graph(v);
-    if d.diags.is_empty() {
-        g.ok_or_else(Vec::new)
-    } else {
-        Err(d.diags)
-    }
+    if d.diags.is_empty() { g.ok_or_else(Vec::new) } else { Err(d.diags) }
 }
 
 struct Decoder {
@@ -91,47 +84,30 @@ type Fields<'a> = &'a [(Spanned<String>, Spanned<RonValue>)];
 
 impl Decoder {
     fn err(&mut self, span: &Span, message: impl Into<String>, label: impl Into<String>) {
-        self.diags
-            .push(Diagnostic::error("E0002", message).at(span.clone(), label));
+        self.diags.push(Diagnostic::error("E0002", message).at(span.clone(), label));
     }
 
     /// A struct with an expected name; reports unknown and duplicate fields.
-    fn fields<'a>(
-        &mut self,
-        v: &'a Spanned<RonValue>,
-        name: &str,
-        allowed: &[&str],
-    ) -> Option<Fields<'a>> {
+    fn fields<'a>(&mut self, v: &'a Spanned<RonValue>, name: &str, allowed: &[&str]) -> Option<Fields<'a>> {
         match &v.value {
             RonValue::Struct(n, fields) => {
                 if let Some(n) = n
                     && n.value != name
                 {
-                    self.err(
-                        &n.span,
-                        format!("expected `{name}(..)`, found `{}(..)`", n.value),
-                        "wrong name",
-                    );
+                    self.err(&n.span, format!("expected `{name}(..)`, found `{}(..)`", n.value), "wrong name");
                 }
                 let mut seen: Vec<&str> = Vec::new();
                 for (k, _) in fields.iter() {
                     if !allowed.contains(&k.value.as_str()) {
-                        let mut diag = Diagnostic::error(
-                            "E0002",
-                            format!("unknown field `{}` in `{name}`", k.value),
-                        )
-                        .at(k.span.clone(), "unknown field")
-                        .with_note(format!("`{name}` has the fields: {}", allowed.join(", ")));
+                        let mut diag = Diagnostic::error("E0002", format!("unknown field `{}` in `{name}`", k.value))
+                            .at(k.span.clone(), "unknown field")
+                            .with_note(format!("`{name}` has the fields: {}", allowed.join(", ")));
                         if let Some(s) = did_you_mean(&k.value, allowed.iter().copied()) {
                             diag = diag.with_help(format!("did you mean `{s}`?"));
                         }
                         self.diags.push(diag);
                     } else if seen.contains(&k.value.as_str()) {
-                        self.err(
-                            &k.span,
-                            format!("field `{}` is given twice", k.value),
-                            "duplicate field",
-                        );
+                        self.err(&k.span, format!("field `{}` is given twice", k.value), "duplicate field");
                     }
                     seen.push(&k.value);
                 }
@@ -139,11 +115,7 @@ impl Decoder {
             }
             RonValue::Tuple(_, items) if items.is_empty() => Some(&[]),
             other => {
-                self.err(
-                    &v.span,
-                    format!("expected `{name}(..)`, found {}", other.describe()),
-                    "expected a struct",
-                );
+                self.err(&v.span, format!("expected `{name}(..)`, found {}", other.describe()), "expected a struct");
                 None
             }
         }
@@ -153,20 +125,10 @@ impl Decoder {
         fields.iter().find(|(k, _)| k.value == key).map(|(_, v)| v)
     }
 
-    fn required<'a>(
-        &mut self,
-        fields: Fields<'a>,
-        key: &str,
-        owner: &Span,
-        what: &str,
-    ) -> Option<&'a Spanned<RonValue>> {
+    fn required<'a>(&mut self, fields: Fields<'a>, key: &str, owner: &Span, what: &str) -> Option<&'a Spanned<RonValue>> {
         let f = Self::field(fields, key);
         if f.is_none() {
-            self.err(
-                owner,
-                format!("{what} is missing the field `{key}`"),
-                format!("`{key}` is required"),
-            );
+            self.err(owner, format!("{what} is missing the field `{key}`"), format!("`{key}` is required"));
         }
         f
     }
@@ -175,78 +137,35 @@ impl Decoder {
         match &v.value {
             RonValue::Str(s) => Some(Spanned::new(s.clone(), v.span.clone())),
             other => {
-                self.err(
-                    &v.span,
-                    format!("{what} must be a string, found {}", other.describe()),
-                    "expected a string",
-                );
+                self.err(&v.span, format!("{what} must be a string, found {}", other.describe()), "expected a string");
                 None
             }
         }
     }
 
     fn graph(&mut self, v: &Spanned<RonValue>) -> Option<GraphFile> {
-        let fields = self.fields(
-            v,
-            "Graph",
-            &["name", "doc", "params", "nodes", "foreach", "outputs"],
-        )?;
-        let name = self
-            .required(fields, "name", &v.span, "the graph")
-            .and_then(|n| self.string(n, "the graph name"));
-        let doc = Self::field(fields, "doc")
-            .and_then(|d| self.string(d, "`doc`"))
-            .map(|s| s.value);
-        let params = Self::field(fields, "params")
-            .map(|p| self.graph_params(p))
-            .unwrap_or_default();
-        let nodes = Self::field(fields, "nodes")
-            .map(|n| self.nodes(n))
-            .unwrap_or_default();
+        let fields = self.fields(v, "Graph", &["name", "doc", "params", "nodes", "foreach", "outputs"])?;
+        let name = self.required(fields, "name", &v.span, "the graph").and_then(|n| self.string(n, "the graph name"));
+        let doc = Self::field(fields, "doc").and_then(|d| self.string(d, "`doc`")).map(|s| s.value);
+        let params = Self::field(fields, "params").map(|p| self.graph_params(p)).unwrap_or_default();
+        let nodes = Self::field(fields, "nodes").map(|n| self.nodes(n)).unwrap_or_default();
         let foreach = match Self::field(fields, "foreach") {
-            Some(Spanned {
-                value: RonValue::List(items),
-                ..
-            }) => items.iter().filter_map(|f| self.foreach(f)).collect(),
+            Some(Spanned { value: RonValue::List(items), .. }) => items.iter().filter_map(|f| self.foreach(f)).collect(),
             Some(other) => {
-                self.err(
-                    &other.span,
-                    "`foreach` must be a list of `ForEach(..)`",
-                    "expected a list",
-                );
+                self.err(&other.span, "`foreach` must be a list of `ForEach(..)`", "expected a list");
                 Vec::new()
             }
             None => Vec::new(),
         };
-        let outputs = Self::field(fields, "outputs")
-            .map(|o| self.outputs(o))
-            .unwrap_or_default();
-        Some(GraphFile {
-            name: name?,
-            doc: doc.unwrap_or_default(),
-            params,
-            nodes,
-            foreach,
-            outputs,
-        })
+        let outputs = Self::field(fields, "outputs").map(|o| self.outputs(o)).unwrap_or_default();
+        Some(GraphFile { name: name?, doc: doc.unwrap_or_default(), params, nodes, foreach, outputs })
     }
 
-    fn map_entries<'a>(
-        &mut self,
-        v: &'a Spanned<RonValue>,
-        what: &str,
-    ) -> &'a [(Spanned<RonValue>, Spanned<RonValue>)] {
+    fn map_entries<'a>(&mut self, v: &'a Spanned<RonValue>, what: &str) -> &'a [(Spanned<RonValue>, Spanned<RonValue>)] {
         match &v.value {
             RonValue::Map(entries) => entries,
             other => {
-                self.err(
-                    &v.span,
-                    format!(
-                        "{what} must be a map `{{ \"name\": .. }}`, found {}",
-                        other.describe()
-                    ),
-                    "expected a map",
-                );
+                self.err(&v.span, format!("{what} must be a map `{{ \"name\": .. }}`, found {}", other.describe()), "expected a map");
                 &[]
             }
         }
@@ -259,11 +178,7 @@ impl Decoder {
                 continue;
             };
             if out.iter().any(|p| p.name.value == name.value) {
-                self.err(
-                    &name.span,
-                    format!("graph parameter `{}` is declared twice", name.value),
-                    "duplicate",
-                );
+                self.err(&name.span, format!("graph parameter `{}` is declared twice", name.value), "duplicate");
                 continue;
             }
             if let Some(p) = self.graph_param(name, val) {
@@ -273,30 +188,19 @@ impl Decoder {
         out
     }
 
-    fn graph_param(
-        &mut self,
-        name: Spanned<String>,
-        v: &Spanned<RonValue>,
-    ) -> Option<GraphParamDecl> {
+    fn graph_param(&mut self, name: Spanned<String>, v: &Spanned<RonValue>) -> Option<GraphParamDecl> {
         const TYPES: [&str; 7] = ["Bool", "Int", "Float", "Str", "Choice", "Path", "List"];
         let (ty_name, fields): (&Spanned<String>, Fields<'_>) = match &v.value {
             RonValue::Struct(Some(n), f) => (n, f.as_slice()),
             RonValue::Tuple(Some(n), items) if items.is_empty() => (n, &[]),
             RonValue::Ident(_) => {
-                self.err(
-                    &v.span,
-                    "a graph parameter needs a default: write e.g. `Int(default: 1)`",
-                    "no default",
-                );
+                self.err(&v.span, "a graph parameter needs a default: write e.g. `Int(default: 1)`", "no default");
                 return None;
             }
             other => {
                 self.err(
                     &v.span,
-                    format!(
-                        "expected a typed parameter such as `Float(default: 0.5)`, found {}",
-                        other.describe()
-                    ),
+                    format!("expected a typed parameter such as `Float(default: 0.5)`, found {}", other.describe()),
                     "expected `Type(default: ..)`",
                 );
                 return None;
@@ -315,42 +219,24 @@ impl Decoder {
                 RonValue::Int(i) => Some(i as f64),
                 RonValue::Float(x) => Some(x),
                 _ => {
-                    d.err(
-                        &f.span,
-                        format!("`{key}` must be a number"),
-                        "expected a number",
-                    );
+                    d.err(&f.span, format!("`{key}` must be a number"), "expected a number");
                     None
                 }
             }
         };
         let ty = match ty_name.value.as_str() {
             "Bool" => ParamType::Bool,
-            "Int" => ParamType::Int {
-                min: num(self, "min").map(|x| x as i64),
-                max: num(self, "max").map(|x| x as i64),
-            },
-            "Float" => ParamType::Float {
-                min: num(self, "min"),
-                max: num(self, "max"),
-            },
+            "Int" => ParamType::Int { min: num(self, "min").map(|x| x as i64), max: num(self, "max").map(|x| x as i64) },
+            "Float" => ParamType::Float { min: num(self, "min"), max: num(self, "max") },
             "Str" => ParamType::Str,
             "Path" => ParamType::Path,
             "Choice" => {
                 let options = match Self::field(fields, "options") {
-                    Some(Spanned {
-                        value: RonValue::List(items),
-                        ..
-                    }) => items
-                        .iter()
-                        .filter_map(|i| self.string(i, "a choice").map(|s| s.value))
-                        .collect(),
+                    Some(Spanned { value: RonValue::List(items), .. }) => {
+                        items.iter().filter_map(|i| self.string(i, "a choice").map(|s| s.value)).collect()
+                    }
                     _ => {
-                        self.err(
-                            &v.span,
-                            "`Choice` needs `options: [\"a\", \"b\"]`",
-                            "no options",
-                        );
+                        self.err(&v.span, "`Choice` needs `options: [\"a\", \"b\"]`", "no options");
                         Vec::new()
                     }
                 };
@@ -358,35 +244,25 @@ impl Decoder {
             }
             "List" => {
                 let item = match Self::field(fields, "item") {
-                    Some(Spanned {
-                        value: RonValue::Ident(t),
-                        span,
-                    }) => match t.as_str() {
+                    Some(Spanned { value: RonValue::Ident(t), span }) => match t.as_str() {
                         "Bool" => ParamType::Bool,
                         "Int" => ParamType::int(),
                         "Float" => ParamType::float(),
                         "Str" => ParamType::Str,
                         "Path" => ParamType::Path,
                         _ => {
-                            self.err(
-                                span,
-                                format!("unknown list item type `{t}`"),
-                                "expected Bool, Int, Float, Str or Path",
-                            );
+                            self.err(span, format!("unknown list item type `{t}`"), "expected Bool, Int, Float, Str or Path");
                             ParamType::Str
                         }
                     },
                     _ => ParamType::Str,
                 };
-                ParamType::List {
-                    item: Box::new(item),
-                }
+                ParamType::List { item: Box::new(item) }
             }
             other => {
-                let mut diag =
-                    Diagnostic::error("E0002", format!("unknown parameter type `{other}`"))
-                        .at(ty_name.span.clone(), "unknown type")
-                        .with_note(format!("the types are: {}", TYPES.join(", ")));
+                let mut diag = Diagnostic::error("E0002", format!("unknown parameter type `{other}`"))
+                    .at(ty_name.span.clone(), "unknown type")
+                    .with_note(format!("the types are: {}", TYPES.join(", ")));
                 if let Some(s) = did_you_mean(other, TYPES) {
                     diag = diag.with_help(format!("did you mean `{s}`?"));
                 }
@@ -396,37 +272,17 @@ impl Decoder {
         };
         let default = Self::field(fields, "default").cloned();
         if default.is_none() {
-            self.err(
-                &v.span,
-                format!("graph parameter `{}` has no default", name.value),
-                "add `default: ..`",
-            );
+            self.err(&v.span, format!("graph parameter `{}` has no default", name.value), "add `default: ..`");
         }
-        let doc = Self::field(fields, "doc")
-            .and_then(|d| self.string(d, "`doc`"))
-            .map(|s| s.value)
-            .unwrap_or_default();
-        Some(GraphParamDecl {
-            name,
-            ty,
-            ty_span: ty_name.span.clone(),
-            default,
-            doc,
-        })
+        let doc = Self::field(fields, "doc").and_then(|d| self.string(d, "`doc`")).map(|s| s.value).unwrap_or_default();
+        Some(GraphParamDecl { name, ty, ty_span: ty_name.span.clone(), default, doc })
     }
 
     fn nodes(&mut self, v: &Spanned<RonValue>) -> Vec<NodeDecl> {
         match &v.value {
             RonValue::List(items) => items.iter().filter_map(|n| self.node(n)).collect(),
             other => {
-                self.err(
-                    &v.span,
-                    format!(
-                        "`nodes` must be a list of `Node(..)`, found {}",
-                        other.describe()
-                    ),
-                    "expected a list",
-                );
+                self.err(&v.span, format!("`nodes` must be a list of `Node(..)`, found {}", other.describe()), "expected a list");
                 Vec::new()
             }
         }
@@ -434,12 +290,8 @@ impl Decoder {
 
     fn node(&mut self, v: &Spanned<RonValue>) -> Option<NodeDecl> {
         let fields = self.fields(v, "Node", &["id", "kind", "params", "inputs"])?;
-        let id = self
-            .required(fields, "id", &v.span, "a node")
-            .and_then(|i| self.string(i, "a node id"));
-        let kind = self
-            .required(fields, "kind", &v.span, "a node")
-            .and_then(|k| self.string(k, "a node kind"));
+        let id = self.required(fields, "id", &v.span, "a node").and_then(|i| self.string(i, "a node id"));
+        let kind = self.required(fields, "kind", &v.span, "a node").and_then(|k| self.string(k, "a node kind"));
         let mut params = Vec::new();
         if let Some(p) = Self::field(fields, "params") {
             for (k, val) in self.map_entries(p, "`params`") {
@@ -456,12 +308,13 @@ impl Decoder {
                 };
                 let refs = match &val.value {
                     RonValue::Str(s) => vec![Spanned::new(s.clone(), val.span.clone())],
-                    RonValue::List(items) => items
-                        .iter()
-                        .filter_map(|r| self.string(r, "a reference"))
-                        .collect(),
+                    RonValue::List(items) => items.iter().filter_map(|r| self.string(r, "a reference")).collect(),
                     other => {
-                        self.err(&val.span, format!("an input is a reference `\"node.output\"` or a list of them, found {}", other.describe()), "expected a reference");
+                        self.err(
+                            &val.span,
+                            format!("an input is a reference `\"node.output\"` or a list of them, found {}", other.describe()),
+                            "expected a reference",
+                        );
                         continue;
                     }
                 };
@@ -469,78 +322,39 @@ impl Decoder {
             }
         }
         if let Some(id) = &id
-            && (id.value.is_empty()
-                || !id
-                    .value
-                    .chars()
-                    .all(|c| c.is_alphanumeric() || c == '_' || c == '-'))
+            && (id.value.is_empty() || !id.value.chars().all(|c| c.is_alphanumeric() || c == '_' || c == '-'))
         {
-            self.err(
-                &id.span,
-                format!(
-                    "node id `{}` may only hold letters, digits, `_` and `-`",
-                    id.value
-                ),
-                "invalid id",
-            );
+            self.err(&id.span, format!("node id `{}` may only hold letters, digits, `_` and `-`", id.value), "invalid id");
         }
-        Some(NodeDecl {
-            id: id?,
-            kind: kind?,
-            params,
-            inputs,
-            span: v.span.clone(),
-        })
+        Some(NodeDecl { id: id?, kind: kind?, params, inputs, span: v.span.clone() })
     }
 
     fn foreach(&mut self, v: &Spanned<RonValue>) -> Option<ForEachDecl> {
         let fields = self.fields(v, "ForEach", &["id", "over", "var", "nodes"])?;
-        let id = self
-            .required(fields, "id", &v.span, "a foreach")
-            .and_then(|i| self.string(i, "a foreach id"));
-        let var = self
-            .required(fields, "var", &v.span, "a foreach")
-            .and_then(|i| self.string(i, "`var`"));
-        let over = self
-            .required(fields, "over", &v.span, "a foreach")
-            .and_then(|o| self.over(o));
-        let nodes = Self::field(fields, "nodes")
-            .map(|n| self.nodes(n))
-            .unwrap_or_default();
-        Some(ForEachDecl {
-            id: id?,
-            over: over?,
-            var: var?,
-            nodes,
-            span: v.span.clone(),
-        })
+        let id = self.required(fields, "id", &v.span, "a foreach").and_then(|i| self.string(i, "a foreach id"));
+        let var = self.required(fields, "var", &v.span, "a foreach").and_then(|i| self.string(i, "`var`"));
+        let over = self.required(fields, "over", &v.span, "a foreach").and_then(|o| self.over(o));
+        let nodes = Self::field(fields, "nodes").map(|n| self.nodes(n)).unwrap_or_default();
+        Some(ForEachDecl { id: id?, over: over?, var: var?, nodes, span: v.span.clone() })
     }
 
     fn over(&mut self, v: &Spanned<RonValue>) -> Option<Spanned<Over>> {
         let over = match &v.value {
-            RonValue::Tuple(Some(n), items) if n.value == "Items" && items.len() == 1 => {
-                match &items[0].value {
-                    RonValue::List(list) => Over::Items(list.clone()),
-                    _ => {
-                        self.err(&items[0].span, "`Items` takes a list", "expected a list");
-                        return None;
-                    }
+            RonValue::Tuple(Some(n), items) if n.value == "Items" && items.len() == 1 => match &items[0].value {
+                RonValue::List(list) => Over::Items(list.clone()),
+                _ => {
+                    self.err(&items[0].span, "`Items` takes a list", "expected a list");
+                    return None;
                 }
-            }
+            },
             RonValue::Struct(Some(n), _) if n.value == "Split" => {
                 let fields = self.fields(v, "Split", &["dataset", "split"])?;
-                let dataset = self
-                    .required(fields, "dataset", &v.span, "`Split`")?
-                    .clone();
+                let dataset = self.required(fields, "dataset", &v.span, "`Split`")?.clone();
                 let split = self.required(fields, "split", &v.span, "`Split`")?.clone();
                 Over::Split { dataset, split }
             }
             _ => {
-                self.err(
-                    &v.span,
-                    "`over` is `Items([..])` or `Split(dataset: .., split: ..)`",
-                    "expected Items or Split",
-                );
+                self.err(&v.span, "`over` is `Items([..])` or `Split(dataset: .., split: ..)`", "expected Items or Split");
                 return None;
             }
         };
@@ -550,10 +364,7 @@ impl Decoder {
     fn outputs(&mut self, v: &Spanned<RonValue>) -> Vec<OutputDecl> {
         let mut out = Vec::new();
         for (k, val) in self.map_entries(v, "`outputs`") {
-            if let (Some(name), Some(reference)) = (
-                self.string(k, "an output name"),
-                self.string(val, "an output reference"),
-            ) {
+            if let (Some(name), Some(reference)) = (self.string(k, "an output name"), self.string(val, "an output reference")) {
                 out.push(OutputDecl { name, reference });
             }
         }
@@ -569,12 +380,7 @@ pub fn literal(v: &RonValue) -> Option<Value> {
         RonValue::Float(f) => Value::Float(*f),
         RonValue::Str(s) => Value::Str(s.clone()),
         RonValue::Char(c) => Value::Str(c.to_string()),
-        RonValue::List(items) => Value::List(
-            items
-                .iter()
-                .map(|i| literal(&i.value))
-                .collect::<Option<_>>()?,
-        ),
+        RonValue::List(items) => Value::List(items.iter().map(|i| literal(&i.value)).collect::<Option<_>>()?),
         _ => return None,
     })
 }

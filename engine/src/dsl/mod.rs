@@ -14,21 +14,14 @@ use crate::diag::{Diagnostic, SourceFile};
 pub fn parse_graph(file: &SourceFile) -> Result<GraphFile, Vec<Diagnostic>> {
     if let Err(e) = ron::from_str::<ron::Value>(&file.text) {
         let start = file.offset_of(e.span.start.line, e.span.start.col);
-        let end = file
-            .offset_of(e.span.end.line, e.span.end.col)
-            .max(start + 1)
-            .min(file.text.len().max(start));
+        let end = file.offset_of(e.span.end.line, e.span.end.col).max(start + 1).min(file.text.len().max(start));
         return Err(vec![
             Diagnostic::error("E0001", format!("RON syntax error: {}", e.code))
                 .at(start..end.max(start), "here")
                 .with_help("graph files are RON; see docs/dsl.md for the grammar and examples"),
         ]);
     }
-    let value = spanned::parse(&file.text).map_err(|e| {
-        vec![
-            Diagnostic::error("E0001", format!("RON syntax error: {}", e.message))
-                .at(e.span, "here"),
-        ]
-    })?;
+    let value = spanned::parse(&file.text)
+        .map_err(|e| vec![Diagnostic::error("E0001", format!("RON syntax error: {}", e.message)).at(e.span, "here")])?;
     decode(&value)
 }

@@ -35,10 +35,7 @@ pub enum RonValue {
     /// `Name(a, b)` or `(a, b)`; `()` is an anonymous empty tuple.
     Tuple(Option<Spanned<String>>, Vec<Spanned<RonValue>>),
     /// `Name(key: value, ..)` or `(key: value, ..)`.
-    Struct(
-        Option<Spanned<String>>,
-        Vec<(Spanned<String>, Spanned<RonValue>)>,
-    ),
+    Struct(Option<Spanned<String>>, Vec<(Spanned<String>, Spanned<RonValue>)>),
     List(Vec<Spanned<RonValue>>),
     Map(MapEntries),
 }
@@ -68,11 +65,7 @@ pub struct SyntaxError {
 }
 
 pub fn parse(text: &str) -> Result<Spanned<RonValue>, SyntaxError> {
-    let mut p = Parser {
-        s: text.as_bytes(),
-        text,
-        pos: 0,
-    };
+    let mut p = Parser { s: text.as_bytes(), text, pos: 0 };
     p.skip_ws()?;
     // RON files may start with `#![enable(...)]` attributes.
     while p.peek() == Some(b'#') {
@@ -100,10 +93,7 @@ impl<'a> Parser<'a> {
 
     fn err_here(&self, message: impl Into<String>) -> SyntaxError {
         let end = (self.pos + 1).min(self.s.len()).max(self.pos);
-        SyntaxError {
-            message: message.into(),
-            span: self.pos..end,
-        }
+        SyntaxError { message: message.into(), span: self.pos..end }
     }
 
     fn skip_ws(&mut self) -> Result<(), SyntaxError> {
@@ -125,10 +115,7 @@ impl<'a> Parser<'a> {
                     while depth > 0 {
                         match (self.peek(), self.s.get(self.pos + 1)) {
                             (None, _) => {
-                                return Err(SyntaxError {
-                                    message: "unterminated block comment".into(),
-                                    span: start..start + 2,
-                                });
+                                return Err(SyntaxError { message: "unterminated block comment".into(), span: start..start + 2 });
                             }
                             (Some(b'*'), Some(b'/')) => {
                                 depth -= 1;
@@ -155,10 +142,7 @@ impl<'a> Parser<'a> {
                 return Ok(());
             }
         }
-        Err(SyntaxError {
-            message: "unterminated attribute".into(),
-            span: start..start + 1,
-        })
+        Err(SyntaxError { message: "unterminated attribute".into(), span: start..start + 1 })
     }
 
     fn expect(&mut self, c: u8, what: &str) -> Result<(), SyntaxError> {
@@ -179,9 +163,7 @@ impl<'a> Parser<'a> {
         };
         let value = match c {
             b'"' => RonValue::Str(self.string()?),
-            b'r' if matches!(self.s.get(self.pos + 1), Some(b'"' | b'#')) => {
-                RonValue::Str(self.raw_string()?)
-            }
+            b'r' if matches!(self.s.get(self.pos + 1), Some(b'"' | b'#')) => RonValue::Str(self.raw_string()?),
             b'\'' => RonValue::Char(self.char_lit()?),
             b'[' => RonValue::List(self.list()?),
             b'{' => RonValue::Map(self.map()?),
@@ -194,10 +176,7 @@ impl<'a> Parser<'a> {
                     "true" => RonValue::Bool(true),
                     "false" => RonValue::Bool(false),
                     "inf" | "NaN" => {
-                        return Err(SyntaxError {
-                            message: "non-finite numbers are not allowed in graph files".into(),
-                            span: ident.span,
-                        });
+                        return Err(SyntaxError { message: "non-finite numbers are not allowed in graph files".into(), span: ident.span });
                     }
                     _ if self.peek() == Some(b'(') => self.paren_body(Some(ident))?,
                     _ => RonValue::Ident(ident.value),
@@ -231,10 +210,7 @@ impl<'a> Parser<'a> {
         if self.pos == name_start {
             return Err(self.err_here("expected an identifier"));
         }
-        Ok(Spanned::new(
-            self.text[name_start..self.pos].to_string(),
-            start..self.pos,
-        ))
+        Ok(Spanned::new(self.text[name_start..self.pos].to_string(), start..self.pos))
     }
 
     /// After an optional name, at `(`: a struct if the first item is `ident:`, else a tuple.
@@ -357,10 +333,7 @@ impl<'a> Parser<'a> {
         let mut out = String::new();
         loop {
             let Some(c) = self.peek() else {
-                return Err(SyntaxError {
-                    message: "unterminated string".into(),
-                    span: start..start + 1,
-                });
+                return Err(SyntaxError { message: "unterminated string".into(), span: start..start + 1 });
             };
             match c {
                 b'"' => {
@@ -404,16 +377,10 @@ impl<'a> Parser<'a> {
                 u32::from_str_radix(hex, 16)
                     .ok()
                     .and_then(char::from_u32)
-                    .ok_or(SyntaxError {
-                        message: format!("invalid unicode escape `{hex}`"),
-                        span: start..self.pos,
-                    })?
+                    .ok_or(SyntaxError { message: format!("invalid unicode escape `{hex}`"), span: start..self.pos })?
             }
             _ => {
-                return Err(SyntaxError {
-                    message: format!("unknown escape `\\{}`", c as char),
-                    span: self.pos - 2..self.pos,
-                });
+                return Err(SyntaxError { message: format!("unknown escape `\\{}`", c as char), span: self.pos - 2..self.pos });
             }
         })
     }
@@ -431,18 +398,13 @@ impl<'a> Parser<'a> {
         }
         self.pos += 1;
         let body_start = self.pos;
-        let terminator: String = std::iter::once('"')
-            .chain(std::iter::repeat_n('#', hashes))
-            .collect();
+        let terminator: String = std::iter::once('"').chain(std::iter::repeat_n('#', hashes)).collect();
         match self.text[body_start..].find(&terminator) {
             Some(off) => {
                 self.pos = body_start + off + terminator.len();
                 Ok(self.text[body_start..body_start + off].to_string())
             }
-            None => Err(SyntaxError {
-                message: "unterminated raw string".into(),
-                span: start..start + 1,
-            }),
+            None => Err(SyntaxError { message: "unterminated raw string".into(), span: start..start + 1 }),
         }
     }
 
@@ -458,10 +420,7 @@ impl<'a> Parser<'a> {
             c
         };
         if self.peek() != Some(b'\'') {
-            return Err(SyntaxError {
-                message: "unterminated char".into(),
-                span: start..self.pos,
-            });
+            return Err(SyntaxError { message: "unterminated char".into(), span: start..self.pos });
         }
         self.pos += 1;
         Ok(c)
@@ -473,10 +432,7 @@ impl<'a> Parser<'a> {
             self.pos += 1;
         }
         if self.s[self.pos..].starts_with(b"inf") || self.s[self.pos..].starts_with(b"NaN") {
-            return Err(SyntaxError {
-                message: "non-finite numbers are not allowed in graph files".into(),
-                span: start..self.pos + 3,
-            });
+            return Err(SyntaxError { message: "non-finite numbers are not allowed in graph files".into(), span: start..self.pos + 3 });
         }
         let radix = match (self.peek(), self.s.get(self.pos + 1)) {
             (Some(b'0'), Some(b'x')) => 16,
@@ -487,25 +443,13 @@ impl<'a> Parser<'a> {
         if radix != 10 {
             self.pos += 2;
             let digits_start = self.pos;
-            while self
-                .peek()
-                .is_some_and(|c| c.is_ascii_hexdigit() || c == b'_')
-            {
+            while self.peek().is_some_and(|c| c.is_ascii_hexdigit() || c == b'_') {
                 self.pos += 1;
             }
-            let digits: String = self.text[digits_start..self.pos]
-                .chars()
-                .filter(|c| *c != '_')
-                .collect();
-            let magnitude = i128::from_str_radix(&digits, radix).map_err(|e| SyntaxError {
-                message: format!("invalid integer: {e}"),
-                span: start..self.pos,
-            })?;
-            return Ok(RonValue::Int(if self.s[start] == b'-' {
-                -magnitude
-            } else {
-                magnitude
-            }));
+            let digits: String = self.text[digits_start..self.pos].chars().filter(|c| *c != '_').collect();
+            let magnitude = i128::from_str_radix(&digits, radix)
+                .map_err(|e| SyntaxError { message: format!("invalid integer: {e}"), span: start..self.pos })?;
+            return Ok(RonValue::Int(if self.s[start] == b'-' { -magnitude } else { magnitude }));
         }
         let mut is_float = false;
         while let Some(c) = self.peek() {
@@ -525,30 +469,16 @@ impl<'a> Parser<'a> {
                 _ => break,
             }
         }
-        let text: String = self.text[start..self.pos]
-            .chars()
-            .filter(|c| *c != '_')
-            .collect();
+        let text: String = self.text[start..self.pos].chars().filter(|c| *c != '_').collect();
         let span = start..self.pos;
         if is_float {
-            let v: f64 = text.parse().map_err(|_| SyntaxError {
-                message: format!("invalid number `{text}`"),
-                span: span.clone(),
-            })?;
+            let v: f64 = text.parse().map_err(|_| SyntaxError { message: format!("invalid number `{text}`"), span: span.clone() })?;
             if !v.is_finite() {
-                return Err(SyntaxError {
-                    message: format!("number `{text}` is out of range"),
-                    span,
-                });
+                return Err(SyntaxError { message: format!("number `{text}` is out of range"), span });
             }
             Ok(RonValue::Float(v))
         } else {
-            text.parse::<i128>()
-                .map(RonValue::Int)
-                .map_err(|_| SyntaxError {
-                    message: format!("invalid number `{text}`"),
-                    span,
-                })
+            text.parse::<i128>().map(RonValue::Int).map_err(|_| SyntaxError { message: format!("invalid number `{text}`"), span })
         }
     }
 }
@@ -561,36 +491,23 @@ mod tests {
     fn parses_named_structs_lists_maps_with_spans() {
         let text = r#"Graph(name: "g", nodes: [Node(id: "a")], m: {"k": 1.5}, t: (1, -2), o: Some(x), n: None)"#;
         let v = parse(text).expect("parses");
-        let RonValue::Struct(Some(name), fields) = v.value else {
-            panic!("struct")
-        };
+        let RonValue::Struct(Some(name), fields) = v.value else { panic!("struct") };
         assert_eq!(name.value, "Graph");
         assert_eq!(fields.len(), 6);
         assert_eq!(&text[fields[0].1.span.clone()], "\"g\"");
-        let RonValue::List(nodes) = &fields[1].1.value else {
-            panic!("list")
-        };
+        let RonValue::List(nodes) = &fields[1].1.value else { panic!("list") };
         assert_eq!(&text[nodes[0].span.clone()], r#"Node(id: "a")"#);
         assert_eq!(
             fields[3].1.value,
-            RonValue::Tuple(
-                None,
-                vec![
-                    Spanned::new(RonValue::Int(1), 60..61),
-                    Spanned::new(RonValue::Int(-2), 63..65),
-                ]
-            )
+            RonValue::Tuple(None, vec![Spanned::new(RonValue::Int(1), 60..61), Spanned::new(RonValue::Int(-2), 63..65),])
         );
         assert!(matches!(&fields[5].1.value, RonValue::Ident(n) if n == "None"));
     }
 
     #[test]
     fn comments_escapes_raw_strings_and_numbers() {
-        let v = parse("// c\n[ /* x /* nested */ */ \"a\\n\\u{e9}\", r#\"q\"\"#, 1_000, 0x1f, 2.5e3, 'c', true ]")
-            .expect("parses");
-        let RonValue::List(items) = v.value else {
-            panic!()
-        };
+        let v = parse("// c\n[ /* x /* nested */ */ \"a\\n\\u{e9}\", r#\"q\"\"#, 1_000, 0x1f, 2.5e3, 'c', true ]").expect("parses");
+        let RonValue::List(items) = v.value else { panic!() };
         let values: Vec<_> = items.into_iter().map(|s| s.value).collect();
         assert_eq!(
             values,

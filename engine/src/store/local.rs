@@ -45,10 +45,7 @@ pub struct LocalStore {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
-    move |source| StoreError::Io {
-        path: path.display().to_string(),
-        source,
-    }
+    move |source| StoreError::Io { path: path.display().to_string(), source }
 }
 
 impl LocalStore {
@@ -62,40 +59,23 @@ impl LocalStore {
         match fs::read_to_string(&version) {
             Ok(found) if found.trim() == FORMAT => {}
             Ok(found) => {
-                return Err(StoreError::Incompatible {
-                    path: root.display().to_string(),
-                    found: found.trim().to_string(),
-                });
+                return Err(StoreError::Incompatible { path: root.display().to_string(), found: found.trim().to_string() });
             }
-            Err(e) if e.kind() == io::ErrorKind::NotFound => {
-                write_atomic(&root, &version, FORMAT.as_bytes())?
-            }
+            Err(e) if e.kind() == io::ErrorKind::NotFound => write_atomic(&root, &version, FORMAT.as_bytes())?,
             Err(e) => return Err(io_err(&version)(e)),
         }
         let lock_path = root.join("lock");
-        let lock = OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&lock_path)
-            .map_err(io_err(&lock_path))?;
+        let lock = OpenOptions::new().create(true).truncate(false).write(true).open(&lock_path).map_err(io_err(&lock_path))?;
         match mode {
             LockMode::Shared => lock.lock_shared().map_err(io_err(&lock_path))?,
             LockMode::Exclusive => {
                 if lock.try_lock().is_err() {
-                    warn!(
-                        "waiting for other n2p processes to release the cache at {}",
-                        root.display()
-                    );
+                    warn!("waiting for other n2p processes to release the cache at {}", root.display());
                     lock.lock().map_err(io_err(&lock_path))?;
                 }
             }
         }
-        Ok(Self {
-            root,
-            mode,
-            _lock: lock,
-        })
+        Ok(Self { root, mode, _lock: lock })
     }
 
     pub fn root(&self) -> &Path {
@@ -109,16 +89,11 @@ impl LocalStore {
 
     fn action_path(&self, key: &Digest) -> PathBuf {
         let hex = key.hex();
-        self.root
-            .join("actions")
-            .join(&hex[..2])
-            .join(format!("{hex}.json"))
+        self.root.join("actions").join(&hex[..2]).join(format!("{hex}.json"))
     }
 
     fn run_path(&self, graph: &str) -> PathBuf {
-        self.root
-            .join("runs")
-            .join(format!("{}.json", Digest::of(graph.as_bytes()).hex()))
+        self.root.join("runs").join(format!("{}.json", Digest::of(graph.as_bytes()).hex()))
     }
 
     fn write(&self, path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
@@ -178,22 +153,14 @@ fn walk(dir: &Path, out: &mut Vec<Entry>) -> Result<(), StoreError> {
         if meta.is_dir() {
             walk(&path, out)?;
         } else {
-            out.push(Entry {
-                path,
-                size: meta.len(),
-                mtime: meta.modified().unwrap_or(SystemTime::UNIX_EPOCH),
-            });
+            out.push(Entry { path, size: meta.len(), mtime: meta.modified().unwrap_or(SystemTime::UNIX_EPOCH) });
         }
     }
     Ok(())
 }
 
 fn digest_of_name(path: &Path) -> Option<Digest> {
-    path.file_name()?
-        .to_str()?
-        .trim_end_matches(".json")
-        .parse()
-        .ok()
+    path.file_name()?.to_str()?.trim_end_matches(".json").parse().ok()
 }
 
 impl Store for LocalStore {
@@ -248,18 +215,12 @@ impl Store for LocalStore {
                 Ok(Some(rec))
             }
             Ok(_) => {
-                warn!(
-                    "action record {} does not match its key; discarding it",
-                    key.short()
-                );
+                warn!("action record {} does not match its key; discarding it", key.short());
                 let _ = fs::remove_file(&path);
                 Ok(None)
             }
             Err(e) => {
-                warn!(
-                    "unreadable action record {} ({e}); discarding it",
-                    key.short()
-                );
+                warn!("unreadable action record {} ({e}); discarding it", key.short());
                 let _ = fs::remove_file(&path);
                 Ok(None)
             }
@@ -292,21 +253,13 @@ impl Store for LocalStore {
 
     fn lock_key(&self, key: &Digest) -> Result<KeyLock, StoreError> {
         let path = self.root.join("locks").join(format!("{}.lock", key.hex()));
-        let f = OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&path)
-            .map_err(io_err(&path))?;
+        let f = OpenOptions::new().create(true).truncate(false).write(true).open(&path).map_err(io_err(&path))?;
         f.lock().map_err(io_err(&path))?;
         Ok(Box::new(f))
     }
 
     fn stats(&self) -> Result<StoreStats, StoreError> {
-        let mut s = StoreStats {
-            location: self.location(),
-            ..Default::default()
-        };
+        let mut s = StoreStats { location: self.location(), ..Default::default() };
         let mut blobs = Vec::new();
         walk(&self.root.join("blobs"), &mut blobs)?;
         s.blobs = blobs.len() as u64;
@@ -315,8 +268,7 @@ impl Store for LocalStore {
         walk(&self.root.join("actions"), &mut actions)?;
         s.actions = actions.len() as u64;
         for a in &actions {
-            if let Some(Ok(rec)) =
-                read_if_exists(&a.path)?.map(|b| serde_json::from_slice::<ActionRecord>(&b))
+            if let Some(Ok(rec)) = read_if_exists(&a.path)?.map(|b| serde_json::from_slice::<ActionRecord>(&b))
                 && rec.determinism == Determinism::Recorded
             {
                 s.recorded_actions += 1;
@@ -334,9 +286,7 @@ impl Store for LocalStore {
 
     fn gc(&self, max_bytes: u64) -> Result<GcReport, StoreError> {
         if self.mode != LockMode::Exclusive {
-            return Err(StoreError::NotExclusive {
-                path: self.location(),
-            });
+            return Err(StoreError::NotExclusive { path: self.location() });
         }
         let mut report = GcReport::default();
         let now = SystemTime::now();
@@ -382,14 +332,9 @@ impl Store for LocalStore {
         walk(&self.root.join("actions"), &mut actions)?;
         let mut action_outputs: BTreeMap<PathBuf, (bool, Vec<Digest>)> = BTreeMap::new();
         for a in &actions {
-            let rec = read_if_exists(&a.path)?
-                .and_then(|b| serde_json::from_slice::<ActionRecord>(&b).ok());
-            let (recorded, outs) = rec.map_or((false, Vec::new()), |r| {
-                (
-                    r.determinism == Determinism::Recorded,
-                    r.outputs.values().map(|o| o.digest).collect(),
-                )
-            });
+            let rec = read_if_exists(&a.path)?.and_then(|b| serde_json::from_slice::<ActionRecord>(&b).ok());
+            let (recorded, outs) = rec
+                .map_or((false, Vec::new()), |r| (r.determinism == Determinism::Recorded, r.outputs.values().map(|o| o.digest).collect()));
             action_outputs.insert(a.path.clone(), (recorded, outs));
         }
         let total: u64 = blobs.iter().chain(&actions).map(|e| e.size).sum();
@@ -461,24 +406,14 @@ mod tests {
 
     fn action(store: &LocalStore, payload: &[u8], kind: &str) -> ActionRecord {
         let d = store.put_blob(payload).expect("put");
-        let comps = KeyComponents::new(
-            &NodeSchema::new(kind, 1, ""),
-            &BTreeMap::new(),
-            BTreeMap::new(),
-        );
+        let comps = KeyComponents::new(&NodeSchema::new(kind, 1, ""), &BTreeMap::new(), BTreeMap::new());
         let rec = ActionRecord {
             key: comps.key(),
             components: comps,
             determinism: Determinism::Pure,
-            outputs: BTreeMap::from([(
-                "out".into(),
-                OutputRecord {
-                    digest: d,
-                    ty: ArtifactType::TEXT,
-                    size: payload.len() as u64,
-                },
-            )]),
+            outputs: BTreeMap::from([("out".into(), OutputRecord { digest: d, ty: ArtifactType::TEXT, size: payload.len() as u64 })]),
             duration_ms: 0,
+            notes: Vec::new(),
         };
         store.put_action(&rec).expect("put action");
         rec
@@ -489,16 +424,10 @@ mod tests {
         let dir = tempfile::tempdir().expect("tempdir");
         let store = LocalStore::open(dir.path(), LockMode::Shared).expect("open");
         let d = store.put_blob(b"hello").expect("put");
-        assert_eq!(
-            store.get_blob(&d).expect("get").as_deref(),
-            Some(&b"hello"[..])
-        );
+        assert_eq!(store.get_blob(&d).expect("get").as_deref(), Some(&b"hello"[..]));
         fs::write(store.blob_path(&d), b"jello").expect("corrupt");
         assert_eq!(store.get_blob(&d).expect("get"), None);
-        assert!(
-            !store.has_blob(&d).expect("has"),
-            "a corrupt blob is removed"
-        );
+        assert!(!store.has_blob(&d).expect("has"), "a corrupt blob is removed");
     }
 
     #[test]
@@ -518,28 +447,12 @@ mod tests {
         let old = action(&store, &[1u8; 4000], "old");
         let kept = action(&store, &[2u8; 4000], "kept");
         let past = SystemTime::now() - Duration::from_secs(1000);
-        for p in [
-            store.action_path(&old.key),
-            store.blob_path(&old.outputs["out"].digest),
-        ] {
-            File::options()
-                .write(true)
-                .open(&p)
-                .expect("open")
-                .set_modified(past)
-                .expect("mtime");
+        for p in [store.action_path(&old.key), store.blob_path(&old.outputs["out"].digest)] {
+            File::options().write(true).open(&p).expect("open").set_modified(past).expect("mtime");
         }
         let protected = action(&store, &[3u8; 4000], "protected");
-        for p in [
-            store.action_path(&protected.key),
-            store.blob_path(&protected.outputs["out"].digest),
-        ] {
-            File::options()
-                .write(true)
-                .open(&p)
-                .expect("open")
-                .set_modified(past - Duration::from_secs(1000))
-                .expect("mtime");
+        for p in [store.action_path(&protected.key), store.blob_path(&protected.outputs["out"].digest)] {
+            File::options().write(true).open(&p).expect("open").set_modified(past - Duration::from_secs(1000)).expect("mtime");
         }
         store
             .put_run(&RunRecord {
@@ -558,19 +471,9 @@ mod tests {
             .expect("run");
         let report = store.gc(10_000).expect("gc");
         assert!(report.bytes_after <= 10_000, "{report:?}");
-        assert_eq!(
-            store.get_action(&old.key).expect("get"),
-            None,
-            "oldest evicted"
-        );
-        assert!(
-            store.get_action(&protected.key).expect("get").is_some(),
-            "protected kept"
-        );
-        assert!(
-            store.get_action(&kept.key).expect("get").is_some(),
-            "newer kept"
-        );
+        assert_eq!(store.get_action(&old.key).expect("get"), None, "oldest evicted");
+        assert!(store.get_action(&protected.key).expect("get").is_some(), "protected kept");
+        assert!(store.get_action(&kept.key).expect("get").is_some(), "newer kept");
     }
 
     #[test]

@@ -32,6 +32,9 @@ pub struct ActionRecord {
     pub outputs: BTreeMap<String, OutputRecord>,
     /// How long the node took; metadata only, never part of a key.
     pub duration_ms: u64,
+    /// Notes the node left for the user (see `NodeContext::note`).
+    #[serde(default)]
+    pub notes: Vec<String>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -105,9 +108,7 @@ pub enum StoreError {
     },
     #[error("cache at {path}: garbage collection needs the cache opened for exclusive use")]
     NotExclusive { path: String },
-    #[error(
-        "cache at {path} was written by an incompatible n2p ({found}); use another --cache directory or remove it"
-    )]
+    #[error("cache at {path} was written by an incompatible n2p ({found}); use another --cache directory or remove it")]
     Incompatible { path: String, found: String },
 }
 

@@ -39,11 +39,7 @@ impl Grid {
     pub fn covering(lo: DVec3, hi: DVec3, cell: f64) -> Self {
         let size = (hi - lo).max(DVec3::ZERO);
         let dims = [size.x, size.y, size.z].map(|s| ((s / cell).ceil() as usize).max(1));
-        Self {
-            min: lo,
-            cell,
-            dims,
-        }
+        Self { min: lo, cell, dims }
     }
 
     pub fn len(&self) -> usize {
@@ -131,30 +127,15 @@ pub fn carve(grid: Grid, views: &[CarveView<'_>], depth_tolerance: f64) -> Carve
 pub mod shape_carving {
     use super::*;
     use crate::scene::FieldTransform;
-    use crate::synth::{
-        Material, Object, Part, Shape, SynthOptions, SynthScene, Texture, render_view,
-    };
+    use crate::synth::{Material, Object, Part, Shape, SynthOptions, SynthScene, Texture, render_view};
 
     /// Renders one shape from the hemisphere rig and carves it at `cells_per_ns` cells per field
     /// unit (the reference: 512). Returns (carved volume, analytic volume, cells, carving seconds).
-    pub fn carve_shape(
-        shape: Shape,
-        cells_per_ns: f64,
-        views: usize,
-        size: u32,
-    ) -> (f64, f64, usize, f64) {
+    pub fn carve_shape(shape: Shape, cells_per_ns: f64, views: usize, size: u32) -> (f64, f64, usize, f64) {
         let desc = SynthScene {
             name: "shape".into(),
             description: String::new(),
-            materials: [(
-                "m".to_string(),
-                Material {
-                    density: 1000.0,
-                    friction: None,
-                    shore: None,
-                },
-            )]
-            .into(),
+            materials: [("m".to_string(), Material { density: 1000.0, friction: None, shore: None })].into(),
             parts: vec![Part {
                 name: "p".into(),
                 shape,
@@ -166,35 +147,16 @@ pub mod shape_carving {
             }],
         };
         let obj = Object::build(desc, std::path::Path::new(".")).expect("builds");
-        let opts = SynthOptions {
-            views,
-            width: size,
-            height: size,
-            ..Default::default()
-        };
-        let rendered: Vec<_> = obj
-            .rig(&opts)
-            .into_iter()
-            .map(|c| render_view(&obj, c, 0))
-            .collect();
-        let masks: Vec<GrayImage> = rendered
-            .iter()
-            .map(|v| {
-                GrayImage::from_fn(size, size, |x, y| {
-                    image::Luma([v.rgba.get_pixel(x, y).0[3]])
-                })
-            })
-            .collect();
+        let opts = SynthOptions { views, width: size, height: size, ..Default::default() };
+        let rendered: Vec<_> = obj.rig(&opts).into_iter().map(|c| render_view(&obj, c, 0)).collect();
+        let masks: Vec<GrayImage> =
+            rendered.iter().map(|v| GrayImage::from_fn(size, size, |x, y| image::Luma([v.rgba.get_pixel(x, y).0[3]]))).collect();
         let poses: Vec<_> = rendered.iter().map(|v| v.camera.camera_to_world).collect();
         let t = FieldTransform::from_poses(&poses);
         let carve_views: Vec<CarveView<'_>> = rendered
             .iter()
             .zip(&masks)
-            .map(|(v, m)| CarveView {
-                camera: &v.camera,
-                mask: m,
-                depth: Some((&v.depth_z, DepthConvention::Z)),
-            })
+            .map(|(v, m)| CarveView { camera: &v.camera, mask: m, depth: Some((&v.depth_z, DepthConvention::Z)) })
             .collect();
         // The object's bounding box, as the source point cloud's bounds give it: views from the
         // upper hemisphere cannot carve below the object, so the box bounds it there.
@@ -202,12 +164,7 @@ pub mod shape_carving {
         let grid = Grid::covering(lo, hi, t.length_to_world(1.0 / cells_per_ns));
         let started = std::time::Instant::now();
         let carved = carve(grid, &carve_views, t.length_to_world(0.05));
-        (
-            carved.volume(),
-            obj.volume(),
-            grid.len(),
-            started.elapsed().as_secs_f64(),
-        )
+        (carved.volume(), obj.volume(), grid.len(), started.elapsed().as_secs_f64())
     }
 }
 
@@ -219,62 +176,29 @@ mod tests {
 
     #[test]
     fn carving_a_box_and_a_cylinder_recovers_their_volume_within_5_percent() {
-        for shape in [
-            Shape::Box {
-                size: (0.3, 0.2, 0.15),
-            },
-            Shape::Cylinder {
-                radius: 0.1,
-                height: 0.25,
-            },
-        ] {
+        for shape in [Shape::Box { size: (0.3, 0.2, 0.15) }, Shape::Cylinder { radius: 0.1, height: 0.25 }] {
             let (carved, truth, _, _) = carve_shape(shape.clone(), 512.0, 30, 160);
             let err = (carved - truth).abs() / truth;
-            assert!(
-                err < 0.05,
-                "{shape:?}: carved {carved:.6} m^3 vs {truth:.6} m^3 ({:.1}%)",
-                err * 100.0
-            );
+            assert!(err < 0.05, "{shape:?}: carved {carved:.6} m^3 vs {truth:.6} m^3 ({:.1}%)", err * 100.0);
         }
     }
 
     #[test]
     fn out_of_mask_and_in_front_of_depth_cells_are_carved() {
         use crate::scene::{Camera, Distortion, Intrinsics};
-        let k = Intrinsics {
-            fx: 50.0,
-            fy: 50.0,
-            cx: 50.0,
-            cy: 50.0,
-            width: 100,
-            height: 100,
-            distortion: Distortion::default(),
-        };
+        let k = Intrinsics { fx: 50.0, fy: 50.0, cx: 50.0, cy: 50.0, width: 100, height: 100, distortion: Distortion::default() };
         let cam = Camera::look_at(k, DVec3::new(0.0, -5.0, 0.0), DVec3::ZERO);
         // The mask keeps the left half of the image; the observed surface is 5 m away.
         let mask = GrayImage::from_fn(100, 100, |x, _| image::Luma([if x < 50 { 255 } else { 0 }]));
         let depth = vec![5.0f32; 100 * 100];
-        let views = [CarveView {
-            camera: &cam,
-            mask: &mask,
-            depth: Some((&depth, DepthConvention::Z)),
-        }];
+        let views = [CarveView { camera: &cam, mask: &mask, depth: Some((&depth, DepthConvention::Z)) }];
         let left_on_surface = DVec3::new(-0.5, 0.0, 0.0);
         let right = DVec3::new(0.5, 0.0, 0.0);
         let left_in_front = DVec3::new(-0.5, -1.0, 0.0);
         assert!(survives(left_on_surface, &views, 0.1));
         assert!(!survives(right, &views, 0.1), "outside the mask");
-        assert!(
-            !survives(left_in_front, &views, 0.1),
-            "in front of the observed surface"
-        );
-        assert!(
-            survives(DVec3::new(-0.5, 3.0, 0.0), &views, 0.1),
-            "behind the surface is unobserved"
-        );
-        assert!(
-            survives(DVec3::new(0.0, 0.0, 100.0), &views, 0.1),
-            "outside the image says nothing"
-        );
+        assert!(!survives(left_in_front, &views, 0.1), "in front of the observed surface");
+        assert!(survives(DVec3::new(-0.5, 3.0, 0.0), &views, 0.1), "behind the surface is unobserved");
+        assert!(survives(DVec3::new(0.0, 0.0, 100.0), &views, 0.1), "outside the image says nothing");
     }
 }

@@ -19,10 +19,7 @@ pub struct PointCloud {
 
 impl PointCloud {
     pub fn new(positions: Vec<[f32; 3]>) -> Self {
-        Self {
-            positions,
-            colors: None,
-        }
+        Self { positions, colors: None }
     }
 
     pub fn len(&self) -> usize {
@@ -37,10 +34,7 @@ impl PointCloud {
     pub fn select(&self, indices: &[usize]) -> Self {
         Self {
             positions: indices.iter().map(|&i| self.positions[i]).collect(),
-            colors: self
-                .colors
-                .as_ref()
-                .map(|c| indices.iter().map(|&i| c[i]).collect()),
+            colors: self.colors.as_ref().map(|c| indices.iter().map(|&i| c[i]).collect()),
         }
     }
 
@@ -48,10 +42,7 @@ impl PointCloud {
     pub fn bounds(&self) -> Option<([f32; 3], [f32; 3])> {
         let first = *self.positions.first()?;
         Some(self.positions.iter().fold((first, first), |(lo, hi), p| {
-            (
-                [lo[0].min(p[0]), lo[1].min(p[1]), lo[2].min(p[2])],
-                [hi[0].max(p[0]), hi[1].max(p[1]), hi[2].max(p[2])],
-            )
+            ([lo[0].min(p[0]), lo[1].min(p[1]), lo[2].min(p[2])], [hi[0].max(p[0]), hi[1].max(p[1]), hi[2].max(p[2])])
         }))
     }
 }
@@ -66,11 +57,7 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel: f32) -> PointCloud {
     if voxel <= 0.0 {
         return cloud.clone();
     }
-    let origin = [
-        lo[0] - voxel * 0.5,
-        lo[1] - voxel * 0.5,
-        lo[2] - voxel * 0.5,
-    ];
+    let origin = [lo[0] - voxel * 0.5, lo[1] - voxel * 0.5, lo[2] - voxel * 0.5];
     let mut cells: BTreeMap<[i64; 3], ([f64; 3], [u64; 3], u64)> = BTreeMap::new();
     for (i, p) in cloud.positions.iter().enumerate() {
         let key = [0, 1, 2].map(|a| ((p[a] - origin[a]) as f64 / voxel as f64).floor() as i64);
@@ -88,8 +75,7 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel: f32) -> PointCloud {
     let mut out = PointCloud::default();
     let mut colors = Vec::new();
     for (sum, csum, n) in cells.into_values() {
-        out.positions
-            .push([0, 1, 2].map(|a| (sum[a] / n as f64) as f32));
+        out.positions.push([0, 1, 2].map(|a| (sum[a] / n as f64) as f32));
         colors.push([0, 1, 2].map(|a| ((csum[a] as f64 / n as f64).round()) as u8));
     }
     if cloud.colors.is_some() {
@@ -100,13 +86,7 @@ pub fn voxel_downsample(cloud: &PointCloud, voxel: f32) -> PointCloud {
 
 /// Indices of the points inside the closed box `[lo, hi]`.
 pub fn crop(cloud: &PointCloud, lo: [f32; 3], hi: [f32; 3]) -> Vec<usize> {
-    cloud
-        .positions
-        .iter()
-        .enumerate()
-        .filter(|(_, p)| (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a]))
-        .map(|(i, _)| i)
-        .collect()
+    cloud.positions.iter().enumerate().filter(|(_, p)| (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a])).map(|(i, _)| i).collect()
 }
 
 /// k-nearest-neighbour queries over a fixed set of points.
@@ -117,10 +97,7 @@ pub struct Knn {
 
 impl Knn {
     pub fn new(points: &[[f32; 3]]) -> Self {
-        Self {
-            tree: ImmutableKdTree::new_from_slice(points),
-            len: points.len(),
-        }
+        Self { tree: ImmutableKdTree::new_from_slice(points), len: points.len() }
     }
 
     /// The `k` nearest points to `q` (including a point equal to `q`), nearest first, as
@@ -129,11 +106,7 @@ impl Knn {
         let Some(k) = NonZero::new(k.min(self.len)) else {
             return Vec::new();
         };
-        self.tree
-            .nearest_n::<SquaredEuclidean>(q, k)
-            .into_iter()
-            .map(|n| (n.item as usize, n.distance.max(0.0).sqrt()))
-            .collect()
+        self.tree.nearest_n::<SquaredEuclidean>(q, k).into_iter().map(|n| (n.item as usize, n.distance.max(0.0).sqrt())).collect()
     }
 
     pub fn nearest_one(&self, q: &[f32; 3]) -> Option<(usize, f32)> {
@@ -168,27 +141,15 @@ pub fn statistical_outlier_removal(cloud: &PointCloud, k: usize, std_ratio: f64)
         return Vec::new();
     }
     let mean = avg.iter().filter(|d| **d > 0.0).sum::<f64>() / valid as f64;
-    let sq: f64 = avg
-        .iter()
-        .filter(|d| **d > 0.0)
-        .map(|d| (d - mean) * (d - mean))
-        .sum();
+    let sq: f64 = avg.iter().filter(|d| **d > 0.0).map(|d| (d - mean) * (d - mean)).sum();
     let std = (sq / (valid - 1) as f64).sqrt();
     let threshold = mean + std_ratio * std;
-    avg.iter()
-        .enumerate()
-        .filter(|(_, d)| **d > 0.0 && **d < threshold)
-        .map(|(i, _)| i)
-        .collect()
+    avg.iter().enumerate().filter(|(_, d)| **d > 0.0 && **d < threshold).map(|(i, _)| i).collect()
 }
 
 /// Per-axis percentiles (linear interpolation, as numpy's default) of the points: a bounding box
 /// robust to stray points.
-pub fn percentile_bounds(
-    cloud: &PointCloud,
-    lo_pct: f64,
-    hi_pct: f64,
-) -> Option<([f32; 3], [f32; 3])> {
+pub fn percentile_bounds(cloud: &PointCloud, lo_pct: f64, hi_pct: f64) -> Option<([f32; 3], [f32; 3])> {
     if cloud.is_empty() {
         return None;
     }
@@ -207,11 +168,7 @@ fn percentile_sorted(v: &[f32], pct: f64) -> f32 {
     let pos = (pct.clamp(0.0, 100.0) / 100.0) * (v.len() - 1) as f64;
     let i = pos.floor() as usize;
     let frac = pos - i as f64;
-    if i + 1 < v.len() {
-        (v[i] as f64 * (1.0 - frac) + v[i + 1] as f64 * frac) as f32
-    } else {
-        v[i]
-    }
+    if i + 1 < v.len() { (v[i] as f64 * (1.0 - frac) + v[i + 1] as f64 * frac) as f32 } else { v[i] }
 }
 
 #[cfg(test)]
@@ -220,26 +177,18 @@ mod tests {
 
     /// A small deterministic generator, so the tests need no RNG crate.
     fn lcg(seed: &mut u64) -> f32 {
-        *seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         ((*seed >> 40) as f32) / (1u64 << 24) as f32
     }
 
     fn random_cloud(n: usize, seed: u64) -> PointCloud {
         let mut s = seed;
-        PointCloud::new(
-            (0..n)
-                .map(|_| [lcg(&mut s), lcg(&mut s), lcg(&mut s)])
-                .collect(),
-        )
+        PointCloud::new((0..n).map(|_| [lcg(&mut s), lcg(&mut s), lcg(&mut s)]).collect())
     }
 
     fn brute_knn(points: &[[f32; 3]], q: &[f32; 3], k: usize) -> Vec<f32> {
-        let mut d: Vec<f32> = points
-            .iter()
-            .map(|p| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt())
-            .collect();
+        let mut d: Vec<f32> =
+            points.iter().map(|p| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()).collect();
         d.sort_by(f32::total_cmp);
         d.truncate(k);
         d
@@ -262,13 +211,7 @@ mod tests {
     #[test]
     fn outlier_removal_matches_a_hand_computed_case() {
         // Four points on a unit square and one far away; k = 2 (the point itself and its nearest).
-        let c = PointCloud::new(vec![
-            [0.0, 0.0, 0.0],
-            [1.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0],
-            [1.0, 1.0, 0.0],
-            [10.0, 0.0, 0.0],
-        ]);
+        let c = PointCloud::new(vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [10.0, 0.0, 0.0]]);
         // Means: 0.5, 0.5, 0.5, 0.5 and (0 + 9) / 2 = 4.5. Cloud mean 1.3, sample std
         // sqrt((4 * 0.64 + 10.24) / 4) = 1.7889; threshold with ratio 1: 3.0889.
         assert_eq!(statistical_outlier_removal(&c, 2, 1.0), vec![0, 1, 2, 3]);
@@ -281,23 +224,11 @@ mod tests {
         let mut c = random_cloud(500, 3);
         c.positions.extend([[5.0, 5.0, 5.0], [-4.0, 0.5, 0.5]]);
         let kept = statistical_outlier_removal(&c, 10, 2.0);
-        let avg: Vec<f64> = c
-            .positions
-            .iter()
-            .map(|p| {
-                brute_knn(&c.positions, p, 10)
-                    .iter()
-                    .map(|d| *d as f64)
-                    .sum::<f64>()
-                    / 10.0
-            })
-            .collect();
+        let avg: Vec<f64> =
+            c.positions.iter().map(|p| brute_knn(&c.positions, p, 10).iter().map(|d| *d as f64).sum::<f64>() / 10.0).collect();
         let mean = avg.iter().sum::<f64>() / avg.len() as f64;
-        let std =
-            (avg.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (avg.len() - 1) as f64).sqrt();
-        let want: Vec<usize> = (0..avg.len())
-            .filter(|&i| avg[i] > 0.0 && avg[i] < mean + 2.0 * std)
-            .collect();
+        let std = (avg.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (avg.len() - 1) as f64).sqrt();
+        let want: Vec<usize> = (0..avg.len()).filter(|&i| avg[i] > 0.0 && avg[i] < mean + 2.0 * std).collect();
         assert_eq!(kept, want);
         assert!(!kept.contains(&500) && !kept.contains(&501));
     }
@@ -331,12 +262,7 @@ mod tests {
         let (lo, hi) = percentile_bounds(&c, 5.0, 95.0).expect("bounds");
         assert_eq!((lo[0], hi[0]), (5.0, 95.0));
         assert_eq!((lo[2], hi[2]), (-95.0, -5.0));
-        let (lo, _) = percentile_bounds(
-            &PointCloud::new(vec![[0.0; 3], [1.0, 1.0, 1.0]]),
-            25.0,
-            75.0,
-        )
-        .expect("bounds");
+        let (lo, _) = percentile_bounds(&PointCloud::new(vec![[0.0; 3], [1.0, 1.0, 1.0]]), 25.0, 75.0).expect("bounds");
         assert_eq!(lo[0], 0.25);
     }
 }

@@ -28,11 +28,7 @@ pub struct ReplyError {
 
 impl fmt::Display for ReplyError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{} (at byte {}: `{}`)",
-            self.message, self.offset, self.text
-        )
+        write!(f, "{} (at byte {}: `{}`)", self.message, self.offset, self.text)
     }
 }
 
@@ -40,19 +36,11 @@ impl std::error::Error for ReplyError {}
 
 fn err(message: impl Into<String>, offset: usize, text: &str) -> ReplyError {
     let text: String = text.chars().take(80).collect();
-    ReplyError {
-        message: message.into(),
-        offset,
-        text,
-    }
+    ReplyError { message: message.into(), offset, text }
 }
 
 /// Parses a reply into entries, checking the count when `expected` is given.
-pub fn parse_reply(
-    reply: &str,
-    prop: &PropertyDef,
-    expected: Option<usize>,
-) -> Result<Vec<Entry>, ReplyError> {
+pub fn parse_reply(reply: &str, prop: &PropertyDef, expected: Option<usize>) -> Result<Vec<Entry>, ReplyError> {
     let (body, base) = strip_fences(reply);
     let trimmed = body.trim_start();
     let lead = body.len() - trimmed.len();
@@ -65,20 +53,12 @@ pub fn parse_reply(
         from_text(body, base, prop)?
     };
     if entries.is_empty() {
-        return Err(err(
-            format!("no `(material: value)` pairs found for {}", prop.name),
-            0,
-            reply.trim(),
-        ));
+        return Err(err(format!("no `(material: value)` pairs found for {}", prop.name), 0, reply.trim()));
     }
     if let Some(k) = expected
         && entries.len() != k
     {
-        return Err(err(
-            format!("expected {k} materials, found {}", entries.len()),
-            0,
-            reply.trim(),
-        ));
+        return Err(err(format!("expected {k} materials, found {}", entries.len()), 0, reply.trim()));
     }
     Ok(entries)
 }
@@ -145,20 +125,14 @@ fn clean_name(raw: &str) -> String {
         let before = s;
         s = s.trim_start_matches(['-', '*', '•', '+']).trim_start();
         let digits = s.chars().take_while(char::is_ascii_digit).count();
-        if digits > 0
-            && matches!(s[digits..].chars().next(), Some('.' | ')'))
-            && s[digits + 1..].starts_with(' ')
-        {
+        if digits > 0 && matches!(s[digits..].chars().next(), Some('.' | ')')) && s[digits + 1..].starts_with(' ') {
             s = s[digits + 1..].trim_start();
         }
         if s == before {
             break;
         }
     }
-    s.trim_matches(|c: char| {
-        c == '*' || c == '_' || c == '"' || c == '\'' || c == '`' || c.is_whitespace()
-    })
-    .to_string()
+    s.trim_matches(|c: char| c == '*' || c == '_' || c == '"' || c == '\'' || c == '`' || c.is_whitespace()).to_string()
 }
 
 fn from_text(body: &str, base: usize, prop: &PropertyDef) -> Result<Vec<Entry>, ReplyError> {
@@ -166,12 +140,7 @@ fn from_text(body: &str, base: usize, prop: &PropertyDef) -> Result<Vec<Entry>, 
     let (found, grouped) = items(body);
     for (off, item) in found {
         // Outside parentheses, a line whose value holds no digit is prose ("Here they are:").
-        if !grouped
-            && item
-                .rsplit(':')
-                .next()
-                .is_none_or(|v| !v.chars().any(|c| c.is_ascii_digit()))
-        {
+        if !grouped && item.rsplit(':').next().is_none_or(|v| !v.chars().any(|c| c.is_ascii_digit())) {
             continue;
         }
         let colons: Vec<usize> = item.match_indices(':').map(|(i, _)| i).collect();
@@ -205,64 +174,36 @@ fn from_text(body: &str, base: usize, prop: &PropertyDef) -> Result<Vec<Entry>, 
 
 fn check(e: Entry, offset: usize, text: &str) -> Result<Entry, ReplyError> {
     if !e.low.is_finite() || !e.high.is_finite() {
-        return Err(err(
-            format!("`{}` has a non-finite value", e.name),
-            offset,
-            text,
-        ));
+        return Err(err(format!("`{}` has a non-finite value", e.name), offset, text));
     }
     if e.low < 0.0 || e.high < 0.0 {
-        return Err(err(
-            format!("`{}` has a negative value", e.name),
-            offset,
-            text,
-        ));
+        return Err(err(format!("`{}` has a negative value", e.name), offset, text));
     }
     if e.low > e.high {
-        return Err(err(
-            format!("`{}`: low {} is above high {}", e.name, e.low, e.high),
-            offset,
-            text,
-        ));
+        return Err(err(format!("`{}`: low {} is above high {}", e.name, e.low, e.high), offset, text));
     }
     Ok(e)
 }
 
-fn from_json(
-    v: &serde_json::Value,
-    prop: &PropertyDef,
-    offset: usize,
-) -> Result<Vec<Entry>, ReplyError> {
+fn from_json(v: &serde_json::Value, prop: &PropertyDef, offset: usize) -> Result<Vec<Entry>, ReplyError> {
     use serde_json::Value as J;
     let text = v.to_string();
     let bad = |m: &str| err(m, offset, &text);
     let list = match v {
-        J::Object(o) if o.get("materials").is_some_and(J::is_array) => o
-            .get("materials")
-            .and_then(J::as_array)
-            .cloned()
-            .unwrap_or_default(),
+        J::Object(o) if o.get("materials").is_some_and(J::is_array) => {
+            o.get("materials").and_then(J::as_array).cloned().unwrap_or_default()
+        }
         J::Array(a) => a.clone(),
         J::Object(o) => {
             let mut out = Vec::new();
             for (name, val) in o {
                 let (low, high) = json_value(name, val, None, prop, offset, &text)?;
-                out.push(check(
-                    Entry {
-                        name: name.trim().to_string(),
-                        low,
-                        high,
-                    },
-                    offset,
-                    &text,
-                )?);
+                out.push(check(Entry { name: name.trim().to_string(), low, high }, offset, &text)?);
             }
             return Ok(out);
         }
         _ => {
-            return Err(bad(
-                "a JSON reply is a list of materials or an object of them",
-            ));
+            return Err(bad("a JSON reply is a list of materials or an object of them"));
         }
     };
     let mut out = Vec::new();
@@ -270,21 +211,9 @@ fn from_json(
         let J::Object(o) = item else {
             return Err(bad("each material is an object with a name"));
         };
-        let name = o
-            .get("name")
-            .or_else(|| o.get("material"))
-            .and_then(J::as_str)
-            .ok_or_else(|| bad("a material has no `name`"))?;
+        let name = o.get("name").or_else(|| o.get("material")).and_then(J::as_str).ok_or_else(|| bad("a material has no `name`"))?;
         let (low, high) = json_value(name, item, None, prop, offset, &text)?;
-        out.push(check(
-            Entry {
-                name: name.trim().to_string(),
-                low,
-                high,
-            },
-            offset,
-            &text,
-        )?);
+        out.push(check(Entry { name: name.trim().to_string(), low, high }, offset, &text)?);
     }
     Ok(out)
 }
@@ -302,13 +231,7 @@ fn json_value(
     use serde_json::Value as J;
     let conv = |unit: Option<&str>| -> Result<Conv, ReplyError> {
         match unit {
-            Some(u) => find_unit(prop, u).ok_or_else(|| {
-                err(
-                    format!("unknown unit `{u}` for {}", prop.name),
-                    offset,
-                    text,
-                )
-            }),
+            Some(u) => find_unit(prop, u).ok_or_else(|| err(format!("unknown unit `{u}` for {}", prop.name), offset, text)),
             None => default_unit(prop).map_err(|m| err(format!("`{name}`: {m}"), offset, text)),
         }
     };
@@ -327,11 +250,7 @@ fn json_value(
                 let c = conv(unit)?;
                 Ok((apply(l, c), apply(h, c)))
             }
-            _ => Err(err(
-                format!("`{name}`: a range is two numbers"),
-                offset,
-                text,
-            )),
+            _ => Err(err(format!("`{name}`: a range is two numbers"), offset, text)),
         },
         J::Object(o) => {
             let unit = o.get("unit").and_then(J::as_str).or(unit);
@@ -342,14 +261,8 @@ fn json_value(
                 return Ok((apply(l, c), apply(h, c)));
             }
             match o.get("value").or_else(|| o.get("range")) {
-                Some(inner) if !inner.is_object() => {
-                    json_value(name, inner, unit, prop, offset, text)
-                }
-                _ => Err(err(
-                    format!("`{name}` has no value (low and high, or value)"),
-                    offset,
-                    text,
-                )),
+                Some(inner) if !inner.is_object() => json_value(name, inner, unit, prop, offset, text),
+                _ => Err(err(format!("`{name}` has no value (low and high, or value)"), offset, text)),
             }
         }
         _ => Err(err(format!("`{name}` has no value"), offset, text)),
@@ -369,27 +282,10 @@ fn apply(x: f64, c: Conv) -> f64 {
 
 fn default_unit(prop: &PropertyDef) -> Result<Conv, String> {
     if prop.unit_required {
-        let names: Vec<&str> = prop
-            .units
-            .iter()
-            .filter_map(|u| u.names.first().map(String::as_str))
-            .collect();
-        return Err(format!(
-            "no unit given; {} needs one of: {}",
-            prop.name,
-            names.join(", ")
-        ));
+        let names: Vec<&str> = prop.units.iter().filter_map(|u| u.names.first().map(String::as_str)).collect();
+        return Err(format!("no unit given; {} needs one of: {}", prop.name, names.join(", ")));
     }
-    Ok(prop.units.first().map_or(
-        Conv {
-            factor: 1.0,
-            offset: 0.0,
-        },
-        |u: &UnitSpec| Conv {
-            factor: u.factor,
-            offset: u.offset,
-        },
-    ))
+    Ok(prop.units.first().map_or(Conv { factor: 1.0, offset: 0.0 }, |u: &UnitSpec| Conv { factor: u.factor, offset: u.offset }))
 }
 
 fn normalise_unit(u: &str) -> String {
@@ -408,25 +304,10 @@ fn normalise_unit(u: &str) -> String {
 
 fn find_unit(prop: &PropertyDef, raw: &str) -> Option<Conv> {
     let n = normalise_unit(raw);
-    prop.units
-        .iter()
-        .find(|u| u.names.iter().any(|name| normalise_unit(name) == n))
-        .map(|u| Conv {
-            factor: u.factor,
-            offset: u.offset,
-        })
+    prop.units.iter().find(|u| u.names.iter().any(|name| normalise_unit(name) == n)).map(|u| Conv { factor: u.factor, offset: u.offset })
 }
 
-const HEDGES: [&str; 8] = [
-    "approximately",
-    "approx.",
-    "approx",
-    "about",
-    "around",
-    "roughly",
-    "~",
-    "≈",
-];
+const HEDGES: [&str; 8] = ["approximately", "approx.", "approx", "about", "around", "roughly", "~", "≈"];
 
 /// Parses `650-900 kg/m^3`, `650 – 900`, `7,850 kg/m³`, `2.7e3 to 2.8e3 kg/m3`, `60-80, Shore A`,
 /// `Shore D 70`, `0.3`. `offset` is the byte offset of `s` in the reply, for errors.
@@ -456,11 +337,7 @@ pub fn parse_value(s: &str, offset: usize, prop: &PropertyDef) -> Result<(f64, f
     }
     let at = p.pos;
     let Some(lo) = p.number() else {
-        return Err(err(
-            format!("missing value for {}", prop.name),
-            offset + at,
-            s.trim(),
-        ));
+        return Err(err(format!("missing value for {}", prop.name), offset + at, s.trim()));
     };
     p.ws();
     let at = p.pos;
@@ -473,9 +350,7 @@ pub fn parse_value(s: &str, offset: usize, prop: &PropertyDef) -> Result<(f64, f
     if p.sep() {
         p.ws();
         let at = p.pos;
-        hi = p
-            .number()
-            .ok_or_else(|| err("missing the upper value of a range", offset + at, s.trim()))?;
+        hi = p.number().ok_or_else(|| err("missing the upper value of a range", offset + at, s.trim()))?;
         p.ws();
         let at = p.pos;
         let u = p.unit();
@@ -494,15 +369,9 @@ pub fn parse_value(s: &str, offset: usize, prop: &PropertyDef) -> Result<(f64, f
         }
     }
     p.ws();
-    let rest = p
-        .rest()
-        .trim_end_matches(|c: char| c.is_whitespace() || matches!(c, '.' | ',' | ';'));
+    let rest = p.rest().trim_end_matches(|c: char| c.is_whitespace() || matches!(c, '.' | ',' | ';'));
     if !rest.is_empty() {
-        return Err(err(
-            format!("unexpected text after the {} value", prop.name),
-            offset + p.pos,
-            rest,
-        ));
+        return Err(err(format!("unexpected text after the {} value", prop.name), offset + p.pos, rest));
     }
     let mut conv: Option<Conv> = None;
     for (at, u) in &units {
@@ -511,30 +380,14 @@ pub fn parse_value(s: &str, offset: usize, prop: &PropertyDef) -> Result<(f64, f
                 if let Some(prev) = conv
                     && (prev.factor != c.factor || prev.offset != c.offset)
                 {
-                    return Err(err(
-                        "the two ends of the range are in different units",
-                        offset + at,
-                        u,
-                    ));
+                    return Err(err("the two ends of the range are in different units", offset + at, u));
                 }
                 conv = Some(c);
             }
             None => {
-                let known: Vec<&str> = prop
-                    .units
-                    .iter()
-                    .filter_map(|u| u.names.first().map(String::as_str))
-                    .collect();
-                let expect = if known.is_empty() {
-                    "it takes no unit".to_string()
-                } else {
-                    format!("expected {}", known.join(", "))
-                };
-                return Err(err(
-                    format!("unknown unit `{u}` for {} ({expect})", prop.name),
-                    offset + at,
-                    u,
-                ));
+                let known: Vec<&str> = prop.units.iter().filter_map(|u| u.names.first().map(String::as_str)).collect();
+                let expect = if known.is_empty() { "it takes no unit".to_string() } else { format!("expected {}", known.join(", ")) };
+                return Err(err(format!("unknown unit `{u}` for {} ({expect})", prop.name), offset + at, u));
             }
         }
     }
@@ -547,8 +400,7 @@ pub fn parse_value(s: &str, offset: usize, prop: &PropertyDef) -> Result<(f64, f
 
 /// ASCII case-insensitive prefix test that never slices inside a character.
 fn starts_with_ci(s: &str, prefix: &str) -> bool {
-    s.get(..prefix.len())
-        .is_some_and(|p| p.eq_ignore_ascii_case(prefix))
+    s.get(..prefix.len()).is_some_and(|p| p.eq_ignore_ascii_case(prefix))
 }
 
 struct Scan<'a> {
@@ -586,8 +438,7 @@ impl<'a> Scan<'a> {
             if i + 3 < b.len() + 1
                 && i < b.len()
                 && b[i] == b','
-                && b.get(i + 1..i + 4)
-                    .is_some_and(|d| d.iter().all(u8::is_ascii_digit))
+                && b.get(i + 1..i + 4).is_some_and(|d| d.iter().all(u8::is_ascii_digit))
                 && !b.get(i + 4).is_some_and(u8::is_ascii_digit)
             {
                 i += 1;
@@ -632,9 +483,7 @@ impl<'a> Scan<'a> {
                 return true;
             }
         }
-        if starts_with_ci(r, "to")
-            && r[2..].starts_with(|c: char| c.is_whitespace() || c.is_ascii_digit())
-        {
+        if starts_with_ci(r, "to") && r[2..].starts_with(|c: char| c.is_whitespace() || c.is_ascii_digit()) {
             self.pos += 2;
             return true;
         }
@@ -646,9 +495,7 @@ impl<'a> Scan<'a> {
     fn unit(&mut self) -> String {
         let r = self.rest();
         // `to` between two numbers is a range, not a unit.
-        if starts_with_ci(r, "to")
-            && r[2..].starts_with(|c: char| c.is_whitespace() || c.is_ascii_digit())
-        {
+        if starts_with_ci(r, "to") && r[2..].starts_with(|c: char| c.is_whitespace() || c.is_ascii_digit()) {
             return String::new();
         }
         if starts_with_ci(r, "shore") {
@@ -668,10 +515,7 @@ impl<'a> Scan<'a> {
             let ok = c.is_alphabetic()
                 || matches!(c, '/' | '^' | '³' | '²' | '⁻' | '¹' | '·' | '⋅' | '°')
                 || (c.is_ascii_digit() && prev_unitish)
-                || (c == '-'
-                    && prev_unitish
-                    && r[i + 1..].starts_with(|d: char| d.is_ascii_digit())
-                    && r[..i].ends_with(['^', 'm']))
+                || (c == '-' && prev_unitish && r[i + 1..].starts_with(|d: char| d.is_ascii_digit()) && r[..i].ends_with(['^', 'm']))
                 || (c == ' '
                     && prev_unitish
                     && r[i + 1..].starts_with(|d: char| d == '/' || d.is_alphabetic())
@@ -699,19 +543,11 @@ mod tests {
 
     #[test]
     fn the_papers_format_parses() {
-        let r = parse_reply(
-            "(oak wood: 600-900 kg/m^3);(steel: 7850 kg/m^3);(fabric: 100-300 kg/m^3)",
-            &density(),
-            Some(3),
-        )
-        .expect("parses");
+        let r =
+            parse_reply("(oak wood: 600-900 kg/m^3);(steel: 7850 kg/m^3);(fabric: 100-300 kg/m^3)", &density(), Some(3)).expect("parses");
         assert_eq!(
             names_and_ranges(&r),
-            vec![
-                ("oak wood".into(), 600.0, 900.0),
-                ("steel".into(), 7850.0, 7850.0),
-                ("fabric".into(), 100.0, 300.0)
-            ]
+            vec![("oak wood".into(), 600.0, 900.0), ("steel".into(), 7850.0, 7850.0), ("fabric".into(), 100.0, 300.0)]
         );
     }
 
@@ -719,14 +555,12 @@ mod tests {
     fn the_reference_codes_failure_modes_parse_correctly() {
         // Spaces around the dash (the reference reads [650, 650]), an en dash (it fails), a name
         // with a colon (it fails).
-        let r = parse_reply("(oak: 650 - 900 kg/m^3);(pine: 400–600 kg/m³);(ratio 2:1 composite: 1,200 to 1,500 kg/m3)", &density(), Some(3)).expect("parses");
+        let r =
+            parse_reply("(oak: 650 - 900 kg/m^3);(pine: 400–600 kg/m³);(ratio 2:1 composite: 1,200 to 1,500 kg/m3)", &density(), Some(3))
+                .expect("parses");
         assert_eq!(
             names_and_ranges(&r),
-            vec![
-                ("oak".into(), 650.0, 900.0),
-                ("pine".into(), 400.0, 600.0),
-                ("ratio 2:1 composite".into(), 1200.0, 1500.0)
-            ]
+            vec![("oak".into(), 650.0, 900.0), ("pine".into(), 400.0, 600.0), ("ratio 2:1 composite".into(), 1200.0, 1500.0)]
         );
     }
 
@@ -736,50 +570,24 @@ mod tests {
         let r = parse_reply(reply, &density(), Some(3)).expect("parses");
         assert_eq!(
             names_and_ranges(&r),
-            vec![
-                ("Aluminum (6061)".into(), 2700.0, 2700.0),
-                ("ABS plastic".into(), 1020.0, 1080.0),
-                ("Glass".into(), 2400.0, 2800.0)
-            ]
+            vec![("Aluminum (6061)".into(), 2700.0, 2700.0), ("ABS plastic".into(), 1020.0, 1080.0), ("Glass".into(), 2400.0, 2800.0)]
         );
     }
 
     #[test]
     fn hardness_needs_and_maps_shore_scales() {
-        let r = parse_reply(
-            "(rubber: 60-80, Shore A);(ABS: 70-80, Shore D);(steel: Shore D 90)",
-            &hardness(),
-            Some(3),
-        )
-        .expect("parses");
-        assert_eq!(
-            names_and_ranges(&r),
-            vec![
-                ("rubber".into(), 60.0, 80.0),
-                ("ABS".into(), 170.0, 180.0),
-                ("steel".into(), 190.0, 190.0)
-            ]
-        );
+        let r = parse_reply("(rubber: 60-80, Shore A);(ABS: 70-80, Shore D);(steel: Shore D 90)", &hardness(), Some(3)).expect("parses");
+        assert_eq!(names_and_ranges(&r), vec![("rubber".into(), 60.0, 80.0), ("ABS".into(), 170.0, 180.0), ("steel".into(), 190.0, 190.0)]);
         let e = parse_reply("(rubber: 60-80)", &hardness(), None).expect_err("no scale");
         assert!(e.message.contains("needs one of"), "{e}");
     }
 
     #[test]
     fn thickness_converts_to_metres_and_friction_is_unitless() {
-        let r = parse_reply(
-            "(wood: 2.0-4.0 cm);(steel: 1.5 mm);(foam: 0.1 m)",
-            &thickness(),
-            Some(3),
-        )
-        .expect("parses");
+        let r = parse_reply("(wood: 2.0-4.0 cm);(steel: 1.5 mm);(foam: 0.1 m)", &thickness(), Some(3)).expect("parses");
         assert_eq!(names_and_ranges(&r)[0], ("wood".into(), 0.02, 0.04));
         assert!((r[1].low - 0.0015).abs() < 1e-12);
-        let f = parse_reply(
-            "(wood: 0.3-0.5);(rubber: 0.8);(plastic: 0.2 to 0.3)",
-            &friction(),
-            Some(3),
-        )
-        .expect("parses");
+        let f = parse_reply("(wood: 0.3-0.5);(rubber: 0.8);(plastic: 0.2 to 0.3)", &friction(), Some(3)).expect("parses");
         assert_eq!(names_and_ranges(&f)[2], ("plastic".into(), 0.2, 0.3));
     }
 
@@ -791,22 +599,16 @@ mod tests {
         let r = parse_reply(j, &density(), Some(3)).expect("parses");
         assert_eq!(
             names_and_ranges(&r),
-            vec![
-                ("oak".into(), 600.0, 900.0),
-                ("steel".into(), 7850.0, 7850.0),
-                ("glass".into(), 2400.0, 2800.0)
-            ]
+            vec![("oak".into(), 600.0, 900.0), ("steel".into(), 7850.0, 7850.0), ("glass".into(), 2400.0, 2800.0)]
         );
-        let o =
-            parse_reply(r#"{"oak": [600, 900], "steel": 7850}"#, &density(), None).expect("parses");
+        let o = parse_reply(r#"{"oak": [600, 900], "steel": 7850}"#, &density(), None).expect("parses");
         assert_eq!(o.len(), 2);
     }
 
     #[test]
     fn bad_replies_are_rejected_with_the_offending_text() {
         let d = density();
-        let e = parse_reply("(oak: 600-900 kg/m^3);(steel: 7850 kg/m^3)", &d, Some(5))
-            .expect_err("count");
+        let e = parse_reply("(oak: 600-900 kg/m^3);(steel: 7850 kg/m^3)", &d, Some(5)).expect_err("count");
         assert!(e.message.contains("expected 5 materials, found 2"), "{e}");
         let e = parse_reply("(oak: 900-600 kg/m^3)", &d, None).expect_err("low > high");
         assert!(e.message.contains("low 900 is above high 600"), "{e}");
@@ -815,11 +617,7 @@ mod tests {
         let reply = "(oak: 600-900 kg/m^3);(lead: 11 lb/ft^3)";
         let e = parse_reply(reply, &d, None).expect_err("unit");
         assert!(e.message.contains("unknown unit `lb/ft^3`"), "{e}");
-        assert_eq!(
-            &reply[e.offset..e.offset + e.text.len()],
-            "lb/ft^3",
-            "the offset points at the unit"
-        );
+        assert_eq!(&reply[e.offset..e.offset + e.text.len()], "lb/ft^3", "the offset points at the unit");
         let e = parse_reply("(oak: -5 kg/m^3)", &d, None).expect_err("negative");
         assert!(e.message.contains("negative"), "{e}");
         let e = parse_reply("I cannot answer that.", &d, None).expect_err("nothing");
@@ -840,27 +638,18 @@ mod roundtrip {
 
     /// A name with letters, digits, spaces and punctuation (colons too), as LLMs write them.
     fn name() -> impl Strategy<Value = String> {
-        "[A-Za-z][A-Za-z0-9 ,.'&/:-]{0,20}[A-Za-z0-9]".prop_filter("no trailing colon pairs", |s| {
-            !s.contains(": ") && !s.ends_with(':')
-        })
+        "[A-Za-z][A-Za-z0-9 ,.'&/:-]{0,20}[A-Za-z0-9]".prop_filter("no trailing colon pairs", |s| !s.contains(": ") && !s.ends_with(':'))
     }
 
     fn dictionary() -> impl Strategy<Value = Vec<(String, f64, f64)>> {
-        prop::collection::vec((name(), 1u32..20000, 0u32..5000), 1..6).prop_map(|v| {
-            v.into_iter()
-                .map(|(n, lo, w)| (n, lo as f64 / 4.0, (lo + w) as f64 / 4.0))
-                .collect()
-        })
+        prop::collection::vec((name(), 1u32..20000, 0u32..5000), 1..6)
+            .prop_map(|v| v.into_iter().map(|(n, lo, w)| (n, lo as f64 / 4.0, (lo + w) as f64 / 4.0)).collect())
     }
 
     fn render(d: &[(String, f64, f64)], style: u8) -> String {
         let one = |(n, lo, hi): &(String, f64, f64)| -> String {
             let range = |sep: &str| {
-                if lo == hi {
-                    format!("{lo}")
-                } else {
-                    format!("{lo}{sep}{hi}")
-                }
+                if lo == hi { format!("{lo}") } else { format!("{lo}{sep}{hi}") }
             };
             match style % 6 {
                 0 => format!("({n}: {} kg/m^3)", range("-")),
@@ -868,11 +657,7 @@ mod roundtrip {
                 2 => format!("- **{n}**: {} kg/m3", range(" to ")),
                 3 => format!(
                     "({n}: {} g/cm^3)",
-                    if lo == hi {
-                        format!("{}", lo / 1000.0)
-                    } else {
-                        format!("{}-{}", lo / 1000.0, hi / 1000.0)
-                    }
+                    if lo == hi { format!("{}", lo / 1000.0) } else { format!("{}-{}", lo / 1000.0, hi / 1000.0) }
                 ),
                 4 => format!("({n}: {})", range("—")),
                 _ => format!("({n}: {} kg / m^3)", range(" - ")),

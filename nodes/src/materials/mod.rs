@@ -2,4 +2,6 @@
 //! offline knowledge base, and the material dictionary artifact.
 
 pub mod grammar;
+pub mod kb;
 pub mod property;
+pub mod provider;

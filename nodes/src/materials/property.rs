@@ -17,11 +17,7 @@ pub struct UnitSpec {
 
 impl UnitSpec {
     pub fn new(names: &[&str], factor: f64, offset: f64) -> Self {
-        Self {
-            names: names.iter().map(|s| s.to_string()).collect(),
-            factor,
-            offset,
-        }
+        Self { names: names.iter().map(|s| s.to_string()).collect(), factor, offset }
     }
 }
 
@@ -151,8 +147,5 @@ pub const THICKNESS_EXAMPLES: [(&str, &str, &str); 4] = [
 
 /// The thickness user message (REFERENCE section 3).
 pub fn thickness_user_message(caption: &str, materials: &[String]) -> String {
-    format!(
-        "Caption: \"{caption}\" Materials: \"{}\"",
-        materials.join(", ")
-    )
+    format!("Caption: \"{caption}\" Materials: \"{}\"", materials.join(", "))
 }

@@ -28,10 +28,7 @@ impl Distortion {
         let (x, y) = (p.x, p.y);
         let r = x * x + y * y;
         let d = 1.0 + r * (self.k1 + r * (self.k2 + r * (self.k3 + r * self.k4)));
-        DVec2::new(
-            x * d + 2.0 * self.p1 * x * y + self.p2 * (r + 2.0 * x * x),
-            y * d + 2.0 * self.p2 * x * y + self.p1 * (r + 2.0 * y * y),
-        )
+        DVec2::new(x * d + 2.0 * self.p1 * x * y + self.p2 * (r + 2.0 * x * x), y * d + 2.0 * self.p2 * x * y + self.p1 * (r + 2.0 * y * y))
     }
 
     /// Inverts [`Distortion::distort`] by Newton's method (as nerfstudio does), from the distorted
@@ -48,18 +45,13 @@ impl Distortion {
             }
             // Jacobian by central differences: exact enough and independent of the model's form.
             let h = 1e-7;
-            let jx = (self.distort(p + DVec2::new(h, 0.0)) - self.distort(p - DVec2::new(h, 0.0)))
-                / (2.0 * h);
-            let jy = (self.distort(p + DVec2::new(0.0, h)) - self.distort(p - DVec2::new(0.0, h)))
-                / (2.0 * h);
+            let jx = (self.distort(p + DVec2::new(h, 0.0)) - self.distort(p - DVec2::new(h, 0.0))) / (2.0 * h);
+            let jy = (self.distort(p + DVec2::new(0.0, h)) - self.distort(p - DVec2::new(0.0, h))) / (2.0 * h);
             let det = jx.x * jy.y - jy.x * jx.y;
             if det.abs() < 1e-12 {
                 break;
             }
-            let step = DVec2::new(
-                (f.x * jy.y - f.y * jy.x) / det,
-                (f.y * jx.x - f.x * jx.y) / det,
-            );
+            let step = DVec2::new((f.x * jy.y - f.y * jy.x) / det, (f.y * jx.x - f.x * jx.y) / det);
             p -= step;
         }
         p
@@ -153,16 +145,8 @@ impl Camera {
         let right = forward.cross(up).normalize();
         let true_up = right.cross(forward);
         // OpenGL: columns are +X right, +Y up, +Z backwards.
-        let c2w = DMat4::from_cols(
-            right.extend(0.0),
-            true_up.extend(0.0),
-            (-forward).extend(0.0),
-            eye.extend(1.0),
-        );
-        Self {
-            intrinsics,
-            camera_to_world: c2w,
-        }
+        let c2w = DMat4::from_cols(right.extend(0.0), true_up.extend(0.0), (-forward).extend(0.0), eye.extend(1.0));
+        Self { intrinsics, camera_to_world: c2w }
     }
 }
 
@@ -171,24 +155,13 @@ mod tests {
     use super::*;
 
     fn intrinsics(distortion: Distortion) -> Intrinsics {
-        Intrinsics {
-            fx: 500.0,
-            fy: 480.0,
-            cx: 320.0,
-            cy: 240.0,
-            width: 640,
-            height: 480,
-            distortion,
-        }
+        Intrinsics { fx: 500.0, fy: 480.0, cx: 320.0, cy: 240.0, width: 640, height: 480, distortion }
     }
 
     #[test]
     fn known_points_project_to_known_pixels() {
         // Camera at the origin, identity pose: looks along world -Z, +Y up.
-        let cam = Camera {
-            intrinsics: intrinsics(Distortion::default()),
-            camera_to_world: DMat4::IDENTITY,
-        };
+        let cam = Camera { intrinsics: intrinsics(Distortion::default()), camera_to_world: DMat4::IDENTITY };
         // On the optical axis: the principal point.
         let uv = cam.project(DVec3::new(0.0, 0.0, -2.0)).expect("in front");
         assert!((uv - DVec2::new(320.0, 240.0)).length() < 1e-12);
@@ -205,16 +178,9 @@ mod tests {
 
     #[test]
     fn posed_camera_round_trips() {
-        let cam = Camera::look_at(
-            intrinsics(Distortion::default()),
-            DVec3::new(2.0, -3.0, 1.5),
-            DVec3::ZERO,
-        );
+        let cam = Camera::look_at(intrinsics(Distortion::default()), DVec3::new(2.0, -3.0, 1.5), DVec3::ZERO);
         let uv = cam.project(DVec3::ZERO).expect("target in view");
-        assert!(
-            (uv - DVec2::new(320.0, 240.0)).length() < 1e-9,
-            "the target is at the principal point: {uv}"
-        );
+        assert!((uv - DVec2::new(320.0, 240.0)).length() < 1e-9, "the target is at the principal point: {uv}");
         for (i, j) in [(0, 0), (639, 479), (100, 400)] {
             let (o, d) = cam.pixel_ray(i, j);
             let p = o + d * 2.7;
@@ -225,21 +191,10 @@ mod tests {
 
     #[test]
     fn opencv_distortion_round_trips_both_ways() {
-        let dist = Distortion {
-            k1: -0.12,
-            k2: 0.03,
-            k3: -0.004,
-            k4: 0.0005,
-            p1: 0.001,
-            p2: -0.0007,
-        };
+        let dist = Distortion { k1: -0.12, k2: 0.03, k3: -0.004, k4: 0.0005, p1: 0.001, p2: -0.0007 };
         let k = intrinsics(dist);
         // Project through the model, then unproject: same ray.
-        for p in [
-            DVec3::new(0.3, -0.2, 1.0),
-            DVec3::new(-0.5, 0.35, 1.0),
-            DVec3::new(0.0, 0.0, 1.0),
-        ] {
+        for p in [DVec3::new(0.3, -0.2, 1.0), DVec3::new(-0.5, 0.35, 1.0), DVec3::new(0.0, 0.0, 1.0)] {
             let uv = k.project_cv(p).expect("front");
             let back = k.unproject_cv(uv);
             assert!((back - p).length() < 1e-9, "{p} -> {uv} -> {back}");
@@ -250,9 +205,7 @@ mod tests {
             assert!((dist.distort(u) - pd).length() < 1e-10);
         }
         // Distortion moves off-axis points; barrel (k1 < 0) pulls them inwards.
-        let ideal = intrinsics(Distortion::default())
-            .project_cv(DVec3::new(0.5, 0.0, 1.0))
-            .expect("front");
+        let ideal = intrinsics(Distortion::default()).project_cv(DVec3::new(0.5, 0.0, 1.0)).expect("front");
         let real = k.project_cv(DVec3::new(0.5, 0.0, 1.0)).expect("front");
         assert!(real.x < ideal.x);
     }

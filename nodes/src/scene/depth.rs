@@ -5,51 +5,28 @@ use std::path::Path;
 use super::DepthEncoding;
 
 pub fn encoding_for(path: &Path) -> Result<DepthEncoding, String> {
-    match path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-        .as_deref()
-    {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
         Some("png") => Ok(DepthEncoding::Png16),
         Some("npy") => Ok(DepthEncoding::NpyF32),
-        other => Err(format!(
-            "unsupported depth file type `{}`: use a 16-bit PNG or a float32 .npy",
-            other.unwrap_or("")
-        )),
+        other => Err(format!("unsupported depth file type `{}`: use a 16-bit PNG or a float32 .npy", other.unwrap_or(""))),
     }
 }
 
 /// Raw depth values (before the scene's depth scale), row-major, checked against the view size.
-pub fn decode(
-    enc: DepthEncoding,
-    bytes: &[u8],
-    width: u32,
-    height: u32,
-) -> Result<Vec<f32>, String> {
+pub fn decode(enc: DepthEncoding, bytes: &[u8], width: u32, height: u32) -> Result<Vec<f32>, String> {
     let (w, h, values) = match enc {
         DepthEncoding::Png16 => {
-            let img =
-                image::load_from_memory(bytes).map_err(|e| format!("not a readable PNG: {e}"))?;
+            let img = image::load_from_memory(bytes).map_err(|e| format!("not a readable PNG: {e}"))?;
             if !matches!(img, image::DynamicImage::ImageLuma16(_)) {
-                return Err(format!(
-                    "a PNG depth map must be 16-bit greyscale, this one is {:?}",
-                    img.color()
-                ));
+                return Err(format!("a PNG depth map must be 16-bit greyscale, this one is {:?}", img.color()));
             }
             let g = img.to_luma16();
-            (
-                g.width(),
-                g.height(),
-                g.pixels().map(|p| p.0[0] as f32).collect(),
-            )
+            (g.width(), g.height(), g.pixels().map(|p| p.0[0] as f32).collect())
         }
         DepthEncoding::NpyF32 => read_npy_f32(bytes)?,
     };
     if (w, h) != (width, height) {
-        return Err(format!(
-            "depth map is {w}x{h} but the image is {width}x{height}"
-        ));
+        return Err(format!("depth map is {w}x{h} but the image is {width}x{height}"));
     }
     Ok(values)
 }
@@ -61,8 +38,7 @@ pub fn encode_png16(values: &[f32], width: u32, height: u32) -> Result<Vec<u8>, 
         image::Luma([v.round().clamp(0.0, 65535.0) as u16])
     });
     let mut out = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut out, image::ImageFormat::Png)
-        .map_err(|e| e.to_string())?;
+    img.write_to(&mut out, image::ImageFormat::Png).map_err(|e| e.to_string())?;
     Ok(out.into_inner())
 }
 
@@ -73,31 +49,19 @@ pub fn read_npy_f32(bytes: &[u8]) -> Result<(u32, u32, Vec<f32>), String> {
     }
     let (header_len, start) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (
-            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
-            12,
-        ),
+        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
         v => return Err(format!("unsupported .npy version {v}")),
     };
-    let header = bytes
-        .get(start..start + header_len)
-        .ok_or("truncated .npy header")?;
+    let header = bytes.get(start..start + header_len).ok_or("truncated .npy header")?;
     let header = std::str::from_utf8(header).map_err(|_| "the .npy header is not text")?;
     let compact: String = header.chars().filter(|c| !c.is_whitespace()).collect();
     if !compact.contains("'descr':'<f4'") {
-        return Err(format!(
-            "a .npy depth map must be little-endian float32 ('<f4'); header: {}",
-            header.trim()
-        ));
+        return Err(format!("a .npy depth map must be little-endian float32 ('<f4'); header: {}", header.trim()));
     }
     if compact.contains("'fortran_order':True") {
         return Err("a .npy depth map must be in C order".into());
     }
-    let shape = compact
-        .split("'shape':(")
-        .nth(1)
-        .and_then(|s| s.split(')').next())
-        .ok_or("the .npy header has no shape")?;
+    let shape = compact.split("'shape':(").nth(1).and_then(|s| s.split(')').next()).ok_or("the .npy header has no shape")?;
     let dims: Vec<usize> = shape
         .split(',')
         .filter(|s| !s.is_empty())
@@ -106,30 +70,20 @@ pub fn read_npy_f32(bytes: &[u8]) -> Result<(u32, u32, Vec<f32>), String> {
     let (h, w) = match dims.as_slice() {
         [h, w] | [h, w, 1] => (*h, *w),
         _ => {
-            return Err(format!(
-                "a depth map has shape (height, width), this .npy has ({shape})"
-            ));
+            return Err(format!("a depth map has shape (height, width), this .npy has ({shape})"));
         }
     };
     let data = &bytes[start + header_len..];
     if data.len() != h * w * 4 {
-        return Err(format!(
-            ".npy data is {} bytes, its shape needs {}",
-            data.len(),
-            h * w * 4
-        ));
+        return Err(format!(".npy data is {} bytes, its shape needs {}", data.len(), h * w * 4));
     }
-    let values = data
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect();
+    let values = data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
     Ok((w as u32, h as u32, values))
 }
 
 /// Writes a C-order float32 `.npy` (version 1), for tests and synthetic scenes.
 pub fn write_npy_f32(values: &[f32], width: u32, height: u32) -> Vec<u8> {
-    let mut header =
-        format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({height}, {width}), }}");
+    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({height}, {width}), }}");
     // Pad so the data starts on a 64-byte boundary, ending the header with a newline.
     while (10 + header.len() + 1) % 64 != 0 {
         header.push(' ');
@@ -163,10 +117,6 @@ mod tests {
         let v: Vec<f32> = (0..12).map(|i| (i * 1000) as f32).collect();
         let png = encode_png16(&v, 4, 3).expect("encode");
         assert_eq!(decode(DepthEncoding::Png16, &png, 4, 3), Ok(v));
-        assert!(
-            decode(DepthEncoding::Png16, &png, 3, 4)
-                .unwrap_err()
-                .contains("4x3")
-        );
+        assert!(decode(DepthEncoding::Png16, &png, 3, 4).unwrap_err().contains("4x3"));
     }
 }

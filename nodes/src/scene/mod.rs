@@ -104,31 +104,18 @@ impl Scene {
         let b = Bundle::from_bytes(&a.bytes, &what)?;
         let header: SceneHeader = b.header(&what)?;
         if header.format != Self::FORMAT {
-            return Err(NodeError::failed(format!(
-                "{what} has format {}, this n2p reads {}",
-                header.format,
-                Self::FORMAT
-            )));
+            return Err(NodeError::failed(format!("{what} has format {}, this n2p reads {}", header.format, Self::FORMAT)));
         }
         let n = header.views.len();
         let mut images = Vec::with_capacity(n);
         let mut masks = Vec::with_capacity(n);
         let mut depths = Vec::with_capacity(n);
         for i in 0..n {
-            images.push(
-                b.section(&format!("image/{i}"))
-                    .ok_or_else(|| NodeError::failed(format!("{what} lacks image {i}")))?
-                    .to_vec(),
-            );
+            images.push(b.section(&format!("image/{i}")).ok_or_else(|| NodeError::failed(format!("{what} lacks image {i}")))?.to_vec());
             masks.push(b.section(&format!("mask/{i}")).map(<[u8]>::to_vec));
             depths.push(b.section(&format!("depth/{i}")).map(<[u8]>::to_vec));
         }
-        Ok(Self {
-            header,
-            images,
-            masks,
-            depths,
-        })
+        Ok(Self { header, images, masks, depths })
     }
 
     pub fn len(&self) -> usize {
@@ -143,9 +130,7 @@ impl Scene {
     /// the reference does.
     pub fn image(&self, i: usize) -> Result<RgbaImage, NodeError> {
         let name = &self.header.views[i].name;
-        let mut img = image::load_from_memory(&self.images[i])
-            .map_err(|e| NodeError::failed(format!("decoding {name}: {e}")))?
-            .to_rgba8();
+        let mut img = image::load_from_memory(&self.images[i]).map_err(|e| NodeError::failed(format!("decoding {name}: {e}")))?.to_rgba8();
         let mask = self.mask(i)?;
         for (p, m) in img.pixels_mut().zip(mask.pixels()) {
             if m.0[0] == 0 {
@@ -167,22 +152,15 @@ impl Scene {
                 let img = image::load_from_memory(&self.images[i])
                     .map_err(|e| NodeError::failed(format!("decoding {}: {e}", v.name)))?
                     .to_rgba8();
-                Ok(GrayImage::from_fn(w, h, |x, y| {
-                    image::Luma([if img.get_pixel(x, y).0[3] > 0 { 255 } else { 0 }])
-                }))
+                Ok(GrayImage::from_fn(w, h, |x, y| image::Luma([if img.get_pixel(x, y).0[3] > 0 { 255 } else { 0 }])))
             }
             MaskSource::File => {
-                let bytes = self.masks[i].as_ref().ok_or_else(|| {
-                    NodeError::failed(format!("the mask of {} is missing from the scene", v.name))
-                })?;
+                let bytes =
+                    self.masks[i].as_ref().ok_or_else(|| NodeError::failed(format!("the mask of {} is missing from the scene", v.name)))?;
                 let m = image::load_from_memory(bytes)
-                    .map_err(|e| {
-                        NodeError::failed(format!("decoding the mask of {}: {e}", v.name))
-                    })?
+                    .map_err(|e| NodeError::failed(format!("decoding the mask of {}: {e}", v.name)))?
                     .to_luma8();
-                Ok(GrayImage::from_fn(w, h, |x, y| {
-                    image::Luma([if m.get_pixel(x, y).0[0] > 0 { 255 } else { 0 }])
-                }))
+                Ok(GrayImage::from_fn(w, h, |x, y| image::Luma([if m.get_pixel(x, y).0[0] > 0 { 255 } else { 0 }])))
             }
         }
     }
@@ -195,14 +173,9 @@ impl Scene {
             return Ok(None);
         };
         let (w, h) = (v.camera.intrinsics.width, v.camera.intrinsics.height);
-        let raw = depth::decode(enc, bytes, w, h)
-            .map_err(|e| NodeError::failed(format!("depth of {}: {e}", v.name)))?;
+        let raw = depth::decode(enc, bytes, w, h).map_err(|e| NodeError::failed(format!("depth of {}: {e}", v.name)))?;
         let s = self.header.depth_scale as f32;
-        Ok(Some(
-            raw.into_iter()
-                .map(|d| if d.is_finite() && d > 0.0 { d * s } else { 0.0 })
-                .collect(),
-        ))
+        Ok(Some(raw.into_iter().map(|d| if d.is_finite() && d > 0.0 { d * s } else { 0.0 }).collect()))
     }
 
     pub fn cameras(&self) -> Vec<Camera> {

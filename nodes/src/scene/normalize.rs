@@ -17,11 +17,7 @@ pub struct FieldTransform {
 }
 
 impl FieldTransform {
-    pub const IDENTITY: Self = Self {
-        rotation: DMat3::IDENTITY,
-        centre: DVec3::ZERO,
-        scale: 1.0,
-    };
+    pub const IDENTITY: Self = Self { rotation: DMat3::IDENTITY, centre: DVec3::ZERO, scale: 1.0 };
 
     /// The reference normalisation for a set of OpenGL camera-to-world poses.
     pub fn from_poses(poses: &[DMat4]) -> Self {
@@ -31,25 +27,10 @@ impl FieldTransform {
         let n = poses.len() as f64;
         let centre = poses.iter().map(|p| p.w_axis.truncate()).sum::<DVec3>() / n;
         let up = poses.iter().map(|p| p.y_axis.truncate()).sum::<DVec3>();
-        let rotation = if up.length_squared() > 1e-18 {
-            rotation_between(up.normalize(), DVec3::Z)
-        } else {
-            DMat3::IDENTITY
-        };
-        let max = poses
-            .iter()
-            .map(|p| {
-                (rotation * (p.w_axis.truncate() - centre))
-                    .abs()
-                    .max_element()
-            })
-            .fold(0.0f64, f64::max);
+        let rotation = if up.length_squared() > 1e-18 { rotation_between(up.normalize(), DVec3::Z) } else { DMat3::IDENTITY };
+        let max = poses.iter().map(|p| (rotation * (p.w_axis.truncate() - centre)).abs().max_element()).fold(0.0f64, f64::max);
         let scale = if max > 1e-12 { 1.0 / max } else { 1.0 };
-        Self {
-            rotation,
-            centre,
-            scale,
-        }
+        Self { rotation, centre, scale }
     }
 
     pub fn world_to_field(&self, p: DVec3) -> DVec3 {
@@ -73,12 +54,7 @@ impl FieldTransform {
     pub fn pose_to_field(&self, c2w: DMat4) -> DMat4 {
         let r = self.rotation * DMat3::from_mat4(c2w);
         let t = self.world_to_field(c2w.w_axis.truncate());
-        DMat4::from_cols(
-            r.x_axis.extend(0.0),
-            r.y_axis.extend(0.0),
-            r.z_axis.extend(0.0),
-            t.extend(1.0),
-        )
+        DMat4::from_cols(r.x_axis.extend(0.0), r.y_axis.extend(0.0), r.z_axis.extend(0.0), t.extend(1.0))
     }
 }
 
@@ -88,19 +64,10 @@ pub fn rotation_between(a: DVec3, b: DVec3) -> DMat3 {
     let c = a.dot(b);
     if c < -1.0 + 1e-12 {
         // Opposite: rotate by pi about any axis perpendicular to a.
-        let axis = if a.x.abs() < 0.9 {
-            a.cross(DVec3::X)
-        } else {
-            a.cross(DVec3::Y)
-        }
-        .normalize();
+        let axis = if a.x.abs() < 0.9 { a.cross(DVec3::X) } else { a.cross(DVec3::Y) }.normalize();
         return DMat3::from_axis_angle(axis, std::f64::consts::PI);
     }
-    let k = DMat3::from_cols(
-        DVec3::new(0.0, v.z, -v.y),
-        DVec3::new(-v.z, 0.0, v.x),
-        DVec3::new(v.y, -v.x, 0.0),
-    );
+    let k = DMat3::from_cols(DVec3::new(0.0, v.z, -v.y), DVec3::new(-v.z, 0.0, v.x), DVec3::new(v.y, -v.x, 0.0));
     DMat3::IDENTITY + k + k * k * (1.0 / (1.0 + c))
 }
 
@@ -111,12 +78,7 @@ mod tests {
     fn pose(eye: DVec3, up_tilt: f64) -> DMat4 {
         // A camera whose up vector is tilted about X by `up_tilt` radians.
         let r = DMat3::from_rotation_x(up_tilt);
-        DMat4::from_cols(
-            r.x_axis.extend(0.0),
-            r.y_axis.extend(0.0),
-            r.z_axis.extend(0.0),
-            eye.extend(1.0),
-        )
+        DMat4::from_cols(r.x_axis.extend(0.0), r.y_axis.extend(0.0), r.z_axis.extend(0.0), eye.extend(1.0))
     }
 
     #[test]
@@ -124,37 +86,17 @@ mod tests {
         let poses: Vec<DMat4> = (0..8)
             .map(|i| {
                 let a = i as f64 * std::f64::consts::TAU / 8.0;
-                pose(
-                    DVec3::new(
-                        10.0 + 3.0 * a.cos(),
-                        5.0 + 3.0 * a.sin(),
-                        2.0 + 0.5 * (i % 2) as f64,
-                    ),
-                    0.3,
-                )
+                pose(DVec3::new(10.0 + 3.0 * a.cos(), 5.0 + 3.0 * a.sin(), 2.0 + 0.5 * (i % 2) as f64), 0.3)
             })
             .collect();
         let t = FieldTransform::from_poses(&poses);
-        let centres: Vec<DVec3> = poses
-            .iter()
-            .map(|p| t.world_to_field(p.w_axis.truncate()))
-            .collect();
-        let max = centres
-            .iter()
-            .map(|c| c.abs().max_element())
-            .fold(0.0, f64::max);
-        assert!(
-            (max - 1.0).abs() < 1e-12,
-            "largest coordinate is 1, got {max}"
-        );
+        let centres: Vec<DVec3> = poses.iter().map(|p| t.world_to_field(p.w_axis.truncate())).collect();
+        let max = centres.iter().map(|c| c.abs().max_element()).fold(0.0, f64::max);
+        assert!((max - 1.0).abs() < 1e-12, "largest coordinate is 1, got {max}");
         let mean = centres.iter().sum::<DVec3>() / centres.len() as f64;
         assert!(mean.length() < 1e-12, "centred: {mean}");
         // The mean up vector now points along +Z.
-        let up = poses
-            .iter()
-            .map(|p| t.pose_to_field(*p).y_axis.truncate())
-            .sum::<DVec3>()
-            .normalize();
+        let up = poses.iter().map(|p| t.pose_to_field(*p).y_axis.truncate()).sum::<DVec3>().normalize();
         assert!((up - DVec3::Z).length() < 1e-9, "{up}");
     }
 
@@ -171,8 +113,6 @@ mod tests {
         let d_world = (p - q).length();
         let d_field = (t.world_to_field(p) - t.world_to_field(q)).length();
         assert!((t.length_to_field(d_world) - d_field).abs() < 1e-12);
-        assert!(
-            (rotation_between(DVec3::Z, DVec3::NEG_Z) * DVec3::Z - DVec3::NEG_Z).length() < 1e-12
-        );
+        assert!((rotation_between(DVec3::Z, DVec3::NEG_Z) * DVec3::Z - DVec3::NEG_Z).length() < 1e-12);
     }
 }

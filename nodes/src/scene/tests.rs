@@ -7,41 +7,20 @@ use glam::DVec3;
 use super::nerfstudio::{LoadOptions, load};
 use crate::synth::{Object, SynthOptions, write_scene};
 
-pub(crate) fn small_scene(
-    desc: &str,
-    dir: &Path,
-    views: usize,
-    size: u32,
-) -> crate::synth::GroundTruthFile {
+pub(crate) fn small_scene(desc: &str, dir: &Path, views: usize, size: u32) -> crate::synth::GroundTruthFile {
     scene_with_points(desc, dir, views, size, 400)
 }
 
-pub(crate) fn scene_with_points(
-    desc: &str,
-    dir: &Path,
-    views: usize,
-    size: u32,
-    surface_points: usize,
-) -> crate::synth::GroundTruthFile {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../graphs/scenes")
-        .join(desc);
+pub(crate) fn scene_with_points(desc: &str, dir: &Path, views: usize, size: u32, surface_points: usize) -> crate::synth::GroundTruthFile {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs/scenes").join(desc);
     let obj = Object::load(&root).expect("description loads");
-    let opts = SynthOptions {
-        views,
-        width: size,
-        height: size,
-        seed: 1,
-        surface_points,
-        ..Default::default()
-    };
+    let opts = SynthOptions { views, width: size, height: size, seed: 1, surface_points, ..Default::default() };
     write_scene(&obj, dir, &opts, |_, _| {}).expect("writes")
 }
 
 fn edit_transforms(dir: &Path, f: impl FnOnce(&mut serde_json::Value)) {
     let p = dir.join("transforms.json");
-    let mut v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&p).expect("read")).expect("json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).expect("read")).expect("json");
     f(&mut v);
     std::fs::write(&p, serde_json::to_vec_pretty(&v).expect("ser")).expect("write");
 }
@@ -52,31 +31,11 @@ fn a_synthetic_scene_loads_with_consistent_geometry() {
     let gt = small_scene("mug.ron", d.path(), 8, 96);
     let scene = load(d.path(), &LoadOptions::default()).expect("loads");
     assert_eq!(scene.len(), 8);
-    assert_eq!(
-        scene.header.ground_truth.as_ref().and_then(|g| g.mass_kg),
-        Some(gt.mass_kg)
-    );
-    assert!(
-        scene
-            .header
-            .description
-            .as_deref()
-            .is_some_and(|d| d.contains("mug"))
-    );
+    assert_eq!(scene.header.ground_truth.as_ref().and_then(|g| g.mass_kg), Some(gt.mass_kg));
+    assert!(scene.header.description.as_deref().is_some_and(|d| d.contains("mug")));
     // Cameras end up in the ±1 box of field space.
-    let max = scene
-        .header
-        .views
-        .iter()
-        .map(|v| {
-            scene
-                .header
-                .transform
-                .world_to_field(v.camera.center())
-                .abs()
-                .max_element()
-        })
-        .fold(0.0, f64::max);
+    let max =
+        scene.header.views.iter().map(|v| scene.header.transform.world_to_field(v.camera.center()).abs().max_element()).fold(0.0, f64::max);
     assert!((max - 1.0).abs() < 1e-9);
     // Every ground-truth surface point seen from view 0 projects into the mask, at the depth the
     // depth map holds there.
@@ -94,11 +53,7 @@ fn a_synthetic_scene_loads_with_consistent_geometry() {
         let z = cam.world_to_cv(w).z;
         let observed = depth[(y * cam.intrinsics.width + x) as usize] as f64;
         if (observed - z).abs() < 2e-3 {
-            assert_eq!(
-                mask.get_pixel(x, y).0[0],
-                255,
-                "a visible surface point lies outside the mask"
-            );
+            assert_eq!(mask.get_pixel(x, y).0[0], 255, "a visible surface point lies outside the mask");
             checked += 1;
         }
     }
@@ -113,14 +68,9 @@ fn per_frame_intrinsics_mask_files_and_npy_depth_load() {
     let d = tempfile::tempdir().expect("tmp");
     small_scene("plastic_box.ron", d.path(), 3, 48);
     // A mask file for frame 0, a .npy depth for frame 1, and per-frame focal length for frame 2.
-    let mask =
-        image::GrayImage::from_fn(48, 48, |x, _| image::Luma([if x < 24 { 255 } else { 0 }]));
+    let mask = image::GrayImage::from_fn(48, 48, |x, _| image::Luma([if x < 24 { 255 } else { 0 }]));
     mask.save(d.path().join("mask0.png")).expect("mask");
-    std::fs::write(
-        d.path().join("depth1.npy"),
-        super::depth::write_npy_f32(&vec![1.5f32; 48 * 48], 48, 48),
-    )
-    .expect("npy");
+    std::fs::write(d.path().join("depth1.npy"), super::depth::write_npy_f32(&vec![1.5f32; 48 * 48], 48, 48)).expect("npy");
     edit_transforms(d.path(), |v| {
         v["frames"][0]["mask_path"] = "mask0.png".into();
         v["frames"][1]["depth_file_path"] = "depth1.npy".into();
@@ -141,30 +91,20 @@ fn broken(edit: impl FnOnce(&Path)) -> String {
     let d = tempfile::tempdir().expect("tmp");
     small_scene("plastic_box.ron", d.path(), 2, 32);
     edit(d.path());
-    load(d.path(), &LoadOptions::default())
-        .expect_err("must fail")
-        .to_string()
+    load(d.path(), &LoadOptions::default()).expect_err("must fail").to_string()
 }
 
 #[test]
 fn broken_scenes_fail_naming_the_file_and_the_problem() {
     let e = broken(|d| std::fs::remove_file(d.join("images/frame_00001.png")).expect("rm"));
-    assert!(
-        e.contains("frame 1 (images/frame_00001.png)") && e.contains("cannot be opened"),
-        "{e}"
-    );
+    assert!(e.contains("frame 1 (images/frame_00001.png)") && e.contains("cannot be opened"), "{e}");
     let e = broken(|d| std::fs::write(d.join("images/frame_00000.png"), b"not a png").expect("w"));
     assert!(e.contains("is not a readable image"), "{e}");
     let e = broken(|d| edit_transforms(d, |v| v["w"] = 64.into()));
     assert!(e.contains("is 32x32 but the intrinsics say 64x32"), "{e}");
-    let e =
-        broken(|d| edit_transforms(d, |v| v["frames"][0]["transform_matrix"][0][0] = 2.0.into()));
+    let e = broken(|d| edit_transforms(d, |v| v["frames"][0]["transform_matrix"][0][0] = 2.0.into()));
     assert!(e.contains("not a rigid camera-to-world pose"), "{e}");
-    let e = broken(|d| {
-        edit_transforms(d, |v| {
-            v["frames"][0]["transform_matrix"][1] = serde_json::json!([0.0, 1.0, 0.0, "x"])
-        })
-    });
+    let e = broken(|d| edit_transforms(d, |v| v["frames"][0]["transform_matrix"][1] = serde_json::json!([0.0, 1.0, 0.0, "x"])));
     assert!(e.contains("is not a number"), "{e}");
     let e = broken(|d| {
         std::fs::copy(d.join("images/frame_00000.png"), d.join("../escaped.png")).expect("copy");
@@ -172,9 +112,7 @@ fn broken_scenes_fail_naming_the_file_and_the_problem() {
     });
     assert!(e.contains("escapes the scene directory"), "{e}");
     let e = broken(|d| {
-        image::GrayImage::new(32, 32)
-            .save(d.join("empty_mask.png"))
-            .expect("mask");
+        image::GrayImage::new(32, 32).save(d.join("empty_mask.png")).expect("mask");
         edit_transforms(d, |v| v["frames"][1]["mask_path"] = "empty_mask.png".into());
     });
     assert!(e.contains("is empty"), "{e}");
@@ -182,11 +120,7 @@ fn broken_scenes_fail_naming_the_file_and_the_problem() {
     assert!(e.contains("`OPENCV_FISHEYE` is not supported"), "{e}");
     let e = broken(|d| std::fs::write(d.join("transforms.json"), b"{ nope").expect("w"));
     assert!(e.contains("transforms.json: not valid JSON"), "{e}");
-    let e = broken(|d| {
-        edit_transforms(d, |v| {
-            v["frames"][0]["depth_file_path"] = "images/frame_00000.png".into()
-        })
-    });
+    let e = broken(|d| edit_transforms(d, |v| v["frames"][0]["depth_file_path"] = "images/frame_00000.png".into()));
     assert!(e.contains("must be 16-bit greyscale"), "{e}");
 }
 
@@ -197,11 +131,7 @@ fn abo_layout_scenes_get_their_ground_truth_mass() {
     std::fs::create_dir_all(&scene_dir).expect("mkdir");
     small_scene("plastic_box.ron", &scene_dir, 2, 32);
     std::fs::remove_file(scene_dir.join("ground_truth.json")).expect("rm");
-    std::fs::write(
-        d.path().join("filtered_product_weights.json"),
-        r#"{"B0TEST": 3.25}"#,
-    )
-    .expect("w");
+    std::fs::write(d.path().join("filtered_product_weights.json"), r#"{"B0TEST": 3.25}"#).expect("w");
     let scene = load(&scene_dir, &LoadOptions::default()).expect("loads");
     let gt = scene.header.ground_truth.expect("ground truth");
     assert_eq!(gt.mass_kg, Some(3.25));
@@ -220,18 +150,12 @@ fn simple_pinhole_and_opencv_intrinsics_are_read_as_their_models() {
     let s = load(d.path(), &LoadOptions::default()).expect("loads");
     let k = s.header.views[0].camera.intrinsics;
     assert_eq!(k.fy, k.fx, "SIMPLE_PINHOLE has one focal length");
-    assert!(
-        k.distortion.is_identity(),
-        "pinhole models ignore distortion"
-    );
+    assert!(k.distortion.is_identity(), "pinhole models ignore distortion");
     edit_transforms(d.path(), |v| {
         v["camera_model"] = "OPENCV".into();
         v["p2"] = (-0.01).into();
     });
     let s = load(d.path(), &LoadOptions::default()).expect("loads");
     let k = s.header.views[0].camera.intrinsics;
-    assert_eq!(
-        (k.fy, k.distortion.k1, k.distortion.p2),
-        (999.0, 0.3, -0.01)
-    );
+    assert_eq!((k.fy, k.distortion.k1, k.distortion.p2), (999.0, 0.3, -0.01));
 }

@@ -42,14 +42,7 @@ pub struct SynthOptions {
 
 impl Default for SynthOptions {
     fn default() -> Self {
-        Self {
-            views: 30,
-            width: 256,
-            height: 256,
-            seed: 0,
-            fov_deg: 40.0,
-            surface_points: 2000,
-        }
+        Self { views: 30, width: 256, height: 256, seed: 0, fov_deg: 40.0, surface_points: 2000 }
     }
 }
 
@@ -67,22 +60,11 @@ struct Placed {
 enum Tex {
     Default,
     Solid(DVec3),
-    Wood {
-        light: DVec3,
-        dark: DVec3,
-        ring: f64,
-    },
+    Wood { light: DVec3, dark: DVec3, ring: f64 },
     Metal(DVec3),
-    Fabric {
-        warp: DVec3,
-        weft: DVec3,
-        period: f64,
-    },
+    Fabric { warp: DVec3, weft: DVec3, period: f64 },
     Plastic(DVec3),
-    Image {
-        img: RgbaImage,
-        scale: f64,
-    },
+    Image { img: RgbaImage, scale: f64 },
 }
 
 /// An object assembled from a description.
@@ -98,42 +80,27 @@ fn v3(t: (f64, f64, f64)) -> DVec3 {
 impl Object {
     /// Reads a RON description; files it names are relative to it.
     pub fn load(path: &Path) -> Result<Self, SynthError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SynthError::Desc {
-            path: path.display().to_string(),
-            problem: e.to_string(),
-        })?;
-        let desc: SynthScene = ron::from_str(&text).map_err(|e| SynthError::Desc {
-            path: path.display().to_string(),
-            problem: e.to_string(),
-        })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| SynthError::Desc { path: path.display().to_string(), problem: e.to_string() })?;
+        let desc: SynthScene =
+            ron::from_str(&text).map_err(|e| SynthError::Desc { path: path.display().to_string(), problem: e.to_string() })?;
         Self::build(desc, path.parent().unwrap_or(Path::new(".")))
     }
 
     pub fn build(desc: SynthScene, base: &Path) -> Result<Self, SynthError> {
         let mut parts = Vec::new();
         if desc.parts.is_empty() {
-            return Err(SynthError::Desc {
-                path: desc.name.clone(),
-                problem: "a scene needs at least one part".into(),
-            });
+            return Err(SynthError::Desc { path: desc.name.clone(), problem: "a scene needs at least one part".into() });
         }
         for p in &desc.parts {
-            let perr = |problem: String| SynthError::Part {
-                part: p.name.clone(),
-                problem,
-            };
+            let perr = |problem: String| SynthError::Part { part: p.name.clone(), problem };
             if !desc.materials.contains_key(&p.material) {
                 let names: Vec<&str> = desc.materials.keys().map(String::as_str).collect();
-                return Err(perr(format!(
-                    "material `{}` is not defined (materials: {})",
-                    p.material,
-                    names.join(", ")
-                )));
+                return Err(perr(format!("material `{}` is not defined (materials: {})", p.material, names.join(", "))));
             }
             let load_obj = |rel: &str| -> Result<Vec<[DVec3; 3]>, String> {
                 let path = base.join(rel);
-                let text = std::fs::read_to_string(&path)
-                    .map_err(|e| format!("{}: {e}", path.display()))?;
+                let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
                 parse_obj(&text).map_err(|e| format!("{}: {e}", path.display()))
             };
             let solid = Solid::from_shape(&p.shape, &load_obj).map_err(perr)?;
@@ -141,23 +108,13 @@ impl Object {
             let texture = match &p.texture {
                 Texture::Default => Tex::Default,
                 Texture::Solid { color } => Tex::Solid(v3(*color)),
-                Texture::Wood { light, dark, ring } => Tex::Wood {
-                    light: v3(*light),
-                    dark: v3(*dark),
-                    ring: *ring,
-                },
+                Texture::Wood { light, dark, ring } => Tex::Wood { light: v3(*light), dark: v3(*dark), ring: *ring },
                 Texture::BrushedMetal { color } => Tex::Metal(v3(*color)),
-                Texture::Fabric { warp, weft, period } => Tex::Fabric {
-                    warp: v3(*warp),
-                    weft: v3(*weft),
-                    period: *period,
-                },
+                Texture::Fabric { warp, weft, period } => Tex::Fabric { warp: v3(*warp), weft: v3(*weft), period: *period },
                 Texture::Plastic { color } => Tex::Plastic(v3(*color)),
                 Texture::Image { path, scale } => {
                     let full: PathBuf = base.join(path);
-                    let img = image::open(&full)
-                        .map_err(|e| perr(format!("texture {}: {e}", full.display())))?
-                        .to_rgba8();
+                    let img = image::open(&full).map_err(|e| perr(format!("texture {}: {e}", full.display())))?.to_rgba8();
                     Tex::Image { img, scale: *scale }
                 }
             };
@@ -181,11 +138,8 @@ impl Object {
         for p in &self.parts {
             let (a, b) = p.solid.bounds();
             for i in 0..8 {
-                let c = DVec3::new(
-                    if i & 1 == 0 { a.x } else { b.x },
-                    if i & 2 == 0 { a.y } else { b.y },
-                    if i & 4 == 0 { a.z } else { b.z },
-                );
+                let c =
+                    DVec3::new(if i & 1 == 0 { a.x } else { b.x }, if i & 2 == 0 { a.y } else { b.y }, if i & 4 == 0 { a.z } else { b.z });
                 let w = p.rotation * c + p.position;
                 lo = lo.min(w);
                 hi = hi.max(w);
@@ -199,10 +153,7 @@ impl Object {
     }
 
     pub fn mass(&self) -> f64 {
-        self.parts
-            .iter()
-            .map(|p| p.volume * self.desc.materials[&p.material].density)
-            .sum()
+        self.parts.iter().map(|p| p.volume * self.desc.materials[&p.material].density).sum()
     }
 
     /// The nearest hit of a world ray: distance, world normal, part index.
@@ -242,18 +193,10 @@ impl Object {
         let (s0, s1) = (5f64.to_radians().sin(), 65f64.to_radians().sin());
         (0..opts.views)
             .map(|i| {
-                let frac = if opts.views > 1 {
-                    i as f64 / (opts.views - 1) as f64
-                } else {
-                    0.5
-                };
+                let frac = if opts.views > 1 { i as f64 / (opts.views - 1) as f64 } else { 0.5 };
                 let elevation = (s0 + (s1 - s0) * frac).asin();
                 let azimuth = i as f64 * golden + (opts.seed % 360) as f64 * 0.01745;
-                let dir = DVec3::new(
-                    elevation.cos() * azimuth.cos(),
-                    elevation.cos() * azimuth.sin(),
-                    elevation.sin(),
-                );
+                let dir = DVec3::new(elevation.cos() * azimuth.cos(), elevation.cos() * azimuth.sin(), elevation.sin());
                 Camera::look_at(k, centre + dir * distance, centre)
             })
             .collect()
@@ -267,40 +210,18 @@ impl Object {
             Tex::Solid(c) => (*c, 0.05),
             Tex::Wood { light, dark, ring } => {
                 // Growth rings around an axis along the board (local x), so faces show stripes.
-                let r = ((local.y + 0.37).powi(2) + (local.z - 0.21).powi(2)).sqrt()
-                    / ring.max(1e-6)
-                    + 0.8 * fbm(local * 12.0, seed);
+                let r = ((local.y + 0.37).powi(2) + (local.z - 0.21).powi(2)).sqrt() / ring.max(1e-6) + 0.8 * fbm(local * 12.0, seed);
                 let t = smoothstep(0.15, 0.85, r.fract());
-                let grain = 0.9
-                    + 0.1
-                        * fbm(
-                            DVec3::new(local.x * 6.0, local.y * 150.0, local.z * 150.0),
-                            seed + 1,
-                        );
+                let grain = 0.9 + 0.1 * fbm(DVec3::new(local.x * 6.0, local.y * 150.0, local.z * 150.0), seed + 1);
                 (dark.lerp(*light, t) * grain, 0.08)
             }
-            Tex::Metal(c) => (
-                *c * (0.85
-                    + 0.15
-                        * fbm(
-                            DVec3::new(local.x * 3.0, local.y * 600.0, local.z * 600.0),
-                            seed,
-                        )),
-                0.6,
-            ),
+            Tex::Metal(c) => (*c * (0.85 + 0.15 * fbm(DVec3::new(local.x * 3.0, local.y * 600.0, local.z * 600.0), seed)), 0.6),
             Tex::Fabric { warp, weft, period } => {
                 let (u, v) = plane_coords(local, pt.rotation.transpose() * n);
                 let (fu, fv) = (u / period, v / period);
                 let over = (fu.floor() as i64 + fv.floor() as i64).rem_euclid(2) == 0;
-                let (c, along) = if over {
-                    (*warp, fv.fract())
-                } else {
-                    (*weft, fu.fract())
-                };
-                (
-                    c * (0.75 + 0.25 * (std::f64::consts::PI * along).sin()),
-                    0.02,
-                )
+                let (c, along) = if over { (*warp, fv.fract()) } else { (*weft, fu.fract()) };
+                (c * (0.75 + 0.25 * (std::f64::consts::PI * along).sin()), 0.02)
             }
             Tex::Plastic(c) => (*c, 0.4),
             Tex::Image { img, scale } => {
@@ -309,10 +230,7 @@ impl Object {
                 let x = ((u / scale).rem_euclid(1.0) * w as f64) as u32 % w;
                 let y = ((v / scale).rem_euclid(1.0) * h as f64) as u32 % h;
                 let px = img.get_pixel(x, y).0;
-                (
-                    DVec3::new(px[0] as f64, px[1] as f64, px[2] as f64) / 255.0,
-                    0.05,
-                )
+                (DVec3::new(px[0] as f64, px[1] as f64, px[2] as f64) / 255.0, 0.05)
             }
         };
         let key = DVec3::new(0.3, -0.5, 1.0).normalize();
@@ -360,17 +278,14 @@ fn noise(p: DVec3, seed: u64) -> f64 {
     let mut acc = 0.0;
     for corner in 0..8 {
         let (dx, dy, dz) = (corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
-        let w = (if dx == 1 { s.x } else { 1.0 - s.x })
-            * (if dy == 1 { s.y } else { 1.0 - s.y })
-            * (if dz == 1 { s.z } else { 1.0 - s.z });
+        let w = (if dx == 1 { s.x } else { 1.0 - s.x }) * (if dy == 1 { s.y } else { 1.0 - s.y }) * (if dz == 1 { s.z } else { 1.0 - s.z });
         acc += w * hash(ix + dx, iy + dy, iz + dz, seed);
     }
     acc
 }
 
 fn fbm(p: DVec3, seed: u64) -> f64 {
-    (noise(p, seed) * 0.57 + noise(p * 2.0, seed + 7) * 0.29 + noise(p * 4.0, seed + 13) * 0.14)
-        .clamp(0.0, 1.0)
+    (noise(p, seed) * 0.57 + noise(p * 2.0, seed + 7) * 0.29 + noise(p * 4.0, seed + 13) * 0.14).clamp(0.0, 1.0)
 }
 
 /// One image row: pixels, z-depths, hits.
@@ -401,12 +316,7 @@ pub fn render_view(obj: &Object, camera: Camera, seed: u64) -> RenderedView {
                         let p = o + d * t;
                         let n = if n.dot(d) > 0.0 { -n } else { n };
                         let c = obj.shade(part, p, n, -d, seed);
-                        px.push([
-                            (c.x * 255.0).round() as u8,
-                            (c.y * 255.0).round() as u8,
-                            (c.z * 255.0).round() as u8,
-                            255,
-                        ]);
+                        px.push([(c.x * 255.0).round() as u8, (c.y * 255.0).round() as u8, (c.z * 255.0).round() as u8, 255]);
                         depth.push(camera.world_to_cv(p).z as f32);
                         hits.push((y * w + x, p, part));
                     }
@@ -429,12 +339,7 @@ pub fn render_view(obj: &Object, camera: Camera, seed: u64) -> RenderedView {
         depth_z.extend(drow);
         hits.extend(hrow);
     }
-    RenderedView {
-        camera,
-        rgba,
-        depth_z,
-        hits,
-    }
+    RenderedView { camera, rgba, depth_z, hits }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -478,20 +383,14 @@ pub fn write_scene(
     opts: &SynthOptions,
     mut on_view: impl FnMut(usize, usize),
 ) -> Result<GroundTruthFile, SynthError> {
-    let werr = |path: &Path, e: String| SynthError::Write {
-        path: path.display().to_string(),
-        problem: e,
-    };
+    let werr = |path: &Path, e: String| SynthError::Write { path: path.display().to_string(), problem: e };
     for sub in ["images", "depth"] {
         let p = out.join(sub);
         std::fs::create_dir_all(&p).map_err(|e| werr(&p, e.to_string()))?;
     }
     let cameras = obj.rig(opts);
     let (_, hi) = obj.bounds();
-    let max_depth = cameras
-        .iter()
-        .map(|c| (c.center() - hi).length() + (obj.bounds().1 - obj.bounds().0).length())
-        .fold(0.0, f64::max);
+    let max_depth = cameras.iter().map(|c| (c.center() - hi).length() + (obj.bounds().1 - obj.bounds().0).length()).fold(0.0, f64::max);
     // 16-bit depth: 0.1 mm steps while they reach, else millimetres.
     let depth_scale = if max_depth < 6.0 { 1e-4 } else { 1e-3 };
     let mut frames = Vec::new();
@@ -500,31 +399,18 @@ pub fn write_scene(
         let v = render_view(obj, *cam, opts.seed);
         let img_rel = format!("images/frame_{i:05}.png");
         let depth_rel = format!("depth/frame_{i:05}.png");
-        v.rgba
-            .save(out.join(&img_rel))
-            .map_err(|e| werr(&out.join(&img_rel), e.to_string()))?;
-        let scaled: Vec<f32> = v
-            .depth_z
-            .iter()
-            .map(|d| (*d as f64 / depth_scale) as f32)
-            .collect();
-        let png =
-            crate::scene::depth::encode_png16(&scaled, cam.intrinsics.width, cam.intrinsics.height)
-                .map_err(|e| werr(&out.join(&depth_rel), e))?;
-        std::fs::write(out.join(&depth_rel), png)
-            .map_err(|e| werr(&out.join(&depth_rel), e.to_string()))?;
+        v.rgba.save(out.join(&img_rel)).map_err(|e| werr(&out.join(&img_rel), e.to_string()))?;
+        let scaled: Vec<f32> = v.depth_z.iter().map(|d| (*d as f64 / depth_scale) as f32).collect();
+        let png = crate::scene::depth::encode_png16(&scaled, cam.intrinsics.width, cam.intrinsics.height)
+            .map_err(|e| werr(&out.join(&depth_rel), e))?;
+        std::fs::write(out.join(&depth_rel), png).map_err(|e| werr(&out.join(&depth_rel), e.to_string()))?;
         let m = cam.camera_to_world;
-        let rows: Vec<[f64; 4]> = (0..4)
-            .map(|r| [m.col(0)[r], m.col(1)[r], m.col(2)[r], m.col(3)[r]])
-            .collect();
+        let rows: Vec<[f64; 4]> = (0..4).map(|r| [m.col(0)[r], m.col(1)[r], m.col(2)[r], m.col(3)[r]]).collect();
         frames.push(serde_json::json!({ "file_path": img_rel, "depth_file_path": depth_rel, "transform_matrix": rows }));
         all_hits.extend(v.hits.into_iter().map(|(_, p, part)| (p, part)));
         on_view(i + 1, cameras.len());
     }
-    let k = cameras
-        .first()
-        .map(|c| c.intrinsics)
-        .ok_or_else(|| werr(out, "no views requested".into()))?;
+    let k = cameras.first().map(|c| c.intrinsics).ok_or_else(|| werr(out, "no views requested".into()))?;
     let transforms = serde_json::json!({
         "camera_model": "PINHOLE",
         "fl_x": k.fx, "fl_y": k.fy, "cx": k.cx, "cy": k.cy, "w": k.width, "h": k.height,
@@ -532,11 +418,8 @@ pub fn write_scene(
         "frames": frames,
     });
     let tf = out.join("transforms.json");
-    std::fs::write(
-        &tf,
-        serde_json::to_vec_pretty(&transforms).map_err(|e| werr(&tf, e.to_string()))?,
-    )
-    .map_err(|e| werr(&tf, e.to_string()))?;
+    std::fs::write(&tf, serde_json::to_vec_pretty(&transforms).map_err(|e| werr(&tf, e.to_string()))?)
+        .map_err(|e| werr(&tf, e.to_string()))?;
 
     let truth_of = |part: usize| {
         let p = &obj.parts[part];
@@ -585,11 +468,7 @@ pub fn write_scene(
         points,
     };
     let gp = out.join("ground_truth.json");
-    std::fs::write(
-        &gp,
-        serde_json::to_vec_pretty(&gt).map_err(|e| werr(&gp, e.to_string()))?,
-    )
-    .map_err(|e| werr(&gp, e.to_string()))?;
+    std::fs::write(&gp, serde_json::to_vec_pretty(&gt).map_err(|e| werr(&gp, e.to_string()))?).map_err(|e| werr(&gp, e.to_string()))?;
     Ok(gt)
 }
 
@@ -601,9 +480,7 @@ mod tests {
 
     fn mesh_scene(dir: &Path) -> Object {
         std::fs::write(dir.join("cube.obj"), CUBE_OBJ).expect("obj");
-        let tex = RgbaImage::from_fn(8, 8, |x, y| {
-            image::Rgba([(x * 30) as u8, (y * 30) as u8, 100, 255])
-        });
+        let tex = RgbaImage::from_fn(8, 8, |x, y| image::Rgba([(x * 30) as u8, (y * 30) as u8, 100, 255]));
         tex.save(dir.join("tex.png")).expect("tex");
         let desc = r#"SynthScene(
             name: "meshy", description: "a textured cube mesh beside a sphere",
@@ -625,24 +502,10 @@ mod tests {
         let ball = 4.0 / 3.0 * std::f64::consts::PI * 0.05f64.powi(3);
         assert!((obj.volume() - (cube + ball)).abs() < 1e-12);
         assert!((obj.mass() - (cube * 1800.0 + ball * 2500.0)).abs() < 1e-9);
-        let opts = SynthOptions {
-            views: 4,
-            width: 64,
-            height: 64,
-            surface_points: 100,
-            ..Default::default()
-        };
+        let opts = SynthOptions { views: 4, width: 64, height: 64, surface_points: 100, ..Default::default() };
         let gt = write_scene(&obj, &d.path().join("out"), &opts, |_, _| {}).expect("writes");
-        assert!(
-            gt.points.iter().any(|p| p.part == "cube")
-                && gt.points.iter().any(|p| p.part == "ball")
-        );
-        assert!(
-            gt.points
-                .iter()
-                .filter(|p| p.part == "ball")
-                .all(|p| p.shore == Some(195.0))
-        );
+        assert!(gt.points.iter().any(|p| p.part == "cube") && gt.points.iter().any(|p| p.part == "ball"));
+        assert!(gt.points.iter().filter(|p| p.part == "ball").all(|p| p.shore == Some(195.0)));
     }
 
     #[test]
@@ -650,12 +513,7 @@ mod tests {
         let d = tempfile::tempdir().expect("tmp");
         let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs/scenes/table.ron");
         let obj = Object::load(&root).expect("table");
-        let cam = obj.rig(&SynthOptions {
-            views: 3,
-            width: 48,
-            height: 48,
-            ..Default::default()
-        })[1];
+        let cam = obj.rig(&SynthOptions { views: 3, width: 48, height: 48, ..Default::default() })[1];
         let a = render_view(&obj, cam, 7);
         let b = render_view(&obj, cam, 7);
         assert_eq!(a.rgba, b.rgba);
@@ -667,21 +525,9 @@ mod tests {
     fn bad_descriptions_name_the_part_and_problem() {
         let d = tempfile::tempdir().expect("tmp");
         std::fs::write(d.path().join("bad.ron"), r#"SynthScene(name: "b", description: "", materials: {}, parts: [Part(name: "p", shape: Sphere(radius: 1.0), material: "unobtainium")])"#).expect("w");
-        let e = Object::load(&d.path().join("bad.ron"))
-            .err()
-            .expect("fails")
-            .to_string();
-        assert!(
-            e.contains("part `p`") && e.contains("`unobtainium` is not defined"),
-            "{e}"
-        );
+        let e = Object::load(&d.path().join("bad.ron")).err().expect("fails").to_string();
+        assert!(e.contains("part `p`") && e.contains("`unobtainium` is not defined"), "{e}");
         std::fs::write(d.path().join("syntax.ron"), "SynthScene(name: ").expect("w");
-        assert!(
-            Object::load(&d.path().join("syntax.ron"))
-                .err()
-                .expect("fails")
-                .to_string()
-                .contains("syntax.ron")
-        );
+        assert!(Object::load(&d.path().join("syntax.ron")).err().expect("fails").to_string().contains("syntax.ron"));
     }
 }

@@ -10,27 +10,11 @@ pub type ObjLoader<'a> = dyn Fn(&str) -> Result<Vec<[DVec3; 3]>, String> + 'a;
 /// A shape ready for ray casting.
 #[derive(Debug, Clone)]
 pub enum Solid {
-    Box {
-        half: DVec3,
-    },
-    Cylinder {
-        radius: f64,
-        half_height: f64,
-    },
-    Sphere {
-        radius: f64,
-    },
-    Cup {
-        radius: f64,
-        half_height: f64,
-        wall: f64,
-        bottom: f64,
-    },
-    Mesh {
-        triangles: Vec<[DVec3; 3]>,
-        lo: DVec3,
-        hi: DVec3,
-    },
+    Box { half: DVec3 },
+    Cylinder { radius: f64, half_height: f64 },
+    Sphere { radius: f64 },
+    Cup { radius: f64, half_height: f64, wall: f64, bottom: f64 },
+    Mesh { triangles: Vec<[DVec3; 3]>, lo: DVec3, hi: DVec3 },
 }
 
 /// The entry and exit of a ray through a convex solid, with the normals there.
@@ -129,48 +113,25 @@ fn sphere_span(o: DVec3, d: DVec3, r: f64) -> Option<Span> {
     }
     let s = disc.sqrt();
     let (t0, t1) = (-b - s, -b + s);
-    Some(Span {
-        t0,
-        n0: (o + d * t0) / r,
-        t1,
-        n1: (o + d * t1) / r,
-    })
+    Some(Span { t0, n0: (o + d * t0) / r, t1, n1: (o + d * t1) / r })
 }
 
 impl Solid {
     pub fn from_shape(shape: &Shape, load_obj: &ObjLoader<'_>) -> Result<Self, String> {
         Ok(match shape {
-            Shape::Box { size } => Solid::Box {
-                half: DVec3::new(size.0, size.1, size.2) * 0.5,
-            },
-            Shape::Cylinder { radius, height } => Solid::Cylinder {
-                radius: *radius,
-                half_height: height * 0.5,
-            },
+            Shape::Box { size } => Solid::Box { half: DVec3::new(size.0, size.1, size.2) * 0.5 },
+            Shape::Cylinder { radius, height } => Solid::Cylinder { radius: *radius, half_height: height * 0.5 },
             Shape::Sphere { radius } => Solid::Sphere { radius: *radius },
-            Shape::Cup {
-                radius,
-                height,
-                wall,
-                bottom,
-            } => {
+            Shape::Cup { radius, height, wall, bottom } => {
                 if wall >= radius || bottom >= height {
                     return Err(format!(
                         "a cup's wall ({wall}) must be thinner than its radius ({radius}) and its bottom ({bottom}) lower than its height ({height})"
                     ));
                 }
-                Solid::Cup {
-                    radius: *radius,
-                    half_height: height * 0.5,
-                    wall: *wall,
-                    bottom: *bottom,
-                }
+                Solid::Cup { radius: *radius, half_height: height * 0.5, wall: *wall, bottom: *bottom }
             }
             Shape::Mesh { obj, scale } => {
-                let triangles: Vec<[DVec3; 3]> = load_obj(obj)?
-                    .into_iter()
-                    .map(|t| t.map(|v| v * *scale))
-                    .collect();
+                let triangles: Vec<[DVec3; 3]> = load_obj(obj)?.into_iter().map(|t| t.map(|v| v * *scale)).collect();
                 if triangles.is_empty() {
                     return Err(format!("mesh `{obj}` has no triangles"));
                 }
@@ -196,36 +157,22 @@ impl Solid {
                     let h = (*half - DVec3::splat(shrink)).max(DVec3::ZERO);
                     8.0 * h.x * h.y * h.z
                 }
-                Solid::Cylinder {
-                    radius,
-                    half_height,
-                } => {
+                Solid::Cylinder { radius, half_height } => {
                     let (r, hh) = ((radius - shrink).max(0.0), (half_height - shrink).max(0.0));
                     PI * r * r * 2.0 * hh
                 }
                 Solid::Sphere { radius } => 4.0 / 3.0 * PI * (radius - shrink).max(0.0).powi(3),
-                Solid::Cup {
-                    radius,
-                    half_height,
-                    wall,
-                    bottom,
-                } => {
+                Solid::Cup { radius, half_height, wall, bottom } => {
                     let h = 2.0 * half_height;
                     let ri = radius - wall;
                     PI * (radius * radius * h - ri * ri * (h - bottom))
                 }
-                Solid::Mesh { triangles, .. } => triangles
-                    .iter()
-                    .map(|[a, b, c]| a.dot(b.cross(*c)) / 6.0)
-                    .sum::<f64>()
-                    .abs(),
+                Solid::Mesh { triangles, .. } => triangles.iter().map(|[a, b, c]| a.dot(b.cross(*c)) / 6.0).sum::<f64>().abs(),
             }
         };
         match (wall, self) {
             (None, s) => Ok(full(s, 0.0)),
-            (Some(_), Solid::Cup { .. } | Solid::Mesh { .. }) => {
-                Err("`wall` applies to boxes, cylinders and spheres".into())
-            }
+            (Some(_), Solid::Cup { .. } | Solid::Mesh { .. }) => Err("`wall` applies to boxes, cylinders and spheres".into()),
             (Some(w), s) => Ok(full(s, 0.0) - full(s, w)),
         }
     }
@@ -234,15 +181,7 @@ impl Solid {
     pub fn bounds(&self) -> (DVec3, DVec3) {
         match self {
             Solid::Box { half } => (-*half, *half),
-            Solid::Cylinder {
-                radius,
-                half_height,
-            }
-            | Solid::Cup {
-                radius,
-                half_height,
-                ..
-            } => {
+            Solid::Cylinder { radius, half_height } | Solid::Cup { radius, half_height, .. } => {
                 let h = DVec3::new(*radius, *radius, *half_height);
                 (-h, h)
             }
@@ -265,52 +204,25 @@ impl Solid {
         };
         match self {
             Solid::Box { half } => first(box_span(o, d, -*half, *half)?),
-            Solid::Cylinder {
-                radius,
-                half_height,
-            } => first(cylinder_span(o, d, *radius, -half_height, *half_height)?),
+            Solid::Cylinder { radius, half_height } => first(cylinder_span(o, d, *radius, -half_height, *half_height)?),
             Solid::Sphere { radius } => first(sphere_span(o, d, *radius)?),
-            Solid::Cup {
-                radius,
-                half_height,
-                wall,
-                bottom,
-            } => {
+            Solid::Cup { radius, half_height, wall, bottom } => {
                 // Outer cylinder minus the cavity, which extends past the rim.
                 let outer = cylinder_span(o, d, *radius, -half_height, *half_height)?;
-                let cavity = cylinder_span(
-                    o,
-                    d,
-                    radius - wall,
-                    -half_height + bottom,
-                    half_height + 1.0,
-                );
+                let cavity = cylinder_span(o, d, radius - wall, -half_height + bottom, half_height + 1.0);
                 let mut pieces: Vec<Span> = Vec::with_capacity(2);
                 match cavity {
                     Some(c) if c.t1 > outer.t0 && c.t0 < outer.t1 => {
                         if c.t0 > outer.t0 {
-                            pieces.push(Span {
-                                t0: outer.t0,
-                                n0: outer.n0,
-                                t1: c.t0,
-                                n1: -c.n0,
-                            });
+                            pieces.push(Span { t0: outer.t0, n0: outer.n0, t1: c.t0, n1: -c.n0 });
                         }
                         if c.t1 < outer.t1 {
-                            pieces.push(Span {
-                                t0: c.t1,
-                                n0: -c.n1,
-                                t1: outer.t1,
-                                n1: outer.n1,
-                            });
+                            pieces.push(Span { t0: c.t1, n0: -c.n1, t1: outer.t1, n1: outer.n1 });
                         }
                     }
                     _ => pieces.push(outer),
                 }
-                pieces
-                    .into_iter()
-                    .filter_map(first)
-                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                pieces.into_iter().filter_map(first).min_by(|a, b| a.0.total_cmp(&b.0))
             }
             Solid::Mesh { triangles, lo, hi } => {
                 let bb = box_span(o, d, *lo, *hi)?;
@@ -360,9 +272,7 @@ fn ray_triangle(o: DVec3, d: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<f64>
 
 /// Rotation about X, then Y, then Z (degrees).
 pub fn rotation_xyz_deg(r: (f64, f64, f64)) -> DMat3 {
-    DMat3::from_rotation_z(r.2.to_radians())
-        * DMat3::from_rotation_y(r.1.to_radians())
-        * DMat3::from_rotation_x(r.0.to_radians())
+    DMat3::from_rotation_z(r.2.to_radians()) * DMat3::from_rotation_y(r.1.to_radians()) * DMat3::from_rotation_x(r.0.to_radians())
 }
 
 /// Triangles of an OBJ file's faces (fan-triangulated); `v` and `f` lines only.
@@ -373,13 +283,8 @@ pub fn parse_obj(text: &str) -> Result<Vec<[DVec3; 3]>, String> {
         let mut w = line.split_whitespace();
         match w.next() {
             Some("v") => {
-                let c: Vec<f64> = w
-                    .take(3)
-                    .map(|s| {
-                        s.parse()
-                            .map_err(|_| format!("line {}: bad vertex", ln + 1))
-                    })
-                    .collect::<Result<_, _>>()?;
+                let c: Vec<f64> =
+                    w.take(3).map(|s| s.parse().map_err(|_| format!("line {}: bad vertex", ln + 1))).collect::<Result<_, _>>()?;
                 if c.len() != 3 {
                     return Err(format!("line {}: a vertex needs x y z", ln + 1));
                 }
@@ -388,19 +293,13 @@ pub fn parse_obj(text: &str) -> Result<Vec<[DVec3; 3]>, String> {
             Some("f") => {
                 let idx: Vec<usize> = w
                     .map(|s| {
-                        let i: i64 = s
-                            .split('/')
-                            .next()
-                            .unwrap_or("")
-                            .parse()
-                            .map_err(|_| format!("line {}: bad face index `{s}`", ln + 1))?;
+                        let i: i64 =
+                            s.split('/').next().unwrap_or("").parse().map_err(|_| format!("line {}: bad face index `{s}`", ln + 1))?;
                         let i = if i < 0 { verts.len() as i64 + i } else { i - 1 };
                         usize::try_from(i)
                             .ok()
                             .filter(|i| *i < verts.len())
-                            .ok_or_else(|| {
-                                format!("line {}: face index `{s}` out of range", ln + 1)
-                            })
+                            .ok_or_else(|| format!("line {}: face index `{s}` out of range", ln + 1))
                     })
                     .collect::<Result<_, _>>()?;
                 for k in 1..idx.len().saturating_sub(1) {
@@ -419,25 +318,14 @@ mod tests {
 
     #[test]
     fn volumes_are_exact() {
-        let b = Solid::Box {
-            half: DVec3::new(0.5, 1.0, 1.5),
-        };
+        let b = Solid::Box { half: DVec3::new(0.5, 1.0, 1.5) };
         assert!((b.volume(None).expect("v") - 6.0).abs() < 1e-12);
         assert!((b.volume(Some(0.1)).expect("v") - (6.0 - 0.8 * 1.8 * 2.8)).abs() < 1e-12);
-        let cup = Solid::Cup {
-            radius: 0.05,
-            half_height: 0.05,
-            wall: 0.005,
-            bottom: 0.01,
-        };
+        let cup = Solid::Cup { radius: 0.05, half_height: 0.05, wall: 0.005, bottom: 0.01 };
         let want = std::f64::consts::PI * (0.05f64.powi(2) * 0.1 - 0.045f64.powi(2) * 0.09);
         assert!((cup.volume(None).expect("v") - want).abs() < 1e-15);
         let cube = parse_obj("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nf 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n").expect("obj");
-        let m = Solid::Mesh {
-            lo: DVec3::ZERO,
-            hi: DVec3::ONE,
-            triangles: cube,
-        };
+        let m = Solid::Mesh { lo: DVec3::ZERO, hi: DVec3::ONE, triangles: cube };
         assert!((m.volume(None).expect("v") - 1.0).abs() < 1e-12);
     }
 
@@ -445,42 +333,21 @@ mod tests {
     fn rays_hit_where_expected() {
         let o = DVec3::new(0.0, 0.0, 5.0);
         let d = DVec3::NEG_Z;
-        let (t, n) = Solid::Box {
-            half: DVec3::splat(1.0),
-        }
-        .intersect(o, d, 0.0)
-        .expect("hit");
+        let (t, n) = Solid::Box { half: DVec3::splat(1.0) }.intersect(o, d, 0.0).expect("hit");
         assert!((t - 4.0).abs() < 1e-12 && n == DVec3::Z);
-        let (t, _) = Solid::Sphere { radius: 2.0 }
-            .intersect(o, d, 0.0)
-            .expect("hit");
+        let (t, _) = Solid::Sphere { radius: 2.0 }.intersect(o, d, 0.0).expect("hit");
         assert!((t - 3.0).abs() < 1e-12);
-        let (t, n) = Solid::Cylinder {
-            radius: 1.0,
-            half_height: 1.0,
-        }
-        .intersect(DVec3::new(5.0, 0.0, 0.0), DVec3::NEG_X, 0.0)
-        .expect("hit");
+        let (t, n) =
+            Solid::Cylinder { radius: 1.0, half_height: 1.0 }.intersect(DVec3::new(5.0, 0.0, 0.0), DVec3::NEG_X, 0.0).expect("hit");
         assert!((t - 4.0).abs() < 1e-12 && (n - DVec3::X).length() < 1e-12);
         // Looking into a cup from above: the ray passes the open top and hits the inner bottom.
-        let cup = Solid::Cup {
-            radius: 1.0,
-            half_height: 1.0,
-            wall: 0.1,
-            bottom: 0.2,
-        };
+        let cup = Solid::Cup { radius: 1.0, half_height: 1.0, wall: 0.1, bottom: 0.2 };
         let (t, n) = cup.intersect(o, d, 0.0).expect("hit");
         assert!((t - (5.0 - (-1.0 + 0.2))).abs() < 1e-12, "{t}");
         assert!((n - DVec3::Z).length() < 1e-12);
         // Through the rim wall from above.
-        let (t, _) = cup
-            .intersect(DVec3::new(0.95, 0.0, 5.0), d, 0.0)
-            .expect("hit");
+        let (t, _) = cup.intersect(DVec3::new(0.95, 0.0, 5.0), d, 0.0).expect("hit");
         assert!((t - 4.0).abs() < 1e-12);
-        assert!(
-            Solid::Sphere { radius: 1.0 }
-                .intersect(DVec3::new(3.0, 0.0, 5.0), d, 0.0)
-                .is_none()
-        );
+        assert!(Solid::Sphere { radius: 1.0 }.intersect(DVec3::new(3.0, 0.0, 5.0), d, 0.0).is_none());
     }
 }

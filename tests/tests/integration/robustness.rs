@@ -25,11 +25,7 @@ fn wait_for(child: &mut Child, pred: impl Fn(&serde_json::Value) -> bool) -> Vec
     loop {
         let mut line = String::new();
         let n = reader.read_line(&mut line).expect("reading child stdout");
-        assert!(
-            n > 0,
-            "child ended before the awaited event; saw:\n{}",
-            lines.join("")
-        );
+        assert!(n > 0, "child ended before the awaited event; saw:\n{}", lines.join(""));
         assert!(Instant::now() < deadline, "timed out waiting for an event");
         let v: serde_json::Value = serde_json::from_str(&line).expect("NDJSON");
         lines.push(line);
@@ -44,72 +40,39 @@ fn started(node: &'static str) -> impl Fn(&serde_json::Value) -> bool {
 }
 
 fn signal(child: &Child, sig: &str) {
-    let ok = Command::new("kill")
-        .args([sig, &child.id().to_string()])
-        .status()
-        .expect("running kill")
-        .success();
+    let ok = Command::new("kill").args([sig, &child.id().to_string()]).status().expect("running kill").success();
     assert!(ok, "kill {sig} failed");
 }
 
 fn assert_cache_sound(d: &Dir) {
     for b in d.blobs() {
         let bytes = std::fs::read(&b).expect("read blob");
-        let name = b
-            .file_name()
-            .and_then(|n| n.to_str())
-            .expect("name")
-            .to_string();
-        assert_eq!(
-            n2p_engine::Digest::of(&bytes).hex(),
-            name,
-            "blob {} does not match its name",
-            b.display()
-        );
+        let name = b.file_name().and_then(|n| n.to_str()).expect("name").to_string();
+        assert_eq!(n2p_engine::Digest::of(&bytes).hex(), name, "blob {} does not match its name", b.display());
     }
 }
 
 #[test]
 fn a_corrupt_blob_is_detected_and_recomputed() {
     let d = dir("corrupt");
-    d.create("g.ron", r#"Graph(name: "g", params: { "x": Str(default: "1") }, nodes: [
+    d.create(
+        "g.ron",
+        r#"Graph(name: "g", params: { "x": Str(default: "1") }, nodes: [
         Node(id: "a", kind: "text", params: { "text": "payload" }),
         Node(id: "b", kind: "concat", params: { "sep": Param("x") }, inputs: { "parts": ["a.text", "a.text"] }),
-    ], outputs: { "out": "b.text" })"#);
+    ], outputs: { "out": "b.text" })"#,
+    );
     d.cmd(&["graph", "run", "g.ron"]).ok();
-    let a_blob = d
-        .blobs()
-        .into_iter()
-        .find(|b| std::fs::read(b).ok().as_deref() == Some(b"payload"))
-        .expect("a's blob");
+    let a_blob = d.blobs().into_iter().find(|b| std::fs::read(b).ok().as_deref() == Some(b"payload")).expect("a's blob");
     std::fs::write(&a_blob, b"paYload").expect("corrupt");
     // b must re-run (new separator) and reads a's corrupt output: a is recomputed.
-    let r = d
-        .cmd(&["graph", "run", "g.ron", "--json", "--set", "x=2"])
-        .ok();
+    let r = d.cmd(&["graph", "run", "g.ron", "--json", "--set", "x=2"]).ok();
     r.assert_stderr_has("corrupt blob");
     assert_eq!(r.nodes_with("node_started"), ["a", "b"]);
-    let started_a = r
-        .events()
-        .into_iter()
-        .find(|e| e["event"] == "node_started" && e["node"] == "a")
-        .expect("a");
-    assert!(
-        started_a["reason"]
-            .as_str()
-            .expect("reason")
-            .contains("missing or corrupt"),
-        "{}",
-        r.dump()
-    );
-    let digest = r.summary()["outputs"]["out"][0]
-        .as_str()
-        .expect("out")
-        .to_string();
-    assert_eq!(
-        d.cmd(&["cache", "cat", &digest]).ok().stdout,
-        "payload2payload"
-    );
+    let started_a = r.events().into_iter().find(|e| e["event"] == "node_started" && e["node"] == "a").expect("a");
+    assert!(started_a["reason"].as_str().expect("reason").contains("missing or corrupt"), "{}", r.dump());
+    let digest = r.summary()["outputs"]["out"][0].as_str().expect("out").to_string();
+    assert_eq!(d.cmd(&["cache", "cat", &digest]).ok().stdout, "payload2payload");
     assert_cache_sound(&d);
 }
 
@@ -136,15 +99,9 @@ fn sigkill_mid_run_leaves_a_cache_the_next_run_uses() {
     assert_eq!(killed.code, None, "killed by a signal{}", killed.dump());
     assert_cache_sound(&d);
     let r = d.cmd(&["graph", "run", "g.ron", "--json"]).ok();
-    assert_eq!(
-        r.nodes_with("node_cached"),
-        ["a", "b"],
-        "work finished before the kill is kept"
-    );
+    assert_eq!(r.nodes_with("node_cached"), ["a", "b"], "work finished before the kill is kept");
     assert_eq!(r.nodes_with("node_started"), ["s", "t"]);
-    d.cmd(&["graph", "run", "g.ron"])
-        .ok()
-        .assert_stderr_has("nothing to do");
+    d.cmd(&["graph", "run", "g.ron"]).ok().assert_stderr_has("nothing to do");
 }
 
 #[test]
@@ -157,20 +114,12 @@ fn ctrl_c_cancels_running_nodes_and_keeps_finished_ones() {
     signal(&child, "-INT");
     let r: Ran = finish(child, desc);
     assert_eq!(r.code, Some(130), "{}", r.dump());
-    assert!(
-        t.elapsed() < Duration::from_millis(2500),
-        "cancellation took {:?}",
-        t.elapsed()
-    );
+    assert!(t.elapsed() < Duration::from_millis(2500), "cancellation took {:?}", t.elapsed());
     r.assert_stderr_has("interrupted");
     assert_cache_sound(&d);
     let again = d.cmd(&["graph", "run", "g.ron", "--json"]).ok();
     assert_eq!(again.nodes_with("node_cached"), ["a", "b"]);
-    assert_eq!(
-        again.nodes_with("node_started"),
-        ["s", "t"],
-        "the cancelled node left nothing behind"
-    );
+    assert_eq!(again.nodes_with("node_started"), ["s", "t"], "the cancelled node left nothing behind");
 }
 
 #[test]
@@ -192,19 +141,10 @@ fn two_processes_share_one_cache_without_duplicate_work() {
     let mut ran: Vec<String> = r1.nodes_with("node_finished");
     ran.extend(r2.nodes_with("node_finished"));
     ran.sort();
-    assert_eq!(
-        ran,
-        ["a", "b", "c"],
-        "each node computed exactly once across both processes"
-    );
-    assert_eq!(
-        r1.summary()["outputs"]["out"],
-        r2.summary()["outputs"]["out"]
-    );
+    assert_eq!(ran, ["a", "b", "c"], "each node computed exactly once across both processes");
+    assert_eq!(r1.summary()["outputs"]["out"], r2.summary()["outputs"]["out"]);
     assert_cache_sound(&d);
-    d.cmd(&["graph", "run", "g.ron"])
-        .ok()
-        .assert_stderr_has("nothing to do");
+    d.cmd(&["graph", "run", "g.ron"]).ok().assert_stderr_has("nothing to do");
 }
 
 #[test]
@@ -218,18 +158,11 @@ fn gc_trims_to_size_but_keeps_the_latest_run() {
     let stats = d.cmd(&["cache", "stats", "--json"]).ok();
     let s: serde_json::Value = serde_json::from_str(&stats.stdout).expect("json");
     assert_eq!(s["blobs"], 3);
-    d.cmd(&["cache", "gc", "--max-size", "10K"])
-        .ok()
-        .assert_stdout_has("protected by the latest runs");
-    let s: serde_json::Value =
-        serde_json::from_str(&d.cmd(&["cache", "stats", "--json"]).ok().stdout).expect("json");
+    d.cmd(&["cache", "gc", "--max-size", "10K"]).ok().assert_stdout_has("protected by the latest runs");
+    let s: serde_json::Value = serde_json::from_str(&d.cmd(&["cache", "stats", "--json"]).ok().stdout).expect("json");
     assert_eq!(s["blobs"], 1, "only the latest run's blob is left");
-    d.cmd(&["graph", "run", "g.ron"])
-        .ok()
-        .assert_stderr_has("nothing to do");
-    d.cmd(&["cache", "gc", "--max-size", "lots"])
-        .expect_code(2)
-        .assert_stderr_has("is not a size");
+    d.cmd(&["graph", "run", "g.ron"]).ok().assert_stderr_has("nothing to do");
+    d.cmd(&["cache", "gc", "--max-size", "lots"]).expect_code(2).assert_stderr_has("is not a size");
 }
 
 #[test]
@@ -253,14 +186,7 @@ fn watch_reruns_only_what_an_edit_changed() {
     signal(&child, "-INT");
     let r = finish(child, desc);
     assert_eq!(r.code, Some(130), "{}", r.dump());
-    let second: Vec<serde_json::Value> = lines
-        .iter()
-        .map(|l| serde_json::from_str(l).expect("json"))
-        .collect();
-    let started: Vec<&str> = second
-        .iter()
-        .filter(|e| e["event"] == "node_started")
-        .filter_map(|e| e["node"].as_str())
-        .collect();
+    let second: Vec<serde_json::Value> = lines.iter().map(|l| serde_json::from_str(l).expect("json")).collect();
+    let started: Vec<&str> = second.iter().filter(|e| e["event"] == "node_started").filter_map(|e| e["node"].as_str()).collect();
     assert_eq!(started, ["j"], "only the edited node re-ran");
 }

@@ -20,10 +20,7 @@ const CHAIN: &str = r#"Graph(
 )"#;
 
 fn output_digest(r: &n2p_tests::harness::Ran, name: &str) -> String {
-    r.summary()["outputs"][name][0]
-        .as_str()
-        .unwrap_or_else(|| panic!("no output {name}{}", r.dump()))
-        .to_string()
+    r.summary()["outputs"][name][0].as_str().unwrap_or_else(|| panic!("no output {name}{}", r.dump())).to_string()
 }
 
 #[test]
@@ -31,10 +28,7 @@ fn second_run_does_nothing_and_says_so() {
     let d = dir("rerun");
     d.create("g.ron", CHAIN);
     let first = d.cmd(&["graph", "run", "g.ron", "--json"]).ok();
-    assert_eq!(
-        first.nodes_with("node_started"),
-        ["a", "b", "c", "d", "side"]
-    );
+    assert_eq!(first.nodes_with("node_started"), ["a", "b", "c", "d", "side"]);
     for e in first.events() {
         assert_eq!(e["schema"], 1, "every event carries the schema version");
     }
@@ -43,9 +37,7 @@ fn second_run_does_nothing_and_says_so() {
     assert_eq!(cat.stdout, "hello+hello");
 
     let second = d.cmd(&["graph", "run", "g.ron"]).ok();
-    second
-        .assert_stderr_has("nothing to do: all 5 nodes cached")
-        .assert_stderr_lacks("running");
+    second.assert_stderr_has("nothing to do: all 5 nodes cached").assert_stderr_lacks("running");
     assert!(second.stdout.contains(&digest), "{}", second.dump());
 }
 
@@ -54,26 +46,14 @@ fn editing_one_parameter_reruns_only_its_node_and_dependents() {
     let d = dir("edit");
     d.create("g.ron", CHAIN);
     d.cmd(&["graph", "run", "g.ron"]).ok();
-    let r = d
-        .cmd(&["graph", "run", "g.ron", "--json", "--set", "sep=-"])
-        .ok();
+    let r = d.cmd(&["graph", "run", "g.ron", "--json", "--set", "sep=-"]).ok();
     assert_eq!(r.nodes_with("node_started"), ["d"]);
     assert_eq!(r.nodes_with("node_cached"), ["a", "b", "c", "side"]);
-    let started = r
-        .events()
-        .into_iter()
-        .find(|e| e["event"] == "node_started")
-        .expect("started");
+    let started = r.events().into_iter().find(|e| e["event"] == "node_started").expect("started");
     assert_eq!(started["reason"], "parameter `sep` changed: \"+\" -> \"-\"");
 
     // The same edit in the file itself, not through --set.
-    d.create(
-        "g.ron",
-        &CHAIN.replace(
-            r#""greeting": Str(default: "hello""#,
-            r#""greeting": Str(default: "bye""#,
-        ),
-    );
+    d.create("g.ron", &CHAIN.replace(r#""greeting": Str(default: "hello""#, r#""greeting": Str(default: "bye""#));
     let r = d.cmd(&["graph", "run", "g.ron", "--json"]).ok();
     assert_eq!(r.nodes_with("node_started"), ["a", "b", "c", "d"]);
     assert_eq!(r.nodes_with("node_cached"), ["side"]);
@@ -85,14 +65,8 @@ fn identical_upstream_output_stops_reruns_early_cutoff() {
     d.create("g.ron", CHAIN);
     d.cmd(&["graph", "run", "g.ron"]).ok();
     // "HELLO" upper-cases to the same bytes as "hello": b re-runs, c and the rest are cut off.
-    let r = d
-        .cmd(&["graph", "run", "g.ron", "--json", "--set", "greeting=HELLO"])
-        .ok();
-    assert_eq!(
-        r.nodes_with("node_started"),
-        ["a", "b", "d"],
-        "d reads a directly, so it re-runs"
-    );
+    let r = d.cmd(&["graph", "run", "g.ron", "--json", "--set", "greeting=HELLO"]).ok();
+    assert_eq!(r.nodes_with("node_started"), ["a", "b", "d"], "d reads a directly, so it re-runs");
     assert_eq!(r.nodes_with("node_cached"), ["c", "side"]);
 }
 
@@ -101,20 +75,12 @@ fn refresh_forces_a_node_and_dependents_follow_content() {
     let d = dir("refresh");
     d.create("g.ron", CHAIN);
     d.cmd(&["graph", "run", "g.ron"]).ok();
-    let r = d
-        .cmd(&["graph", "run", "g.ron", "--json", "--refresh", "b"])
-        .ok();
+    let r = d.cmd(&["graph", "run", "g.ron", "--json", "--refresh", "b"]).ok();
     // b reproduces its bytes, so nothing downstream runs.
     assert_eq!(r.nodes_with("node_started"), ["b"]);
-    let started = r
-        .events()
-        .into_iter()
-        .find(|e| e["event"] == "node_started")
-        .expect("started");
+    let started = r.events().into_iter().find(|e| e["event"] == "node_started").expect("started");
     assert_eq!(started["reason"], "forced by --refresh");
-    d.cmd(&["graph", "run", "g.ron", "--refresh", "bb"])
-        .expect_code(2)
-        .assert_stderr_has("did you mean `b`?");
+    d.cmd(&["graph", "run", "g.ron", "--refresh", "bb"]).expect_code(2).assert_stderr_has("did you mean `b`?");
 }
 
 #[test]
@@ -127,24 +93,17 @@ fn explain_names_what_changed() {
         .assert_stdout_has("will run: no earlier run");
     d.cmd(&["graph", "run", "g.ron"]).ok();
     d.cmd(&["graph", "run", "g.ron", "--set", "sep=-"]).ok();
-    let r = d
-        .cmd(&["graph", "explain", "g.ron", "d", "--set", "sep=-"])
-        .ok();
+    let r = d.cmd(&["graph", "explain", "g.ron", "d", "--set", "sep=-"]).ok();
     r.assert_stdout_has("d (concat)")
         .assert_stdout_has("last run: ran: parameter `sep` changed: \"+\" -> \"-\"")
         .assert_stdout_has("next run: cached");
     // Without the override the file's value differs from the last run.
     let r = d.cmd(&["graph", "explain", "g.ron", "d"]).ok();
     r.assert_stdout_has("next run: cached");
-    let r = d
-        .cmd(&["graph", "explain", "g.ron", "a", "--set", "greeting=yo"])
-        .ok();
+    let r = d.cmd(&["graph", "explain", "g.ron", "a", "--set", "greeting=yo"]).ok();
     r.assert_stdout_has("will run: parameter `text` changed: \"hello\" -> \"yo\"");
-    let plan = d
-        .cmd(&["graph", "plan", "g.ron", "--set", "greeting=yo"])
-        .ok();
-    plan.assert_stdout_has("will run unless `a` reproduces its previous output")
-        .assert_stdout_has("4 of 5 nodes to run");
+    let plan = d.cmd(&["graph", "plan", "g.ron", "--set", "greeting=yo"]).ok();
+    plan.assert_stdout_has("will run unless `a` reproduces its previous output").assert_stdout_has("4 of 5 nodes to run");
 }
 
 #[test]
@@ -153,9 +112,7 @@ fn float_spelling_and_key_order_do_not_change_keys() {
     d.create("g.ron", r#"Graph(name: "g", nodes: [Node(id: "e", kind: "evaluate", params: { "clamp_low": 0.01, "clamp_high": 100.0 }, inputs: { "predictions": ["m.value"], "truths": ["m.value"] }), Node(id: "m", kind: "measured", params: { "value": 2.0, "unit": "kg" })])"#);
     d.cmd(&["graph", "run", "g.ron"]).ok();
     d.create("g.ron", r#"Graph(name: "g", nodes: [Node(id: "m", kind: "measured", params: { "unit": "kg", "value": 2 }), Node(id: "e", kind: "evaluate", params: { "clamp_high": 1e2, "clamp_low": 1.0e-2 }, inputs: { "truths": ["m.value"], "predictions": ["m.value"] })])"#);
-    d.cmd(&["graph", "run", "g.ron"])
-        .ok()
-        .assert_stderr_has("nothing to do");
+    d.cmd(&["graph", "run", "g.ron"]).ok().assert_stderr_has("nothing to do");
 }
 
 const SCENES: &str = r#"Graph(
@@ -179,10 +136,7 @@ const SCENES: &str = r#"Graph(
 fn scenes_dir(name: &str) -> n2p_tests::harness::Dir {
     let d = dir(name);
     d.create("g.ron", SCENES);
-    d.create(
-        "data/splits.json",
-        r#"{"train": ["x"], "test": ["a", "b", "c"]}"#,
-    );
+    d.create("data/splits.json", r#"{"train": ["x"], "test": ["a", "b", "c"]}"#);
     for s in ["a", "b", "c"] {
         d.create(&format!("data/scenes/{s}.txt"), &format!("scene {s}"));
     }
@@ -198,31 +152,16 @@ fn foreach_runs_every_scene_of_a_split() {
     assert_eq!(out.stdout, "SCENE A|SCENE B|SCENE C");
     // Volatile loaders run again, but unchanged content keeps everything downstream cached.
     let r = d.cmd(&["graph", "run", "g.ron", "--json"]).ok();
-    assert_eq!(
-        r.nodes_with("node_started"),
-        ["each/a/load", "each/b/load", "each/c/load"]
-    );
-    assert_eq!(
-        r.nodes_with("node_cached"),
-        ["all", "each/a/shout", "each/b/shout", "each/c/shout"]
-    );
+    assert_eq!(r.nodes_with("node_started"), ["each/a/load", "each/b/load", "each/c/load"]);
+    assert_eq!(r.nodes_with("node_cached"), ["all", "each/a/shout", "each/b/shout", "each/c/shout"]);
     // Change one scene's data: only that scene and the gather re-run.
     d.create("data/scenes/b.txt", "scene B2");
     let r = d.cmd(&["graph", "run", "g.ron", "--json"]).ok();
-    let started: Vec<String> = r
-        .nodes_with("node_started")
-        .into_iter()
-        .filter(|n| !n.ends_with("/load"))
-        .collect();
+    let started: Vec<String> = r.nodes_with("node_started").into_iter().filter(|n| !n.ends_with("/load")).collect();
     assert_eq!(started, ["all", "each/b/shout"]);
     // A split that does not exist is a graph error naming the file's splits.
-    d.cmd(&["graph", "check", "g.ron"])
-        .ok()
-        .assert_stdout_has("3 foreach items");
-    d.create(
-        "g2.ron",
-        &SCENES.replace("split: \"test\"", "split: \"tset\""),
-    );
+    d.cmd(&["graph", "check", "g.ron"]).ok().assert_stdout_has("3 foreach items");
+    d.create("g2.ron", &SCENES.replace("split: \"test\"", "split: \"tset\""));
     d.cmd(&["graph", "check", "g2.ron"])
         .expect_code(2)
         .assert_stderr_has("has no split `tset`")
@@ -235,24 +174,12 @@ fn a_failing_scene_does_not_stop_the_others() {
     std::fs::remove_file(d.root.join("data/scenes/b.txt")).expect("rm");
     let r = d.cmd(&["graph", "run", "g.ron", "--json"]).expect_code(3);
     assert_eq!(r.nodes_with("node_failed"), ["each/b/load"]);
-    assert!(
-        r.nodes_with("node_finished")
-            .contains(&"each/c/shout".to_string()),
-        "{}",
-        r.dump()
-    );
+    assert!(r.nodes_with("node_finished").contains(&"each/c/shout".to_string()), "{}", r.dump());
     let skipped = r.nodes_with("node_skipped");
     assert_eq!(skipped, ["all", "each/b/shout"]);
     let s = r.summary();
     assert_eq!(s["failed"], 1);
-    assert!(
-        s["failures"][0]["error"]
-            .as_str()
-            .expect("error")
-            .contains("cannot read"),
-        "{}",
-        r.dump()
-    );
+    assert!(s["failures"][0]["error"].as_str().expect("error").contains("cannot read"), "{}", r.dump());
 }
 
 #[test]
@@ -266,46 +193,26 @@ fn keep_going_runs_everything_independent_of_a_failure() {
     let d = dir("keepgoing");
     d.create("g.ron", g);
     // Without --keep-going the failure halts what had not started yet.
-    let r = d
-        .cmd(&["graph", "run", "g.ron", "--json", "-j", "1"])
-        .expect_code(3);
-    assert!(
-        r.nodes_with("node_skipped").contains(&"after".to_string()),
-        "{}",
-        r.dump()
-    );
-    assert!(
-        r.nodes_with("node_skipped").contains(&"next".to_string()),
-        "{}",
-        r.dump()
-    );
-    let r = d
-        .cmd(&["graph", "run", "g.ron", "--json", "-j", "1", "--keep-going"])
-        .expect_code(3);
+    let r = d.cmd(&["graph", "run", "g.ron", "--json", "-j", "1"]).expect_code(3);
+    assert!(r.nodes_with("node_skipped").contains(&"after".to_string()), "{}", r.dump());
+    assert!(r.nodes_with("node_skipped").contains(&"next".to_string()), "{}", r.dump());
+    let r = d.cmd(&["graph", "run", "g.ron", "--json", "-j", "1", "--keep-going"]).expect_code(3);
     assert_eq!(r.nodes_with("node_skipped"), ["after"]);
     assert_eq!(r.nodes_with("node_finished"), ["next", "slowpoke"]);
-    let human = d
-        .cmd(&["graph", "run", "g.ron", "--keep-going"])
-        .expect_code(3);
-    human
-        .assert_stderr_has("error: node `bad` failed: boom")
-        .assert_stderr_has("help: this node always fails");
+    let human = d.cmd(&["graph", "run", "g.ron", "--keep-going"]).expect_code(3);
+    human.assert_stderr_has("error: node `bad` failed: boom").assert_stderr_has("help: this node always fails");
 }
 
 #[test]
 fn exit_codes_distinguish_retryable_failures_and_panics() {
     let d = dir("codes");
-    d.create("r.ron", r#"Graph(name: "r", nodes: [Node(id: "net", kind: "fail", params: { "message": "503 from provider", "retryable": true })])"#);
-    d.cmd(&["graph", "run", "r.ron"])
-        .expect_code(4)
-        .assert_stderr_has("503 from provider");
     d.create(
-        "p.ron",
-        r#"Graph(name: "p", nodes: [Node(id: "oops", kind: "panic")])"#,
+        "r.ron",
+        r#"Graph(name: "r", nodes: [Node(id: "net", kind: "fail", params: { "message": "503 from provider", "retryable": true })])"#,
     );
-    d.cmd(&["graph", "run", "p.ron"])
-        .expect_code(3)
-        .assert_stderr_has("panicked: deliberate test panic");
+    d.cmd(&["graph", "run", "r.ron"]).expect_code(4).assert_stderr_has("503 from provider");
+    d.create("p.ron", r#"Graph(name: "p", nodes: [Node(id: "oops", kind: "panic")])"#);
+    d.cmd(&["graph", "run", "p.ron"]).expect_code(3).assert_stderr_has("panicked: deliberate test panic");
 }
 
 #[test]
@@ -317,19 +224,11 @@ fn recorded_nodes_keep_their_first_result_until_refreshed() {
     let again = d.cmd(&["graph", "run", "g.ron", "--json"]).ok();
     assert_eq!(again.nodes_with("node_cached"), ["llm", "use"]);
     assert_eq!(output_digest(&again, "answer"), answer);
-    let refreshed = d
-        .cmd(&["graph", "run", "g.ron", "--json", "--refresh", "llm"])
-        .ok();
-    assert_eq!(
-        refreshed.nodes_with("node_started"),
-        ["llm", "use"],
-        "a fresh answer differs, so its dependent re-runs"
-    );
+    let refreshed = d.cmd(&["graph", "run", "g.ron", "--json", "--refresh", "llm"]).ok();
+    assert_eq!(refreshed.nodes_with("node_started"), ["llm", "use"], "a fresh answer differs, so its dependent re-runs");
     assert_ne!(output_digest(&refreshed, "answer"), answer);
     // A different prompt is a different key.
-    let edited = d
-        .cmd(&["graph", "run", "g.ron", "--json", "--set", "prompt=other"])
-        .ok();
+    let edited = d.cmd(&["graph", "run", "g.ron", "--json", "--set", "prompt=other"]).ok();
     assert_eq!(edited.nodes_with("node_started"), ["llm", "use"]);
 }
 
@@ -359,15 +258,9 @@ fn gpu_nodes_run_one_at_a_time_and_cpu_nodes_in_parallel() {
     );
     let r = d.cmd(&["graph", "run", "g.ron", "--json", "-j", "2"]).ok();
     let (g1, g2) = (interval(&d, &r, "g1"), interval(&d, &r, "g2"));
-    assert!(
-        g1.1 <= g2.0 || g2.1 <= g1.0,
-        "gpu nodes overlapped: {g1:?} {g2:?}"
-    );
+    assert!(g1.1 <= g2.0 || g2.1 <= g1.0, "gpu nodes overlapped: {g1:?} {g2:?}");
     let (c1, c2) = (interval(&d, &r, "c1"), interval(&d, &r, "c2"));
-    assert!(
-        c1.0 < c2.1 && c2.0 < c1.1,
-        "cpu nodes with -j 2 did not overlap: {c1:?} {c2:?}"
-    );
+    assert!(c1.0 < c2.1 && c2.0 < c1.1, "cpu nodes with -j 2 did not overlap: {c1:?} {c2:?}");
 }
 
 #[test]
@@ -376,25 +269,9 @@ fn json_events_report_progress_and_a_summary() {
     d.create("g.ron", r#"Graph(name: "g", nodes: [Node(id: "s", kind: "slow", params: { "millis": 250 })], outputs: { "out": "s.text" })"#);
     let r = d.cmd(&["graph", "run", "g.ron", "--json"]).ok();
     let events = r.events();
-    assert_eq!(
-        events.first().map(|e| e["event"].clone()),
-        Some("run_started".into())
-    );
-    assert!(
-        events
-            .iter()
-            .any(|e| e["event"] == "node_progress" && e["node"] == "s"),
-        "{}",
-        r.dump()
-    );
+    assert_eq!(events.first().map(|e| e["event"].clone()), Some("run_started".into()));
+    assert!(events.iter().any(|e| e["event"] == "node_progress" && e["node"] == "s"), "{}", r.dump());
     let s = r.summary();
-    assert_eq!(
-        (
-            s["ran"].as_u64(),
-            s["cached"].as_u64(),
-            s["failed"].as_u64()
-        ),
-        (Some(1), Some(0), Some(0))
-    );
+    assert_eq!((s["ran"].as_u64(), s["cached"].as_u64(), s["failed"].as_u64()), (Some(1), Some(0), Some(0)));
     assert!(r.stderr.is_empty(), "--json keeps stderr quiet{}", r.dump());
 }

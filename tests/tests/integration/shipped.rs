@@ -18,13 +18,10 @@ fn repo() -> PathBuf {
 fn shipped_binary_has_no_test_kinds() {
     let d = dir("shipped");
     let r = d.cmd_with(&shipped(), &["nodes", "list"]).ok();
-    r.assert_stdout_has("evaluate")
-        .assert_stdout_has("measured");
+    r.assert_stdout_has("evaluate").assert_stdout_has("measured");
     for test_kind in ["slow", "oracle", "panic", "stamp_gpu", "read_file"] {
         assert!(
-            !r.stdout
-                .lines()
-                .any(|l| l.starts_with(&format!("{test_kind} "))),
+            !r.stdout.lines().any(|l| l.starts_with(&format!("{test_kind} "))),
             "shipped binary lists test kind {test_kind}{}",
             r.dump()
         );
@@ -34,21 +31,15 @@ fn shipped_binary_has_no_test_kinds() {
 #[test]
 fn describe_prints_the_schema() {
     let d = dir("describe");
-    let r = d
-        .cmd_with(&shipped(), &["nodes", "describe", "evaluate"])
-        .ok();
+    let r = d.cmd_with(&shipped(), &["nodes", "describe", "evaluate"]).ok();
     r.assert_stdout_has("determinism: `pure`")
         .assert_stdout_has("| `clamp_low` | float [")
         .assert_stdout_has("`predictions` (many, optional) | `scalar_range`");
-    let j = d
-        .cmd_with(&shipped(), &["nodes", "describe", "measured", "--json"])
-        .ok();
+    let j = d.cmd_with(&shipped(), &["nodes", "describe", "measured", "--json"]).ok();
     let v: serde_json::Value = serde_json::from_str(&j.stdout).expect("json");
     assert_eq!(v["kind"], "measured");
     assert_eq!(v["outputs"][0]["type"], "scalar_range");
-    d.cmd_with(&shipped(), &["nodes", "describe", "evaluat"])
-        .expect_code(2)
-        .assert_stderr_has("did you mean `evaluate`?");
+    d.cmd_with(&shipped(), &["nodes", "describe", "evaluat"]).expect_code(2).assert_stderr_has("did you mean `evaluate`?");
 }
 
 #[test]
@@ -56,10 +47,7 @@ fn docs_nodes_md_is_generated_from_the_registry() {
     let d = dir("docs");
     let generated = d.cmd_with(&shipped(), &["nodes", "docs"]).ok().stdout;
     let committed = std::fs::read_to_string(repo().join("docs/nodes.md")).expect("docs/nodes.md");
-    assert_eq!(
-        committed, generated,
-        "docs/nodes.md is stale: run `cargo run -q -- nodes docs > docs/nodes.md`"
-    );
+    assert_eq!(committed, generated, "docs/nodes.md is stale: run `cargo run -q -- nodes docs > docs/nodes.md`");
 }
 
 #[test]
@@ -80,24 +68,17 @@ fn every_shipped_graph_checks() {
 #[test]
 fn the_evaluate_node_computes_the_papers_metrics_end_to_end() {
     let d = dir("evaluate");
-    d.create("g.ron", r#"Graph(name: "eval", nodes: [
+    d.create(
+        "g.ron",
+        r#"Graph(name: "eval", nodes: [
         Node(id: "pred", kind: "measured", params: { "value": 3.0, "tolerance": 1.0 }),
         Node(id: "truth", kind: "measured", params: { "value": 1.0 }),
         Node(id: "eval", kind: "evaluate", inputs: { "predictions": ["pred.value"], "truths": ["truth.value"] }),
-    ], outputs: { "metrics": "eval.metrics" })"#);
-    let r = d
-        .cmd_with(&shipped(), &["graph", "run", "g.ron", "--json"])
-        .ok();
-    let digest = r.summary()["outputs"]["metrics"][0]
-        .as_str()
-        .expect("digest")
-        .to_string();
-    let m: serde_json::Value = serde_json::from_str(
-        &d.cmd_with(&shipped(), &["cache", "cat", &digest])
-            .ok()
-            .stdout,
-    )
-    .expect("metrics json");
+    ], outputs: { "metrics": "eval.metrics" })"#,
+    );
+    let r = d.cmd_with(&shipped(), &["graph", "run", "g.ron", "--json"]).ok();
+    let digest = r.summary()["outputs"]["metrics"][0].as_str().expect("digest").to_string();
+    let m: serde_json::Value = serde_json::from_str(&d.cmd_with(&shipped(), &["cache", "cat", &digest]).ok().stdout).expect("metrics json");
     assert_eq!(m["ade"], 2.0);
     assert_eq!(m["ape"], 2.0);
     assert!((m["alde"].as_f64().expect("alde") - 3f64.ln()).abs() < 1e-12);
@@ -107,55 +88,26 @@ fn the_evaluate_node_computes_the_papers_metrics_end_to_end() {
 #[test]
 fn a_synthetic_scene_runs_through_the_rgbd_graph_and_exports_ply() {
     let d = dir("rgbd");
-    let desc = repo()
-        .join("graphs/scenes/plastic_box.ron")
-        .to_string_lossy()
-        .into_owned();
-    d.cmd_with(
-        &shipped(),
-        &[
-            "scene", "synth", &desc, "--out", "box", "--views", "8", "--size", "64",
-        ],
-    )
-    .ok()
-    .assert_stdout_has("mass 1.3827 kg");
+    let desc = repo().join("graphs/scenes/plastic_box.ron").to_string_lossy().into_owned();
+    d.cmd_with(&shipped(), &["scene", "synth", &desc, "--out", "box", "--views", "8", "--size", "64"])
+        .ok()
+        .assert_stdout_has("mass 1.3827 kg");
     let check = d.cmd_with(&shipped(), &["scene", "check", "box"]).ok();
-    check
-        .assert_stdout_has("8 views")
-        .assert_stdout_has("depth maps: 8 of 8")
-        .assert_stdout_has("from ground_truth.json");
-    let graph = repo()
-        .join("graphs/rgbd-points.ron")
-        .to_string_lossy()
-        .into_owned();
+    check.assert_stdout_has("8 views").assert_stdout_has("depth maps: 8 of 8").assert_stdout_has("from ground_truth.json");
+    let graph = repo().join("graphs/rgbd-points.ron").to_string_lossy().into_owned();
     let scene = d.root.join("box").to_string_lossy().into_owned();
     let set = format!("scene={scene}");
-    let r = d
-        .cmd_with(
-            &shipped(),
-            &["graph", "run", &graph, "--set", &set, "--json"],
-        )
-        .ok();
-    let points = r.summary()["outputs"]["points"][0]
-        .as_str()
-        .expect("points")
-        .to_string();
+    let r = d.cmd_with(&shipped(), &["graph", "run", &graph, "--set", &set, "--json"]).ok();
+    let points = r.summary()["outputs"]["points"][0].as_str().expect("points").to_string();
     d.cmd_with(&shipped(), &["graph", "run", &graph, "--set", &set])
         .ok()
-        .assert_stderr_has(
-            "nothing changed: all 2 nodes up to date; 1 volatile node re-read unchanged data",
-        );
-    d.cmd_with(&shipped(), &["cache", "ply", &points, "box.ply"])
-        .ok()
-        .assert_stdout_has("World");
-    let ply = n2p_nodes::ply::PlyCloud::read(&std::fs::read(d.root.join("box.ply")).expect("ply"))
-        .expect("parses");
+        .assert_stderr_has("nothing changed: all 2 nodes up to date; 1 volatile node re-read unchanged data");
+    d.cmd_with(&shipped(), &["cache", "ply", &points, "box.ply"]).ok().assert_stdout_has("World");
+    let ply = n2p_nodes::ply::PlyCloud::read(&std::fs::read(d.root.join("box.ply")).expect("ply")).expect("parses");
     assert!(ply.positions.len() > 50, "{} points", ply.positions.len());
     assert!(ply.colors().is_some());
     // A broken scene fails the node with the file named.
     std::fs::remove_file(d.root.join("box/images/frame_00003.png")).expect("rm");
-    let r = d
-        .cmd_with(&shipped(), &["graph", "run", &graph, "--set", &set])
-        .expect_code(3);
+    let r = d.cmd_with(&shipped(), &["graph", "run", &graph, "--set", &set]).expect_code(3);
     r.assert_stderr_has("frame 3 (images/frame_00003.png)");
 }
