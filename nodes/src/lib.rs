@@ -8,6 +8,7 @@ pub mod geometry;
 mod load_scene;
 pub mod materials;
 mod measured;
+mod propose;
 pub mod ply;
 pub mod scene;
 pub mod synth;
@@ -21,6 +22,7 @@ pub use depth_points::DepthPoints;
 pub use evaluate::{Evaluate, Metrics, ObjectMetrics, metrics};
 pub use load_scene::LoadScene;
 pub use measured::Measured;
+pub use propose::{CaptionKind, ProposeMaterials, ProposeThickness};
 
 /// Every built-in kind.
 pub fn builtin_registry() -> Result<Registry, RegistryError> {
@@ -31,9 +33,12 @@ pub fn builtin_registry() -> Result<Registry, RegistryError> {
 
 /// Adds the built-in kinds to an existing registry (plugins and tests add their own).
 pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
+    r.register(Arc::new(CaptionKind::new()))?;
     r.register(Arc::new(DepthPoints::new()))?;
     r.register(Arc::new(Evaluate::new()))?;
     r.register(Arc::new(LoadScene::new()))?;
     r.register(Arc::new(Measured::new()))?;
+    r.register(Arc::new(ProposeMaterials::new()))?;
+    r.register(Arc::new(ProposeThickness::new()))?;
     Ok(())
 }

@@ -2,6 +2,7 @@
 //! `n2p`), each in its own temp directory with a scrubbed environment.
 
 mod diagnostics;
+mod llm;
 mod robustness;
 mod runs;
 mod shipped;
