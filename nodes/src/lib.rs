@@ -8,8 +8,8 @@ pub mod geometry;
 mod load_scene;
 pub mod materials;
 mod measured;
-mod propose;
 pub mod ply;
+mod propose;
 pub mod scene;
 pub mod synth;
 

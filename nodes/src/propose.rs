@@ -7,7 +7,9 @@ use n2p_engine::{ArtifactType, Determinism, NodeError, NodeKind, NodeSchema, Par
 
 use crate::materials::grammar::{Entry, parse_reply};
 use crate::materials::property::{self, PropertyDef};
-use crate::materials::provider::{Content, Message, Offline, OpenAi, OpenAiConfig, Provider, ProviderError, Request, proposal_messages, thickness_messages};
+use crate::materials::provider::{
+    Content, Message, Offline, OpenAi, OpenAiConfig, Provider, ProviderError, Request, proposal_messages, thickness_messages,
+};
 use crate::materials::{Caption, MaterialDict, canonical_view};
 use crate::scene::Scene;
 
@@ -29,9 +31,19 @@ fn with_provider_params(schema: NodeSchema, default_model: &str) -> NodeSchema {
         )
         .param("base_url", ParamType::Str, s("https://api.openai.com/v1"), "the server's API root (openai provider)")
         .param("model", ParamType::Str, s(default_model), "model name (openai provider)")
-        .param("api_key_env", ParamType::Str, s("OPENAI_API_KEY"), "environment variable holding the API key; the key itself never enters a graph, key or log")
+        .param(
+            "api_key_env",
+            ParamType::Str,
+            s("OPENAI_API_KEY"),
+            "environment variable holding the API key; the key itself never enters a graph, key or log",
+        )
         .param("timeout_s", ParamType::Float { min: Some(0.1), max: None }, Some(Value::Float(60.0)), "per-request timeout")
-        .param("http_retries", ParamType::int_at_least(0), Some(Value::Int(4)), "retries on 429, 5xx and network errors (honouring Retry-After)")
+        .param(
+            "http_retries",
+            ParamType::int_at_least(0),
+            Some(Value::Int(4)),
+            "retries on 429, 5xx and network errors (honouring Retry-After)",
+        )
         .param("backoff_s", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(1.0)), "first retry delay, doubling")
         .param("concurrency", ParamType::int_at_least(1), Some(Value::Int(4)), "requests in flight at once in this process")
         .determinism(Determinism::Recorded)
@@ -97,7 +109,10 @@ impl NodeKind for CaptionKind {
             "fixed" => {
                 let t = ctx.str_param("text")?.trim().to_string();
                 if t.is_empty() {
-                    return Err(NodeError::failed_with_help("caption source `fixed` needs `text`", "set the node's `text` parameter, or use source `metadata` or `vlm`"));
+                    return Err(NodeError::failed_with_help(
+                        "caption source `fixed` needs `text`",
+                        "set the node's `text` parameter, or use source `metadata` or `vlm`",
+                    ));
                 }
                 (t, "fixed".to_string())
             }
@@ -105,10 +120,14 @@ impl NodeKind for CaptionKind {
                 let i = view.ok_or_else(|| NodeError::failed("the scene has no views to describe"))?;
                 let img = scene.image(i)?;
                 let mut png = std::io::Cursor::new(Vec::new());
-                img.write_to(&mut png, image::ImageFormat::Png).map_err(|e| NodeError::failed(format!("encoding the canonical view: {e}")))?;
+                img.write_to(&mut png, image::ImageFormat::Png)
+                    .map_err(|e| NodeError::failed(format!("encoding the canonical view: {e}")))?;
                 let req = Request {
                     model: ctx.str_param("model")?.to_string(),
-                    messages: vec![Message { role: "user".into(), content: Content::TextAndImage { text: ctx.str_param("prompt")?.to_string(), png: png.into_inner() } }],
+                    messages: vec![Message {
+                        role: "user".into(),
+                        content: Content::TextAndImage { text: ctx.str_param("prompt")?.to_string(), png: png.into_inner() },
+                    }],
                     temperature: Some(0.0),
                     seed: None,
                     max_tokens: Some(ctx.i64_param("max_tokens")? as u32),
@@ -116,7 +135,10 @@ impl NodeKind for CaptionKind {
                 };
                 let p = provider(ctx)?;
                 if p.name() == "offline" {
-                    return Err(NodeError::failed_with_help("caption source `vlm` needs a vision-language model", "set provider=openai with a vision-capable model, or use source `metadata` or `fixed`"));
+                    return Err(NodeError::failed_with_help(
+                        "caption source `vlm` needs a vision-language model",
+                        "set provider=openai with a vision-capable model, or use source `metadata` or `fixed`",
+                    ));
                 }
                 let reply = p.complete(&req).map_err(|e| provider_error(e, "captioning"))?;
                 let t = reply.text.trim().to_string();
@@ -181,7 +203,8 @@ fn ask_until_parsed(
             }
         }
     }
-    let seen: Vec<String> = replies.iter().zip(&errors).enumerate().map(|(i, (r, e))| format!("  reply {}: {r:?}\n    -> {e}", i + 1)).collect();
+    let seen: Vec<String> =
+        replies.iter().zip(&errors).enumerate().map(|(i, (r, e))| format!("  reply {}: {r:?}\n    -> {e}", i + 1)).collect();
     Err(NodeError::failed_with_help(
         format!("no usable {} reply after {tries} tries:\n{}", prop.name, seen.join("\n")),
         "raise `tries`, try another model, or adjust the prompt",
@@ -191,7 +214,12 @@ fn ask_until_parsed(
 fn proposal_params(schema: NodeSchema) -> NodeSchema {
     schema
         .param("prompt", ParamType::Str, s(""), "replaces the property's system prompt (`{k}` stands for K); empty keeps the paper's")
-        .param("temperature", ParamType::Float { min: Some(0.0), max: Some(2.0) }, Some(Value::Float(1.0)), "sampling temperature of the LLM")
+        .param(
+            "temperature",
+            ParamType::Float { min: Some(0.0), max: Some(2.0) },
+            Some(Value::Float(1.0)),
+            "sampling temperature of the LLM",
+        )
         .param("seed", ParamType::int(), Some(Value::Int(100)), "sampling seed (try t uses seed + t, as the reference)")
         .param("tries", ParamType::int_at_least(1), Some(Value::Int(5)), "replies asked for before giving up; parse errors are fed back")
         .param("json", ParamType::Bool, Some(Value::Bool(false)), "ask for a JSON reply (servers supporting response_format)")
@@ -264,10 +292,14 @@ pub struct ProposeThickness {
 
 impl ProposeThickness {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("propose_thickness", 1, "Asks for the thickness of each proposed material (the paper's prompt and four few-shot examples), in metres.")
-            .input("caption", ArtifactType::CAPTION, "the object's description")
-            .input("materials", ArtifactType::MATERIAL_DICT, "the materials to estimate thicknesses for")
-            .output("thickness", ArtifactType::MATERIAL_DICT, "the same materials, in the same order, with thickness ranges in metres");
+        let schema = NodeSchema::new(
+            "propose_thickness",
+            1,
+            "Asks for the thickness of each proposed material (the paper's prompt and four few-shot examples), in metres.",
+        )
+        .input("caption", ArtifactType::CAPTION, "the object's description")
+        .input("materials", ArtifactType::MATERIAL_DICT, "the materials to estimate thicknesses for")
+        .output("thickness", ArtifactType::MATERIAL_DICT, "the same materials, in the same order, with thickness ranges in metres");
         Self { schema: with_provider_params(proposal_params(schema), "gpt-3.5-turbo") }
     }
 }
@@ -296,10 +328,18 @@ impl NodeKind for ProposeThickness {
         let reorder = move |entries: Vec<Entry>| -> Result<Vec<Entry>, String> {
             let mut out = Vec::with_capacity(wanted.len());
             for w in &wanted {
-                let found = entries.iter().find(|e| e.name.eq_ignore_ascii_case(w)).or_else(|| entries.iter().find(|e| e.name.to_lowercase().contains(&w.to_lowercase())));
+                let found = entries
+                    .iter()
+                    .find(|e| e.name.eq_ignore_ascii_case(w))
+                    .or_else(|| entries.iter().find(|e| e.name.to_lowercase().contains(&w.to_lowercase())));
                 match found {
                     Some(e) => out.push(Entry { name: w.clone(), low: e.low, high: e.high }),
-                    None => return Err(format!("the reply gives no thickness for `{w}` (it names {})", entries.iter().map(|e| e.name.as_str()).collect::<Vec<_>>().join(", "))),
+                    None => {
+                        return Err(format!(
+                            "the reply gives no thickness for `{w}` (it names {})",
+                            entries.iter().map(|e| e.name.as_str()).collect::<Vec<_>>().join(", ")
+                        ));
+                    }
                 }
             }
             Ok(out)

@@ -25,7 +25,12 @@ impl Scripted {
             "choices": [{ "index": 0, "message": { "role": "assistant", "content": content }, "finish_reason": "stop" }],
             "usage": { "prompt_tokens": 10, "completion_tokens": 20 },
         });
-        Self { status: 200, headers: vec![("Content-Type".into(), "application/json".into())], body: body.to_string(), delay: Duration::ZERO }
+        Self {
+            status: 200,
+            headers: vec![("Content-Type".into(), "application/json".into())],
+            body: body.to_string(),
+            delay: Duration::ZERO,
+        }
     }
 
     /// A streamed (server-sent events) completion.
@@ -66,7 +71,10 @@ impl Recorded {
 
     /// Every message's text, joined.
     pub fn text(&self) -> String {
-        self.body["messages"].as_array().map(|m| m.iter().filter_map(|m| m["content"].as_str()).collect::<Vec<_>>().join("\n")).unwrap_or_default()
+        self.body["messages"]
+            .as_array()
+            .map(|m| m.iter().filter_map(|m| m["content"].as_str()).collect::<Vec<_>>().join("\n"))
+            .unwrap_or_default()
     }
 }
 
@@ -149,7 +157,8 @@ fn serve(conn: TcpStream, script: &Mutex<VecDeque<Scripted>>, requests: &Mutex<V
             headers.push((k.trim().to_string(), v.trim().to_string()));
         }
     }
-    let len = headers.iter().find(|(k, _)| k.eq_ignore_ascii_case("content-length")).and_then(|(_, v)| v.parse::<usize>().ok()).unwrap_or(0);
+    let len =
+        headers.iter().find(|(k, _)| k.eq_ignore_ascii_case("content-length")).and_then(|(_, v)| v.parse::<usize>().ok()).unwrap_or(0);
     let mut body = vec![0u8; len];
     if reader.read_exact(&mut body).is_err() {
         return;

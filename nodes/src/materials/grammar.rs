@@ -672,7 +672,7 @@ mod roundtrip {
         // Style 2 (markdown bullets) needs lines; wrap the others in prose sometimes.
         if style % 6 == 2 {
             body.join("\n")
-        } else if style % 2 == 0 {
+        } else if style.is_multiple_of(2) {
             format!("Here you go:\n{}\nHope this helps.", body.join(sep))
         } else {
             body.join(sep)
@@ -702,5 +702,51 @@ mod roundtrip {
         fn arbitrary_text_never_panics(s in "\\PC{0,200}") {
             let _ = parse_reply(&s, &density(), None);
         }
+    }
+}
+
+#[cfg(test)]
+mod corpus {
+    use super::super::property::{density, friction, hardness};
+    use super::*;
+
+    /// Replies as LLMs write them, and what they must parse to (density in kg/m^3).
+    type Expected = &'static [(&'static str, f64, f64)];
+    const DENSITY: &[(&str, Expected)] = &[
+        ("(Oak Wood: 650-900 kg/m^3);(Aluminum: 2700 kg/m^3)", &[("Oak Wood", 650.0, 900.0), ("Aluminum", 2700.0, 2700.0)]),
+        ("Oak Wood: 650-900 kg/m³; Aluminum: 2700 kg/m³", &[("Oak Wood", 650.0, 900.0), ("Aluminum", 2700.0, 2700.0)]),
+        ("(oak: 650 - 900 kg/m^3)", &[("oak", 650.0, 900.0)]),
+        ("(oak: 650–900 kg/m^3)", &[("oak", 650.0, 900.0)]),
+        ("(oak: 650—900kg/m^3)", &[("oak", 650.0, 900.0)]),
+        ("(material: oak: 650-900 kg/m^3)", &[("material: oak", 650.0, 900.0)]),
+        ("(steel (AISI 304): 7,900 - 8,000 kg/m^3)", &[("steel (AISI 304)", 7900.0, 8000.0)]),
+        ("(foam: approximately 30 kg/m3)", &[("foam", 30.0, 30.0)]),
+        ("(glass: 2.4-2.8 g/cm³)", &[("glass", 2400.0, 2800.0)]),
+        ("(tungsten: 1.93e4 kg/m^3)", &[("tungsten", 19300.0, 19300.0)]),
+        ("Answer:\n(pine: 400-600 kg/m^3);\n(MDF: 600 to 800 kg/m^3).", &[("pine", 400.0, 600.0), ("MDF", 600.0, 800.0)]),
+        ("* **Cotton fabric** – 1500 kg/m^3\n* **Polyester**: 1380 kg/m^3", &[("Polyester", 1380.0, 1380.0)]),
+    ];
+
+    #[test]
+    fn the_density_corpus_parses() {
+        for (reply, want) in DENSITY {
+            let got = parse_reply(reply, &density(), Some(want.len())).unwrap_or_else(|e| panic!("{reply:?}: {e}"));
+            let got: Vec<(String, f64, f64)> = got.into_iter().map(|e| (e.name, e.low, e.high)).collect();
+            let want: Vec<(String, f64, f64)> = want.iter().map(|(n, l, h)| (n.to_string(), *l, *h)).collect();
+            assert_eq!(got, want, "{reply:?}");
+        }
+    }
+
+    #[test]
+    fn hardness_and_friction_corpus_parses() {
+        let h = parse_reply("(Natural rubber: 40-60, Shore A);(Nylon: 80 Shore D);(Glass: 100, Shore D)", &hardness(), Some(3))
+            .expect("parses");
+        assert_eq!(h.iter().map(|e| (e.low, e.high)).collect::<Vec<_>>(), vec![(40.0, 60.0), (180.0, 180.0), (200.0, 200.0)]);
+        let f = parse_reply("(wood: 0.25-0.5);(metal: ~0.2);(fabric: 0.5 to 0.7)", &friction(), Some(3)).expect("parses");
+        assert_eq!(f.iter().map(|e| (e.low, e.high)).collect::<Vec<_>>(), vec![(0.25, 0.5), (0.2, 0.2), (0.5, 0.7)]);
+        let e = parse_reply("(wood: 0.3 N)", &friction(), None).expect_err("unit on a unitless property");
+        assert!(e.message.contains("takes no unit"), "{e}");
+        let e = parse_reply("(steel: 5.5 Mohs)", &hardness(), None).expect_err("Mohs");
+        assert!(e.message.contains("unknown unit `Mohs`"), "{e}");
     }
 }

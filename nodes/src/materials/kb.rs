@@ -399,3 +399,40 @@ mod tests {
         assert_eq!(names("something", 2), ["polypropylene", "oak wood"]);
     }
 }
+
+#[cfg(test)]
+mod scene_tests {
+    use super::super::grammar::parse_reply;
+    use super::super::property::density;
+    use super::super::provider::{Offline, Provider, Request, proposal_messages};
+
+    /// For every synthetic scene, the offline proposal for its description names its true materials.
+    #[test]
+    fn the_knowledge_base_proposes_each_synthetic_scenes_true_materials() {
+        let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs/scenes");
+        let mut checked = 0;
+        for e in std::fs::read_dir(&dir).expect("graphs/scenes") {
+            let path = e.expect("entry").path();
+            if path.extension().is_none_or(|x| x != "ron") {
+                continue;
+            }
+            let obj = crate::synth::Object::load(&path).expect("loads");
+            let req = Request {
+                model: "kb".into(),
+                messages: proposal_messages(&density(), &obj.desc.description, None),
+                temperature: None,
+                seed: None,
+                max_tokens: None,
+                json_schema: None,
+            };
+            let reply = Offline.complete(&req).expect("answers");
+            let names: Vec<String> =
+                parse_reply(&reply.text, &density(), Some(5)).expect("parses").into_iter().map(|e| e.name.to_lowercase()).collect();
+            for truth in obj.desc.materials.keys() {
+                assert!(names.iter().any(|n| n.contains(&truth.to_lowercase())), "{}: `{truth}` not among {names:?}", path.display());
+            }
+            checked += 1;
+        }
+        assert!(checked >= 4);
+    }
+}

@@ -311,9 +311,9 @@ impl Provider for Offline {
     }
 
     fn complete(&self, req: &Request) -> Result<Reply, ProviderError> {
-        let system = req.messages.iter().filter(|m| m.role == "system").filter_map(|m| match &m.content {
-            Content::Text(t) => Some(t.as_str()),
-            Content::TextAndImage { text, .. } => Some(text.as_str()),
+        let system = req.messages.iter().filter(|m| m.role == "system").map(|m| match &m.content {
+            Content::Text(t) => t.as_str(),
+            Content::TextAndImage { text, .. } => text.as_str(),
         });
         let system: String = system.collect::<Vec<_>>().join("\n").to_lowercase();
         let user = req.messages.iter().rev().find(|m| m.role == "user").map(|m| match &m.content {

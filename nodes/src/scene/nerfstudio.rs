@@ -244,6 +244,16 @@ fn ground_truth(dir: &Path, name: &str, opts: &LoadOptions) -> Result<(Option<Gr
         let description = v.get("description").and_then(Json::as_str).map(String::from);
         return Ok((Some(GroundTruth { mass_kg: mass, source: "ground_truth.json".into() }), description));
     }
+    // Product metadata (an ABO listing's name, a capture app's note): `metadata.json` with a
+    // `description` or `name`.
+    let meta_path = dir.join("metadata.json");
+    let description = if meta_path.is_file() {
+        let text = std::fs::read_to_string(&meta_path).map_err(|e| file_err(&meta_path, format!("cannot read: {e}")))?;
+        let v: Json = serde_json::from_str(&text).map_err(|e| file_err(&meta_path, format!("not valid JSON: {e}")))?;
+        v.get("description").or_else(|| v.get("name")).or_else(|| v.get("item_name")).and_then(Json::as_str).map(String::from)
+    } else {
+        None
+    };
     let found;
     let weights = match &opts.weights {
         Some(w) => Some(w),
@@ -255,8 +265,8 @@ fn ground_truth(dir: &Path, name: &str, opts: &LoadOptions) -> Result<(Option<Gr
     if let Some(w) = weights {
         let asin = name.split('_').next().unwrap_or(name);
         if let Some(m) = w.get(asin) {
-            return Ok((Some(GroundTruth { mass_kg: Some(*m), source: "filtered_product_weights.json".into() }), None));
+            return Ok((Some(GroundTruth { mass_kg: Some(*m), source: "filtered_product_weights.json".into() }), description));
         }
     }
-    Ok((None, None))
+    Ok((None, description))
 }

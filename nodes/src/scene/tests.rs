@@ -132,7 +132,9 @@ fn abo_layout_scenes_get_their_ground_truth_mass() {
     small_scene("plastic_box.ron", &scene_dir, 2, 32);
     std::fs::remove_file(scene_dir.join("ground_truth.json")).expect("rm");
     std::fs::write(d.path().join("filtered_product_weights.json"), r#"{"B0TEST": 3.25}"#).expect("w");
+    std::fs::write(scene_dir.join("metadata.json"), r#"{"item_name": "Storage box, red, 30 l"}"#).expect("w");
     let scene = load(&scene_dir, &LoadOptions::default()).expect("loads");
+    assert_eq!(scene.header.description.as_deref(), Some("Storage box, red, 30 l"));
     let gt = scene.header.ground_truth.expect("ground truth");
     assert_eq!(gt.mass_kg, Some(3.25));
     assert_eq!(gt.source, "filtered_product_weights.json");

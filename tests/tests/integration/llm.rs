@@ -9,11 +9,25 @@ use n2p_tests::fake_llm::{FakeLlm, Scripted};
 use crate::dir;
 
 fn provider(url: &str, retries: u32, timeout: Duration) -> OpenAi {
-    OpenAi::new(OpenAiConfig { base_url: url.into(), api_key_env: "N2P_TEST_NO_SUCH_KEY".into(), timeout, max_retries: retries, backoff: Duration::from_millis(20), concurrency: 2 })
+    OpenAi::new(OpenAiConfig {
+        base_url: url.into(),
+        api_key_env: "N2P_TEST_NO_SUCH_KEY".into(),
+        timeout,
+        max_retries: retries,
+        backoff: Duration::from_millis(20),
+        concurrency: 2,
+    })
 }
 
 fn request() -> Request {
-    Request { model: "m".into(), messages: vec![Message::text("user", "hi")], temperature: Some(0.5), seed: Some(7), max_tokens: None, json_schema: None }
+    Request {
+        model: "m".into(),
+        messages: vec![Message::text("user", "hi")],
+        temperature: Some(0.5),
+        seed: Some(7),
+        max_tokens: None,
+        json_schema: None,
+    }
 }
 
 #[test]
@@ -82,7 +96,9 @@ fn answer(body: &serde_json::Value) -> Scripted {
         let reply: Vec<String> = names.iter().map(|n| format!("({n}: 0.5-1.0 cm)")).collect();
         return Scripted::ok(&reply.join(";"));
     }
-    Scripted::ok("(polypropylene: 890-920 kg/m^3);(ABS plastic: 1020–1080 kg/m^3);(cardboard: 600 - 800 kg/m³);(steel: 7,850 kg/m^3);(pine wood: 400 to 600 kg/m^3)")
+    Scripted::ok(
+        "(polypropylene: 890-920 kg/m^3);(ABS plastic: 1020–1080 kg/m^3);(cardboard: 600 - 800 kg/m³);(steel: 7,850 kg/m^3);(pine wood: 400 to 600 kg/m^3)",
+    )
 }
 
 const GRAPH: &str = r#"Graph(
@@ -205,14 +221,64 @@ fn the_offline_knowledge_base_answers_by_default_and_says_so() {
     let d = dir("offline");
     let desc = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs/scenes/table.ron");
     d.cmd(&["scene", "synth", &desc.to_string_lossy(), "--out", "table", "--views", "4", "--size", "48"]).ok();
-    d.create("g.ron", r#"Graph(name: "kb", nodes: [
+    d.create(
+        "g.ron",
+        r#"Graph(name: "kb", nodes: [
         Node(id: "load", kind: "load_scene", params: { "path": "table" }),
         Node(id: "caption", kind: "caption", inputs: { "scene": "load.scene" }),
         Node(id: "materials", kind: "propose_materials", inputs: { "caption": "caption.caption" }),
         Node(id: "thickness", kind: "propose_thickness", inputs: { "caption": "caption.caption", "materials": "materials.materials" }),
-    ], outputs: { "materials": "materials.materials" })"#);
+    ], outputs: { "materials": "materials.materials" })"#,
+    );
     let r = d.cmd(&["graph", "run", "g.ron"]).ok();
     r.assert_stderr_has("note: materials: the density materials came from the offline materials knowledge base");
     let again = d.cmd(&["graph", "run", "g.ron"]).ok();
     again.assert_stderr_has("note: materials: the density materials came from the offline").assert_stderr_has("nothing changed");
+}
+
+#[test]
+fn vision_captions_send_the_canonical_view_and_json_mode_asks_for_a_schema() {
+    let (d, server) = llm_dir("vlm");
+    d.create("v.ron", r#"Graph(name: "vlm", params: { "url": Str(default: "") }, nodes: [
+        Node(id: "load", kind: "load_scene", params: { "path": "box" }),
+        Node(id: "caption", kind: "caption", params: { "source": "vlm", "provider": "openai", "base_url": Param("url"), "api_key_env": "N2P_TEST_API_KEY", "model": "vision-1" }, inputs: { "scene": "load.scene" }),
+        Node(id: "materials", kind: "propose_materials", params: { "provider": "openai", "base_url": Param("url"), "api_key_env": "N2P_TEST_API_KEY", "json": true }, inputs: { "caption": "caption.caption" }),
+    ], outputs: { "caption": "caption.caption", "materials": "materials.materials" })"#);
+    server.push(Scripted::ok("a red plastic box with a lid"));
+    server.push(Scripted::ok(r#"[{"name": "polypropylene", "low": 890, "high": 920}, {"name": "ABS", "low": 1020, "high": 1080}, {"name": "PVC", "low": 1300, "high": 1450}, {"name": "steel", "low": 7850, "high": 7850}, {"name": "rubber", "low": 900, "high": 1300}]"#));
+    let url = format!("url={}", server.url);
+    let r = d.cmd(&["graph", "run", "v.ron", "--json", "--set", &url]).env("N2P_TEST_API_KEY", SECRET).ok();
+    let reqs = server.requests();
+    let content = &reqs[0].body["messages"][0]["content"];
+    assert_eq!(content[0]["text"], "Question: Give a detailed description of the object. Answer:");
+    assert!(content[1]["image_url"]["url"].as_str().expect("url").starts_with("data:image/png;base64,"));
+    assert_eq!(reqs[0].body["max_tokens"], 30);
+    assert_eq!(reqs[1].body["response_format"]["type"], "json_schema");
+    assert!(reqs[1].text().contains("\"a red plastic box with a lid\""));
+    let cap = r.summary()["outputs"]["caption"][0].as_str().expect("caption").to_string();
+    let cap: serde_json::Value = serde_json::from_str(&d.cmd(&["cache", "cat", &cap]).ok().stdout).expect("json");
+    assert_eq!(cap["source"], "vlm:vision-1");
+    assert!(cap["view"].is_u64());
+}
+
+/// Runs only when `N2P_TEST_LLM_URL` names a real OpenAI-compatible server (docs/materials.md
+/// says how to start one): the provider against it, end to end.
+#[test]
+fn a_real_server_when_one_is_configured() {
+    let Ok(url) = std::env::var("N2P_TEST_LLM_URL") else {
+        eprintln!("N2P_TEST_LLM_URL is not set; skipping the real-server test");
+        return;
+    };
+    let model = std::env::var("N2P_TEST_LLM_MODEL").unwrap_or_else(|_| "default".into());
+    let p = provider(&url, 2, Duration::from_secs(120));
+    let req = Request {
+        model,
+        messages: vec![Message::text("user", "Say hello.")],
+        temperature: Some(0.0),
+        seed: Some(1),
+        max_tokens: Some(16),
+        json_schema: None,
+    };
+    let r = p.complete(&req).expect("the configured server answers");
+    assert!(!r.text.trim().is_empty());
 }
