@@ -7,6 +7,7 @@ mod evaluate;
 pub mod geometry;
 mod load_scene;
 pub mod materials;
+pub mod nerf;
 mod measured;
 pub mod ply;
 mod propose;
