@@ -5,3 +5,4 @@
 pub mod net;
 pub mod render;
 pub mod train;
+pub mod eval;

@@ -288,3 +288,42 @@ pub fn render_view(field: &Field, camera: &Camera, bg: [f32; 3]) -> (Vec<[f32; 3
     }
     (color, opacity, depth)
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::synth::{Object, SynthOptions, render_view as synth_view};
+
+    pub(crate) fn tiny_field() -> FieldConfig {
+        FieldConfig { levels: 8, features: 2, log2_table: 14, base_res: 8, max_res: 128, hidden: 32, geo_features: 7 }
+    }
+
+    /// Synthetic views of a scene description, as training views, plus their true z-depths.
+    pub(crate) fn synthetic_views(desc: &str, n: usize, size: u32) -> (Vec<View>, Vec<Vec<f32>>, Object) {
+        let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs/scenes").join(desc);
+        let obj = Object::load(&path).expect("loads");
+        let opts = SynthOptions { views: n, width: size, height: size, ..Default::default() };
+        let mut views = Vec::new();
+        let mut depths = Vec::new();
+        for cam in obj.rig(&opts) {
+            let r = synth_view(&obj, cam, 0);
+            let rgba = r.rgba.pixels().map(|p| [p.0[0] as f32 / 255.0, p.0[1] as f32 / 255.0, p.0[2] as f32 / 255.0, p.0[3] as f32 / 255.0]).collect();
+            views.push(View { camera: cam, rgba });
+            depths.push(r.depth_z);
+        }
+        (views, depths, obj)
+    }
+
+    #[test]
+    fn a_fixed_seed_gives_the_same_field() {
+        let (views, _, _) = synthetic_views("plastic_box.ron", 4, 16);
+        let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+        let cfg = TrainConfig { steps: 6, rays_per_step: 256, occupancy_warmup: 2, occupancy_every: 2, occupancy_res: 16, samples_per_diagonal: 64, max_samples: 64, ..Default::default() };
+        let (a, _) = train(&views, t, &tiny_field(), &cfg, |_| true);
+        let (b, _) = train(&views, t, &tiny_field(), &cfg, |_| true);
+        assert_eq!(a.params, b.params);
+        assert_eq!(a.occupancy, b.occupancy);
+        let (c, _) = train(&views, t, &tiny_field(), &TrainConfig { seed: 1, ..cfg }, |_| true);
+        assert_ne!(a.params, c.params);
+    }
+}
