@@ -49,13 +49,21 @@ fn main() {
     let mut held = Vec::new();
     for (i, cam) in obj.rig(&opts).into_iter().enumerate() {
         let r = render_view(&obj, cam, 0);
-        let rgba = r.rgba.pixels().map(|p| [p.0[0] as f32 / 255.0, p.0[1] as f32 / 255.0, p.0[2] as f32 / 255.0, p.0[3] as f32 / 255.0]).collect();
+        let rgba =
+            r.rgba.pixels().map(|p| [p.0[0] as f32 / 255.0, p.0[1] as f32 / 255.0, p.0[2] as f32 / 255.0, p.0[3] as f32 / 255.0]).collect();
         let v = View { camera: cam, rgba };
         if i % 10 == 5 { held.push((v, r.depth_z)) } else { train_views.push(v) }
     }
     let transform = FieldTransform::from_poses(&train_views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
     let field_cfg = FieldConfig { levels: 12, features: 2, log2_table: 17, base_res: 16, max_res: 1024, hidden: 32, geo_features: 7 };
-    let cfg = TrainConfig { steps: 1_000_000, rays_per_step: 2048, samples_per_diagonal: 384, max_samples: 384, target_psnr: Some(28.0), ..Default::default() };
+    let cfg = TrainConfig {
+        steps: 1_000_000,
+        rays_per_step: 2048,
+        samples_per_diagonal: 384,
+        max_samples: 384,
+        target_psnr: Some(28.0),
+        ..Default::default()
+    };
     let started = Instant::now();
     let mut last_print = Instant::now();
     let mut samples = 0usize;
@@ -65,7 +73,14 @@ fn main() {
         samples += s.samples;
         rays += cfg.rays_per_step;
         if last_print.elapsed().as_secs_f64() > 15.0 {
-            println!("  step {:>5}: loss {:.5}, PSNR {:.2} dB, {:.0} samples/ray, {:.1}% cells occupied", s.step, s.loss, s.psnr, s.samples as f64 / cfg.rays_per_step as f64, s.occupied * 100.0);
+            println!(
+                "  step {:>5}: loss {:.5}, PSNR {:.2} dB, {:.0} samples/ray, {:.1}% cells occupied",
+                s.step,
+                s.loss,
+                s.psnr,
+                s.samples as f64 / cfg.rays_per_step as f64,
+                s.occupied * 100.0
+            );
             last_print = Instant::now();
         }
         if reached.is_none() && s.psnr >= 25.0 {
@@ -95,7 +110,13 @@ fn main() {
     let mut pred_pts = Vec::new();
     for (i, (v, z)) in held.iter().enumerate() {
         let s = score_view(&field, v, z);
-        println!("held-out view {i}: PSNR {:.2} dB; median depth error {:.4} m = {:.2}% of the object's size ({} pixels)", s.psnr, s.depth_median_abs_error, s.depth_median_abs_error / size * 100.0, s.depth_pixels);
+        println!(
+            "held-out view {i}: PSNR {:.2} dB; median depth error {:.4} m = {:.2}% of the object's size ({} pixels)",
+            s.psnr,
+            s.depth_median_abs_error,
+            s.depth_median_abs_error / size * 100.0,
+            s.depth_pixels
+        );
         // Points from the field's median depth and from the true depth, for the Chamfer distance.
         let (_, opacity, depth) = n2p_nodes::nerf::train::render_view(&field, &v.camera, [1.0; 3]);
         let w = v.camera.intrinsics.width as usize;
@@ -115,5 +136,8 @@ fn main() {
         let _ = field_ray;
     }
     let ch = chamfer(&pred_pts, &truth_pts);
-    println!("Chamfer distance of held-out median-depth points to the true surface: {ch:.4} m ({:.2}% of the object's size)", ch / size * 100.0);
+    println!(
+        "Chamfer distance of held-out median-depth points to the true surface: {ch:.4} m ({:.2}% of the object's size)",
+        ch / size * 100.0
+    );
 }

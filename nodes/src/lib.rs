@@ -7,8 +7,9 @@ mod evaluate;
 pub mod geometry;
 mod load_scene;
 pub mod materials;
-pub mod nerf;
 mod measured;
+pub mod nerf;
+mod nerf_nodes;
 pub mod ply;
 mod propose;
 pub mod scene;
@@ -23,6 +24,7 @@ pub use depth_points::DepthPoints;
 pub use evaluate::{Evaluate, Metrics, ObjectMetrics, metrics};
 pub use load_scene::LoadScene;
 pub use measured::Measured;
+pub use nerf_nodes::{DepthExtract, NerfTrain, RenderDepth, look_at_point, training_views};
 pub use propose::{CaptionKind, ProposeMaterials, ProposeThickness};
 
 /// Every built-in kind.
@@ -35,11 +37,14 @@ pub fn builtin_registry() -> Result<Registry, RegistryError> {
 /// Adds the built-in kinds to an existing registry (plugins and tests add their own).
 pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
     r.register(Arc::new(CaptionKind::new()))?;
+    r.register(Arc::new(DepthExtract::new()))?;
     r.register(Arc::new(DepthPoints::new()))?;
     r.register(Arc::new(Evaluate::new()))?;
     r.register(Arc::new(LoadScene::new()))?;
     r.register(Arc::new(Measured::new()))?;
+    r.register(Arc::new(NerfTrain::new()))?;
     r.register(Arc::new(ProposeMaterials::new()))?;
     r.register(Arc::new(ProposeThickness::new()))?;
+    r.register(Arc::new(RenderDepth::new()))?;
     Ok(())
 }

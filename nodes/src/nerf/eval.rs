@@ -36,7 +36,11 @@ pub fn score_view(field: &Field, view: &View, true_z: &[f32]) -> ViewScore {
         }
     }
     errs.sort_by(f32::total_cmp);
-    ViewScore { psnr: (-10.0 * mse.max(1e-12).log10()) as f32, depth_median_abs_error: errs.get(errs.len() / 2).copied().unwrap_or(f32::NAN), depth_pixels: errs.len() }
+    ViewScore {
+        psnr: (-10.0 * mse.max(1e-12).log10()) as f32,
+        depth_median_abs_error: errs.get(errs.len() / 2).copied().unwrap_or(f32::NAN),
+        depth_pixels: errs.len(),
+    }
 }
 
 /// Symmetric Chamfer distance (mean nearest-neighbour distance both ways, averaged).

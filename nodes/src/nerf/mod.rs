@@ -2,7 +2,8 @@
 //! grid ([`render`]), and training with Adam ([`train`]). This is the CPU backend: the reference
 //! a GPU backend is tested against, and what runs where no GPU exists.
 
+pub mod artifact;
+pub mod eval;
 pub mod net;
 pub mod render;
 pub mod train;
-pub mod eval;

@@ -185,12 +185,16 @@ impl Layout {
             for c in 0..8u32 {
                 let o = [(c & 1) as i64, ((c >> 1) & 1) as i64, ((c >> 2) & 1) as i64];
                 let g = [bi[0] + o[0], bi[1] + o[1], bi[2] + o[2]];
-                let w = (if o[0] == 1 { frac[0] } else { 1.0 - frac[0] }) * (if o[1] == 1 { frac[1] } else { 1.0 - frac[1] }) * (if o[2] == 1 { frac[2] } else { 1.0 - frac[2] });
+                let w = (if o[0] == 1 { frac[0] } else { 1.0 - frac[0] })
+                    * (if o[1] == 1 { frac[1] } else { 1.0 - frac[1] })
+                    * (if o[2] == 1 { frac[2] } else { 1.0 - frac[2] });
                 let cell = if dense {
                     let r = res as i64 + 1;
                     (g[0].clamp(0, r - 1) + r * (g[1].clamp(0, r - 1) + r * g[2].clamp(0, r - 1))) as usize
                 } else {
-                    ((g[0] as u32).wrapping_mul(PRIMES[0]) ^ (g[1] as u32).wrapping_mul(PRIMES[1]) ^ (g[2] as u32).wrapping_mul(PRIMES[2])) as usize % self.table
+                    ((g[0] as u32).wrapping_mul(PRIMES[0]) ^ (g[1] as u32).wrapping_mul(PRIMES[1]) ^ (g[2] as u32).wrapping_mul(PRIMES[2]))
+                        as usize
+                        % self.table
                 };
                 let at = level_off + cell * f;
                 for k in 0..f {
@@ -263,7 +267,14 @@ pub struct Scratch {
 impl Scratch {
     pub fn new(l: &Layout) -> Self {
         let h = l.cfg.hidden;
-        Self { d_h1: vec![0.0; h], d_dens: vec![0.0; 1 + l.cfg.geo_features], d_enc: vec![0.0; l.enc_dim], d_cin: vec![0.0; SH_COEFFS + l.cfg.geo_features], d_c1: vec![0.0; h], d_c2: vec![0.0; h] }
+        Self {
+            d_h1: vec![0.0; h],
+            d_dens: vec![0.0; 1 + l.cfg.geo_features],
+            d_enc: vec![0.0; l.enc_dim],
+            d_cin: vec![0.0; SH_COEFFS + l.cfg.geo_features],
+            d_c1: vec![0.0; h],
+            d_c2: vec![0.0; h],
+        }
     }
 }
 
@@ -341,7 +352,8 @@ impl Layout {
 
     /// Multiply-adds of one sample's forward pass (for throughput figures).
     pub fn forward_macs(&self) -> usize {
-        [self.d1, self.d2, self.c1, self.c2, self.c3].iter().map(|d| d.inputs * d.outputs).sum::<usize>() + self.cfg.levels * 8 * self.cfg.features
+        [self.d1, self.d2, self.c1, self.c2, self.c3].iter().map(|d| d.inputs * d.outputs).sum::<usize>()
+            + self.cfg.levels * 8 * self.cfg.features
     }
 }
 

@@ -125,8 +125,8 @@ pub fn composite(sigmas: &[f32], colors: &[[f32; 3]], deltas: &[f32], bg: [f32; 
     for i in 0..sigmas.len() {
         let alpha = 1.0 - (-sigmas[i] * deltas[i]).exp();
         let w = t * alpha;
-        for k in 0..3 {
-            c.color[k] += w * colors[i][k];
+        for (acc, v) in c.color.iter_mut().zip(colors[i]) {
+            *acc += w * v;
         }
         t *= 1.0 - alpha;
         c.weights.push(w);
@@ -134,15 +134,22 @@ pub fn composite(sigmas: &[f32], colors: &[[f32; 3]], deltas: &[f32], bg: [f32; 
     }
     c.t_end = t;
     c.opacity = 1.0 - t;
-    for k in 0..3 {
-        c.color[k] += t * bg[k];
+    for (acc, b) in c.color.iter_mut().zip(bg) {
+        *acc += t * b;
     }
     c
 }
 
 /// dL/dσ_i and dL/dc_i from dL/dC: ∂C/∂c_i = w_i and
 /// ∂C/∂σ_i = δ_i (T_{i+1} c_i − (C − Σ_{k≤i} w_k c_k)), where C includes the background.
-pub fn composite_backward(c: &Composite, colors: &[[f32; 3]], deltas: &[f32], d_color: [f32; 3], d_sigma: &mut Vec<f32>, d_colors: &mut Vec<[f32; 3]>) {
+pub fn composite_backward(
+    c: &Composite,
+    colors: &[[f32; 3]],
+    deltas: &[f32],
+    d_color: [f32; 3],
+    d_sigma: &mut Vec<f32>,
+    d_colors: &mut Vec<[f32; 3]>,
+) {
     d_sigma.clear();
     d_colors.clear();
     let mut prefix = [0.0f32; 3];

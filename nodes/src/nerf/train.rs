@@ -51,7 +51,12 @@ impl Default for TrainConfig {
 
 impl TrainConfig {
     pub fn march(&self) -> MarchConfig {
-        MarchConfig { near: self.near, far: self.far, step: 2.0 * 3f32.sqrt() / self.samples_per_diagonal as f32, max_samples: self.max_samples }
+        MarchConfig {
+            near: self.near,
+            far: self.far,
+            step: 2.0 * 3f32.sqrt() / self.samples_per_diagonal as f32,
+            max_samples: self.max_samples,
+        }
     }
 }
 
@@ -131,9 +136,22 @@ const CHUNKS: usize = 4;
 
 /// Trains from scratch. `on_step` sees every step's statistics and returns `false` to stop
 /// (cancellation); training also stops at the target PSNR.
-pub fn train(views: &[View], transform: FieldTransform, field_cfg: &FieldConfig, cfg: &TrainConfig, mut on_step: impl FnMut(&StepStats) -> bool) -> (Field, Vec<StepStats>) {
+pub fn train(
+    views: &[View],
+    transform: FieldTransform,
+    field_cfg: &FieldConfig,
+    cfg: &TrainConfig,
+    mut on_step: impl FnMut(&StepStats) -> bool,
+) -> (Field, Vec<StepStats>) {
     let layout = Layout::new(field_cfg);
-    let mut field = Field { config: field_cfg.clone(), params: layout.init(cfg.seed), layout, occupancy: Occupancy::full(cfg.occupancy_res), transform, march: cfg.march() };
+    let mut field = Field {
+        config: field_cfg.clone(),
+        params: layout.init(cfg.seed),
+        layout,
+        occupancy: Occupancy::full(cfg.occupancy_res),
+        transform,
+        march: cfg.march(),
+    };
     let n = field.layout.total;
     let (mut m, mut v) = (vec![0.0f32; n], vec![0.0f32; n]);
     let mut chunk_grads: Vec<Vec<f32>> = (0..CHUNKS).map(|_| vec![0.0f32; n]).collect();
@@ -193,7 +211,11 @@ pub fn train(views: &[View], transform: FieldTransform, field_cfg: &FieldConfig,
                     nsamples += samples.len();
                     let comp = composite(&sig, &col, &del, bg);
                     let px = view.rgba[k];
-                    let target = [px[0] * px[3] + bg[0] * (1.0 - px[3]), px[1] * px[3] + bg[1] * (1.0 - px[3]), px[2] * px[3] + bg[2] * (1.0 - px[3])];
+                    let target = [
+                        px[0] * px[3] + bg[0] * (1.0 - px[3]),
+                        px[1] * px[3] + bg[1] * (1.0 - px[3]),
+                        px[2] * px[3] + bg[2] * (1.0 - px[3]),
+                    ];
                     let scale = 2.0 / (3.0 * batch.len() as f32);
                     let mut d_color = [0.0f32; 3];
                     for c in 0..3 {
@@ -226,21 +248,33 @@ pub fn train(views: &[View], transform: FieldTransform, field_cfg: &FieldConfig,
                 *gv = s;
             }
         });
-        field.params.par_chunks_mut(1 << 14).zip(m.par_chunks_mut(1 << 14)).zip(v.par_chunks_mut(1 << 14)).zip(grad.par_chunks(1 << 14)).for_each(|(((p, m), v), g)| {
-            for i in 0..p.len() {
-                if g[i] == 0.0 && m[i] == 0.0 {
-                    continue;
+        field
+            .params
+            .par_chunks_mut(1 << 14)
+            .zip(m.par_chunks_mut(1 << 14))
+            .zip(v.par_chunks_mut(1 << 14))
+            .zip(grad.par_chunks(1 << 14))
+            .for_each(|(((p, m), v), g)| {
+                for i in 0..p.len() {
+                    if g[i] == 0.0 && m[i] == 0.0 {
+                        continue;
+                    }
+                    m[i] = b1 * m[i] + (1.0 - b1) * g[i];
+                    v[i] = b2 * v[i] + (1.0 - b2) * g[i] * g[i];
+                    p[i] -= lr * (m[i] / c1) / ((v[i] / c2).sqrt() + eps);
                 }
-                m[i] = b1 * m[i] + (1.0 - b1) * g[i];
-                v[i] = b2 * v[i] + (1.0 - b2) * g[i] * g[i];
-                p[i] -= lr * (m[i] / c1) / ((v[i] / c2).sqrt() + eps);
-            }
-        });
+            });
         if step + 1 >= cfg.occupancy_warmup && (step + 1) % cfg.occupancy_every == 0 {
             let march = field.march;
             field.occupancy.update(&field.layout, &field.params, cfg.seed ^ step as u64, march.step, 0.95, 0.01);
         }
-        let stats = StepStats { step, loss, psnr: -10.0 * loss.max(1e-10).log10(), samples: nsamples, occupied: field.occupancy.fraction_occupied() };
+        let stats = StepStats {
+            step,
+            loss,
+            psnr: -10.0 * loss.max(1e-10).log10(),
+            samples: nsamples,
+            occupied: field.occupancy.fraction_occupied(),
+        };
         history.push(stats);
         if !on_step(&stats) {
             break;
@@ -307,18 +341,57 @@ pub(crate) mod tests {
         let mut depths = Vec::new();
         for cam in obj.rig(&opts) {
             let r = synth_view(&obj, cam, 0);
-            let rgba = r.rgba.pixels().map(|p| [p.0[0] as f32 / 255.0, p.0[1] as f32 / 255.0, p.0[2] as f32 / 255.0, p.0[3] as f32 / 255.0]).collect();
+            let rgba = r
+                .rgba
+                .pixels()
+                .map(|p| [p.0[0] as f32 / 255.0, p.0[1] as f32 / 255.0, p.0[2] as f32 / 255.0, p.0[3] as f32 / 255.0])
+                .collect();
             views.push(View { camera: cam, rgba });
             depths.push(r.depth_z);
         }
         (views, depths, obj)
     }
 
+    /// Training on the CPU backend reaches a stated quality on held-out views of a synthetic
+    /// scene (a small budget: the benchmark trains the table at 30 views of 200x200).
+    #[test]
+    fn training_reaches_a_stated_psnr_and_depth_accuracy_on_held_out_views() {
+        let (mut views, mut depths, obj) = synthetic_views("mug.ron", 17, 48);
+        let held = views.remove(8);
+        let held_depth = depths.remove(8);
+        let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+        let cfg = TrainConfig { steps: 120, rays_per_step: 1024, samples_per_diagonal: 256, max_samples: 256, ..Default::default() };
+        let (field, history) = train(&views, t, &tiny_field(), &cfg, |_| true);
+        let score = crate::nerf::eval::score_view(&field, &held, &held_depth);
+        let (lo, hi) = obj.bounds();
+        let size = (hi - lo).length() as f32;
+        eprintln!(
+            "after {} steps: training PSNR {:.2}, held-out PSNR {:.2} dB, depth error {:.4} m ({:.2}% of size)",
+            history.len(),
+            history.last().map_or(0.0, |s| s.psnr),
+            score.psnr,
+            score.depth_median_abs_error,
+            score.depth_median_abs_error / size * 100.0
+        );
+        assert!(score.psnr > 20.0, "held-out PSNR {:.2} dB", score.psnr);
+        assert!(score.depth_median_abs_error < 0.05 * size, "depth error {} m", score.depth_median_abs_error);
+        assert!(score.depth_pixels > 100);
+    }
+
     #[test]
     fn a_fixed_seed_gives_the_same_field() {
         let (views, _, _) = synthetic_views("plastic_box.ron", 4, 16);
         let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
-        let cfg = TrainConfig { steps: 6, rays_per_step: 256, occupancy_warmup: 2, occupancy_every: 2, occupancy_res: 16, samples_per_diagonal: 64, max_samples: 64, ..Default::default() };
+        let cfg = TrainConfig {
+            steps: 6,
+            rays_per_step: 256,
+            occupancy_warmup: 2,
+            occupancy_every: 2,
+            occupancy_res: 16,
+            samples_per_diagonal: 64,
+            max_samples: 64,
+            ..Default::default()
+        };
         let (a, _) = train(&views, t, &tiny_field(), &cfg, |_| true);
         let (b, _) = train(&views, t, &tiny_field(), &cfg, |_| true);
         assert_eq!(a.params, b.params);

@@ -111,3 +111,53 @@ fn a_synthetic_scene_runs_through_the_rgbd_graph_and_exports_ply() {
     let r = d.cmd_with(&shipped(), &["graph", "run", &graph, "--set", &set]).expect_code(3);
     r.assert_stderr_has("frame 3 (images/frame_00003.png)");
 }
+
+#[test]
+fn the_nerf_path_trains_renders_depth_extracts_points_and_renders_images() {
+    let d = dir("nerf");
+    let desc = repo().join("graphs/scenes/plastic_box.ron").to_string_lossy().into_owned();
+    d.cmd_with(&shipped(), &["scene", "synth", &desc, "--out", "box", "--views", "8", "--size", "32"]).ok();
+    let graph = repo().join("graphs/nerf-points.ron").to_string_lossy().into_owned();
+    let scene = format!("scene={}", d.root.join("box").display());
+    let args = [
+        "graph",
+        "run",
+        &graph,
+        "--json",
+        "--set",
+        &scene,
+        "--set",
+        "steps=40",
+        "--set",
+        "rays=512",
+        "--set",
+        "levels=6",
+        "--set",
+        "log2_table=12",
+        "--set",
+        "max_res=128",
+        "--set",
+        "hidden=16",
+    ];
+    let r = d.cmd_with(&shipped(), &args).ok();
+    let s = r.summary();
+    assert!(s["notes"][0][1].as_str().expect("note").contains("trained on the cpu backend: 40 steps"), "{}", r.dump());
+    assert!(
+        r.events()
+            .iter()
+            .any(|e| e["event"] == "node_progress" && e["node"] == "nerf" && e["message"].as_str().is_some_and(|m| m.contains("PSNR")))
+    );
+    let field = s["outputs"]["field"][0].as_str().expect("field").to_string();
+    let points = s["outputs"]["points"][0].as_str().expect("points").to_string();
+    d.cmd_with(&shipped(), &["field", "render", &field, "--orbit", "30,20", "--size", "24", "--out", "orbit.png"]).ok();
+    let img = std::fs::read(d.root.join("orbit.png")).expect("png");
+    assert!(img.starts_with(b"\x89PNG"));
+    d.cmd_with(&shipped(), &["cache", "ply", &points, "p.ply"]).ok();
+    let ply = n2p_nodes::ply::PlyCloud::read(&std::fs::read(d.root.join("p.ply")).expect("ply")).expect("parses");
+    assert!(!ply.positions.is_empty());
+    // Same seed, same field: a second run is cached through, and --refresh reproduces the bytes.
+    let again = d.cmd_with(&shipped(), &[&args[..], &["--refresh", "nerf"]].concat()).ok();
+    assert_eq!(again.summary()["outputs"]["field"][0], s["outputs"]["field"][0], "the CPU backend is deterministic");
+    assert_eq!(again.nodes_with("node_cached"), ["depth", "points"], "identical field: early cutoff");
+    d.cmd_with(&shipped(), &["field", "render", &points, "--out", "x.png"]).expect_code(1).assert_stderr_has("radiance_field");
+}
