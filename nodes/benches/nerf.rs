@@ -39,9 +39,49 @@ fn measured_peak() -> f64 {
     (rayon::current_num_threads() * reps * n) as f64 * 2.0 / t.elapsed().as_secs_f64() / 1e9
 }
 
+/// Rays/s and samples/s of each backend on the same small configuration and rays.
+fn backend_comparison(views: &[View], transform: FieldTransform) {
+    let fc = FieldConfig { levels: 8, features: 2, log2_table: 14, base_res: 8, max_res: 256, hidden: 32, geo_features: 7 };
+    let cfg = TrainConfig {
+        steps: 8,
+        rays_per_step: 1024,
+        samples_per_diagonal: 128,
+        max_samples: 128,
+        occupancy_warmup: 1000,
+        ..Default::default()
+    };
+    let t = Instant::now();
+    let (_, h) = train(views, transform, &fc, &cfg, |_| true);
+    let cpu_s = t.elapsed().as_secs_f64();
+    let samples: usize = h.iter().map(|s| s.samples).sum();
+    println!("backend comparison (8 steps of 1024 rays, 8-level field, 32-wide MLPs):");
+    println!("  cpu: {:.0} rays/s, {:.0} samples/s", (8 * 1024) as f64 / cpu_s, samples as f64 / cpu_s);
+    match n2p_gpu::Gpu::new(true) {
+        Ok(g) => {
+            let t = Instant::now();
+            match n2p_nodes::nerf::gpu::train_gpu(&g, views, transform, &fc, &cfg, |_| true) {
+                Ok((_, h)) => {
+                    let s = t.elapsed().as_secs_f64();
+                    let samples: usize = h.iter().map(|x| x.samples).sum();
+                    println!(
+                        "  gpu on {} ({:?}): {:.0} rays/s, {:.0} samples/s ({:.2}x the CPU backend)",
+                        g.info.name,
+                        g.info.device_type,
+                        (8 * 1024) as f64 / s,
+                        samples as f64 / s,
+                        cpu_s / s
+                    );
+                }
+                Err(e) => println!("  gpu: training failed: {e}"),
+            }
+        }
+        Err(e) => println!("  gpu: not available ({e})"),
+    }
+}
+
 fn main() {
     let budget: f64 = std::env::var("N2P_NERF_BUDGET_S").ok().and_then(|v| v.parse().ok()).unwrap_or(150.0);
-    println!("n2p NeRF benchmarks, CPU backend ({} threads; no wgpu backend in this build)", rayon::current_num_threads());
+    println!("n2p NeRF benchmarks ({} CPU threads)", rayon::current_num_threads());
     let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs/scenes/table.ron");
     let obj = Object::load(&path).expect("table");
     let opts = SynthOptions { views: 30, width: 200, height: 200, ..Default::default() };
@@ -55,6 +95,7 @@ fn main() {
         if i % 10 == 5 { held.push((v, r.depth_z)) } else { train_views.push(v) }
     }
     let transform = FieldTransform::from_poses(&train_views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+    backend_comparison(&train_views, transform);
     let field_cfg = FieldConfig { levels: 12, features: 2, log2_table: 17, base_res: 16, max_res: 1024, hidden: 32, geo_features: 7 };
     let cfg = TrainConfig {
         steps: 1_000_000,

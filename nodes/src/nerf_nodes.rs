@@ -59,7 +59,7 @@ impl NerfTrain {
         let d = FieldConfig::default();
         let t = TrainConfig::default();
         let schema = NodeSchema::new("nerf_train", 1, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds, Adam) on a scene's views.")
-            .param("backend", ParamType::Choice { options: vec!["auto".into(), "cpu".into()] }, Some(Value::Str("auto".into())), "`auto`: a GPU backend where one exists, else the CPU backend (this build has the CPU backend only)")
+            .param("backend", ParamType::Choice { options: vec!["auto".into(), "cpu".into(), "gpu".into()] }, Some(Value::Str("auto".into())), "`auto`: wgpu on a hardware GPU adapter if there is one, else the CPU backend; `gpu`: wgpu on any adapter, software ones (lavapipe) included; `cpu`: the CPU backend")
             .param("steps", ParamType::int_at_least(1), int(t.steps as i64), "training iterations (the reference: 20 000)")
             .param("rays_per_step", ParamType::int_at_least(1), int(t.rays_per_step as i64), "rays per iteration")
             .param("lr", ParamType::Float { min: Some(0.0), max: None }, float(t.lr as f64), "Adam learning rate")
@@ -76,7 +76,10 @@ impl NerfTrain {
             .param("hidden", ParamType::int_at_least(4), int(d.hidden as i64), "MLP width")
             .param("occupancy_res", ParamType::int_at_least(8), int(t.occupancy_res as i64), "occupancy grid resolution")
             .input("scene", ArtifactType::SCENE, "posed views with masks")
-            .output("field", ArtifactType::RADIANCE_FIELD, "weights, encoding, occupancy grid, the world-to-field transform, training cameras");
+            .output("field", ArtifactType::RADIANCE_FIELD, "weights, encoding, occupancy grid, the world-to-field transform, training cameras")
+            // GPU gradient sums use atomics, so a GPU-trained field is not bit-reproducible; the
+            // first result is kept. (The CPU backend is deterministic for a seed.)
+            .determinism(n2p_engine::Determinism::Recorded);
         Self { schema }
     }
 }
@@ -124,20 +127,37 @@ impl NodeKind for NerfTrain {
         };
         let steps = cfg.steps as u64;
         let mut cancelled = false;
-        let (field, history) = train(&views, scene.header.transform, &field_cfg, &cfg, |s| {
+        let on_step = |s: &crate::nerf::train::StepStats| {
             if ctx.check_cancelled().is_err() {
                 cancelled = true;
                 return false;
             }
             ctx.progress(s.step as u64 + 1, steps, &format!("loss {:.5} PSNR {:.2} dB", s.loss, s.psnr));
             true
-        });
+        };
+        let choice = ctx.str_param("backend")?;
+        let gpu = match choice {
+            "cpu" => None,
+            "gpu" => Some(n2p_gpu::Gpu::new(true).map_err(|e| NodeError::failed_with_help(e.to_string(), "use backend `cpu` or `auto`"))?),
+            _ => n2p_gpu::Gpu::new(false).ok(),
+        };
+        let (field, history, backend) = match &gpu {
+            Some(g) => {
+                let (f, h) = crate::nerf::gpu::train_gpu(g, &views, scene.header.transform, &field_cfg, &cfg, on_step)
+                    .map_err(|e| NodeError::failed(format!("GPU training on `{}`: {e}", g.info.name)))?;
+                (f, h, format!("gpu ({})", g.info.name))
+            }
+            None => {
+                let (f, h) = train(&views, scene.header.transform, &field_cfg, &cfg, on_step);
+                (f, h, "cpu".to_string())
+            }
+        };
         if cancelled {
             return Err(NodeError::Cancelled);
         }
         let last = history.last().map_or(0.0, |s| s.psnr);
-        ctx.note(format!("trained on the cpu backend: {} steps, final training PSNR {last:.2} dB", history.len()));
-        let bytes = artifact::to_bytes(&field, "cpu", history.len(), last, scene.cameras())?;
+        ctx.note(format!("trained on the {backend} backend: {} steps, final training PSNR {last:.2} dB", history.len()));
+        let bytes = artifact::to_bytes(&field, &backend, history.len(), last, scene.cameras())?;
         Ok(Outputs::from([("field".to_string(), bytes)]))
     }
 }

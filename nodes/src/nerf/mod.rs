@@ -4,6 +4,10 @@
 
 pub mod artifact;
 pub mod eval;
+pub mod gpu;
 pub mod net;
 pub mod render;
 pub mod train;
+
+#[cfg(test)]
+mod gpu_tests;

@@ -350,6 +350,25 @@ impl Layout {
         self.encode_backward(&c.grid, &s.d_enc, g);
     }
 
+    /// The same layout, described for the GPU kernels.
+    pub fn gpu_desc(&self) -> n2p_gpu::NetDesc {
+        n2p_gpu::NetDesc {
+            levels: self.cfg.levels as u32,
+            features: self.cfg.features as u32,
+            table: self.table as u32,
+            level_res: self.level_res.clone(),
+            hidden: self.cfg.hidden as u32,
+            geo: self.cfg.geo_features as u32,
+            enc_dim: self.enc_dim as u32,
+            d1: self.d1.offset as u32,
+            d2: self.d2.offset as u32,
+            c1: self.c1.offset as u32,
+            c2: self.c2.offset as u32,
+            c3: self.c3.offset as u32,
+            total: self.total as u32,
+        }
+    }
+
     /// Multiply-adds of one sample's forward pass (for throughput figures).
     pub fn forward_macs(&self) -> usize {
         [self.d1, self.d2, self.c1, self.c2, self.c3].iter().map(|d| d.inputs * d.outputs).sum::<usize>()

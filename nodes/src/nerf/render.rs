@@ -33,24 +33,31 @@ impl Occupancy {
         self.cell(u).is_some_and(|c| self.occupied[c])
     }
 
+    /// One random point inside every cell, in [0, 1]^3 (the same for every backend).
+    pub fn sample_points(&self, rng_seed: u64) -> Vec<[f32; 3]> {
+        let res = self.res;
+        (0..res * res * res)
+            .map(|i| {
+                let mut rng = Rng::new(rng_seed ^ (i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D));
+                let (x, y, z) = (i % res, (i / res) % res, i / (res * res));
+                [(x as f32 + rng.f32()) / res as f32, (y as f32 + rng.f32()) / res as f32, (z as f32 + rng.f32()) / res as f32]
+            })
+            .collect()
+    }
+
     /// Re-estimates every cell's density at a random point inside it (decayed maximum, as
     /// Instant-NGP), and marks cells whose opacity over one marching step exceeds `threshold`.
     pub fn update(&mut self, layout: &Layout, params: &[f32], rng_seed: u64, step: f32, decay: f32, threshold: f32) {
         use rayon::prelude::*;
-        let res = self.res;
-        let fresh: Vec<f32> = (0..res * res * res)
-            .into_par_iter()
-            .map_init(
-                || SampleCache::new(layout),
-                |cache, i| {
-                    let mut rng = Rng::new(rng_seed ^ (i as u64).wrapping_mul(0x2545_F491_4F6C_DD1D));
-                    let (x, y, z) = (i % res, (i / res) % res, i / (res * res));
-                    let u = [(x as f32 + rng.f32()) / res as f32, (y as f32 + rng.f32()) / res as f32, (z as f32 + rng.f32()) / res as f32];
-                    layout.density(params, u, cache)
-                },
-            )
-            .collect();
-        for (i, f) in fresh.into_iter().enumerate() {
+        let points = self.sample_points(rng_seed);
+        let fresh: Vec<f32> =
+            points.par_iter().map_init(|| SampleCache::new(layout), |cache, u| layout.density(params, *u, cache)).collect();
+        self.apply(&fresh, step, decay, threshold);
+    }
+
+    /// Folds fresh per-cell densities (at [`Occupancy::sample_points`]) into the grid.
+    pub fn apply(&mut self, fresh: &[f32], step: f32, decay: f32, threshold: f32) {
+        for (i, &f) in fresh.iter().enumerate() {
             let old = if self.density[i] == f32::MAX { 0.0 } else { self.density[i] * decay };
             self.density[i] = old.max(f);
             self.occupied[i] = 1.0 - (-self.density[i] * step).exp() > threshold;

@@ -134,6 +134,28 @@ pub struct StepStats {
 
 const CHUNKS: usize = 4;
 
+/// A step's rays: (view, pixel, background colour), from the step's own generator, so every
+/// backend trains on the same rays.
+pub fn make_batch(step: usize, cfg: &TrainConfig, pixels: &[usize], total_pixels: usize) -> Vec<(usize, usize, [f32; 3])> {
+    let mut rng = Rng::new(cfg.seed ^ (step as u64 + 1).wrapping_mul(0x9E37_79B9));
+    (0..cfg.rays_per_step)
+        .map(|_| {
+            let mut k = (rng.u64() % total_pixels as u64) as usize;
+            let mut vi = 0;
+            while k >= pixels[vi] {
+                k -= pixels[vi];
+                vi += 1;
+            }
+            (vi, k, [rng.f32(), rng.f32(), rng.f32()])
+        })
+        .collect()
+}
+
+/// The training target of a pixel: its colour composited over the ray's background.
+pub fn target(px: [f32; 4], bg: [f32; 3]) -> [f32; 3] {
+    [px[0] * px[3] + bg[0] * (1.0 - px[3]), px[1] * px[3] + bg[1] * (1.0 - px[3]), px[2] * px[3] + bg[2] * (1.0 - px[3])]
+}
+
 /// Trains from scratch. `on_step` sees every step's statistics and returns `false` to stop
 /// (cancellation); training also stops at the target PSNR.
 pub fn train(
@@ -161,19 +183,7 @@ pub fn train(
     let mut history = Vec::new();
     let (b1, b2, eps) = (0.9f32, 0.99f32, 1e-15f32);
     for step in 0..cfg.steps {
-        // The batch: (view, pixel, background), drawn from the step's own generator.
-        let mut rng = Rng::new(cfg.seed ^ (step as u64 + 1).wrapping_mul(0x9E37_79B9));
-        let batch: Vec<(usize, usize, [f32; 3])> = (0..cfg.rays_per_step)
-            .map(|_| {
-                let mut k = (rng.u64() % total_pixels as u64) as usize;
-                let mut vi = 0;
-                while k >= pixels[vi] {
-                    k -= pixels[vi];
-                    vi += 1;
-                }
-                (vi, k, [rng.f32(), rng.f32(), rng.f32()])
-            })
-            .collect();
+        let batch = make_batch(step, cfg, &pixels, total_pixels);
         let per = batch.len().div_ceil(CHUNKS);
         let f = &field;
         let results: Vec<(f64, usize)> = chunk_grads

@@ -161,3 +161,37 @@ fn the_nerf_path_trains_renders_depth_extracts_points_and_renders_images() {
     assert_eq!(again.nodes_with("node_cached"), ["depth", "points"], "identical field: early cutoff");
     d.cmd_with(&shipped(), &["field", "render", &points, "--out", "x.png"]).expect_code(1).assert_stderr_has("radiance_field");
 }
+
+#[test]
+fn the_nerf_path_runs_on_the_wgpu_backend_too() {
+    let d = dir("nerfgpu");
+    let desc = repo().join("graphs/scenes/plastic_box.ron").to_string_lossy().into_owned();
+    d.cmd_with(&shipped(), &["scene", "synth", &desc, "--out", "box", "--views", "6", "--size", "24"]).ok();
+    let graph = repo().join("graphs/nerf-points.ron").to_string_lossy().into_owned();
+    let scene = format!("scene={}", d.root.join("box").display());
+    let args = [
+        "graph",
+        "run",
+        &graph,
+        "--json",
+        "--set",
+        &scene,
+        "--set",
+        "backend=gpu",
+        "--set",
+        "steps=6",
+        "--set",
+        "rays=128",
+        "--set",
+        "levels=4",
+        "--set",
+        "log2_table=10",
+        "--set",
+        "max_res=64",
+        "--set",
+        "hidden=16",
+    ];
+    let r = d.cmd_with(&shipped(), &args).env("XDG_RUNTIME_DIR", "/tmp").ok();
+    let note = r.summary()["notes"][0][1].as_str().expect("note").to_string();
+    assert!(note.contains("trained on the gpu (") && note.contains("6 steps"), "{note}");
+}
