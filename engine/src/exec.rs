@@ -529,9 +529,15 @@ fn run_job(
         return JobResult::Failed { node: i, error: NodeError::failed(format!("unknown node kind `{}`", node.kind)) };
     };
     let schema = kind.schema();
-    let _lock = match store.lock_key(&job.key) {
-        Ok(l) => l,
-        Err(error) => return JobResult::Store { node: i, error },
+    // Serialise cacheable work across processes; volatile nodes always run, and their keys leave
+    // out paths (so every foreach item's loader shares one), so they take no lock.
+    let _lock = if schema.determinism == Determinism::Volatile {
+        None
+    } else {
+        match store.lock_key(&job.key) {
+            Ok(l) => Some(l),
+            Err(error) => return JobResult::Store { node: i, error },
+        }
     };
     if job.recheck {
         match store.get_action(&job.key) {
