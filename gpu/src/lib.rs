@@ -372,6 +372,32 @@ impl<'g> GpuField<'g> {
         Ok(losses.iter().sum::<f32>() / r.max(1) as f32)
     }
 
+    /// The batch's mean loss and its parameter gradients (forward, composite, backward; no
+    /// update). Leaves the device's gradient buffer zeroed.
+    pub fn loss_and_gradients(&self, batch: &Batch<'_>) -> Result<(f32, Vec<f32>), GpuError> {
+        let (n, r) = (batch.pos_dt.len(), batch.spans.len());
+        self.write_cfg(n as u32, r as u32, 0.0, 1.0);
+        let p = self.buffer("pos", batch.pos_dt, 1, 16);
+        let d = self.buffer("dirs", batch.dirs, 1, 16);
+        let out = self.buffer::<[f32; 4]>("out", &[], n, 16);
+        let gs = self.buffer::<[f32; 4]>("grad_s", &[], n, 16);
+        let spans = self.buffer("spans", batch.spans, 1, 8);
+        let bg = self.buffer("bg", batch.backgrounds, 1, 16);
+        let target = self.buffer("target", batch.targets, 1, 16);
+        let loss = self.buffer::<f32>("loss", &[], r, 4);
+        let gpu = self.gpu;
+        self.run(
+            &[(&gpu.forward, n as u32, 64), (&gpu.composite, r as u32, 64), (&gpu.backward, n as u32, 64)],
+            [Some(&p), Some(&d), Some(&out), Some(&gs), Some(&spans), Some(&bg), Some(&target), Some(&loss)],
+        );
+        let losses: Vec<f32> = self.read(&loss, r)?;
+        let bits: Vec<u32> = self.read(&self.grads, self.desc.total as usize)?;
+        let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("clear") });
+        enc.clear_buffer(&self.grads, 0, None);
+        gpu.queue.submit([enc.finish()]);
+        Ok((losses.iter().sum::<f32>() / r.max(1) as f32, bits.into_iter().map(f32::from_bits).collect()))
+    }
+
     pub fn params(&self) -> Result<Vec<f32>, GpuError> {
         self.read(&self.params, self.desc.total as usize)
     }

@@ -209,3 +209,51 @@ fn a_short_gpu_training_run_lowers_the_loss() {
     let last = history.last().map_or(first, |s| s.loss);
     assert!(last < first, "loss {first} -> {last}");
 }
+
+/// Finite differences of the GPU's batch loss (network, compositing, MSE) against its backward
+/// kernels: checks the volume-rendering backward pass on the device end to end.
+#[test]
+fn gpu_rendering_backward_matches_finite_differences_of_the_loss() {
+    let g = gpu();
+    let (views, _, _) = synthetic_views("mug.ron", 3, 10);
+    let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+    let fc = small();
+    let cfg =
+        TrainConfig { steps: 1, rays_per_step: 48, samples_per_diagonal: 32, max_samples: 32, occupancy_res: 8, ..Default::default() };
+    let layout = Layout::new(&fc);
+    let mut params = params_with_visible_tables(&layout, 21);
+    // A density bias that makes rays partly opaque, so compositing gradients are not trivial.
+    params[layout.d2.offset + layout.d2.inputs * layout.d2.outputs] = 1.5;
+    let field = Field {
+        config: fc,
+        params: params.clone(),
+        layout: layout.clone(),
+        occupancy: Occupancy::full(8),
+        transform: t,
+        march: cfg.march(),
+    };
+    let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
+    let batch = make_batch(0, &cfg, &pixels, pixels.iter().sum());
+    let flat = flatten(&field, &views, &batch);
+    let dev = GpuField::new(&g, layout.gpu_desc(), &params).expect("field");
+    let (_, grads) = dev.loss_and_gradients(&flat.as_batch()).expect("gradients");
+    let loss_at = |q: &[f32]| -> f64 {
+        dev.set_params(q);
+        dev.loss_and_gradients(&flat.as_batch()).expect("loss").0 as f64
+    };
+    let mut order: Vec<usize> = (0..layout.total).collect();
+    order.sort_by(|a, b| grads[*b].abs().total_cmp(&grads[*a].abs()));
+    let mut checked = 0;
+    for &i in order.iter().take(12) {
+        let h = 2e-3f32;
+        let mut q = params.clone();
+        q[i] += h;
+        let up = loss_at(&q);
+        q[i] -= 2.0 * h;
+        let down = loss_at(&q);
+        let fd = ((up - down) / (2.0 * h as f64)) as f32;
+        assert!((fd - grads[i]).abs() < 1e-4 + 0.05 * grads[i].abs(), "param {i}: backward {} vs finite difference {fd}", grads[i]);
+        checked += 1;
+    }
+    assert_eq!(checked, 12);
+}
