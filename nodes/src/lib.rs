@@ -12,6 +12,7 @@ pub mod nerf;
 mod nerf_nodes;
 pub mod ply;
 mod propose;
+pub mod regress;
 pub mod scene;
 pub mod synth;
 
@@ -46,5 +47,7 @@ pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
     r.register(Arc::new(ProposeMaterials::new()))?;
     r.register(Arc::new(ProposeThickness::new()))?;
     r.register(Arc::new(RenderDepth::new()))?;
+    r.register(Arc::new(regress::Regress::new()))?;
+    r.register(Arc::new(regress::Integrate::new()))?;
     Ok(())
 }
