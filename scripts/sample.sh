@@ -4,7 +4,7 @@
 # metrics graph here when its nodes land; until then this runs the pipeline that exists.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+source scripts/setup.sh
 cargo build --locked --bin n2p
 if [ -f graphs/mass.ron ]; then
   exec ./target/debug/n2p graph run graphs/mass.ron "$@"

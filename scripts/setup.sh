@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Installs what n2p needs to build and test, idempotently: a Rust toolchain (checked), and a
-# Vulkan driver for the wgpu backend's tests (Mesa's software lavapipe where no GPU driver is
-# installed). Later stages add the ONNX Runtime library and the wasm32-wasip2 target here.
+# Installs what n2p needs to build and test, idempotently: a Rust toolchain (checked), a Vulkan
+# driver for the wgpu backend's tests (Mesa's software lavapipe where no GPU driver is installed),
+# and OpenCLIP's BPE vocabulary (exported as N2P_CLIP_VOCAB; source this script to keep it).
 set -euo pipefail
 if ! command -v cargo >/dev/null 2>&1; then
   echo "n2p needs a Rust toolchain (rustup, https://rustup.rs) with cargo on PATH" >&2
@@ -22,3 +22,18 @@ if [ ${#need[@]} -gt 0 ]; then
 fi
 # The Vulkan loader warns without a runtime directory; give it one.
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
+# OpenCLIP's BPE vocabulary, from the PyPI open_clip_torch wheel (no torch needed to unpack it).
+assets="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/target/n2p-assets"
+vocab="$assets/bpe_simple_vocab_16e6.txt.gz"
+if [ ! -s "$vocab" ]; then
+  mkdir -p "$assets/wheels"
+  python3 -m pip download -q --no-deps --disable-pip-version-check open_clip_torch -d "$assets/wheels" >/dev/null
+  python3 - "$assets/wheels" "$vocab" <<'PY'
+import glob, sys, zipfile
+wheel = sorted(glob.glob(sys.argv[1] + "/open_clip_torch-*.whl"))[-1]
+with zipfile.ZipFile(wheel) as z:
+    data = z.read("open_clip/bpe_simple_vocab_16e6.txt.gz")
+open(sys.argv[2], "wb").write(data)
+PY
+fi
+export N2P_CLIP_VOCAB="$vocab"

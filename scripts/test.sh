@@ -3,7 +3,8 @@
 # every shipped graph with the shipped binary.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+# setup.sh exports what the tests need (N2P_CLIP_VOCAB), so it is sourced.
+source scripts/setup.sh
 export CARGO_INCREMENTAL=0
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 cargo build --workspace --locked

@@ -2,6 +2,7 @@
 //! [`builtin_registry`]; artifact formats shared between kinds live in [`artifacts`].
 
 pub mod artifacts;
+pub mod clip;
 mod depth_points;
 mod evaluate;
 pub mod geometry;
