@@ -663,17 +663,9 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
             Ok(exit::OK)
         }
         CacheCommand::Ply { digest, out } => {
-            let d: Digest = match digest.parse() {
-                Ok(d) => d,
-                Err(e) => {
-                    output::eprint_line(&format!("error: {e}"));
-                    return Ok(exit::GRAPH_ERROR);
-                }
-            };
-            let store = open_store(cache, LockMode::Shared)?;
-            let Some(bytes) = store.get_blob(&d)? else {
-                output::eprint_line(&format!("error: no artifact {d} in the cache at {}", store.location()));
-                return Ok(exit::ERROR);
+            let (d, bytes) = match load_blob(cache, &digest)? {
+                Ok(b) => b,
+                Err(code) => return Ok(code),
             };
             let art = n2p_engine::registry::Artifact { ty: n2p_engine::ArtifactType::POINT_CLOUD, digest: d, bytes: bytes.into() };
             let (cloud, space) = match n2p_nodes::artifacts::point_cloud_from_artifact(&art) {
@@ -693,42 +685,41 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
             Ok(exit::OK)
         }
         CacheCommand::Cat { digest } => {
-            let d: Digest = match digest.parse() {
-                Ok(d) => d,
-                Err(e) => {
-                    output::eprint_line(&format!("error: {e}"));
-                    return Ok(exit::GRAPH_ERROR);
-                }
+            let (_, bytes) = match load_blob(cache, &digest)? {
+                Ok(b) => b,
+                Err(code) => return Ok(code),
             };
-            let store = open_store(cache, LockMode::Shared)?;
-            match store.get_blob(&d)? {
-                Some(bytes) => {
-                    use std::io::Write;
-                    std::io::stdout().write_all(&bytes)?;
-                    Ok(exit::OK)
-                }
-                None => {
-                    output::eprint_line(&format!("error: no artifact {d} in the cache at {}", store.location()));
-                    Ok(exit::ERROR)
-                }
-            }
+            use std::io::Write;
+            std::io::stdout().write_all(&bytes)?;
+            Ok(exit::OK)
+        }
+    }
+}
+
+/// An artifact's bytes by digest, or the exit code after saying why there are none.
+fn load_blob(cache: Option<PathBuf>, digest: &str) -> Result<Result<(Digest, Vec<u8>), u8>> {
+    let d: Digest = match digest.parse() {
+        Ok(d) => d,
+        Err(e) => {
+            output::eprint_line(&format!("error: {e}"));
+            return Ok(Err(exit::GRAPH_ERROR));
+        }
+    };
+    let store = open_store(cache, LockMode::Shared)?;
+    match store.get_blob(&d)? {
+        Some(bytes) => Ok(Ok((d, bytes))),
+        None => {
+            output::eprint_line(&format!("error: no artifact {d} in the cache at {}", store.location()));
+            Ok(Err(exit::ERROR))
         }
     }
 }
 
 fn field_command(cmd: FieldCommand, cache: Option<PathBuf>) -> Result<u8> {
     let FieldCommand::Render { digest, view, orbit, size, out } = cmd;
-    let d: Digest = match digest.parse() {
-        Ok(d) => d,
-        Err(e) => {
-            output::eprint_line(&format!("error: {e}"));
-            return Ok(exit::GRAPH_ERROR);
-        }
-    };
-    let store = open_store(cache, LockMode::Shared)?;
-    let Some(bytes) = store.get_blob(&d)? else {
-        output::eprint_line(&format!("error: no artifact {d} in the cache at {}", store.location()));
-        return Ok(exit::ERROR);
+    let (d, bytes) = match load_blob(cache, &digest)? {
+        Ok(b) => b,
+        Err(code) => return Ok(code),
     };
     let (field, header) = match n2p_nodes::nerf::artifact::from_bytes(&bytes, &format!("artifact {}", d.short())) {
         Ok(f) => f,

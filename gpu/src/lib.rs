@@ -337,65 +337,56 @@ impl<'g> GpuField<'g> {
         let (p, d, gs) = (self.buffer("pos", pos, 1, 16), self.buffer("dirs", dirs, 1, 16), self.buffer("grad_s", d_out, 1, 16));
         self.run(&[(&self.gpu.backward, n as u32, 64)], [Some(&p), Some(&d), None, Some(&gs), None, None, None, None]);
         let bits: Vec<u32> = self.read(&self.grads, self.desc.total as usize)?;
-        let g = self.gpu;
-        let mut enc = g.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("clear") });
-        enc.clear_buffer(&self.grads, 0, None);
-        g.queue.submit([enc.finish()]);
+        self.clear_gradients();
         Ok(bits.into_iter().map(f32::from_bits).collect())
+    }
+
+    /// One training step on the device: forward, composite with loss, backward, Adam. Returns
+    /// the mean loss over the batch's rays.
+    /// Uploads a batch and runs forward, composite and backward (and Adam when `lr` is given);
+    /// returns the mean loss over the batch's rays.
+    fn batch_passes(&self, batch: &Batch<'_>, lr: Option<f32>) -> Result<f32, GpuError> {
+        let (n, r) = (batch.pos_dt.len(), batch.spans.len());
+        self.write_cfg(n as u32, r as u32, lr.unwrap_or(0.0), self.step.max(1) as f32);
+        let p = self.buffer("pos", batch.pos_dt, 1, 16);
+        let d = self.buffer("dirs", batch.dirs, 1, 16);
+        let out = self.buffer::<[f32; 4]>("out", &[], n, 16);
+        let gs = self.buffer::<[f32; 4]>("grad_s", &[], n, 16);
+        let spans = self.buffer("spans", batch.spans, 1, 8);
+        let bg = self.buffer("bg", batch.backgrounds, 1, 16);
+        let target = self.buffer("target", batch.targets, 1, 16);
+        let loss = self.buffer::<f32>("loss", &[], r, 4);
+        let gpu = self.gpu;
+        let mut passes = vec![(&gpu.forward, n as u32, 64), (&gpu.composite, r as u32, 64), (&gpu.backward, n as u32, 64)];
+        if lr.is_some() {
+            passes.push((&gpu.adam, self.desc.total, 256));
+        }
+        self.run(&passes, [Some(&p), Some(&d), Some(&out), Some(&gs), Some(&spans), Some(&bg), Some(&target), Some(&loss)]);
+        let losses: Vec<f32> = self.read(&loss, r)?;
+        Ok(losses.iter().sum::<f32>() / r.max(1) as f32)
     }
 
     /// One training step on the device: forward, composite with loss, backward, Adam. Returns
     /// the mean loss over the batch's rays.
     pub fn train_step(&mut self, batch: &Batch<'_>, lr: f32) -> Result<f32, GpuError> {
         self.step += 1;
-        let (n, r) = (batch.pos_dt.len(), batch.spans.len());
-        self.write_cfg(n as u32, r as u32, lr, self.step as f32);
-        let p = self.buffer("pos", batch.pos_dt, 1, 16);
-        let d = self.buffer("dirs", batch.dirs, 1, 16);
-        let out = self.buffer::<[f32; 4]>("out", &[], n, 16);
-        let gs = self.buffer::<[f32; 4]>("grad_s", &[], n, 16);
-        let spans = self.buffer("spans", batch.spans, 1, 8);
-        let bg = self.buffer("bg", batch.backgrounds, 1, 16);
-        let target = self.buffer("target", batch.targets, 1, 16);
-        let loss = self.buffer::<f32>("loss", &[], r, 4);
-        let gpu = self.gpu;
-        self.run(
-            &[
-                (&gpu.forward, n as u32, 64),
-                (&gpu.composite, r as u32, 64),
-                (&gpu.backward, n as u32, 64),
-                (&gpu.adam, self.desc.total, 256),
-            ],
-            [Some(&p), Some(&d), Some(&out), Some(&gs), Some(&spans), Some(&bg), Some(&target), Some(&loss)],
-        );
-        let losses: Vec<f32> = self.read(&loss, r)?;
-        Ok(losses.iter().sum::<f32>() / r.max(1) as f32)
+        self.batch_passes(batch, Some(lr))
     }
 
     /// The batch's mean loss and its parameter gradients (forward, composite, backward; no
     /// update). Leaves the device's gradient buffer zeroed.
     pub fn loss_and_gradients(&self, batch: &Batch<'_>) -> Result<(f32, Vec<f32>), GpuError> {
-        let (n, r) = (batch.pos_dt.len(), batch.spans.len());
-        self.write_cfg(n as u32, r as u32, 0.0, 1.0);
-        let p = self.buffer("pos", batch.pos_dt, 1, 16);
-        let d = self.buffer("dirs", batch.dirs, 1, 16);
-        let out = self.buffer::<[f32; 4]>("out", &[], n, 16);
-        let gs = self.buffer::<[f32; 4]>("grad_s", &[], n, 16);
-        let spans = self.buffer("spans", batch.spans, 1, 8);
-        let bg = self.buffer("bg", batch.backgrounds, 1, 16);
-        let target = self.buffer("target", batch.targets, 1, 16);
-        let loss = self.buffer::<f32>("loss", &[], r, 4);
-        let gpu = self.gpu;
-        self.run(
-            &[(&gpu.forward, n as u32, 64), (&gpu.composite, r as u32, 64), (&gpu.backward, n as u32, 64)],
-            [Some(&p), Some(&d), Some(&out), Some(&gs), Some(&spans), Some(&bg), Some(&target), Some(&loss)],
-        );
-        let losses: Vec<f32> = self.read(&loss, r)?;
+        let loss = self.batch_passes(batch, None)?;
         let bits: Vec<u32> = self.read(&self.grads, self.desc.total as usize)?;
-        let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("clear") });
+        self.clear_gradients();
+        Ok((loss, bits.into_iter().map(f32::from_bits).collect()))
+    }
+
+    fn clear_gradients(&self) {
+        let g = self.gpu;
+        let mut enc = g.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("clear") });
         enc.clear_buffer(&self.grads, 0, None);
-        gpu.queue.submit([enc.finish()]);
-        Ok((losses.iter().sum::<f32>() / r.max(1) as f32, bits.into_iter().map(f32::from_bits).collect()))
+        g.queue.submit([enc.finish()]);
     }
 
     pub fn params(&self) -> Result<Vec<f32>, GpuError> {
