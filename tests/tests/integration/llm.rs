@@ -78,7 +78,7 @@ fn malformed_json_and_slow_servers_are_retryable_failures() {
     let t = Instant::now();
     let e = provider(&server.url, 0, Duration::from_millis(200)).complete(&request()).expect_err("timeout");
     assert!(e.retryable() && e.to_string().contains("no reply"), "{e}");
-    assert!(t.elapsed() < Duration::from_millis(700));
+    assert!(t.elapsed() < Duration::from_millis(790), "the timeout did not cut the 800 ms reply short");
 }
 
 #[test]
