@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs what n2p needs to build and test, idempotently: a Rust toolchain (checked), a Vulkan
 # driver for the wgpu backend's tests (Mesa's software lavapipe where no GPU driver is installed),
-# and OpenCLIP's BPE vocabulary (exported as N2P_CLIP_VOCAB; source this script to keep it).
+# OpenCLIP's BPE vocabulary (exported as N2P_CLIP_VOCAB), ONNX Runtime from the PyPI wheel
+# (ORT_DYLIB_PATH), and a random-weight test CLIP (N2P_TEST_CLIP). Source this script to keep the
+# variables.
 set -euo pipefail
 if ! command -v cargo >/dev/null 2>&1; then
   echo "n2p needs a Rust toolchain (rustup, https://rustup.rs) with cargo on PATH" >&2
@@ -37,3 +39,20 @@ open(sys.argv[2], "wb").write(data)
 PY
 fi
 export N2P_CLIP_VOCAB="$vocab"
+# A Python environment with onnx, numpy and onnxruntime: the runtime library n2p loads
+# dynamically, and what scripts/make_clip_onnx.py and the benchmarks' reference loop need.
+venv="$assets/py"
+if ! "$venv/bin/python" -c "import onnx, numpy, onnxruntime" >/dev/null 2>&1; then
+  rm -rf "$venv"
+  python3 -m venv "$venv"
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check onnx==1.23.2 numpy==2.4.6 onnxruntime==1.32.0 >/dev/null
+fi
+ORT_DYLIB_PATH="$(ls "$venv"/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.1.* | head -n 1)"
+export ORT_DYLIB_PATH
+export N2P_PYTHON="$venv/bin/python"
+# The random-weight CLIP the tests load (CLIP's exact interface; ~7 MB, generated, never committed).
+tiny="$assets/models/clip-random-tiny"
+if [ ! -s "$tiny/model.json" ]; then
+  "$venv/bin/python" "$(dirname "${BASH_SOURCE[0]}")/make_clip_onnx.py" --config tiny --out "$tiny" >/dev/null
+fi
+export N2P_TEST_CLIP="$tiny"

@@ -3,6 +3,7 @@
 
 pub mod artifacts;
 pub mod clip;
+pub mod clip_nodes;
 mod depth_points;
 mod evaluate;
 pub mod geometry;
@@ -39,6 +40,9 @@ pub fn builtin_registry() -> Result<Registry, RegistryError> {
 /// Adds the built-in kinds to an existing registry (plugins and tests add their own).
 pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
     r.register(Arc::new(CaptionKind::new()))?;
+    r.register(Arc::new(clip_nodes::ClipModelNode::new()))?;
+    r.register(Arc::new(clip_nodes::ClipText::new()))?;
+    r.register(Arc::new(clip_nodes::FuseClip::new()))?;
     r.register(Arc::new(DepthExtract::new()))?;
     r.register(Arc::new(DepthPoints::new()))?;
     r.register(Arc::new(Evaluate::new()))?;

@@ -134,7 +134,7 @@ pub struct OpenAi {
     slots: Arc<Slots>,
 }
 
-fn install_crypto() {
+pub(crate) fn install_crypto() {
     static ONCE: OnceLock<()> = OnceLock::new();
     ONCE.get_or_init(|| {
         // Another part of the process may have installed one already; either is fine. ring, not
