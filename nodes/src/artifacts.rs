@@ -18,6 +18,9 @@ pub struct ScalarRange {
     /// Which object this is about (a scene name), when known.
     #[serde(default)]
     pub object: Option<String>,
+    /// How the value was found (for a mass, the method of the density field it integrates).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<String>,
 }
 
 impl ScalarRange {
@@ -351,6 +354,8 @@ struct PropertyFieldHeader {
     materials: Vec<crate::materials::Entry>,
     count: usize,
     space: Space,
+    #[serde(default)]
+    method: String,
 }
 
 /// `property_field` artifacts: per point, the material probabilities and the property's range.
@@ -366,6 +371,9 @@ pub struct PropertyField {
     pub probabilities: Vec<f32>,
     pub low: Vec<f32>,
     pub high: Vec<f32>,
+    /// How the probabilities were found: `clip kernel regression`, `clip retrieval`, `clip
+    /// uniform`, or the offline `caption text match`, with the model.
+    pub method: String,
 }
 
 impl PropertyField {
@@ -382,6 +390,7 @@ impl PropertyField {
             materials: self.materials.clone(),
             count: self.positions.len(),
             space: self.space,
+            method: self.method.clone(),
         };
         let mut b = Bundle::new(&h)?;
         b.push("positions", f32s_to_bytes(&self.positions.iter().flatten().copied().collect::<Vec<f32>>()));
@@ -412,6 +421,7 @@ impl PropertyField {
             unit: h.unit,
             materials: h.materials,
             space: h.space,
+            method: h.method,
         })
     }
 }

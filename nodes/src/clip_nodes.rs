@@ -59,7 +59,7 @@ static FILES: Mutex<Option<HashMap<String, PathBuf>>> = Mutex::new(None);
 type ModelKey = (String, String, String, &'static str, usize);
 static LOADED: Mutex<Option<HashMap<ModelKey, Arc<ClipModel>>>> = Mutex::new(None);
 
-fn digest_file(path: &std::path::Path) -> Result<FileDigest, NodeError> {
+pub(crate) fn digest_file(path: &std::path::Path) -> Result<FileDigest, NodeError> {
     let mut h = blake3::Hasher::new();
     h.update_mmap_rayon(path).map_err(|e| NodeError::failed(format!("reading {}: {e}", path.display())))?;
     let size = std::fs::metadata(path).map_err(|e| NodeError::failed(format!("{}: {e}", path.display())))?.len();
@@ -70,7 +70,7 @@ fn digest_file(path: &std::path::Path) -> Result<FileDigest, NodeError> {
     Ok(FileDigest { blake3: d, size })
 }
 
-fn path_of(d: &FileDigest) -> Result<PathBuf, NodeError> {
+pub(crate) fn path_of(d: &FileDigest) -> Result<PathBuf, NodeError> {
     FILES.lock().ok().and_then(|m| m.as_ref().and_then(|m| m.get(&d.blake3).cloned())).ok_or_else(|| {
         NodeError::failed("the model's files were not resolved in this run; a `clip_model` node must feed this one")
     })

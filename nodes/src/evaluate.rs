@@ -148,12 +148,60 @@ impl NodeKind for Evaluate {
     }
 }
 
+/// `ground_truth`: a scene's true mass (from its ground_truth.json, or the ABO dataset's weights
+/// file) as a value to evaluate against.
+pub struct GroundTruthKind {
+    schema: NodeSchema,
+}
+
+impl GroundTruthKind {
+    pub fn new() -> Self {
+        let schema = NodeSchema::new("ground_truth", 1, "A scene's true mass, from its ground_truth.json or the ABO dataset's filtered_product_weights.json.")
+            .input("scene", ArtifactType::SCENE, "a scene with ground truth")
+            .output("mass", ArtifactType::SCALAR_RANGE, "the true mass in kg");
+        Self { schema }
+    }
+}
+
+impl Default for GroundTruthKind {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl NodeKind for GroundTruthKind {
+    fn schema(&self) -> &NodeSchema {
+        &self.schema
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let scene = crate::scene::Scene::from_artifact(ctx.input("scene")?)?;
+        let gt = scene.header.ground_truth.as_ref().and_then(|g| g.mass_kg.map(|m| (m, g.source.clone())));
+        let Some((mass, source)) = gt else {
+            return Err(NodeError::failed_with_help(
+                format!("scene `{}` has no ground-truth mass", scene.header.name),
+                "add a ground_truth.json with mass_kg beside transforms.json, or drop the evaluation from the graph",
+            ));
+        };
+        let out = ScalarRange {
+            format: ScalarRange::FORMAT,
+            property: "mass".into(),
+            unit: "kg".into(),
+            low: mass,
+            high: mass,
+            object: Some(scene.header.name.clone()),
+            method: Some(format!("ground truth ({source})")),
+        };
+        Ok(Outputs::from([("mass".to_string(), out.to_bytes())]))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn r(v: f64) -> ScalarRange {
-        ScalarRange { format: 1, property: "mass".into(), unit: "kg".into(), low: v, high: v, object: None }
+        ScalarRange { format: 1, property: "mass".into(), unit: "kg".into(), low: v, high: v, object: None, method: None }
     }
 
     #[test]

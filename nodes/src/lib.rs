@@ -6,6 +6,7 @@ pub mod clip;
 pub mod clip_nodes;
 mod depth_points;
 mod evaluate;
+pub mod fallback;
 pub mod geometry;
 mod load_scene;
 pub mod materials;
@@ -14,6 +15,7 @@ pub mod nerf;
 mod nerf_nodes;
 pub mod ply;
 mod propose;
+pub mod textenc;
 pub mod regress;
 pub mod scene;
 pub mod synth;
@@ -24,7 +26,7 @@ use n2p_engine::Registry;
 use n2p_engine::registry::RegistryError;
 
 pub use depth_points::DepthPoints;
-pub use evaluate::{Evaluate, Metrics, ObjectMetrics, metrics};
+pub use evaluate::{Evaluate, GroundTruthKind, Metrics, ObjectMetrics, metrics};
 pub use load_scene::LoadScene;
 pub use measured::Measured;
 pub use nerf_nodes::{DepthExtract, NerfTrain, RenderDepth, look_at_point, training_views};
@@ -40,12 +42,15 @@ pub fn builtin_registry() -> Result<Registry, RegistryError> {
 /// Adds the built-in kinds to an existing registry (plugins and tests add their own).
 pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
     r.register(Arc::new(CaptionKind::new()))?;
+    r.register(Arc::new(fallback::CaptionMatch::new()))?;
+    r.register(Arc::new(fallback::TextModelNode::new()))?;
     r.register(Arc::new(clip_nodes::ClipModelNode::new()))?;
     r.register(Arc::new(clip_nodes::ClipText::new()))?;
     r.register(Arc::new(clip_nodes::FuseClip::new()))?;
     r.register(Arc::new(DepthExtract::new()))?;
     r.register(Arc::new(DepthPoints::new()))?;
     r.register(Arc::new(Evaluate::new()))?;
+    r.register(Arc::new(GroundTruthKind::new()))?;
     r.register(Arc::new(LoadScene::new()))?;
     r.register(Arc::new(Measured::new()))?;
     r.register(Arc::new(NerfTrain::new()))?;

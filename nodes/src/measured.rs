@@ -45,6 +45,7 @@ impl NodeKind for Measured {
             low: value - tol,
             high: value + tol,
             object: (!object.is_empty()).then(|| object.to_string()),
+            method: Some("measured".into()),
         };
         Ok(Outputs::from([("value".to_string(), out.to_bytes())]))
     }

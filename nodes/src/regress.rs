@@ -70,6 +70,7 @@ pub fn regress(
         probabilities: Vec::with_capacity(query.len() * k),
         low: Vec::with_capacity(query.len()),
         high: Vec::with_capacity(query.len()),
+        method: format!("clip kernel regression (T = {temperature}, {})", source.model),
     };
     for q in query {
         let (nearest, _) = knn.nearest_one(q).ok_or("no source points")?;
@@ -81,6 +82,39 @@ pub fn regress(
     Ok(field)
 }
 
+/// The temperature standing in for T -> 0: softmax of cosines (at most 2 apart) is then one-hot
+/// to within f32 precision.
+pub const RETRIEVAL_T: f32 = 1e-4;
+
+/// The `uniform` ablation: one global feature's material probabilities for every query point.
+pub fn regress_uniform(
+    global: &Features,
+    texts: &Features,
+    dict: &MaterialDict,
+    query: &[[f32; 3]],
+    temperature: f32,
+) -> Result<PropertyField, String> {
+    if global.count() != 1 {
+        return Err(format!("the global feature has {} rows; one was expected", global.count()));
+    }
+    let one = Features { positions: Some((vec![[0.0; 3]], Space::World)), ..global.clone() };
+    let mut f = regress(&one, texts, dict, &[[0.0; 3]], temperature)?;
+    let n = query.len();
+    f.probabilities = f.probabilities.repeat(n);
+    f.low = f.low.repeat(n);
+    f.high = f.high.repeat(n);
+    f.positions = query.to_vec();
+    f.method = format!("clip uniform: the canonical view's global feature for every point (T = {temperature}, {})", global.model);
+    Ok(f)
+}
+
+/// Per point, the index of its most probable material (for material-segmentation pictures).
+pub fn material_index(field: &PropertyField) -> Vec<usize> {
+    (0..field.positions.len())
+        .map(|i| field.probs(i).iter().enumerate().fold((0, f32::NEG_INFINITY), |b, (k, &p)| if p > b.1 { (k, p) } else { b }).0)
+        .collect()
+}
+
 pub struct Regress {
     schema: NodeSchema,
 }
@@ -89,10 +123,12 @@ impl Regress {
     pub fn new() -> Self {
         let schema = NodeSchema::new("regress", 1, "Per-point property ranges: softmax over the cosine similarity of each point's CLIP feature to each material name's text feature, at temperature T, weighting the dictionary's ranges; query points take their nearest source point's weights.")
             .param("temperature", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "T; 0 takes the property's (density 0.1, friction and hardness 0.01)")
+            .param("mode", ParamType::Choice { options: vec!["kernel".into(), "retrieval".into(), "uniform".into()] }, Some(Value::Str("kernel".into())), "kernel: the method; retrieval: argmax material per point (T -> 0); uniform: the canonical view's global feature for every point (the paper's ablations)")
             .input("features", ArtifactType::FEATURES, "point features (source points)")
             .input("text", ArtifactType::FEATURES, "text features of the dictionary's material names, in its order")
             .input("materials", ArtifactType::MATERIAL_DICT, "the material dictionary")
             .optional_input("points", ArtifactType::POINT_CLOUD, "query points (default: the source points)")
+            .optional_input("global", ArtifactType::FEATURES, "one global image feature, for mode `uniform`")
             .output("field", ArtifactType::PROPERTY_FIELD, "per point: material probabilities and the property's range");
         Self { schema }
     }
@@ -125,7 +161,21 @@ impl NodeKind for Regress {
         };
         let t = ctx.f64_param("temperature")?;
         let t = if t > 0.0 { t } else { dict.temperature } as f32;
-        let field = regress(&source, &texts, &dict, &query, t).map_err(NodeError::failed)?;
+        let field = match ctx.str_param("mode")? {
+            "kernel" => regress(&source, &texts, &dict, &query, t),
+            // T -> 0: each point takes its most similar material outright.
+            "retrieval" => regress(&source, &texts, &dict, &query, RETRIEVAL_T).map(|mut f| {
+                f.method = format!("clip retrieval: the most similar material per point ({})", source.model);
+                f
+            }),
+            _ => {
+                let global = Features::from_artifact(ctx.input("global").map_err(|_| {
+                    NodeError::failed_with_help("mode `uniform` needs the `global` input", "wire fuse_clip's `global` output to it")
+                })?)?;
+                regress_uniform(&global, &texts, &dict, &query, t)
+            }
+        }
+        .map_err(NodeError::failed)?;
         Ok(Outputs::from([("field".to_string(), field.to_bytes()?)]))
     }
 }
@@ -242,6 +292,7 @@ impl NodeKind for Integrate {
             low: lo * c,
             high: hi * c,
             object: Some(scene.header.name.clone()),
+            method: Some(field.method.clone()),
         };
         Ok(Outputs::from([("mass".to_string(), out.to_bytes())]))
     }
@@ -320,6 +371,15 @@ mod tests {
         let f = regress(&source, &t, &d, &[[-5.0, 0.0, 0.0], [5.0, 0.0, 0.0]], 0.1).expect("regresses");
         assert!((f.low[0] - 600.0).abs() < 600.0 * 0.02 && (f.high[0] - 900.0).abs() < 900.0 * 0.02, "{:?}", (f.low[0], f.high[0]));
         assert!((f.low[1] - 7800.0).abs() < 7800.0 * 0.02);
+        assert_eq!(material_index(&f), vec![0, 1]);
+        // Retrieval takes the endpoints of the winning material exactly.
+        let r = regress(&source, &t, &d, &[[-5.0, 0.0, 0.0]], RETRIEVAL_T).expect("regresses");
+        assert_eq!((r.low[0], r.high[0]), (600.0, 900.0));
+        // Uniform: every point gets the global feature's mixture.
+        let global = Features { model: "m".into(), dim: 4, vectors: unit([0.0, 0.0, 1.0, 0.0]).to_vec(), positions: None, names: None };
+        let u = regress_uniform(&global, &t, &d, &[[-5.0, 0.0, 0.0], [5.0, 0.0, 0.0]], 0.1).expect("regresses");
+        assert_eq!(material_index(&u), vec![2, 2]);
+        assert_eq!(u.low[0], u.low[1]);
         let wrong = dict("density", &[("oak", 1.0, 2.0), ("glass", 1.0, 2.0), ("steel", 1.0, 2.0)]);
         assert!(regress(&source, &t, &wrong, &[[0.0; 3]], 0.1).unwrap_err().contains("dictionary holds"));
     }
@@ -376,6 +436,7 @@ mod tests {
             probabilities: vec![1.0; n],
             low: vec![905.0; n],
             high: vec![905.0; n],
+            method: "test".into(),
         };
         let fb = field.to_bytes().expect("bytes");
         let t = dict("thickness", &[("polypropylene", thickness_cm / 100.0, thickness_cm / 100.0)]);

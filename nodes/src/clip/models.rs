@@ -155,7 +155,13 @@ pub struct ModelFiles {
 pub fn resolve(model: &str) -> Result<ModelFiles, ModelError> {
     let as_path = Path::new(model);
     let (name, dir) = if as_path.is_dir() {
-        (as_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| model.to_string()), as_path.to_path_buf())
+        // The name an export or the generator wrote beside the towers, else the folder's.
+        let named = fs::read_to_string(as_path.join("model.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v.get("name").and_then(|n| n.as_str()).map(str::to_string));
+        let folder = as_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| model.to_string());
+        (named.unwrap_or(folder), as_path.to_path_buf())
     } else if model.contains(std::path::MAIN_SEPARATOR) && !registry()?.iter().any(|m| m.name == model) {
         return Err(ModelError::Io { path: as_path.to_path_buf(), message: "no such model directory".into() });
     } else {
@@ -353,4 +359,146 @@ fn transfer(agent: &ureq::Agent, f: &ModelFile, part: &Path, have: u64, progress
     }
     file.sync_all().map_err(|e| Transfer::Fatal(io(part)(e)))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::{BufRead, BufReader};
+    use std::net::TcpListener;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    use super::*;
+
+    /// A one-file HTTP server honouring `Range: bytes=N-`; the first `cut` responses stop after
+    /// half the body (a dropped connection).
+    struct Server {
+        url: String,
+        requests: Arc<AtomicUsize>,
+        ranged: Arc<AtomicUsize>,
+    }
+
+    fn serve(body: Vec<u8>, cut: usize) -> Server {
+        let listener = TcpListener::bind("127.0.0.1:0").expect("binds");
+        let url = format!("http://{}/model/image.onnx", listener.local_addr().expect("addr"));
+        let requests = Arc::new(AtomicUsize::new(0));
+        let ranged = Arc::new(AtomicUsize::new(0));
+        let (rq, rg) = (requests.clone(), ranged.clone());
+        std::thread::spawn(move || {
+            for stream in listener.incoming() {
+                let Ok(mut stream) = stream else { continue };
+                let mut reader = BufReader::new(stream.try_clone().expect("clone"));
+                let mut start = 0usize;
+                loop {
+                    let mut line = String::new();
+                    if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                        break;
+                    }
+                    if let Some(r) = line.to_ascii_lowercase().strip_prefix("range: bytes=") {
+                        start = r.trim().trim_end_matches('-').parse().unwrap_or(0);
+                    }
+                }
+                let n = rq.fetch_add(1, Ordering::SeqCst);
+                let part = &body[start.min(body.len())..];
+                let head = if start > 0 {
+                    rg.fetch_add(1, Ordering::SeqCst);
+                    format!(
+                        "HTTP/1.1 206 Partial Content\r\nContent-Length: {}\r\nContent-Range: bytes {start}-{}/{}\r\nConnection: close\r\n\r\n",
+                        part.len(),
+                        body.len() - 1,
+                        body.len()
+                    )
+                } else {
+                    format!("HTTP/1.1 200 OK\r\nContent-Length: {}\r\nConnection: close\r\n\r\n", part.len())
+                };
+                let _ = stream.write_all(head.as_bytes());
+                let send = if n < cut { &part[..part.len() / 2] } else { part };
+                let _ = stream.write_all(send);
+                let _ = stream.flush();
+            }
+        });
+        Server { url, requests, ranged }
+    }
+
+    struct Silent;
+    impl FetchProgress for Silent {
+        fn progress(&self, _: &str, _: u64, _: u64) {}
+    }
+
+    fn body() -> Vec<u8> {
+        (0..300_000u32).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8).collect()
+    }
+
+    fn spec(url: &str, data: &[u8]) -> ModelSpec {
+        let mut h = Sha256::new();
+        h.update(data);
+        ModelSpec {
+            name: "test/served".into(),
+            description: "served by the test".into(),
+            embed_dim: 32,
+            files: vec![ModelFile { file: IMAGE_FILE.into(), url: url.into(), sha256: hex(&h.finalize()), size: data.len() as u64 }],
+            export: None,
+        }
+    }
+
+    /// One test owns N2P_MODELS for the process (the variable is global).
+    #[test]
+    fn downloads_resume_verify_and_refuse_bad_bytes() {
+        let store = tempfile::tempdir().expect("tmp");
+        // SAFETY: no other test of this binary reads or writes N2P_MODELS.
+        unsafe { std::env::set_var("N2P_MODELS", store.path()) };
+        let data = body();
+
+        // A connection cut halfway: the fetch retries with a range request and completes.
+        let s = serve(data.clone(), 1);
+        let m = spec(&s.url, &data);
+        let dir = fetch(&m, &Silent).expect("fetches");
+        assert_eq!(fs::read(dir.join(IMAGE_FILE)).expect("read"), data);
+        assert_eq!((s.requests.load(Ordering::SeqCst), s.ranged.load(Ordering::SeqCst)), (2, 1));
+        assert_eq!(verify(&m).expect("verifies")[0].1, FileState::Ok);
+        // Present and verified: nothing is downloaded again.
+        fetch(&m, &Silent).expect("fetches");
+        assert_eq!(s.requests.load(Ordering::SeqCst), 2);
+
+        // A partial file left by an earlier run is resumed, not restarted.
+        let target = model_dir(&m.name).join(IMAGE_FILE);
+        fs::remove_file(&target).expect("rm");
+        fs::write(partial_path(&target), &data[..100_000]).expect("write part");
+        assert_eq!(verify(&m).expect("verifies")[0].1, FileState::Partial(100_000));
+        let s2 = serve(data.clone(), 0);
+        let m2 = spec(&s2.url, &data);
+        fetch(&m2, &Silent).expect("resumes");
+        assert_eq!(fs::read(&target).expect("read"), data);
+        assert_eq!((s2.requests.load(Ordering::SeqCst), s2.ranged.load(Ordering::SeqCst)), (1, 1));
+
+        // Bytes that do not match the checksum are refused and removed.
+        fs::remove_file(&target).expect("rm");
+        let mut wrong = data.clone();
+        wrong[1234] ^= 1;
+        let s3 = serve(wrong, 0);
+        let e = fetch(&spec(&s3.url, &data), &Silent).expect_err("checksum");
+        assert!(matches!(e, ModelError::Checksum { .. }), "{e}");
+        assert!(!target.exists() && !partial_path(&target).exists());
+
+        // A server that always cuts the transfer: the error says the partial file is kept.
+        let s4 = serve(data.clone(), usize::MAX);
+        let e = fetch(&spec(&s4.url, &data), &Silent).expect_err("truncated").to_string();
+        assert!(e.contains("partial file is kept"), "{e}");
+
+        // A corrupted file in the store is reported by verify.
+        fs::write(&target, &data[..10]).expect("write");
+        assert!(matches!(verify(&m).expect("verifies")[0].1, FileState::Corrupt(_)));
+        unsafe { std::env::remove_var("N2P_MODELS") };
+    }
+
+    #[test]
+    fn the_registry_knows_the_papers_model_and_says_how_to_make_it() {
+        let all = builtin();
+        let paper = all.iter().find(|m| m.name == "ViT-B-16/datacomp_xl_s13b_b90k").expect("listed");
+        assert!(paper.files.is_empty() && paper.export.as_deref().is_some_and(|e| e.contains("export_open_clip.py")));
+        let small = all.iter().find(|m| m.name == "ViT-B-32/openai").expect("listed");
+        assert!(small.files.iter().all(|f| f.sha256.len() == 64 && f.size > 1_000_000 && f.url.starts_with("https://")));
+        let e = find("nope").expect_err("unknown").to_string();
+        assert!(e.contains("ViT-B-32/openai"), "{e}");
+    }
 }
