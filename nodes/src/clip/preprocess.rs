@@ -80,42 +80,65 @@ fn clip8(v: i64) -> u8 {
     (v >> PRECISION_BITS).clamp(0, 255) as u8
 }
 
+thread_local! {
+    /// Filter taps by (input size, output size): fusion resizes thousands of same-sized patches.
+    static COEFFS: std::cell::RefCell<std::collections::HashMap<(u32, u32), std::rc::Rc<Vec<(usize, Vec<i64>)>>>> =
+        Default::default();
+}
+
+fn cached_coefficients(in_size: u32, out_size: u32) -> std::rc::Rc<Vec<(usize, Vec<i64>)>> {
+    COEFFS.with(|c| c.borrow_mut().entry((in_size, out_size)).or_insert_with(|| std::rc::Rc::new(coefficients(in_size, out_size))).clone())
+}
+
 /// PIL's `Image.resize(..., BICUBIC)` on 8-bit RGB: antialiased when shrinking, horizontal pass
 /// first, each pass rounded and clipped to 8 bits in fixed point.
 pub fn resize_bicubic(img: &RgbImage, nw: u32, nh: u32) -> RgbImage {
     let (w, h) = img.dimensions();
     let round = 1i64 << (PRECISION_BITS - 1);
     let horizontal = if nw != w {
-        let coeffs = coefficients(w, nw);
-        RgbImage::from_fn(nw, h, |x, y| {
-            let (start, k) = &coeffs[x as usize];
-            let mut acc = [round; 3];
-            for (i, kk) in k.iter().enumerate() {
-                let p = img.get_pixel((start + i) as u32, y).0;
+        let coeffs = cached_coefficients(w, nw);
+        let src = img.as_raw();
+        let mut out = vec![0u8; (nw * h * 3) as usize];
+        for y in 0..h as usize {
+            let row = &src[y * w as usize * 3..(y + 1) * w as usize * 3];
+            for (x, (start, k)) in coeffs.iter().enumerate() {
+                let mut acc = [round; 3];
+                for (i, kk) in k.iter().enumerate() {
+                    let p = &row[(start + i) * 3..(start + i) * 3 + 3];
+                    for c in 0..3 {
+                        acc[c] += p[c] as i64 * kk;
+                    }
+                }
+                let o = (y * nw as usize + x) * 3;
                 for c in 0..3 {
-                    acc[c] += p[c] as i64 * kk;
+                    out[o + c] = clip8(acc[c]);
                 }
             }
-            image::Rgb(acc.map(clip8))
-        })
+        }
+        RgbImage::from_raw(nw, h, out).unwrap_or_else(|| img.clone())
     } else {
         img.clone()
     };
     if nh == h {
         return horizontal;
     }
-    let coeffs = coefficients(h, nh);
-    RgbImage::from_fn(nw, nh, |x, y| {
-        let (start, k) = &coeffs[y as usize];
-        let mut acc = [round; 3];
+    let coeffs = cached_coefficients(h, nh);
+    let src = horizontal.as_raw();
+    let stride = nw as usize * 3;
+    let mut out = vec![0u8; nh as usize * stride];
+    for (y, (start, k)) in coeffs.iter().enumerate() {
+        let mut acc = vec![round; stride];
         for (i, kk) in k.iter().enumerate() {
-            let p = horizontal.get_pixel(x, (start + i) as u32).0;
-            for c in 0..3 {
-                acc[c] += p[c] as i64 * kk;
+            let row = &src[(start + i) * stride..(start + i + 1) * stride];
+            for (a, p) in acc.iter_mut().zip(row) {
+                *a += *p as i64 * kk;
             }
         }
-        image::Rgb(acc.map(clip8))
-    })
+        for (o, a) in out[y * stride..(y + 1) * stride].iter_mut().zip(&acc) {
+            *o = clip8(*a);
+        }
+    }
+    RgbImage::from_raw(nw, nh, out).unwrap_or(horizontal)
 }
 
 #[cfg(test)]
