@@ -3,6 +3,7 @@
 
 mod diagnostics;
 mod llm;
+mod pipelines;
 mod robustness;
 mod runs;
 mod shipped;
