@@ -119,14 +119,16 @@ pub fn load(manifest: &ModelManifest, provider: ExecutionProvider, threads: usiz
     Ok(model)
 }
 
+/// The execution provider (a parameter: CUDA's numbers differ slightly from the CPU's) and the
+/// thread count (`N2P_ORT_THREADS`, 0 or unset: all cores), which is kept out of keys as every
+/// thread count gives the same bytes.
 fn provider_param(ctx: &NodeContext<'_>) -> Result<(ExecutionProvider, usize), NodeError> {
     let p = ExecutionProvider::parse(ctx.str_param("provider")?).unwrap_or(ExecutionProvider::Cpu);
-    Ok((p, ctx.i64_param("threads")?.max(0) as usize))
+    Ok((p, std::env::var("N2P_ORT_THREADS").ok().and_then(|t| t.parse().ok()).unwrap_or(0)))
 }
 
 fn provider_params(s: NodeSchema) -> NodeSchema {
-    s.param("provider", ParamType::Choice { options: vec!["cpu".into(), "cuda".into()] }, Some(Value::Str("cpu".into())), "ONNX Runtime execution provider")
-        .param("threads", ParamType::Int { min: Some(0), max: Some(256) }, Some(Value::Int(0)), "ONNX Runtime intra-op threads (0: all cores)")
+    s.param("provider", ParamType::Choice { options: vec!["cpu".into(), "cuda".into()] }, Some(Value::Str("cpu".into())), "ONNX Runtime execution provider (threads: $N2P_ORT_THREADS, kept out of keys)")
 }
 
 pub struct ClipModelNode {
