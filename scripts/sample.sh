@@ -1,13 +1,30 @@
 #!/usr/bin/env bash
-# The main job (README): set up, build, and run the sample pipeline.
-# The NeRF2Physics mass pipeline (graphs/mass.ron on a synthetic sample scene) replaces the
-# metrics graph here when its nodes land; until then this runs the pipeline that exists.
+# The main job (README): set up, build, synthesise the sample scene (a mug with exact ground
+# truth) and run the mass pipeline on it, on the CPU, in a few minutes. With a CLIP model in the
+# store (`n2p models fetch ViT-B-32/openai`, or an export of the paper's ViT-B-16) it runs
+# graphs/mass.ron, the paper's method; where no CLIP weights can be had (these build machines)
+# it runs graphs/mass-offline.ron, the clearly labelled offline fallback. Extra arguments go to
+# `n2p graph run` (e.g. --set density_prompt=...).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/setup.sh
 cargo build --locked --bin n2p
-if [ -f graphs/mass.ron ]; then
-  exec ./target/debug/n2p graph run graphs/mass.ron "$@"
+n2p=./target/debug/n2p
+if [ ! -s data/sample/transforms.json ]; then
+  "$n2p" scene synth graphs/scenes/mug.ron --out data/sample --views 20 --size 128
 fi
-echo "note: graphs/mass.ron is not part of this build yet; running graphs/metrics.ron" >&2
-./target/debug/n2p graph run graphs/metrics.ron --set predicted_kg=1.8 --set measured_kg=2.1 "$@"
+# A NeRF small enough for two CPU cores (the reference's is 20 000 steps of nerfacto).
+cpu_nerf=(--set steps=300 --set rays=2048 --set levels=12 --set log2_table=17 --set max_res=1024 --set hidden=32)
+clip="${N2P_SAMPLE_CLIP:-}"
+if [ -z "$clip" ]; then
+  for name in ViT-B-16/datacomp_xl_s13b_b90k ViT-B-32/openai; do
+    if [ -s "$("$n2p" models path "$name")/image.onnx" ]; then clip="$name"; break; fi
+  done
+fi
+if [ -n "$clip" ]; then
+  echo "running graphs/mass.ron with CLIP model $clip" >&2
+  exec "$n2p" graph run graphs/mass.ron "${cpu_nerf[@]}" --set clip_model="$clip" "$@"
+fi
+echo "OFFLINE MODE: no CLIP weights on this machine (\`n2p models list\`), so graphs/mass-offline.ron runs:" >&2
+echo "  materials are matched to the caption's text, one mixture for the whole object; not the paper's method." >&2
+exec "$n2p" graph run graphs/mass-offline.ron "${cpu_nerf[@]}" "$@"

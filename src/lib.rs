@@ -549,6 +549,7 @@ fn print_summary(s: &Summary, total: usize, store: &LocalStore) {
             eprintln!("  help: {h}");
         }
     }
+    print_results(s, store);
     if !s.outputs.is_empty() {
         println!("outputs (in the cache at {}; `n2p cache cat DIGEST` prints one):", store.location());
         for (name, digests) in &s.outputs {
@@ -556,6 +557,51 @@ fn print_summary(s: &Summary, total: usize, store: &LocalStore) {
             println!("  {name}: {}", if shown.is_empty() { "(not produced)".to_string() } else { shown.join(" ") });
         }
     }
+}
+
+/// The values a user ran the graph for: scalar ranges (a mass with its range, a ground truth) and
+/// metrics, read back from the graph's outputs.
+fn print_results(s: &Summary, store: &LocalStore) {
+    let mut lines = Vec::new();
+    for (name, digests) in &s.outputs {
+        for d in digests {
+            let Ok(Some(bytes)) = store.get_blob(d) else { continue };
+            let Ok(v) = serde_json::from_slice::<serde_json::Value>(&bytes) else { continue };
+            let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+            let unit = v.get("unit").and_then(|u| u.as_str()).unwrap_or("");
+            let method = v.get("method").and_then(|m| m.as_str()).map(|m| format!("  ({m})")).unwrap_or_default();
+            if let (Some(lo), Some(hi), Some(_)) = (num("low"), num("high"), v.get("property")) {
+                if (hi - lo).abs() <= 1e-12 * hi.abs().max(1.0) {
+                    lines.push(format!("  {name}: {} {unit}{method}", sig(lo)));
+                } else {
+                    lines.push(format!("  {name}: {} {unit} [{} .. {}]{method}", sig((lo + hi) / 2.0), sig(lo), sig(hi)));
+                }
+            } else if let (Some(ade), Some(alde), Some(ape), Some(mnre)) = (num("ade"), num("alde"), num("ape"), num("mnre")) {
+                let n = v.get("count").and_then(serde_json::Value::as_u64).unwrap_or(0);
+                lines.push(format!(
+                    "  {name}: ADE {} {unit}, ALDE {:.3}, APE {:.3}, MnRE {:.3} over {n} object{}",
+                    sig(ade),
+                    alde,
+                    ape,
+                    mnre,
+                    if n == 1 { "" } else { "s" }
+                ));
+            }
+        }
+    }
+    if !lines.is_empty() {
+        println!("results:");
+        lines.iter().for_each(|l| println!("{l}"));
+    }
+}
+
+/// Four significant figures.
+fn sig(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let digits = (3 - x.abs().log10().floor() as i32).max(0) as usize;
+    format!("{x:.digits$}")
 }
 
 fn nodes_command(cmd: NodesCommand, registry: &Registry) -> Result<u8> {
