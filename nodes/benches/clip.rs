@@ -51,15 +51,27 @@ fn main() {
         assert!(ok, "scripts/make_clip_onnx.py failed");
     }
     let tokenizer = Tokenizer::from_file(&env_path("N2P_CLIP_VOCAB")).expect("vocabulary");
-    let model = ClipModel::load("random ViT-B/16", &model_dir.join("image.onnx"), &model_dir.join("text.onnx"), tokenizer, ExecutionProvider::Cpu, threads)
-        .expect("loads");
+    let model = ClipModel::load(
+        "random ViT-B/16",
+        &model_dir.join("image.onnx"),
+        &model_dir.join("text.onnx"),
+        tokenizer,
+        ExecutionProvider::Cpu,
+        threads,
+    )
+    .expect("loads");
     println!("n2p CLIP benchmarks ({threads} ONNX Runtime threads, full-size random-weight ViT-B/16, {}-d)", model.dim);
 
     // The scene: the mug, 6 views of 224 x 224, 64 surface points.
     let dir = tempfile::tempdir().expect("tmp");
     let obj = Object::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs/scenes/mug.ron")).expect("mug");
-    let gt = write_scene(&obj, dir.path(), &SynthOptions { views: 6, width: 224, height: 224, seed: 3, surface_points: 64, ..Default::default() }, |_, _| {})
-        .expect("writes");
+    let gt = write_scene(
+        &obj,
+        dir.path(),
+        &SynthOptions { views: 6, width: 224, height: 224, seed: 3, surface_points: 64, ..Default::default() },
+        |_, _| {},
+    )
+    .expect("writes");
     let scene = n2p_nodes::scene::nerfstudio::load(dir.path(), &Default::default()).expect("loads");
     let points: Vec<[f32; 3]> = gt.points.iter().map(|p| p.position.map(|x| x as f32)).collect();
     let params = FuseParams { patch: 32, occlusion: scene.header.transform.length_to_world(0.01), batch: 16, dedup: false };
@@ -96,7 +108,10 @@ fn main() {
         seen.iter().for_each(|v| vis[v.point] = 1);
         let pixels: Vec<[i64; 2]> = points
             .iter()
-            .map(|p| cam.project(glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)).map_or([0, 0], |uv| [uv.x.floor() as i64, uv.y.floor() as i64]))
+            .map(|p| {
+                cam.project(glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+                    .map_or([0, 0], |uv| [uv.x.floor() as i64, uv.y.floor() as i64])
+            })
             .collect();
         job_views.push(serde_json::json!({ "image": path, "pixels": pixels, "visible": vis }));
     }
@@ -137,7 +152,8 @@ fn main() {
     let mut vectors: Vec<f32> = (0..n_src * dim).map(|_| lcg(&mut s) - 0.5).collect();
     n2p_nodes::clip::runtime::normalize_rows(&mut vectors, dim);
     let positions: Vec<[f32; 3]> = (0..n_src).map(|_| [lcg(&mut s), lcg(&mut s), lcg(&mut s)]).collect();
-    let source = n2p_nodes::artifacts::Features { model: "m".into(), dim, vectors, positions: Some((positions, Space::World)), names: None };
+    let source =
+        n2p_nodes::artifacts::Features { model: "m".into(), dim, vectors, positions: Some((positions, Space::World)), names: None };
     let names: Vec<String> = ["oak", "steel", "glass", "ceramic", "polypropylene"].map(String::from).to_vec();
     let mut tv: Vec<f32> = (0..names.len() * dim).map(|_| lcg(&mut s) - 0.5).collect();
     n2p_nodes::clip::runtime::normalize_rows(&mut tv, dim);
@@ -148,7 +164,11 @@ fn main() {
         unit: "kg/m^3".into(),
         temperature: 0.1,
         integrated: true,
-        entries: names.iter().enumerate().map(|(i, n)| Entry { name: n.clone(), low: 500.0 * (i + 1) as f64, high: 600.0 * (i + 1) as f64 }).collect(),
+        entries: names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| Entry { name: n.clone(), low: 500.0 * (i + 1) as f64, high: 600.0 * (i + 1) as f64 })
+            .collect(),
         provider: "bench".into(),
         model: "bench".into(),
         replies: Vec::new(),
@@ -170,5 +190,10 @@ fn main() {
         std::hint::black_box(cuboid_mass(&field, &thickness, 0.002));
     }
     let int = t.elapsed().as_secs_f64() / reps as f64;
-    println!("integrate (cuboid sums, without carving): {} points in {:.1} ms = {:.1} M points/s", queries.len(), int * 1e3, queries.len() as f64 / int / 1e6);
+    println!(
+        "integrate (cuboid sums, without carving): {} points in {:.1} ms = {:.1} M points/s",
+        queries.len(),
+        int * 1e3,
+        queries.len() as f64 / int / 1e6
+    );
 }

@@ -71,9 +71,11 @@ pub(crate) fn digest_file(path: &std::path::Path) -> Result<FileDigest, NodeErro
 }
 
 pub(crate) fn path_of(d: &FileDigest) -> Result<PathBuf, NodeError> {
-    FILES.lock().ok().and_then(|m| m.as_ref().and_then(|m| m.get(&d.blake3).cloned())).ok_or_else(|| {
-        NodeError::failed("the model's files were not resolved in this run; a `clip_model` node must feed this one")
-    })
+    FILES
+        .lock()
+        .ok()
+        .and_then(|m| m.as_ref().and_then(|m| m.get(&d.blake3).cloned()))
+        .ok_or_else(|| NodeError::failed("the model's files were not resolved in this run; a `clip_model` node must feed this one"))
 }
 
 /// Hashes a resolved model's files into a manifest.
@@ -128,7 +130,12 @@ fn provider_param(ctx: &NodeContext<'_>) -> Result<(ExecutionProvider, usize), N
 }
 
 fn provider_params(s: NodeSchema) -> NodeSchema {
-    s.param("provider", ParamType::Choice { options: vec!["cpu".into(), "cuda".into()] }, Some(Value::Str("cpu".into())), "ONNX Runtime execution provider (threads: $N2P_ORT_THREADS, kept out of keys)")
+    s.param(
+        "provider",
+        ParamType::Choice { options: vec!["cpu".into(), "cuda".into()] },
+        Some(Value::Str("cpu".into())),
+        "ONNX Runtime execution provider (threads: $N2P_ORT_THREADS, kept out of keys)",
+    )
 }
 
 pub struct ClipModelNode {
@@ -161,8 +168,9 @@ impl NodeKind for ClipModelNode {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
-        let files = models::resolve(ctx.str_param("model")?)
-            .map_err(|e| NodeError::failed_with_help(e.to_string(), "`n2p models list` shows the known models and whether they are fetched"))?;
+        let files = models::resolve(ctx.str_param("model")?).map_err(|e| {
+            NodeError::failed_with_help(e.to_string(), "`n2p models list` shows the known models and whether they are fetched")
+        })?;
         let m = manifest_of(&files)?;
         if m.random_weights {
             ctx.note(format!("`{}` has random weights (a test model): its features and every result built on them mean nothing", m.name));
@@ -295,7 +303,11 @@ impl NodeKind for FuseClip {
             if !seen.is_empty() {
                 let img = image::DynamicImage::ImageRgba8(scene.image(i)?).to_rgb8();
                 patches += fuse_view(&img, &seen, &Tower(&model), &params, &mut acc, &cancelled).map_err(|e| {
-                    if e == "cancelled" { NodeError::Cancelled } else { NodeError::failed(format!("view {}: {e}", scene.header.views[i].name)) }
+                    if e == "cancelled" {
+                        NodeError::Cancelled
+                    } else {
+                        NodeError::failed(format!("view {}: {e}", scene.header.views[i].name))
+                    }
                 })?;
             }
             ctx.progress(i as u64 + 1, cams.len() as u64, &format!("{patches} patches"));
@@ -307,7 +319,12 @@ impl NodeKind for FuseClip {
                 "check that the points and depth maps belong to this scene, or lower `patch` / raise `occ_thr_ns`",
             ));
         }
-        ctx.note(format!("{patches} patches from {} views; {} of {} points seen by no view were dropped", cams.len(), points.len() - keep.len(), points.len()));
+        ctx.note(format!(
+            "{patches} patches from {} views; {} of {} points seen by no view were dropped",
+            cams.len(),
+            points.len() - keep.len(),
+            points.len()
+        ));
         let features = Features {
             model: manifest.feature_model(),
             dim: model.dim,

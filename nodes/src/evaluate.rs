@@ -156,9 +156,13 @@ pub struct GroundTruthKind {
 
 impl GroundTruthKind {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("ground_truth", 1, "A scene's true mass, from its ground_truth.json or the ABO dataset's filtered_product_weights.json.")
-            .input("scene", ArtifactType::SCENE, "a scene with ground truth")
-            .output("mass", ArtifactType::SCALAR_RANGE, "the true mass in kg");
+        let schema = NodeSchema::new(
+            "ground_truth",
+            1,
+            "A scene's true mass, from its ground_truth.json or the ABO dataset's filtered_product_weights.json.",
+        )
+        .input("scene", ArtifactType::SCENE, "a scene with ground truth")
+        .output("mass", ArtifactType::SCALAR_RANGE, "the true mass in kg");
         Self { schema }
     }
 }

@@ -81,7 +81,12 @@ impl NodeKind for TextModelNode {
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         let (name, dir) = resolve_text_model(ctx.str_param("model")?)?;
-        let m = TextModelManifest { format: 1, name, model: digest_file(&dir.join("model.onnx"))?, vocab: digest_file(&dir.join("vocab.txt"))? };
+        let m = TextModelManifest {
+            format: 1,
+            name,
+            model: digest_file(&dir.join("model.onnx"))?,
+            vocab: digest_file(&dir.join("vocab.txt"))?,
+        };
         Ok(Outputs::from([("model".to_string(), serde_json::to_vec(&m).map_err(|e| NodeError::failed(e.to_string()))?)]))
     }
 }
@@ -105,7 +110,16 @@ fn load(m: &TextModelManifest) -> Result<Arc<TextEncoder>, NodeError> {
 }
 
 /// `softmax(cos(caption, name_k) / T)`, one mixture for every query point.
-pub fn caption_field(caption: &[f32], names: &[f32], dim: usize, dict: &MaterialDict, points: &[[f32; 3]], t: f32, space: crate::artifacts::Space, method: String) -> PropertyField {
+pub fn caption_field(
+    caption: &[f32],
+    names: &[f32],
+    dim: usize,
+    dict: &MaterialDict,
+    points: &[[f32; 3]],
+    t: f32,
+    space: crate::artifacts::Space,
+    method: String,
+) -> PropertyField {
     let mut w: Vec<f32> = names.chunks_exact(dim).map(|n| n.iter().zip(caption).map(|(a, b)| a * b).sum::<f32>() / t.max(1e-6)).collect();
     let m = w.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     w.iter_mut().for_each(|x| *x = (*x - m).exp());
@@ -164,7 +178,8 @@ impl NodeKind for CaptionMatch {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
-        let m: TextModelManifest = serde_json::from_slice(&ctx.input("model")?.bytes).map_err(|e| NodeError::failed(format!("text model manifest: {e}")))?;
+        let m: TextModelManifest =
+            serde_json::from_slice(&ctx.input("model")?.bytes).map_err(|e| NodeError::failed(format!("text model manifest: {e}")))?;
         let caption = caption_of(ctx.input("caption")?)?;
         let dict = MaterialDict::from_artifact(ctx.input("materials")?)?;
         let (cloud, space) = point_cloud_from_artifact(ctx.input("points")?)?;
@@ -180,7 +195,10 @@ impl NodeKind for CaptionMatch {
         let method = format!("caption text match (offline fallback, {}; no image features: one mixture for the whole object)", m.name);
         let field = caption_field(&e[..dim], &e[dim..], dim, &dict, &cloud.positions, t, space, method);
         let best = crate::regress::material_index(&field).first().map(|&k| dict.entries[k].name.clone()).unwrap_or_default();
-        ctx.note(format!("offline fallback: the caption matched `{best}` most ({:.0}%); no image features were used", field.probs(0).iter().copied().fold(0.0, f32::max) * 100.0));
+        ctx.note(format!(
+            "offline fallback: the caption matched `{best}` most ({:.0}%); no image features were used",
+            field.probs(0).iter().copied().fold(0.0, f32::max) * 100.0
+        ));
         Ok(Outputs::from([("field".to_string(), field.to_bytes()?)]))
     }
 }

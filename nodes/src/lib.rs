@@ -13,12 +13,13 @@ pub mod materials;
 mod measured;
 pub mod nerf;
 mod nerf_nodes;
+pub mod physics;
 pub mod ply;
 mod propose;
-pub mod textenc;
 pub mod regress;
 pub mod scene;
 pub mod synth;
+pub mod textenc;
 
 use std::sync::Arc;
 
@@ -54,6 +55,7 @@ pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
     r.register(Arc::new(LoadScene::new()))?;
     r.register(Arc::new(Measured::new()))?;
     r.register(Arc::new(NerfTrain::new()))?;
+    r.register(Arc::new(physics::PhysicsExport::new()))?;
     r.register(Arc::new(ProposeMaterials::new()))?;
     r.register(Arc::new(ProposeThickness::new()))?;
     r.register(Arc::new(RenderDepth::new()))?;

@@ -165,8 +165,7 @@ mod tests {
 
     /// A camera at (0, 0, 3) looking down -z (OpenGL convention), 100 x 80 pixels.
     fn camera() -> Camera {
-        let intrinsics =
-            Intrinsics { fx: 100.0, fy: 100.0, cx: 50.0, cy: 40.0, width: 100, height: 80, distortion: Default::default() };
+        let intrinsics = Intrinsics { fx: 100.0, fy: 100.0, cx: 50.0, cy: 40.0, width: 100, height: 80, distortion: Default::default() };
         Camera { intrinsics, camera_to_world: DMat4::from_translation(DVec3::new(0.0, 0.0, 3.0)) }
     }
 
@@ -212,7 +211,11 @@ mod tests {
         }
         fn encode(&self, pixels: &[f32], n: usize) -> Result<Vec<f32>, String> {
             let plane = (SIZE * SIZE) as usize;
-            Ok(pixels.chunks_exact(3 * plane).take(n).flat_map(|p| (0..3).map(move |c| p[c * plane..(c + 1) * plane].iter().sum::<f32>() / plane as f32 + 3.0)).collect())
+            Ok(pixels
+                .chunks_exact(3 * plane)
+                .take(n)
+                .flat_map(|p| (0..3).map(move |c| p[c * plane..(c + 1) * plane].iter().sum::<f32>() / plane as f32 + 3.0))
+                .collect())
         }
     }
 
@@ -220,11 +223,8 @@ mod tests {
     fn features_average_the_views_and_dedup_shares_patches() {
         // Left half red, right half blue.
         let img = RgbImage::from_fn(100, 80, |x, _| if x < 50 { image::Rgb([255, 0, 0]) } else { image::Rgb([0, 0, 255]) });
-        let seen = vec![
-            Visible { point: 0, pixel: (20, 40) },
-            Visible { point: 1, pixel: (80, 40) },
-            Visible { point: 2, pixel: (80, 40) },
-        ];
+        let seen =
+            vec![Visible { point: 0, pixel: (20, 40) }, Visible { point: 1, pixel: (80, 40) }, Visible { point: 2, pixel: (80, 40) }];
         for dedup in [false, true] {
             let mut acc = Accumulator::new(4, 3);
             let p = FuseParams { dedup, batch: 2, ..params() };
@@ -277,10 +277,15 @@ mod tests {
                 let truth = obj.intersect(cam.center(), to.normalize()).is_none_or(|(t, _, _)| t >= to.length() - p.occlusion);
                 total += 1;
                 agree += usize::from(truth == decided.contains(&k));
-                if truth && !decided.contains(&k) { false_occluded += 1; }
+                if truth && !decided.contains(&k) {
+                    false_occluded += 1;
+                }
             }
         }
         assert!(seen_total > 500 && seen_total < total, "{seen_total} of {total} decisions visible");
-        assert!(agree as f64 > 0.97 * total as f64, "{agree} of {total} decisions agree with ray casting ({false_occluded} falsely occluded)");
+        assert!(
+            agree as f64 > 0.97 * total as f64,
+            "{agree} of {total} decisions agree with ray casting ({false_occluded} falsely occluded)"
+        );
     }
 }

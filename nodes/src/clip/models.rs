@@ -123,10 +123,10 @@ pub fn registry() -> Result<Vec<ModelSpec>, ModelError> {
 
 pub fn find(name: &str) -> Result<ModelSpec, ModelError> {
     let all = registry()?;
-    all.iter().find(|m| m.name == name).cloned().ok_or_else(|| ModelError::Unknown {
-        name: name.into(),
-        known: all.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", "),
-    })
+    all.iter()
+        .find(|m| m.name == name)
+        .cloned()
+        .ok_or_else(|| ModelError::Unknown { name: name.into(), known: all.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", ") })
 }
 
 /// `$N2P_MODELS`, else `$XDG_DATA_HOME/n2p/models` (or the platform's data directory).

@@ -121,8 +121,7 @@ impl ClipModel {
             }
         }
         let text_i32 = text_s.inputs()[0].dtype().tensor_type() == Some(ort::value::TensorElementType::Int32);
-        let mut m =
-            Self { name: name.to_string(), dim: 0, image: Mutex::new(image_s), text: Mutex::new(text_s), text_i32, tokenizer };
+        let mut m = Self { name: name.to_string(), dim: 0, image: Mutex::new(image_s), text: Mutex::new(text_s), text_i32, tokenizer };
         // The interface is checked on one dummy input of each: the embedding widths must agree.
         let zi = vec![0.0f32; 3 * 224 * 224];
         let di = m.run_image(&zi, 1)?.len();

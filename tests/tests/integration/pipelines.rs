@@ -18,15 +18,36 @@ fn var(name: &str) -> String {
 
 /// A small mug scene in `data/mug`, and a copy of the shipped graph.
 fn setup(d: &Dir, graph: &str) {
-    d.cmd(&["scene", "synth", &repo().join("graphs/scenes/mug.ron").to_string_lossy(), "--out", "data/mug", "--views", "8", "--size", "96"]).ok();
+    d.cmd(&[
+        "scene",
+        "synth",
+        &repo().join("graphs/scenes/mug.ron").to_string_lossy(),
+        "--out",
+        "data/mug",
+        "--views",
+        "8",
+        "--size",
+        "96",
+    ])
+    .ok();
     d.create(&format!("graphs/{graph}"), &std::fs::read_to_string(repo().join("graphs").join(graph)).expect("graph"));
 }
 
 fn rgbd_mass(d: &Dir, extra: &[&str], with_runtime: bool) -> n2p_tests::harness::TestCommand {
     let model = var("N2P_TEST_CLIP");
     let mut args = vec![
-        "graph", "run", "graphs/rgbd-mass.ron", "--json", "--set", "scene=../data/mug", "--set", "source_samples=1500",
-        "--set", "dense_samples=20000", "--set", "patch=16",
+        "graph",
+        "run",
+        "graphs/rgbd-mass.ron",
+        "--json",
+        "--set",
+        "scene=../data/mug",
+        "--set",
+        "source_samples=1500",
+        "--set",
+        "dense_samples=20000",
+        "--set",
+        "patch=16",
     ];
     let set_model = format!("clip_model={model}");
     args.extend(["--set", set_model.as_str()]);
@@ -55,18 +76,54 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     assert!(mass["method"].as_str().is_some_and(|m| m.starts_with("clip kernel regression")), "{mass}");
     let metrics = artifact(&d, &first, "metrics");
     assert_eq!(metrics["count"], 1);
-    assert!(first.stderr.contains("random weights") || first.stdout.contains("random weights"), "the random test model is labelled{}", first.dump());
+    // The physics export: the same mass in URDF, MJCF and USD, beside the points.
+    let inertial = artifact(&d, &first, "inertial");
+    assert!((inertial["mass"].as_f64().expect("mass") - (lo + hi) / 2.0).abs() < 1e-9 * hi, "{inertial}");
+    for f in ["mug.urdf", "mug.xml", "mug.usda", "mug.ply"] {
+        let len = std::fs::metadata(d.root.join("out/sample").join(f)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 100, "{f} was not written{}", first.dump());
+    }
+    assert!(d.read("out/sample/mug.usda").contains("physics:mass"));
+    assert!(
+        first.stderr.contains("random weights") || first.stdout.contains("random weights"),
+        "the random test model is labelled{}",
+        first.dump()
+    );
 
-    // Nothing changed: everything is cached.
+    // Nothing changed: everything is cached, and the human-readable summary shows the result.
     let again = rgbd_mass(&d, &[], true).ok();
-    assert!(again.nodes_with("node_started").iter().all(|n| n == "load" || n == "clip"), "{:?}", again.nodes_with("node_started"));
+    let text = d
+        .cmd(&[
+            "graph",
+            "run",
+            "graphs/rgbd-mass.ron",
+            "--set",
+            "scene=../data/mug",
+            "--set",
+            "source_samples=1500",
+            "--set",
+            "dense_samples=20000",
+            "--set",
+            "patch=16",
+            "--set",
+            &format!("clip_model={}", var("N2P_TEST_CLIP")),
+        ])
+        .env("N2P_CLIP_VOCAB", var("N2P_CLIP_VOCAB"))
+        .env("ORT_DYLIB_PATH", var("ORT_DYLIB_PATH"))
+        .ok();
+    text.assert_stdout_has("results:").assert_stdout_has("  mass: ").assert_stdout_has("  truth: ").assert_stderr_has("up to date");
+    assert!(
+        again.nodes_with("node_started").iter().all(|n| ["load", "clip", "export"].contains(&n.as_str())),
+        "{:?}",
+        again.nodes_with("node_started")
+    );
 
     // A new density prompt re-runs the proposal; the offline knowledge base answers the same
     // dictionary, so early cutoff keeps everything downstream cached.
     let edited = rgbd_mass(&d, &["--set", "density_prompt=List {k} materials of this object with densities in kg/m^3."], true).ok();
     let mut started = edited.nodes_with("node_started");
     started.sort();
-    assert_eq!(started, ["clip", "density", "load"], "{}", edited.dump());
+    assert_eq!(started, ["clip", "density", "export", "load"], "{}", edited.dump());
 
     // The retrieval ablation re-runs the regression and what depends on it; fusion stays cached.
     let ablation = rgbd_mass(&d, &["--set", "mode=retrieval"], true).ok();
@@ -127,7 +184,10 @@ fn the_offline_fallback_is_labelled_in_its_result() {
     let d2 = dir("offline-missing");
     setup(&d2, "rgbd-mass.ron");
     d2.create("fallback.ron", &d.read("fallback.ron"));
-    d2.cmd(&["graph", "run", "fallback.ron"]).env("ORT_DYLIB_PATH", var("ORT_DYLIB_PATH")).expect_code(3).assert_stderr_has("N2P_TEXT_MODEL");
+    d2.cmd(&["graph", "run", "fallback.ron"])
+        .env("ORT_DYLIB_PATH", var("ORT_DYLIB_PATH"))
+        .expect_code(3)
+        .assert_stderr_has("N2P_TEXT_MODEL");
 }
 
 #[test]
@@ -137,5 +197,8 @@ fn models_are_listed_with_their_state_and_unknown_names_are_errors() {
     r.assert_stdout_has("ViT-B-16/datacomp_xl_s13b_b90k").assert_stdout_has("export only").assert_stdout_has("0/2 files");
     d.cmd(&["models", "path", "ViT-B-32/openai"]).env("N2P_MODELS", "store").ok().assert_stdout_has("ViT-B-32__openai");
     d.cmd(&["models", "fetch", "ViT-B-99"]).env("N2P_MODELS", "store").expect_code(1).assert_stderr_has("known models: ViT-B-16");
-    d.cmd(&["models", "fetch", "ViT-B-16/datacomp_xl_s13b_b90k"]).env("N2P_MODELS", "store").expect_code(1).assert_stderr_has("export_open_clip.py");
+    d.cmd(&["models", "fetch", "ViT-B-16/datacomp_xl_s13b_b90k"])
+        .env("N2P_MODELS", "store")
+        .expect_code(1)
+        .assert_stderr_has("export_open_clip.py");
 }
