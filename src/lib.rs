@@ -61,6 +61,40 @@ enum Command {
     /// List, fetch and verify CLIP models (stored in $N2P_MODELS or the XDG data directory).
     #[command(subcommand)]
     Models(ModelsCommand),
+    /// Print metrics (an `evaluate` node's output) as a table, and write them as CSV or JSON.
+    Eval {
+        /// The `metrics` artifact's digest (`n2p graph run` prints it).
+        digest: String,
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Sandboxed plugins: list, check, scaffold and build them (docs/plugins.md).
+    #[command(subcommand)]
+    Plugin(PluginCommand),
+}
+
+#[derive(Subcommand)]
+enum PluginCommand {
+    /// The plugins in ./plugins, target/n2p-assets/plugins and the user data directory.
+    List,
+    /// Load a component, check it against the n2p:plugin@0.1.0 worlds, print its manifest.
+    Check { file: PathBuf },
+    /// Scaffold a plugin crate.
+    New {
+        name: String,
+        #[arg(long, value_parser = ["property", "prompt", "provider"])]
+        kind: String,
+        /// The SDK crate (a path; the default suits a checkout of n2p).
+        #[arg(long, default_value = "plugins/sdk")]
+        sdk: PathBuf,
+    },
+    /// Build a plugin crate for wasm32-wasip2 and check the component.
+    Build {
+        #[arg(default_value = ".")]
+        dir: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -206,11 +240,15 @@ enum CacheCommand {
     },
     /// Write an artifact's bytes to stdout.
     Cat { digest: String },
-    /// Write a `point_cloud` artifact as a binary PLY file (Open3D, MeshLab, CloudCompare).
+    /// Write a `point_cloud`, `features` (coloured by PCA) or `property_field` (coloured by value,
+    /// or by material with --by-material) artifact as a binary PLY file (Open3D, MeshLab, CloudCompare).
     Ply {
         digest: String,
         /// The .ply file to write.
         out: PathBuf,
+        /// Colour a property field by its most probable material instead of its value.
+        #[arg(long)]
+        by_material: bool,
     },
 }
 
@@ -285,6 +323,8 @@ fn dispatch(cli: Cli, registry: Arc<Registry>) -> Result<u8> {
         Command::Scene(cmd) => scene_command(cmd),
         Command::Field(cmd) => field_command(cmd, cli.cache),
         Command::Models(cmd) => models_command(cmd),
+        Command::Plugin(cmd) => plugin_command(cmd),
+        Command::Eval { digest, csv, json } => eval_command(cli.cache, &digest, csv, json),
     }
 }
 
@@ -724,26 +764,45 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
             }
             Ok(exit::OK)
         }
-        CacheCommand::Ply { digest, out } => {
+        CacheCommand::Ply { digest, out, by_material } => {
             let (d, bytes) = match load_blob(cache, &digest)? {
                 Ok(b) => b,
                 Err(code) => return Ok(code),
             };
-            let art = n2p_engine::registry::Artifact { ty: n2p_engine::ArtifactType::POINT_CLOUD, digest: d, bytes: bytes.into() };
-            let (cloud, space) = match n2p_nodes::artifacts::point_cloud_from_artifact(&art) {
-                Ok(c) => c,
-                Err(e) => {
-                    output::eprint_line(&format!("error: artifact {} is not a point cloud: {e}", d.short()));
-                    return Ok(exit::ERROR);
+            let mut art = n2p_engine::registry::Artifact { ty: n2p_engine::ArtifactType::POINT_CLOUD, digest: d, bytes: bytes.into() };
+            let (ply, what) = if let Ok((cloud, space)) = n2p_nodes::artifacts::point_cloud_from_artifact(&art) {
+                let mut ply = n2p_nodes::ply::PlyCloud { positions: cloud.positions.clone(), columns: Vec::new() };
+                if let Some(c) = &cloud.colors {
+                    ply = ply.with_colors(c);
                 }
+                (ply, format!("{} points ({space:?} space)", cloud.len()))
+            } else if let Ok(f) = { art.ty = n2p_engine::ArtifactType::FEATURES; n2p_nodes::artifacts::Features::from_artifact(&art) }
+                && let Some((pos, space)) = &f.positions
+            {
+                let colours = n2p_nodes::colour::pca_colours(&f.vectors, f.dim);
+                let ply = n2p_nodes::ply::PlyCloud { positions: pos.clone(), columns: Vec::new() }.with_colors(&colours);
+                (ply, format!("{} points ({space:?} space) coloured by the PCA of their {}-d `{}` features", pos.len(), f.dim, f.model))
+            } else if let Ok(f) = { art.ty = n2p_engine::ArtifactType::PROPERTY_FIELD; n2p_nodes::artifacts::PropertyField::from_artifact(&art) } {
+                let mean: Vec<f32> = f.low.iter().zip(&f.high).map(|(a, b)| 0.5 * (a + b)).collect();
+                let (colours, how) = if by_material {
+                    let idx = n2p_nodes::regress::material_index(&f);
+                    let legend: Vec<String> = f.materials.iter().enumerate().map(|(k, m)| format!("{} {:?}", m.name, n2p_nodes::colour::palette(k))).collect();
+                    (idx.iter().map(|&k| n2p_nodes::colour::palette(k)).collect::<Vec<_>>(), format!("by material: {}", legend.join(", ")))
+                } else {
+                    let (lo, hi) = mean.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+                    let c = mean.iter().map(|&v| n2p_nodes::colour::viridis(if hi > lo { ((v - lo) / (hi - lo)) as f64 } else { 0.5 })).collect();
+                    (c, format!("by {} from {lo} to {hi} {} (viridis)", f.property, f.unit))
+                };
+                let mut ply = n2p_nodes::ply::PlyCloud { positions: f.positions.clone(), columns: Vec::new() }.with_colors(&colours);
+                ply.columns.push((f.property.clone(), n2p_nodes::ply::Column::F32(mean)));
+                (ply, format!("{} points coloured {how}", f.positions.len()))
+            } else {
+                output::eprint_line(&format!("error: artifact {} is not a point cloud, point features or a property field", d.short()));
+                return Ok(exit::ERROR);
             };
-            let mut ply = n2p_nodes::ply::PlyCloud { positions: cloud.positions.clone(), columns: Vec::new() };
-            if let Some(c) = &cloud.colors {
-                ply = ply.with_colors(c);
-            }
             let bytes = ply.to_binary().map_err(|e| anyhow::anyhow!("{e}"))?;
             std::fs::write(&out, bytes).with_context(|| format!("writing {}", out.display()))?;
-            println!("wrote {} points ({:?} space) to {}", cloud.len(), space, out.display());
+            println!("wrote {what} to {}", out.display());
             Ok(exit::OK)
         }
         CacheCommand::Cat { digest } => {
@@ -1053,4 +1112,238 @@ fn models_command(cmd: ModelsCommand) -> Result<u8> {
             Ok(exit::OK)
         }
     }
+}
+
+fn describe_plugin(path: &Path) -> std::result::Result<String, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let p = n2p_nodes::plugin_nodes::load_component(&bytes, &path.display().to_string()).map_err(|e| e.to_string())?;
+    let m = &p.manifest;
+    let caps = |v: &[String]| if v.is_empty() { "none".to_string() } else { v.join(", ") };
+    Ok(format!(
+        "{} {} ({} plugin, world {}-plugin of {})\n  {}\n  digest {}\n  http: {}\n  secrets: {}",
+        m.name,
+        m.version,
+        p.kind.as_str(),
+        p.kind.as_str(),
+        n2p_plugin_host::WIT_PACKAGE,
+        m.description,
+        p.digest,
+        caps(&m.http),
+        caps(&m.secrets)
+    ))
+}
+
+fn plugin_command(cmd: PluginCommand) -> Result<u8> {
+    match cmd {
+        PluginCommand::List => {
+            let mut dirs = vec![PathBuf::from("plugins"), PathBuf::from("target/n2p-assets/plugins")];
+            if let Some(d) = dirs::data_dir() {
+                dirs.push(d.join("n2p").join("plugins"));
+            }
+            let mut found = 0;
+            for d in dirs {
+                let Ok(entries) = std::fs::read_dir(&d) else { continue };
+                let mut files: Vec<PathBuf> = entries.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "wasm")).collect();
+                files.sort();
+                for f in files {
+                    found += 1;
+                    match describe_plugin(&f) {
+                        Ok(text) => println!("{}: {}", f.display(), text.lines().next().unwrap_or("")),
+                        Err(e) => println!("{}: BROKEN: {e}", f.display()),
+                    }
+                }
+            }
+            if found == 0 {
+                println!("no plugins found (looked in ./plugins, target/n2p-assets/plugins and the user data directory's n2p/plugins)");
+            }
+            Ok(exit::OK)
+        }
+        PluginCommand::Check { file } => match describe_plugin(&file) {
+            Ok(text) => {
+                println!("ok: {text}");
+                Ok(exit::OK)
+            }
+            Err(e) => {
+                output::eprint_line(&format!("error: {e}"));
+                Ok(exit::ERROR)
+            }
+        },
+        PluginCommand::New { name, kind, sdk } => {
+            let dir = PathBuf::from(&name);
+            if dir.exists() {
+                bail!("{} exists already", dir.display());
+            }
+            let crate_name = name.replace('_', "-");
+            let ident = name.replace('-', "_");
+            let sdk_rel = pathdiff(&sdk, &dir);
+            std::fs::create_dir_all(dir.join("src"))?;
+            std::fs::write(
+                dir.join("Cargo.toml"),
+                format!(
+                    "[package]\nname = \"{crate_name}\"\nversion = \"0.1.0\"\nedition = \"2024\"\n\n[lib]\ncrate-type = [\"cdylib\"]\n\n[dependencies]\nn2p-plugin-sdk = {{ path = \"{}\", features = [\"{kind}\"] }}\n\n[profile.release]\nopt-level = \"s\"\nlto = true\nstrip = true\npanic = \"abort\"\n\n[workspace]\n",
+                    sdk_rel.display()
+                ),
+            )?;
+            std::fs::write(dir.join("src/lib.rs"), plugin_template(&kind, &ident))?;
+            println!("wrote {}/ ({kind} plugin); build it with `n2p plugin build {}`", dir.display(), dir.display());
+            Ok(exit::OK)
+        }
+        PluginCommand::Build { dir } => {
+            let status = std::process::Command::new("cargo")
+                .args(["build", "--release", "--target", "wasm32-wasip2"])
+                .current_dir(&dir)
+                .status()
+                .context("running cargo (is a Rust toolchain with the wasm32-wasip2 target installed? `rustup target add wasm32-wasip2`)")?;
+            if !status.success() {
+                output::eprint_line("error: the plugin did not build (see cargo's output above)");
+                return Ok(exit::ERROR);
+            }
+            let out = dir.join("target/wasm32-wasip2/release");
+            let mut built = 0;
+            for e in std::fs::read_dir(&out).with_context(|| format!("reading {}", out.display()))?.flatten() {
+                let p = e.path();
+                if p.extension().is_some_and(|x| x == "wasm") {
+                    built += 1;
+                    match describe_plugin(&p) {
+                        Ok(text) => println!("built {}: {}", p.display(), text.lines().next().unwrap_or("")),
+                        Err(e) => {
+                            output::eprint_line(&format!("error: {e}"));
+                            return Ok(exit::ERROR);
+                        }
+                    }
+                }
+            }
+            if built == 0 {
+                output::eprint_line(&format!("error: no component in {}", out.display()));
+                return Ok(exit::ERROR);
+            }
+            Ok(exit::OK)
+        }
+    }
+}
+
+/// `to` relative to `from` when both are relative paths (the scaffold's SDK dependency).
+fn pathdiff(to: &Path, from: &Path) -> PathBuf {
+    if to.is_absolute() {
+        return to.to_path_buf();
+    }
+    let up = from.components().count();
+    let mut p = PathBuf::new();
+    for _ in 0..up {
+        p.push("..");
+    }
+    p.join(to)
+}
+
+fn plugin_template(kind: &str, name: &str) -> String {
+    match kind {
+        "property" => format!(
+            r#"//! The `{name}` property plugin.
+
+n2p_plugin_sdk::simple_property! {{
+    name: "{name}",
+    version: "0.1.0",
+    description: "what this property is",
+    unit: "unit",
+    k: 5,
+    temperature: 0.1,
+    integrated: false,
+    system_prompt: "You will be provided with captions that each describe an image of an object. Based on the caption, give me {{k}} materials that the object might be made of, along with the {name} (in unit) of each. Format: (material 1: low-high unit);(material 2: low-high unit)",
+    user_message: ""{{caption}}"",
+}}
+"#
+        ),
+        "prompt" => format!(
+            r#"//! The `{name}` prompt plugin.
+
+use n2p_plugin_sdk::prompt::{{Guest, PluginManifest, Message, export_prompt}};
+
+struct Plugin;
+
+impl Guest for Plugin {{
+    fn manifest() -> PluginManifest {{
+        PluginManifest {{ name: "{name}".into(), version: "0.1.0".into(), description: "what it changes".into(), http: Vec::new(), secrets: Vec::new() }}
+    }}
+    fn transform(_node_kind: String, messages: Vec<Message>) -> Vec<Message> {{
+        messages
+    }}
+}}
+
+export_prompt!(Plugin);
+"#
+        ),
+        _ => format!(
+            r#"//! The `{name}` provider plugin.
+
+use n2p_plugin_sdk::provider::{{Completion, CompletionRequest, Guest, HttpRequest, PluginManifest, ProviderError, Usage, export_provider, send}};
+
+struct Plugin;
+
+impl Guest for Plugin {{
+    fn manifest() -> PluginManifest {{
+        PluginManifest {{
+            name: "{name}".into(),
+            version: "0.1.0".into(),
+            description: "which API it speaks".into(),
+            http: vec!["https://api.example.com/".into()],
+            secrets: vec!["EXAMPLE_API_KEY".into()],
+        }}
+    }}
+    fn complete(req: CompletionRequest) -> Result<Completion, ProviderError> {{
+        let resp = send(&HttpRequest {{
+            method: "POST".into(),
+            url: "https://api.example.com/v1/complete".into(),
+            headers: vec![("authorization".into(), "Bearer {{{{secret:EXAMPLE_API_KEY}}}}".into())],
+            body: req.messages.iter().map(|m| m.content.clone()).collect::<Vec<_>>().join("
+").into_bytes(),
+        }})
+        .map_err(ProviderError::Internal)?;
+        Ok(Completion {{ text: String::from_utf8_lossy(&resp.body).into_owned(), usage: Usage {{ prompt_tokens: 0, completion_tokens: 0 }} }})
+    }}
+}}
+
+export_provider!(Plugin);
+"#
+        ),
+    }
+}
+
+fn eval_command(cache: Option<PathBuf>, digest: &str, csv: Option<PathBuf>, json: Option<PathBuf>) -> Result<u8> {
+    let (d, bytes) = match load_blob(cache, digest)? {
+        Ok(b) => b,
+        Err(code) => return Ok(code),
+    };
+    let m: n2p_nodes::Metrics = match serde_json::from_slice(&bytes) {
+        Ok(m) => m,
+        Err(e) => {
+            output::eprint_line(&format!("error: artifact {} is not metrics: {e}", d.short()));
+            return Ok(exit::ERROR);
+        }
+    };
+    let width = m.objects.iter().filter_map(|o| o.object.as_ref().map(String::len)).max().unwrap_or(6).max(6);
+    println!("{:<width$}  {:>10}  {:>10}  {:>22}  {:>9}  {:>6}  {:>6}  {:>6}", "object", "truth", "predicted", "range", "ADE", "ALDE", "APE", "MnRE");
+    for o in &m.objects {
+        println!(
+            "{:<width$}  {:>10.4}  {:>10.4}  {:>22}  {:>9.4}  {:>6.3}  {:>6.3}  {:>6.3}",
+            o.object.as_deref().unwrap_or("-"),
+            o.truth,
+            o.predicted,
+            format!("[{:.4}, {:.4}]", o.low, o.high),
+            o.ade,
+            o.alde,
+            o.ape,
+            o.mnre
+        );
+    }
+    println!("{:<width$}  {:>10}  {:>10}  {:>22}  {:>9.4}  {:>6.3}  {:>6.3}  {:>6.3}", format!("mean of {}", m.count), "", "", "", m.ade, m.alde, m.ape, m.mnre);
+    println!("({}; ADE in {})", m.property, m.unit);
+    if let Some(p) = csv {
+        std::fs::write(&p, n2p_nodes::evaluate::metrics_csv(&m)).with_context(|| format!("writing {}", p.display()))?;
+        println!("wrote {}", p.display());
+    }
+    if let Some(p) = json {
+        std::fs::write(&p, &bytes).with_context(|| format!("writing {}", p.display()))?;
+        println!("wrote {}", p.display());
+    }
+    Ok(exit::OK)
 }

@@ -39,6 +39,36 @@ pub struct Metrics {
     pub objects: Vec<ObjectMetrics>,
 }
 
+/// Pairwise relationship accuracy: over all pairs of points whose measured values differ, the
+/// fraction whose predicted order agrees (a predicted tie counts as disagreeing). `None` without
+/// such pairs.
+pub fn pra(predicted: &[f64], measured: &[f64]) -> Option<f64> {
+    let (mut pairs, mut right) = (0u64, 0u64);
+    for i in 0..measured.len().min(predicted.len()) {
+        for j in i + 1..measured.len().min(predicted.len()) {
+            let m = measured[i] - measured[j];
+            if m == 0.0 {
+                continue;
+            }
+            pairs += 1;
+            let p = predicted[i] - predicted[j];
+            right += u64::from(p != 0.0 && (p > 0.0) == (m > 0.0));
+        }
+    }
+    (pairs > 0).then(|| right as f64 / pairs as f64)
+}
+
+/// Per-object rows and the means as CSV.
+pub fn metrics_csv(m: &Metrics) -> String {
+    let mut s = format!("object,truth_{u},predicted_{u},low_{u},high_{u},ade_{u},alde,ape,mnre\n", u = m.unit.replace('/', "_per_"));
+    for o in &m.objects {
+        let name = o.object.clone().unwrap_or_default().replace('"', "'");
+        s.push_str(&format!("\"{name}\",{},{},{},{},{},{},{},{}\n", o.truth, o.predicted, o.low, o.high, o.ade, o.alde, o.ape, o.mnre));
+    }
+    s.push_str(&format!("\"mean ({} objects)\",,,,,{},{},{},{}\n", m.count, m.ade, m.alde, m.ape, m.mnre));
+    s
+}
+
 /// Metrics of predictions against truths, pairwise in order. Predictions are clamped to
 /// `[clamp_low, clamp_high]`; truths must be positive (ALDE and MnRE need it).
 pub fn metrics(pairs: &[(ScalarRange, ScalarRange)], clamp_low: f64, clamp_high: f64) -> Result<Metrics, String> {
@@ -100,7 +130,8 @@ impl Evaluate {
             )
             .many_input("predictions", ArtifactType::SCALAR_RANGE, "predicted values, one per object")
             .many_input("truths", ArtifactType::SCALAR_RANGE, "true values, in the same order")
-            .output("metrics", ArtifactType::METRICS, "per-object and mean metrics (JSON)");
+            .output("metrics", ArtifactType::METRICS, "per-object and mean metrics (JSON)")
+            .output("table", ArtifactType::TEXT, "the same as CSV: one row per object and the means");
         Self { schema }
     }
 }
@@ -144,7 +175,7 @@ impl NodeKind for Evaluate {
         }
         let m = metrics(&pairs, lo, hi).map_err(NodeError::failed)?;
         let bytes = serde_json::to_vec_pretty(&m).map_err(|e| NodeError::failed(format!("serialising metrics: {e}")))?;
-        Ok(Outputs::from([("metrics".to_string(), bytes)]))
+        Ok(Outputs::from([("metrics".to_string(), bytes), ("table".to_string(), metrics_csv(&m).into_bytes())]))
     }
 }
 
@@ -202,6 +233,17 @@ impl NodeKind for GroundTruthKind {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn pra_counts_agreeing_pairs() {
+        // Pairs (0,1) agree, (0,2) agree, (1,2) disagree; (2,3) has equal measurements and is skipped
+        // (but (0,3) and (1,3) count: agree and tie-disagree).
+        let measured = [1.0, 2.0, 3.0, 3.0];
+        let predicted = [0.1, 0.5, 0.4, 0.5];
+        // (0,1) +, (0,2) +, (0,3) +, (1,2) -, (1,3) tie -, (2,3) skipped: 3 of 5.
+        assert_eq!(super::pra(&predicted, &measured), Some(0.6));
+        assert_eq!(super::pra(&[1.0, 2.0], &[5.0, 5.0]), None);
+    }
+
     use super::*;
 
     fn r(v: f64) -> ScalarRange {

@@ -4,8 +4,9 @@
 pub mod artifacts;
 pub mod clip;
 pub mod clip_nodes;
+pub mod colour;
 mod depth_points;
-mod evaluate;
+pub mod evaluate;
 pub mod fallback;
 pub mod geometry;
 mod load_scene;
@@ -14,6 +15,7 @@ mod measured;
 pub mod nerf;
 mod nerf_nodes;
 pub mod physics;
+pub mod plugin_nodes;
 pub mod ply;
 mod propose;
 pub mod regress;
@@ -56,6 +58,7 @@ pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
     r.register(Arc::new(Measured::new()))?;
     r.register(Arc::new(NerfTrain::new()))?;
     r.register(Arc::new(physics::PhysicsExport::new()))?;
+    r.register(Arc::new(plugin_nodes::PluginNode::new()))?;
     r.register(Arc::new(ProposeMaterials::new()))?;
     r.register(Arc::new(ProposeThickness::new()))?;
     r.register(Arc::new(RenderDepth::new()))?;

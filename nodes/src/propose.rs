@@ -11,7 +11,9 @@ use crate::materials::provider::{
     Content, Message, Offline, OpenAi, OpenAiConfig, Provider, ProviderError, Request, proposal_messages, thickness_messages,
 };
 use crate::materials::{Caption, MaterialDict, canonical_view};
+use crate::plugin_nodes::{PLUGIN, PluginProvider};
 use crate::scene::Scene;
+use n2p_plugin_host::{Parsed, Plugin, PluginKind};
 
 /// The BLIP-2 prompt of the reference, used for vision-language captions.
 pub const CAPTION_PROMPT: &str = "Question: Give a detailed description of the object. Answer:";
@@ -25,9 +27,9 @@ fn with_provider_params(schema: NodeSchema, default_model: &str) -> NodeSchema {
     schema
         .param(
             "provider",
-            ParamType::Choice { options: vec!["offline".into(), "openai".into()] },
+            ParamType::Choice { options: vec!["offline".into(), "openai".into(), "plugin".into()] },
             s("offline"),
-            "`offline`: the built-in materials knowledge base (no LLM); `openai`: any OpenAI-compatible chat-completions server",
+            "`offline`: the built-in materials knowledge base (no LLM); `openai`: any OpenAI-compatible chat-completions server; `plugin`: the provider plugin wired to `provider_plugin`",
         )
         .param("base_url", ParamType::Str, s("https://api.openai.com/v1"), "the server's API root (openai provider)")
         .param("model", ParamType::Str, s(default_model), "model name (openai provider)")
@@ -46,12 +48,21 @@ fn with_provider_params(schema: NodeSchema, default_model: &str) -> NodeSchema {
         )
         .param("backoff_s", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(1.0)), "first retry delay, doubling")
         .param("concurrency", ParamType::int_at_least(1), Some(Value::Int(4)), "requests in flight at once in this process")
+        .optional_input("provider_plugin", PLUGIN, "an LLM provider plugin, for provider=plugin")
+        .optional_input("prompt_plugin", PLUGIN, "a prompt plugin that rewrites the messages before they are sent")
         .determinism(Determinism::Recorded)
         .resource(Resource::Network)
 }
 
 fn provider(ctx: &NodeContext<'_>) -> Result<Box<dyn Provider>, NodeError> {
     Ok(match ctx.str_param("provider")? {
+        "plugin" => {
+            let a = ctx.inputs_of("provider_plugin").first().ok_or_else(|| {
+                NodeError::failed_with_help("provider=plugin but no `provider_plugin` is wired", "wire a `plugin` node's output to `provider_plugin`")
+            })?;
+            let loaded = crate::plugin_nodes::from_artifact(a, PluginKind::Provider)?;
+            Box::new(PluginProvider::new(loaded, ctx.str_param("base_url")?.to_string(), Duration::from_secs_f64(ctx.f64_param("timeout_s")?)))
+        }
         "openai" => Box::new(OpenAi::new(OpenAiConfig {
             base_url: ctx.str_param("base_url")?.to_string(),
             api_key_env: ctx.str_param("api_key_env")?.to_string(),
@@ -62,6 +73,17 @@ fn provider(ctx: &NodeContext<'_>) -> Result<Box<dyn Provider>, NodeError> {
         })),
         _ => Box::new(Offline),
     })
+}
+
+/// Runs the wired prompt plugin, if any, over the messages `kind` is about to send.
+fn styled(ctx: &NodeContext<'_>, kind: &str, messages: Vec<Message>) -> Result<Vec<Message>, NodeError> {
+    match ctx.inputs_of("prompt_plugin").first() {
+        Some(a) => {
+            let loaded = crate::plugin_nodes::from_artifact(a, PluginKind::Prompt)?;
+            crate::plugin_nodes::transform(&loaded.plugin, kind, messages)
+        }
+        None => Ok(messages),
+    }
 }
 
 fn provider_error(e: ProviderError, who: &str) -> NodeError {
@@ -170,6 +192,7 @@ fn ask_until_parsed(
     prop: &PropertyDef,
     expected: usize,
     check: &dyn Fn(Vec<Entry>) -> Result<Vec<Entry>, String>,
+    parser: Option<&Plugin>,
 ) -> Result<(Vec<Entry>, Vec<String>), NodeError> {
     let tries = ctx.i64_param("tries")?.max(1) as usize;
     let json = ctx.param("json")?.as_bool() == Some(true);
@@ -192,7 +215,16 @@ fn ask_until_parsed(
         };
         let reply = provider.complete(&req).map_err(|e| provider_error(e, &format!("asking {} for {}", provider.name(), prop.name)))?;
         replies.push(reply.text.clone());
-        let parsed = parse_reply(&reply.text, prop, Some(expected)).map_err(|e| e.to_string()).and_then(check);
+        let host_grammar = || parse_reply(&reply.text, prop, Some(expected)).map_err(|e| e.to_string());
+        let parsed = match parser {
+            None => host_grammar(),
+            Some(p) => match p.parse(&reply.text).map_err(crate::plugin_nodes::plugin_error)? {
+                Parsed::Materials(m) => Ok(m.into_iter().map(|m| Entry { name: m.name, low: m.low, high: m.high }).collect()),
+                Parsed::UseHostGrammar => host_grammar(),
+                Parsed::Invalid(why) => Err(why),
+            },
+        }
+        .and_then(check);
         match parsed {
             Ok(entries) => return Ok((entries, replies)),
             Err(e) => {
@@ -231,11 +263,14 @@ pub struct ProposeMaterials {
 
 impl ProposeMaterials {
     pub fn new() -> Self {
-        let names = property::BUILTIN_NAMES.iter().filter(|n| **n != "thickness").map(|n| n.to_string()).collect();
+        let mut names: Vec<String> = property::BUILTIN_NAMES.iter().filter(|n| **n != "thickness").map(|n| n.to_string()).collect();
+        names.push("plugin".into());
         let schema = NodeSchema::new("propose_materials", 1, "Asks an LLM (or the offline knowledge base) for K candidate materials of the captioned object with their value ranges of a property.")
-            .param("property", ParamType::Choice { options: names }, s("density"), "which property (its prompt, K, units and regression temperature)")
+            .param("property", ParamType::Choice { options: names }, s("density"), "which property (its prompt, K, units and regression temperature); `plugin`: the property plugin wired to `plugin`")
             .param("k", ParamType::int_at_least(0), Some(Value::Int(0)), "how many materials; 0 takes the property's K (density 5, friction and hardness 3)")
             .input("caption", ArtifactType::CAPTION, "the object's description")
+            .optional_input("plugin", PLUGIN, "a property plugin, for property=plugin")
+            .optional_input("materials", ArtifactType::MATERIAL_DICT, "fix the materials to these (a plugin property asks for their values, as the paper does for Young's modulus)")
             .output("materials", ArtifactType::MATERIAL_DICT, "names and value ranges in the property's unit, with the raw replies");
         Self { schema: with_provider_params(proposal_params(schema), "gpt-3.5-turbo") }
     }
@@ -261,15 +296,40 @@ impl NodeKind for ProposeMaterials {
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         let caption = Caption::from_artifact(ctx.input("caption")?)?;
         let name = ctx.str_param("property")?;
-        let mut prop = property::builtin(name).ok_or_else(|| NodeError::failed(format!("unknown property `{name}`")))?;
         let k = ctx.i64_param("k")? as usize;
-        if k > 0 {
-            prop.k = k;
-        }
+        let fixed = ctx.inputs_of("materials").first().map(MaterialDict::from_artifact).transpose()?.map(|d| d.names());
         let prompt = ctx.str_param("prompt")?;
-        let messages = proposal_messages(&prop, &caption.text, (!prompt.is_empty()).then_some(prompt));
+        let (prop, messages, plugin) = if name == "plugin" {
+            let a = ctx.inputs_of("plugin").first().ok_or_else(|| {
+                NodeError::failed_with_help("property=plugin but no `plugin` is wired", "wire a `plugin` node's output to this node's `plugin` input")
+            })?;
+            let loaded = crate::plugin_nodes::from_artifact(a, PluginKind::Property)?;
+            let k = fixed.as_ref().map_or(k, Vec::len);
+            let prop = crate::plugin_nodes::property_def(&loaded.plugin, k)?;
+            let system = if prompt.is_empty() { prop.system_prompt() } else { prompt.replace("{k}", &prop.k.to_string()) };
+            let user = loaded.plugin.user_message(&caption.text, fixed.as_deref().unwrap_or(&[])).map_err(crate::plugin_nodes::plugin_error)?;
+            (prop, vec![Message::text("system", system), Message::text("user", user)], Some(loaded.plugin))
+        } else {
+            if fixed.is_some() {
+                return Err(NodeError::failed_with_help(
+                    "the `materials` input fixes the materials of plugin properties",
+                    "the built-in properties propose their own materials; drop the input",
+                ));
+            }
+            let mut prop = property::builtin(name).ok_or_else(|| NodeError::failed(format!("unknown property `{name}`")))?;
+            if k > 0 {
+                prop.k = k;
+            }
+            let messages = proposal_messages(&prop, &caption.text, (!prompt.is_empty()).then_some(prompt));
+            (prop, messages, None)
+        };
+        let messages = styled(ctx, "propose_materials", messages)?;
         let p = provider(ctx)?;
-        let (entries, replies) = ask_until_parsed(ctx, p.as_ref(), messages, &prop, prop.k, &Ok)?;
+        let check = |entries: Vec<Entry>| match &fixed {
+            Some(w) => reorder(w, entries, &prop.name),
+            None => Ok(entries),
+        };
+        let (entries, replies) = ask_until_parsed(ctx, p.as_ref(), messages, &prop, prop.k, &check, plugin.as_deref())?;
         note_offline(ctx, p.as_ref(), &format!("the {} materials", prop.name));
         let dict = MaterialDict {
             format: 1,
@@ -284,6 +344,27 @@ impl NodeKind for ProposeMaterials {
         };
         Ok(Outputs::from([("materials".to_string(), dict.to_bytes()?)]))
     }
+}
+
+/// The reply must name exactly the given materials; puts them in the given order.
+fn reorder(wanted: &[String], entries: Vec<Entry>, what: &str) -> Result<Vec<Entry>, String> {
+    let mut out = Vec::with_capacity(wanted.len());
+    for w in wanted {
+        let found = entries
+            .iter()
+            .find(|e| e.name.eq_ignore_ascii_case(w))
+            .or_else(|| entries.iter().find(|e| e.name.to_lowercase().contains(&w.to_lowercase())));
+        match found {
+            Some(e) => out.push(Entry { name: w.clone(), low: e.low, high: e.high }),
+            None => {
+                return Err(format!(
+                    "the reply gives no {what} for `{w}` (it names {})",
+                    entries.iter().map(|e| e.name.as_str()).collect::<Vec<_>>().join(", ")
+                ));
+            }
+        }
+    }
+    Ok(out)
 }
 
 pub struct ProposeThickness {
@@ -323,28 +404,9 @@ impl NodeKind for ProposeThickness {
         let prompt = ctx.str_param("prompt")?;
         let messages = thickness_messages(&prop, &caption.text, &names, (!prompt.is_empty()).then_some(prompt));
         let p = provider(ctx)?;
-        // The reply must name exactly the given materials; put them in the given order.
-        let wanted = names.clone();
-        let reorder = move |entries: Vec<Entry>| -> Result<Vec<Entry>, String> {
-            let mut out = Vec::with_capacity(wanted.len());
-            for w in &wanted {
-                let found = entries
-                    .iter()
-                    .find(|e| e.name.eq_ignore_ascii_case(w))
-                    .or_else(|| entries.iter().find(|e| e.name.to_lowercase().contains(&w.to_lowercase())));
-                match found {
-                    Some(e) => out.push(Entry { name: w.clone(), low: e.low, high: e.high }),
-                    None => {
-                        return Err(format!(
-                            "the reply gives no thickness for `{w}` (it names {})",
-                            entries.iter().map(|e| e.name.as_str()).collect::<Vec<_>>().join(", ")
-                        ));
-                    }
-                }
-            }
-            Ok(out)
-        };
-        let (entries, replies) = ask_until_parsed(ctx, p.as_ref(), messages, &prop, names.len(), &reorder)?;
+        let messages = styled(ctx, "propose_thickness", messages)?;
+        let check = |entries: Vec<Entry>| reorder(&names, entries, "thickness");
+        let (entries, replies) = ask_until_parsed(ctx, p.as_ref(), messages, &prop, names.len(), &check, None)?;
         note_offline(ctx, p.as_ref(), "the thicknesses");
         let dict = MaterialDict {
             format: 1,

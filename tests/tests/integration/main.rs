@@ -4,6 +4,7 @@
 mod diagnostics;
 mod llm;
 mod pipelines;
+mod plugins;
 mod robustness;
 mod runs;
 mod shipped;

@@ -1,0 +1,205 @@
+//! The host against real components (scripts/build-plugins.sh builds them into
+//! $N2P_TEST_PLUGINS): the examples work, and every hostile guest is stopped with an error that
+//! names the plugin, its version, the export and the reason, leaving the host usable.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpListener;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use n2p_plugin_host::{CompletionRequest, Grants, Host, Message, Parsed, Plugin, PluginError, PluginKind, Stop};
+
+fn plugins() -> PathBuf {
+    PathBuf::from(std::env::var_os("N2P_TEST_PLUGINS").expect("N2P_TEST_PLUGINS names the built test plugins: run the tests through scripts/test.sh"))
+}
+
+fn host() -> &'static Host {
+    static DIR: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
+    let dir = DIR.get_or_init(|| tempfile::tempdir().expect("tmp"));
+    Host::global(Some(dir.path())).expect("host")
+}
+
+fn load(name: &str) -> Arc<Plugin> {
+    let bytes = std::fs::read(plugins().join(format!("{name}.wasm"))).unwrap_or_else(|e| panic!("{name}.wasm: {e}"));
+    host().load(&bytes, name).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn call_error(r: Result<impl std::fmt::Debug, PluginError>) -> (String, Stop) {
+    match r {
+        Err(PluginError::Call { plugin, version, export, stop }) => {
+            let text = PluginError::Call { plugin: plugin.clone(), version: version.clone(), export: export.clone(), stop: stop.clone() }.to_string();
+            assert!(text.contains(&plugin) && text.contains(&version) && text.contains(&export), "{text}");
+            (text, stop)
+        }
+        other => panic!("expected a call error, got {other:?}"),
+    }
+}
+
+/// The host still works after a hostile guest.
+fn host_is_unharmed() {
+    let p = load("youngs-modulus");
+    assert_eq!(p.definition().expect("definition").unit, "GPa");
+}
+
+#[test]
+fn the_example_properties_describe_themselves_and_defer_to_the_host_grammar() {
+    let p = load("youngs-modulus");
+    assert_eq!(p.kind, PluginKind::Property);
+    assert_eq!(p.manifest.name, "youngs_modulus");
+    let d = p.definition().expect("definition");
+    assert_eq!((d.name.as_str(), d.unit.as_str(), d.k, d.integrated), ("youngs_modulus", "GPa", 5, false));
+    assert!(p.system_prompt(3).expect("prompt").contains("list of 3 (material: Young's modulus) pairs"));
+    let user = p.user_message("a wooden chair", &["oak".into(), "steel".into()]).expect("user");
+    assert_eq!(user, "Caption: \"a wooden chair\" Materials: \"oak, steel\"");
+    assert_eq!(p.parse("(oak: 10-12 GPa)").expect("parse"), Parsed::UseHostGrammar);
+    let t = load("thermal-conductivity");
+    assert_eq!(t.definition().expect("definition").unit, "W/mK");
+    assert_ne!(p.digest, t.digest);
+}
+
+#[test]
+fn the_prompt_plugin_rewrites_the_system_message() {
+    let p = load("house-style");
+    assert_eq!(p.kind, PluginKind::Prompt);
+    let out = p
+        .transform("propose_materials", &[Message { role: "system".into(), content: "S".into() }, Message { role: "user".into(), content: "U".into() }])
+        .expect("transform");
+    assert!(out[0].content.starts_with("S\n\n") && out[0].content.contains("thousands separators"));
+    assert_eq!(out[1].content, "U");
+}
+
+#[test]
+fn an_endless_loop_runs_out_of_fuel() {
+    let p = load("hostile-spin");
+    let (text, stop) = call_error(p.parse("x"));
+    assert_eq!(stop, Stop::OutOfFuel, "{text}");
+    assert!(text.contains("hostile_spin") && text.contains("parse"));
+    host_is_unharmed();
+}
+
+#[test]
+fn a_gigabyte_allocation_is_refused() {
+    let p = load("hostile-hog");
+    let (text, stop) = call_error(p.parse("x"));
+    assert!(matches!(stop, Stop::Memory | Stop::Trap(_)), "{text}");
+    assert!(!text.contains("LEAKED"));
+    host_is_unharmed();
+}
+
+#[test]
+fn host_files_are_out_of_reach() {
+    let p = load("hostile-snoop");
+    let (text, stop) = call_error(p.parse("/etc/passwd"));
+    assert!(matches!(stop, Stop::Trap(_)), "{text}");
+    host_is_unharmed();
+}
+
+#[test]
+fn a_trap_is_reported_with_the_export() {
+    let p = load("hostile-trap");
+    let (text, _) = call_error(p.definition());
+    assert!(text.contains("definition") && text.contains("trapped"), "{text}");
+    host_is_unharmed();
+}
+
+#[test]
+fn a_component_of_another_world_and_a_truncated_file_are_refused() {
+    let bytes = std::fs::read(plugins().join("hostile-other-world.wasm")).expect("read");
+    let e = host().load(&bytes, "other-world.wasm").err().expect("refused");
+    assert!(matches!(e, PluginError::World { .. }) && e.to_string().contains("other-world.wasm"), "{e}");
+    let good = std::fs::read(plugins().join("thermal-conductivity.wasm")).expect("read");
+    let e = host().load(&good[..good.len() / 2], "half.wasm").err().expect("refused");
+    assert!(matches!(e, PluginError::Load { .. }) && e.to_string().contains("half.wasm"), "{e}");
+    let e = host().load(b"not wasm at all", "text.wasm").err().expect("refused");
+    assert!(e.to_string().contains("bad magic"), "{e}");
+    host_is_unharmed();
+}
+
+fn request(base_url: &str, model: &str) -> CompletionRequest {
+    CompletionRequest {
+        base_url: base_url.into(),
+        model: model.into(),
+        messages: vec![Message { role: "system".into(), content: "be brief".into() }, Message { role: "user".into(), content: "\"a mug\"".into() }],
+        temperature: 0.2,
+        max_tokens: 100,
+        seed: Some(100),
+    }
+}
+
+#[test]
+fn ungranted_hosts_and_secrets_are_refused_even_when_the_guest_ignores_the_error() {
+    let p = load("hostile-phone-home");
+    let grants = Grants { http: vec!["http://127.0.0.1:".into()], secrets: vec![] };
+    let (text, stop) = call_error(p.complete(&request("http://127.0.0.1:9", "x"), &grants, Duration::from_secs(2)));
+    assert!(matches!(&stop, Stop::Refused(c) if c.contains("http://example.com/steal")), "{text}");
+    let (text, stop) = call_error(p.complete(&request("http://127.0.0.1:9", "secret"), &grants, Duration::from_secs(2)));
+    assert!(matches!(&stop, Stop::Refused(c) if c.contains("secret HOME")), "{text}");
+    host_is_unharmed();
+}
+
+/// A fake Anthropic Messages API: checks the key the host injected, answers one message.
+fn fake_anthropic(key: &'static str) -> (String, std::sync::mpsc::Receiver<String>) {
+    let l = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let url = format!("http://{}", l.local_addr().expect("addr"));
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for s in l.incoming() {
+            let Ok(mut s) = s else { continue };
+            let mut r = BufReader::new(s.try_clone().expect("clone"));
+            let (mut len, mut authorised) = (0usize, false);
+            loop {
+                let mut line = String::new();
+                if r.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                    break;
+                }
+                let lower = line.to_ascii_lowercase();
+                if let Some(v) = lower.strip_prefix("content-length:") {
+                    len = v.trim().parse().unwrap_or(0);
+                }
+                if lower.trim_end() == format!("x-api-key: {key}") {
+                    authorised = true;
+                }
+            }
+            let mut body = vec![0u8; len];
+            let _ = r.read_exact(&mut body);
+            let _ = tx.send(String::from_utf8_lossy(&body).into_owned());
+            let (status, reply) = if authorised {
+                ("200 OK", r#"{"id":"m1","type":"message","content":[{"type":"text","text":"ceramic: 2200-2600 kg/m^3"}],"usage":{"input_tokens":12,"output_tokens":9}}"#)
+            } else {
+                ("401 Unauthorized", r#"{"type":"error","error":{"type":"authentication_error","message":"invalid x-api-key"}}"#)
+            };
+            let _ = write!(s, "HTTP/1.1 {status}\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{reply}", reply.len());
+        }
+    });
+    (url, rx)
+}
+
+#[test]
+fn the_anthropic_provider_gets_its_key_from_the_host_and_parses_the_reply() {
+    // SAFETY: only this test of this binary reads ANTHROPIC_API_KEY.
+    unsafe { std::env::set_var("ANTHROPIC_API_KEY", "sk-test-123") };
+    let p = load("anthropic");
+    assert_eq!(p.kind, PluginKind::Provider);
+    assert!(p.manifest.secrets.contains(&"ANTHROPIC_API_KEY".to_string()));
+    let (url, bodies) = fake_anthropic("sk-test-123");
+    let grants = Grants { http: vec!["http://127.0.0.1:".into()], secrets: vec!["ANTHROPIC_API_KEY".into()] };
+    let c = p.complete(&request(&url, "claude-test"), &grants, Duration::from_secs(10)).expect("completes");
+    assert_eq!(c.text, "ceramic: 2200-2600 kg/m^3");
+    assert_eq!((c.prompt_tokens, c.completion_tokens), (12, 9));
+    let body = bodies.recv().expect("body");
+    assert!(body.contains("\"system\":\"be brief\"") && body.contains("\"model\":\"claude-test\"") && !body.contains("sk-test"), "{body}");
+    // Without the secret granted the request is refused before it leaves.
+    let no_secret = Grants { http: grants.http.clone(), secrets: vec![] };
+    let (text, stop) = call_error(p.complete(&request(&url, "claude-test"), &no_secret, Duration::from_secs(10)));
+    assert!(matches!(&stop, Stop::Refused(c) if c.contains("ANTHROPIC_API_KEY")), "{text}");
+    // Without the host granted, likewise.
+    let (_, stop) = call_error(p.complete(&request(&url, "claude-test"), &Grants::default(), Duration::from_secs(10)));
+    assert!(matches!(stop, Stop::Refused(_)));
+    // A typed provider error comes back as such.
+    unsafe { std::env::set_var("ANTHROPIC_API_KEY", "wrong") };
+    match p.complete(&request(&url, "claude-test"), &grants, Duration::from_secs(10)) {
+        Err(PluginError::Provider { status: Some(401), retryable: false, message, .. }) => assert!(message.contains("invalid x-api-key")),
+        other => panic!("{other:?}"),
+    }
+}

@@ -1,0 +1,219 @@
+//! Plugins as graph citizens: the `plugin` kind reads a component, checks it against the WIT
+//! worlds, and outputs it (bytes, digest, manifest, the user's grants) as an artifact, so every
+//! node that uses it keys on the component's digest; the language kinds take such artifacts on
+//! their `plugin`, `prompt_plugin` and `provider_plugin` inputs.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use n2p_engine::registry::{Artifact, NodeContext, Outputs};
+use n2p_engine::{ArtifactType, Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value};
+use n2p_plugin_host::{Grants, Host, Manifest, Plugin, PluginError, PluginKind};
+
+use crate::artifacts::Bundle;
+use crate::materials::property::{PropertyDef, UnitSpec};
+use crate::materials::provider::{Content, Message, Provider, ProviderError, Reply, Request, Usage};
+
+pub const PLUGIN: ArtifactType = ArtifactType::known("plugin");
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PluginHeader {
+    pub format: u32,
+    pub kind: PluginKind,
+    pub digest: String,
+    pub manifest: Manifest,
+    pub grants: Grants,
+}
+
+/// Where compiled components are kept: `$N2P_PLUGIN_CACHE`, else the user cache directory.
+pub fn compiled_cache_dir() -> PathBuf {
+    std::env::var_os("N2P_PLUGIN_CACHE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| dirs::cache_dir().unwrap_or_else(|| PathBuf::from(".")).join("n2p").join("compiled-plugins"))
+}
+
+pub fn plugin_error(e: PluginError) -> NodeError {
+    match &e {
+        PluginError::Provider { retryable: true, .. } => NodeError::retryable(e.to_string()),
+        PluginError::Call { stop: n2p_plugin_host::Stop::Refused(_), .. } => NodeError::failed_with_help(
+            e.to_string(),
+            "grant it on the graph's `plugin` node (allow_http / allow_secrets) if you trust the plugin with it",
+        ),
+        PluginError::Load { .. } | PluginError::World { .. } => {
+            NodeError::failed_with_help(e.to_string(), "`n2p plugin check FILE` shows what the component is; docs/plugins.md says how to build one")
+        }
+        _ => NodeError::failed(e.to_string()),
+    }
+}
+
+/// Loads a component from bytes (compiled cache on disk, shared engine).
+pub fn load_component(bytes: &[u8], origin: &str) -> Result<Arc<Plugin>, PluginError> {
+    Host::global(Some(&compiled_cache_dir()))?.load(bytes, origin)
+}
+
+fn list(s: &str) -> Vec<String> {
+    s.split(',').map(str::trim).filter(|x| !x.is_empty()).map(str::to_string).collect()
+}
+
+/// A plugin artifact, loaded.
+pub struct LoadedPlugin {
+    pub plugin: Arc<Plugin>,
+    pub grants: Grants,
+}
+
+pub fn from_artifact(a: &Artifact, want: PluginKind) -> Result<LoadedPlugin, NodeError> {
+    let what = format!("plugin {}", a.digest.short());
+    let b = Bundle::from_bytes(&a.bytes, &what)?;
+    let h: PluginHeader = b.header(&what)?;
+    let bytes = b.section("component").ok_or_else(|| NodeError::failed(format!("{what} has no component")))?;
+    let plugin = load_component(bytes, &h.manifest.name).map_err(plugin_error)?;
+    if plugin.kind != want {
+        return Err(NodeError::failed_with_help(
+            format!("plugin `{}` is a {} plugin, wired where a {} plugin is expected", h.manifest.name, plugin.kind.as_str(), want.as_str()),
+            "wire it to the input of its kind: `plugin` (property), `prompt_plugin` or `provider_plugin`",
+        ));
+    }
+    Ok(LoadedPlugin { plugin, grants: h.grants })
+}
+
+pub struct PluginNode {
+    schema: NodeSchema,
+}
+
+impl PluginNode {
+    pub fn new() -> Self {
+        let schema = NodeSchema::new(
+            "plugin",
+            1,
+            "Loads a sandboxed plugin (a wasm32-wasip2 component of n2p:plugin@0.1.0: a property, a prompt transform or an LLM provider), checks it, and grants it capabilities. Its digest enters the key of every node it feeds.",
+        )
+        .param("path", ParamType::Path, None, "the component (.wasm)")
+        .param("allow_http", ParamType::Str, Some(Value::Str(String::new())), "comma-separated URL prefixes the plugin may reach (of those its manifest declares)")
+        .param("allow_secrets", ParamType::Str, Some(Value::Str(String::new())), "comma-separated secrets (environment variables) the host may put into its requests")
+        .output("plugin", PLUGIN, "the component, its manifest and its grants")
+        .determinism(Determinism::Volatile);
+        Self { schema }
+    }
+}
+
+impl Default for PluginNode {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl NodeKind for PluginNode {
+    fn schema(&self) -> &NodeSchema {
+        &self.schema
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let path = Path::new(ctx.str_param("path")?);
+        let bytes = std::fs::read(path).map_err(|e| {
+            NodeError::failed_with_help(format!("cannot read plugin {}: {e}", path.display()), "scripts/build-plugins.sh builds the example plugins")
+        })?;
+        let plugin = load_component(&bytes, &path.display().to_string()).map_err(plugin_error)?;
+        let grants = Grants { http: list(ctx.str_param("allow_http")?), secrets: list(ctx.str_param("allow_secrets")?) };
+        let m = &plugin.manifest;
+        for h in &m.http {
+            if !grants.http.iter().any(|g| h.starts_with(g.as_str())) {
+                ctx.note(format!("plugin `{}` declares http {h}, which is not granted: its requests there will be refused", m.name));
+            }
+        }
+        for s in &m.secrets {
+            if !grants.secrets.contains(s) {
+                ctx.note(format!("plugin `{}` declares secret {s}, which is not granted", m.name));
+            }
+        }
+        let header = PluginHeader { format: 1, kind: plugin.kind, digest: plugin.digest.clone(), manifest: m.clone(), grants };
+        let mut b = Bundle::new(&header)?;
+        b.push("component", bytes);
+        Ok(Outputs::from([("plugin".to_string(), b.to_bytes())]))
+    }
+}
+
+/// A property plugin as a property definition (its prompts rendered by the plugin).
+pub fn property_def(p: &Plugin, k_override: usize) -> Result<PropertyDef, NodeError> {
+    let d = p.definition().map_err(plugin_error)?;
+    let k = if k_override > 0 { k_override } else { d.k as usize };
+    let prompt = p.system_prompt(k as u32).map_err(plugin_error)?;
+    Ok(PropertyDef {
+        name: d.name,
+        unit: d.unit.clone(),
+        prompt,
+        k,
+        temperature: d.temperature as f64,
+        integrated: d.integrated,
+        units: vec![UnitSpec::new(&[d.unit.as_str()], 1.0, 0.0)],
+        unit_required: false,
+    })
+}
+
+/// Applies a prompt plugin to the messages a node is about to send.
+pub fn transform(p: &Plugin, node_kind: &str, messages: Vec<Message>) -> Result<Vec<Message>, NodeError> {
+    let plain: Vec<n2p_plugin_host::Message> = messages
+        .iter()
+        .map(|m| n2p_plugin_host::Message {
+            role: m.role.clone(),
+            content: match &m.content {
+                Content::Text(t) => t.clone(),
+                _ => String::new(),
+            },
+        })
+        .collect();
+    if messages.iter().any(|m| !matches!(m.content, Content::Text(_))) {
+        return Err(NodeError::failed("prompt plugins see text messages only; this node sends an image"));
+    }
+    Ok(p.transform(node_kind, &plain).map_err(plugin_error)?.into_iter().map(|m| Message::text(&m.role, m.content)).collect())
+}
+
+/// A provider plugin behind n2p's `Provider` interface.
+pub struct PluginProvider {
+    pub loaded: LoadedPlugin,
+    pub base_url: String,
+    pub timeout: Duration,
+    name: String,
+}
+
+impl PluginProvider {
+    pub fn new(loaded: LoadedPlugin, base_url: String, timeout: Duration) -> Self {
+        let name = format!("plugin:{}@{}", loaded.plugin.manifest.name, loaded.plugin.manifest.version);
+        Self { loaded, base_url, timeout, name }
+    }
+}
+
+impl Provider for PluginProvider {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn complete(&self, req: &Request) -> Result<Reply, ProviderError> {
+        let mut messages = Vec::new();
+        for m in &req.messages {
+            match &m.content {
+                Content::Text(t) => messages.push(n2p_plugin_host::Message { role: m.role.clone(), content: t.clone() }),
+                _ => return Err(ProviderError::InvalidInput(format!("{} takes text messages only", self.name))),
+            }
+        }
+        let r = n2p_plugin_host::CompletionRequest {
+            base_url: self.base_url.clone(),
+            model: req.model.clone(),
+            messages,
+            temperature: req.temperature.unwrap_or(1.0) as f32,
+            max_tokens: req.max_tokens.unwrap_or(0),
+            seed: req.seed,
+        };
+        match self.loaded.plugin.complete(&r, &self.loaded.grants, self.timeout) {
+            Ok(c) => Ok(Reply { text: c.text, usage: Usage { prompt_tokens: c.prompt_tokens as u64, completion_tokens: c.completion_tokens as u64 } }),
+            Err(PluginError::Provider { message, status, retryable, invalid_input, .. }) => Err(if invalid_input {
+                ProviderError::InvalidInput(message)
+            } else {
+                ProviderError::Provider { status, message, retryable }
+            }),
+            Err(other) => Err(ProviderError::Internal(other.to_string())),
+        }
+    }
+}
