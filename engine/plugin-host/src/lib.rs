@@ -435,8 +435,14 @@ impl Host {
 
     /// Compiles (or loads from the compiled cache) and checks a component; `origin` names it in errors.
     pub fn load(&'static self, bytes: &[u8], origin: &str) -> Result<Arc<Plugin>, PluginError> {
+        self.load_with(bytes, origin, true)
+    }
+
+    /// As [`Host::load`]; `reuse: false` skips the in-process table (the on-disk compiled cache
+    /// still applies), for measuring load times.
+    pub fn load_with(&'static self, bytes: &[u8], origin: &str, reuse: bool) -> Result<Arc<Plugin>, PluginError> {
         let digest = blake3::hash(bytes).to_hex().to_string();
-        if let Some(p) = self.loaded.lock().ok().and_then(|l| l.get(&digest).cloned()) {
+        if reuse && let Some(p) = self.loaded.lock().ok().and_then(|l| l.get(&digest).cloned()) {
             return Ok(p);
         }
         let (component, from_cache) = self.compile(bytes, &digest, origin)?;

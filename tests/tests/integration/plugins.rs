@@ -68,7 +68,7 @@ fn a_plugin_property_runs_in_a_graph_and_reruns_only_when_the_plugin_changes() {
     let changed = d.cmd(&["graph", "run", "g.ron", "--json"]).env("N2P_PLUGIN_CACHE", "compiled").ok();
     let mut started = changed.nodes_with("node_started");
     started.sort();
-    assert_eq!(started, ["load", "youngs", "ym"], "{}", changed.dump());
+    assert_eq!(started, ["load", "ym", "youngs"], "{}", changed.dump());
     assert_eq!(output(&d, &changed, "youngs")["unit"], "W/mK");
 }
 
