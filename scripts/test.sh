@@ -9,6 +9,12 @@ export CARGO_INCREMENTAL=0
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 cargo build --workspace --locked
 cargo test --workspace --locked
+# Batch graphs read their dataset's splits.json when planning; check them against a stand-in.
+mkdir -p target/abo-check && echo '{"train": ["a"], "val": ["b"], "test": ["c"]}' > target/abo-check/splits.json
 for g in graphs/*.ron; do
-  ./target/debug/n2p graph check "$g"
+  if grep -q '"dataset": Path(' "$g"; then
+    ./target/debug/n2p graph check "$g" --set dataset="$PWD/target/abo-check"
+  else
+    ./target/debug/n2p graph check "$g"
+  fi
 done

@@ -776,21 +776,30 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
                     ply = ply.with_colors(c);
                 }
                 (ply, format!("{} points ({space:?} space)", cloud.len()))
-            } else if let Ok(f) = { art.ty = n2p_engine::ArtifactType::FEATURES; n2p_nodes::artifacts::Features::from_artifact(&art) }
-                && let Some((pos, space)) = &f.positions
+            } else if let Ok(f) = {
+                art.ty = n2p_engine::ArtifactType::FEATURES;
+                n2p_nodes::artifacts::Features::from_artifact(&art)
+            } && let Some((pos, space)) = &f.positions
             {
                 let colours = n2p_nodes::colour::pca_colours(&f.vectors, f.dim);
                 let ply = n2p_nodes::ply::PlyCloud { positions: pos.clone(), columns: Vec::new() }.with_colors(&colours);
                 (ply, format!("{} points ({space:?} space) coloured by the PCA of their {}-d `{}` features", pos.len(), f.dim, f.model))
-            } else if let Ok(f) = { art.ty = n2p_engine::ArtifactType::PROPERTY_FIELD; n2p_nodes::artifacts::PropertyField::from_artifact(&art) } {
+            } else if let Ok(f) = {
+                art.ty = n2p_engine::ArtifactType::PROPERTY_FIELD;
+                n2p_nodes::artifacts::PropertyField::from_artifact(&art)
+            } {
                 let mean: Vec<f32> = f.low.iter().zip(&f.high).map(|(a, b)| 0.5 * (a + b)).collect();
                 let (colours, how) = if by_material {
                     let idx = n2p_nodes::regress::material_index(&f);
-                    let legend: Vec<String> = f.materials.iter().enumerate().map(|(k, m)| format!("{} {:?}", m.name, n2p_nodes::colour::palette(k))).collect();
+                    let legend: Vec<String> =
+                        f.materials.iter().enumerate().map(|(k, m)| format!("{} {:?}", m.name, n2p_nodes::colour::palette(k))).collect();
                     (idx.iter().map(|&k| n2p_nodes::colour::palette(k)).collect::<Vec<_>>(), format!("by material: {}", legend.join(", ")))
                 } else {
                     let (lo, hi) = mean.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-                    let c = mean.iter().map(|&v| n2p_nodes::colour::viridis(if hi > lo { ((v - lo) / (hi - lo)) as f64 } else { 0.5 })).collect();
+                    let c = mean
+                        .iter()
+                        .map(|&v| n2p_nodes::colour::viridis(if hi > lo { ((v - lo) / (hi - lo)) as f64 } else { 0.5 }))
+                        .collect();
                     (c, format!("by {} from {lo} to {hi} {} (viridis)", f.property, f.unit))
                 };
                 let mut ply = n2p_nodes::ply::PlyCloud { positions: f.positions.clone(), columns: Vec::new() }.with_colors(&colours);
@@ -1143,7 +1152,8 @@ fn plugin_command(cmd: PluginCommand) -> Result<u8> {
             let mut found = 0;
             for d in dirs {
                 let Ok(entries) = std::fs::read_dir(&d) else { continue };
-                let mut files: Vec<PathBuf> = entries.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "wasm")).collect();
+                let mut files: Vec<PathBuf> =
+                    entries.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "wasm")).collect();
                 files.sort();
                 for f in files {
                     found += 1;
@@ -1193,7 +1203,9 @@ fn plugin_command(cmd: PluginCommand) -> Result<u8> {
                 .args(["build", "--release", "--target", "wasm32-wasip2"])
                 .current_dir(&dir)
                 .status()
-                .context("running cargo (is a Rust toolchain with the wasm32-wasip2 target installed? `rustup target add wasm32-wasip2`)")?;
+                .context(
+                    "running cargo (is a Rust toolchain with the wasm32-wasip2 target installed? `rustup target add wasm32-wasip2`)",
+                )?;
             if !status.success() {
                 output::eprint_line("error: the plugin did not build (see cargo's output above)");
                 return Ok(exit::ERROR);
@@ -1321,7 +1333,10 @@ fn eval_command(cache: Option<PathBuf>, digest: &str, csv: Option<PathBuf>, json
         }
     };
     let width = m.objects.iter().filter_map(|o| o.object.as_ref().map(String::len)).max().unwrap_or(6).max(6);
-    println!("{:<width$}  {:>10}  {:>10}  {:>22}  {:>9}  {:>6}  {:>6}  {:>6}", "object", "truth", "predicted", "range", "ADE", "ALDE", "APE", "MnRE");
+    println!(
+        "{:<width$}  {:>10}  {:>10}  {:>22}  {:>9}  {:>6}  {:>6}  {:>6}",
+        "object", "truth", "predicted", "range", "ADE", "ALDE", "APE", "MnRE"
+    );
     for o in &m.objects {
         println!(
             "{:<width$}  {:>10.4}  {:>10.4}  {:>22}  {:>9.4}  {:>6.3}  {:>6.3}  {:>6.3}",
@@ -1335,7 +1350,17 @@ fn eval_command(cache: Option<PathBuf>, digest: &str, csv: Option<PathBuf>, json
             o.mnre
         );
     }
-    println!("{:<width$}  {:>10}  {:>10}  {:>22}  {:>9.4}  {:>6.3}  {:>6.3}  {:>6.3}", format!("mean of {}", m.count), "", "", "", m.ade, m.alde, m.ape, m.mnre);
+    println!(
+        "{:<width$}  {:>10}  {:>10}  {:>22}  {:>9.4}  {:>6.3}  {:>6.3}  {:>6.3}",
+        format!("mean of {}", m.count),
+        "",
+        "",
+        "",
+        m.ade,
+        m.alde,
+        m.ape,
+        m.mnre
+    );
     println!("({}; ADE in {})", m.property, m.unit);
     if let Some(p) = csv {
         std::fs::write(&p, n2p_nodes::evaluate::metrics_csv(&m)).with_context(|| format!("writing {}", p.display()))?;

@@ -36,7 +36,12 @@ fn main() {
         assert!(p.from_cache);
     }
     let (c, w) = (median(cold), median(warm));
-    println!("load: cold (compile + check + manifest) {:.1} ms, warm (compiled cache + check + manifest) {:.2} ms: {:.0}x", c * 1e3, w * 1e3, c / w);
+    println!(
+        "load: cold (compile + check + manifest) {:.1} ms, warm (compiled cache + check + manifest) {:.2} ms: {:.0}x",
+        c * 1e3,
+        w * 1e3,
+        c / w
+    );
 
     let plugin = host.load(&bytes, "ym").expect("loads");
     let reply = "(oak wood: 9-12 GPa);(stainless steel: 190-200 GPa);(glass: 50-90 GPa);(polypropylene: 1.3-1.8 GPa);(ceramic: 70-300 GPa)";

@@ -19,6 +19,7 @@ pub mod plugin_nodes;
 pub mod ply;
 mod propose;
 pub mod regress;
+pub mod report;
 pub mod scene;
 pub mod synth;
 pub mod textenc;
@@ -62,6 +63,7 @@ pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
     r.register(Arc::new(ProposeMaterials::new()))?;
     r.register(Arc::new(ProposeThickness::new()))?;
     r.register(Arc::new(RenderDepth::new()))?;
+    r.register(Arc::new(report::Report::new()))?;
     r.register(Arc::new(regress::Regress::new()))?;
     r.register(Arc::new(regress::Integrate::new()))?;
     Ok(())

@@ -42,9 +42,10 @@ pub fn plugin_error(e: PluginError) -> NodeError {
             e.to_string(),
             "grant it on the graph's `plugin` node (allow_http / allow_secrets) if you trust the plugin with it",
         ),
-        PluginError::Load { .. } | PluginError::World { .. } => {
-            NodeError::failed_with_help(e.to_string(), "`n2p plugin check FILE` shows what the component is; docs/plugins.md says how to build one")
-        }
+        PluginError::Load { .. } | PluginError::World { .. } => NodeError::failed_with_help(
+            e.to_string(),
+            "`n2p plugin check FILE` shows what the component is; docs/plugins.md says how to build one",
+        ),
         _ => NodeError::failed(e.to_string()),
     }
 }
@@ -72,7 +73,12 @@ pub fn from_artifact(a: &Artifact, want: PluginKind) -> Result<LoadedPlugin, Nod
     let plugin = load_component(bytes, &h.manifest.name).map_err(plugin_error)?;
     if plugin.kind != want {
         return Err(NodeError::failed_with_help(
-            format!("plugin `{}` is a {} plugin, wired where a {} plugin is expected", h.manifest.name, plugin.kind.as_str(), want.as_str()),
+            format!(
+                "plugin `{}` is a {} plugin, wired where a {} plugin is expected",
+                h.manifest.name,
+                plugin.kind.as_str(),
+                want.as_str()
+            ),
             "wire it to the input of its kind: `plugin` (property), `prompt_plugin` or `provider_plugin`",
         ));
     }
@@ -113,7 +119,10 @@ impl NodeKind for PluginNode {
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         let path = Path::new(ctx.str_param("path")?);
         let bytes = std::fs::read(path).map_err(|e| {
-            NodeError::failed_with_help(format!("cannot read plugin {}: {e}", path.display()), "scripts/build-plugins.sh builds the example plugins")
+            NodeError::failed_with_help(
+                format!("cannot read plugin {}: {e}", path.display()),
+                "scripts/build-plugins.sh builds the example plugins",
+            )
         })?;
         let plugin = load_component(&bytes, &path.display().to_string()).map_err(plugin_error)?;
         let grants = Grants { http: list(ctx.str_param("allow_http")?), secrets: list(ctx.str_param("allow_secrets")?) };
@@ -207,7 +216,10 @@ impl Provider for PluginProvider {
             seed: req.seed,
         };
         match self.loaded.plugin.complete(&r, &self.loaded.grants, self.timeout) {
-            Ok(c) => Ok(Reply { text: c.text, usage: Usage { prompt_tokens: c.prompt_tokens as u64, completion_tokens: c.completion_tokens as u64 } }),
+            Ok(c) => Ok(Reply {
+                text: c.text,
+                usage: Usage { prompt_tokens: c.prompt_tokens as u64, completion_tokens: c.completion_tokens as u64 },
+            }),
             Err(PluginError::Provider { message, status, retryable, invalid_input, .. }) => Err(if invalid_input {
                 ProviderError::InvalidInput(message)
             } else {

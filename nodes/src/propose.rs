@@ -58,10 +58,17 @@ fn provider(ctx: &NodeContext<'_>) -> Result<Box<dyn Provider>, NodeError> {
     Ok(match ctx.str_param("provider")? {
         "plugin" => {
             let a = ctx.inputs_of("provider_plugin").first().ok_or_else(|| {
-                NodeError::failed_with_help("provider=plugin but no `provider_plugin` is wired", "wire a `plugin` node's output to `provider_plugin`")
+                NodeError::failed_with_help(
+                    "provider=plugin but no `provider_plugin` is wired",
+                    "wire a `plugin` node's output to `provider_plugin`",
+                )
             })?;
             let loaded = crate::plugin_nodes::from_artifact(a, PluginKind::Provider)?;
-            Box::new(PluginProvider::new(loaded, ctx.str_param("base_url")?.to_string(), Duration::from_secs_f64(ctx.f64_param("timeout_s")?)))
+            Box::new(PluginProvider::new(
+                loaded,
+                ctx.str_param("base_url")?.to_string(),
+                Duration::from_secs_f64(ctx.f64_param("timeout_s")?),
+            ))
         }
         "openai" => Box::new(OpenAi::new(OpenAiConfig {
             base_url: ctx.str_param("base_url")?.to_string(),
@@ -301,13 +308,17 @@ impl NodeKind for ProposeMaterials {
         let prompt = ctx.str_param("prompt")?;
         let (prop, messages, plugin) = if name == "plugin" {
             let a = ctx.inputs_of("plugin").first().ok_or_else(|| {
-                NodeError::failed_with_help("property=plugin but no `plugin` is wired", "wire a `plugin` node's output to this node's `plugin` input")
+                NodeError::failed_with_help(
+                    "property=plugin but no `plugin` is wired",
+                    "wire a `plugin` node's output to this node's `plugin` input",
+                )
             })?;
             let loaded = crate::plugin_nodes::from_artifact(a, PluginKind::Property)?;
             let k = fixed.as_ref().map_or(k, Vec::len);
             let prop = crate::plugin_nodes::property_def(&loaded.plugin, k)?;
             let system = if prompt.is_empty() { prop.system_prompt() } else { prompt.replace("{k}", &prop.k.to_string()) };
-            let user = loaded.plugin.user_message(&caption.text, fixed.as_deref().unwrap_or(&[])).map_err(crate::plugin_nodes::plugin_error)?;
+            let user =
+                loaded.plugin.user_message(&caption.text, fixed.as_deref().unwrap_or(&[])).map_err(crate::plugin_nodes::plugin_error)?;
             (prop, vec![Message::text("system", system), Message::text("user", user)], Some(loaded.plugin))
         } else {
             if fixed.is_some() {

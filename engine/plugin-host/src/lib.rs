@@ -363,13 +363,14 @@ impl Host {
         let h = HOST.get_or_init(|| {
             let mut c = Config::new();
             c.consume_fuel(true).epoch_interruption(true).wasm_component_model(true);
-            Engine::new(&c).map(|engine| Host {
-                engine,
-                cache_dir: Mutex::new(None),
-                loaded: Mutex::new(HashMap::new()),
-                ticker: AtomicBool::new(false),
-            })
-            .map_err(|e| e.to_string())
+            Engine::new(&c)
+                .map(|engine| Host {
+                    engine,
+                    cache_dir: Mutex::new(None),
+                    loaded: Mutex::new(HashMap::new()),
+                    ticker: AtomicBool::new(false),
+                })
+                .map_err(|e| e.to_string())
         });
         let h = h.as_ref().map_err(|m| PluginError::Load { origin: "(host)".into(), message: format!("cannot start wasmtime: {m}") })?;
         if let Some(d) = cache_dir
@@ -461,7 +462,8 @@ impl Host {
             });
         };
         let mut linker: Linker<State> = Linker::new(&self.engine);
-        wasmtime_wasi::p2::add_to_linker_sync(&mut linker).map_err(|e| PluginError::Load { origin: origin.into(), message: e.to_string() })?;
+        wasmtime_wasi::p2::add_to_linker_sync(&mut linker)
+            .map_err(|e| PluginError::Load { origin: origin.into(), message: e.to_string() })?;
         let link = |r: wasmtime::Result<()>| r.map_err(|e| PluginError::Load { origin: origin.into(), message: e.to_string() });
         match kind {
             PluginKind::Property => link(bindings::property::PropertyPlugin::add_to_linker::<State, HasSelf<State>>(&mut linker, |s| s))?,
@@ -513,7 +515,14 @@ impl Plugin {
         let limits = StoreLimitsBuilder::new().memory_size(DEFAULT_MEMORY).trap_on_grow_failure(true).instances(16).build();
         let mut store = Store::new(
             &self.host.engine,
-            State { wasi: wasi.build(), table: ResourceTable::new(), limits, plugin: self.manifest.name.clone(), http, refused: Vec::new() },
+            State {
+                wasi: wasi.build(),
+                table: ResourceTable::new(),
+                limits,
+                plugin: self.manifest.name.clone(),
+                http,
+                refused: Vec::new(),
+            },
         );
         store.limiter(|s| &mut s.limits);
         match deadline {
@@ -554,7 +563,11 @@ impl Plugin {
         let mut store = self.store(None);
         macro_rules! get {
             ($m:ident, $world:ident, $iface:ident) => {{
-                let inst = self.pre.instantiate(&mut store).and_then(|i| bindings::$m::$world::new(&mut store, &i)).map_err(|e| self.stop("instantiate", e, &store, None))?;
+                let inst = self
+                    .pre
+                    .instantiate(&mut store)
+                    .and_then(|i| bindings::$m::$world::new(&mut store, &i))
+                    .map_err(|e| self.stop("instantiate", e, &store, None))?;
                 let m = inst.$iface().call_manifest(&mut store).map_err(|e| self.stop("manifest", e, &store, None))?;
                 Manifest { name: m.name, version: m.version, description: m.description, http: m.http, secrets: m.secrets }
             }};
@@ -571,7 +584,11 @@ impl Plugin {
             return Err(self.wrong_kind("property"));
         }
         let mut store = self.store(None);
-        let inst = self.pre.instantiate(&mut store).and_then(|i| bindings::property::PropertyPlugin::new(&mut store, &i)).map_err(|e| self.stop("instantiate", e, &store, None))?;
+        let inst = self
+            .pre
+            .instantiate(&mut store)
+            .and_then(|i| bindings::property::PropertyPlugin::new(&mut store, &i))
+            .map_err(|e| self.stop("instantiate", e, &store, None))?;
         Ok((store, inst))
     }
 
@@ -613,10 +630,15 @@ impl Plugin {
             return Err(self.wrong_kind("prompt"));
         }
         let mut store = self.store(None);
-        let inst = self.pre.instantiate(&mut store).and_then(|i| bindings::prompt::PromptPlugin::new(&mut store, &i)).map_err(|e| self.stop("instantiate", e, &store, None))?;
+        let inst = self
+            .pre
+            .instantiate(&mut store)
+            .and_then(|i| bindings::prompt::PromptPlugin::new(&mut store, &i))
+            .map_err(|e| self.stop("instantiate", e, &store, None))?;
         use bindings::prompt::n2p::plugin::types::Message as M;
         let ms: Vec<M> = messages.iter().map(|m| M { role: m.role.clone(), content: m.content.clone() }).collect();
-        let out = inst.n2p_plugin_prompt().call_transform(&mut store, node_kind, &ms).map_err(|e| self.stop("transform", e, &store, None))?;
+        let out =
+            inst.n2p_plugin_prompt().call_transform(&mut store, node_kind, &ms).map_err(|e| self.stop("transform", e, &store, None))?;
         Ok(out.into_iter().map(|m| Message { role: m.role, content: m.content }).collect())
     }
 
@@ -628,8 +650,11 @@ impl Plugin {
         let prefixes = self.manifest.http.iter().filter(|p| grants.http.iter().any(|g| p.starts_with(g.as_str()))).cloned().collect();
         let secrets = self.manifest.secrets.iter().filter(|s| grants.secrets.contains(s)).cloned().collect();
         let mut store = self.store(Some(HttpAccess { prefixes, secrets, timeout: deadline }));
-        let inst =
-            self.pre.instantiate(&mut store).and_then(|i| bindings::provider::ProviderPlugin::new(&mut store, &i)).map_err(|e| self.stop("instantiate", e, &store, Some(deadline)))?;
+        let inst = self
+            .pre
+            .instantiate(&mut store)
+            .and_then(|i| bindings::provider::ProviderPlugin::new(&mut store, &i))
+            .map_err(|e| self.stop("instantiate", e, &store, Some(deadline)))?;
         use bindings::provider::n2p::plugin::types as t;
         let r = t::CompletionRequest {
             base_url: req.base_url.clone(),
@@ -651,11 +676,19 @@ impl Plugin {
         let plugin = self.manifest.name.clone();
         match out {
             Ok(c) => Ok(Completion { text: c.text, prompt_tokens: c.usage.prompt_tokens, completion_tokens: c.usage.completion_tokens }),
-            Err(t::ProviderError::InvalidInput(m)) => Err(PluginError::Provider { plugin, message: m, status: None, retryable: false, invalid_input: true }),
-            Err(t::ProviderError::Provider(f)) => {
-                Err(PluginError::Provider { plugin, message: f.message, status: Some(f.status), retryable: f.retryable, invalid_input: false })
+            Err(t::ProviderError::InvalidInput(m)) => {
+                Err(PluginError::Provider { plugin, message: m, status: None, retryable: false, invalid_input: true })
             }
-            Err(t::ProviderError::Internal(m)) => Err(PluginError::Provider { plugin, message: m, status: None, retryable: false, invalid_input: false }),
+            Err(t::ProviderError::Provider(f)) => Err(PluginError::Provider {
+                plugin,
+                message: f.message,
+                status: Some(f.status),
+                retryable: f.retryable,
+                invalid_input: false,
+            }),
+            Err(t::ProviderError::Internal(m)) => {
+                Err(PluginError::Provider { plugin, message: m, status: None, retryable: false, invalid_input: false })
+            }
         }
     }
 }

@@ -11,7 +11,9 @@ use std::time::Duration;
 use n2p_plugin_host::{CompletionRequest, Grants, Host, Message, Parsed, Plugin, PluginError, PluginKind, Stop};
 
 fn plugins() -> PathBuf {
-    PathBuf::from(std::env::var_os("N2P_TEST_PLUGINS").expect("N2P_TEST_PLUGINS names the built test plugins: run the tests through scripts/test.sh"))
+    PathBuf::from(
+        std::env::var_os("N2P_TEST_PLUGINS").expect("N2P_TEST_PLUGINS names the built test plugins: run the tests through scripts/test.sh"),
+    )
 }
 
 fn host() -> &'static Host {
@@ -28,7 +30,8 @@ fn load(name: &str) -> Arc<Plugin> {
 fn call_error(r: Result<impl std::fmt::Debug, PluginError>) -> (String, Stop) {
     match r {
         Err(PluginError::Call { plugin, version, export, stop }) => {
-            let text = PluginError::Call { plugin: plugin.clone(), version: version.clone(), export: export.clone(), stop: stop.clone() }.to_string();
+            let text = PluginError::Call { plugin: plugin.clone(), version: version.clone(), export: export.clone(), stop: stop.clone() }
+                .to_string();
             assert!(text.contains(&plugin) && text.contains(&version) && text.contains(&export), "{text}");
             (text, stop)
         }
@@ -63,7 +66,10 @@ fn the_prompt_plugin_rewrites_the_system_message() {
     let p = load("house-style");
     assert_eq!(p.kind, PluginKind::Prompt);
     let out = p
-        .transform("propose_materials", &[Message { role: "system".into(), content: "S".into() }, Message { role: "user".into(), content: "U".into() }])
+        .transform(
+            "propose_materials",
+            &[Message { role: "system".into(), content: "S".into() }, Message { role: "user".into(), content: "U".into() }],
+        )
         .expect("transform");
     assert!(out[0].content.starts_with("S\n\n") && out[0].content.contains("thousands separators"));
     assert_eq!(out[1].content, "U");
@@ -120,7 +126,10 @@ fn request(base_url: &str, model: &str) -> CompletionRequest {
     CompletionRequest {
         base_url: base_url.into(),
         model: model.into(),
-        messages: vec![Message { role: "system".into(), content: "be brief".into() }, Message { role: "user".into(), content: "\"a mug\"".into() }],
+        messages: vec![
+            Message { role: "system".into(), content: "be brief".into() },
+            Message { role: "user".into(), content: "\"a mug\"".into() },
+        ],
         temperature: 0.2,
         max_tokens: 100,
         seed: Some(100),
@@ -165,11 +174,18 @@ fn fake_anthropic(key: &'static str) -> (String, std::sync::mpsc::Receiver<Strin
             let _ = r.read_exact(&mut body);
             let _ = tx.send(String::from_utf8_lossy(&body).into_owned());
             let (status, reply) = if authorised {
-                ("200 OK", r#"{"id":"m1","type":"message","content":[{"type":"text","text":"ceramic: 2200-2600 kg/m^3"}],"usage":{"input_tokens":12,"output_tokens":9}}"#)
+                (
+                    "200 OK",
+                    r#"{"id":"m1","type":"message","content":[{"type":"text","text":"ceramic: 2200-2600 kg/m^3"}],"usage":{"input_tokens":12,"output_tokens":9}}"#,
+                )
             } else {
                 ("401 Unauthorized", r#"{"type":"error","error":{"type":"authentication_error","message":"invalid x-api-key"}}"#)
             };
-            let _ = write!(s, "HTTP/1.1 {status}\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{reply}", reply.len());
+            let _ = write!(
+                s,
+                "HTTP/1.1 {status}\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{reply}",
+                reply.len()
+            );
         }
     });
     (url, rx)

@@ -84,6 +84,12 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
         assert!(len > 100, "{f} was not written{}", first.dump());
     }
     assert!(d.read("out/sample/mug.usda").contains("physics:mass"));
+    // The report: one self-contained page with the renders embedded, and the PNGs beside it.
+    let html = d.read("out/sample/report/report.html");
+    for needle in ["<h2>Results</h2>", "<h2>Caption</h2>", "class=canon", "CLIP features", "data:image/png;base64,", "Provenance"] {
+        assert!(html.contains(needle), "the report lacks {needle}");
+    }
+    assert!(std::fs::read_dir(d.root.join("out/sample/report")).expect("dir").count() > 8);
     assert!(
         first.stderr.contains("random weights") || first.stdout.contains("random weights"),
         "the random test model is labelled{}",
@@ -113,7 +119,7 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
         .ok();
     text.assert_stdout_has("results:").assert_stdout_has("  mass: ").assert_stdout_has("  truth: ").assert_stderr_has("up to date");
     assert!(
-        again.nodes_with("node_started").iter().all(|n| ["load", "clip", "export"].contains(&n.as_str())),
+        again.nodes_with("node_started").iter().all(|n| ["load", "clip", "export", "report"].contains(&n.as_str())),
         "{:?}",
         again.nodes_with("node_started")
     );
@@ -123,7 +129,7 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     let edited = rgbd_mass(&d, &["--set", "density_prompt=List {k} materials of this object with densities in kg/m^3."], true).ok();
     let mut started = edited.nodes_with("node_started");
     started.sort();
-    assert_eq!(started, ["clip", "density", "export", "load"], "{}", edited.dump());
+    assert_eq!(started, ["clip", "density", "export", "load", "report"], "{}", edited.dump());
 
     // The retrieval ablation re-runs the regression and what depends on it; fusion stays cached.
     let ablation = rgbd_mass(&d, &["--set", "mode=retrieval"], true).ok();

@@ -18,7 +18,8 @@ fn repo() -> PathBuf {
 }
 
 fn scene(d: &Dir) {
-    d.cmd(&["scene", "synth", &repo().join("graphs/scenes/mug.ron").to_string_lossy(), "--out", "mug", "--views", "4", "--size", "48"]).ok();
+    d.cmd(&["scene", "synth", &repo().join("graphs/scenes/mug.ron").to_string_lossy(), "--out", "mug", "--views", "4", "--size", "48"])
+        .ok();
 }
 
 fn copy_plugin(d: &Dir, name: &str, to: &str) {
@@ -53,7 +54,9 @@ fn a_plugin_property_runs_in_a_graph_and_reruns_only_when_the_plugin_changes() {
     let density = output(&d, &first, "density");
     assert_eq!(ym["property"], "youngs_modulus");
     assert_eq!(ym["unit"], "GPa");
-    let names = |v: &serde_json::Value| v["entries"].as_array().expect("entries").iter().map(|e| e["name"].as_str().unwrap_or("").to_string()).collect::<Vec<_>>();
+    let names = |v: &serde_json::Value| {
+        v["entries"].as_array().expect("entries").iter().map(|e| e["name"].as_str().unwrap_or("").to_string()).collect::<Vec<_>>()
+    };
     assert_eq!(names(&ym), names(&density), "the plugin property is asked about the density dictionary's materials");
     assert!(ym["entries"].as_array().expect("entries").iter().all(|e| e["low"].as_f64().is_some_and(|v| v > 0.0)));
 
@@ -148,12 +151,17 @@ fn a_provider_plugin_answers_through_the_host_with_an_injected_secret() {
     assert_eq!(dict["entries"][0]["name"], "ceramic");
     assert_eq!(dict["entries"].as_array().map(Vec::len), Some(5));
     // Recorded: the second run does not ask again (the server would still answer).
-    let again = d.cmd(&["graph", "run", "g.ron", "--json"]).env("ANTHROPIC_API_KEY", "sk-plugin-test").env("N2P_PLUGIN_CACHE", "compiled").ok();
+    let again =
+        d.cmd(&["graph", "run", "g.ron", "--json"]).env("ANTHROPIC_API_KEY", "sk-plugin-test").env("N2P_PLUGIN_CACHE", "compiled").ok();
     assert!(again.nodes_with("node_cached").contains(&"density".to_string()), "{}", again.dump());
     // Without the secret granted the node fails naming the capability.
     let ungranted = d.read("g.ron").replace(r#", "allow_secrets": "ANTHROPIC_API_KEY""#, "");
     d.create("g2.ron", &ungranted);
-    let r = d.cmd(&["graph", "run", "g2.ron", "--json", "--refresh", "density"]).env("ANTHROPIC_API_KEY", "sk-plugin-test").env("N2P_PLUGIN_CACHE", "compiled").expect_code(3);
+    let r = d
+        .cmd(&["graph", "run", "g2.ron", "--json", "--refresh", "density"])
+        .env("ANTHROPIC_API_KEY", "sk-plugin-test")
+        .env("N2P_PLUGIN_CACHE", "compiled")
+        .expect_code(3);
     let failed: Vec<_> = r.events().into_iter().filter(|e| e["event"] == "node_failed").collect();
     let msg = failed.first().and_then(|e| e["error"].as_str()).unwrap_or("").to_string();
     assert!(msg.contains("anthropic") && msg.contains("ANTHROPIC_API_KEY"), "{}", r.dump());
@@ -166,7 +174,10 @@ fn plugin_check_prints_the_manifest_and_refuses_what_is_not_a_plugin() {
     copy_plugin(&d, "hostile-other-world", "other.wasm");
     let ok = d.cmd(&["plugin", "check", "ym.wasm"]).env("N2P_PLUGIN_CACHE", "compiled").ok();
     ok.assert_stdout_has("youngs_modulus 0.1.0 (property plugin").assert_stdout_has("digest ");
-    d.cmd(&["plugin", "check", "other.wasm"]).env("N2P_PLUGIN_CACHE", "compiled").expect_code(1).assert_stderr_has("does not implement a world");
+    d.cmd(&["plugin", "check", "other.wasm"])
+        .env("N2P_PLUGIN_CACHE", "compiled")
+        .expect_code(1)
+        .assert_stderr_has("does not implement a world");
     d.create("broken.wasm", "\0asm broken");
     d.cmd(&["plugin", "check", "broken.wasm"]).env("N2P_PLUGIN_CACHE", "compiled").expect_code(1).assert_stderr_has("broken.wasm");
     let scaffold = d.cmd(&["plugin", "new", "my_prop", "--kind", "property"]).ok();
