@@ -10,22 +10,13 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use n2p_nodes::artifacts::{PropertyField, Space};
-use n2p_nodes::clip::fuse::{Accumulator, FuseParams, PatchEncoder, fuse_view, visible};
+use n2p_nodes::clip::fuse::{Accumulator, FuseParams, fuse_view, visible};
 use n2p_nodes::clip::runtime::{ClipModel, ExecutionProvider};
 use n2p_nodes::clip::tokenizer::Tokenizer;
+use n2p_nodes::clip_nodes::ImageTower;
 use n2p_nodes::materials::{Entry, MaterialDict};
 use n2p_nodes::regress::{cuboid_mass, regress};
 use n2p_nodes::synth::{Object, SynthOptions, write_scene};
-
-struct Tower<'a>(&'a ClipModel);
-impl PatchEncoder for Tower<'_> {
-    fn dim(&self) -> usize {
-        self.0.dim
-    }
-    fn encode(&self, pixels: &[f32], n: usize) -> Result<Vec<f32>, String> {
-        self.0.encode_images(pixels, n).map_err(|e| e.to_string())
-    }
-}
 
 fn lcg(s: &mut u64) -> f32 {
     *s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
@@ -102,7 +93,7 @@ fn main() {
     let mut job_views = Vec::new();
     for (cam, dist, img, path) in &views {
         let seen = visible(&points, cam, dist, (cam.intrinsics.width, cam.intrinsics.height), &params);
-        patches += fuse_view(img, &seen, &Tower(&model), &params, &mut acc, &|| false).expect("fuses");
+        patches += fuse_view(img, &seen, &ImageTower(&model), &params, &mut acc, &|| false).expect("fuses");
         // The same decisions for the reference loop; pixels of points that do not project are parked at 0.
         let mut vis = vec![0u8; points.len()];
         seen.iter().for_each(|v| vis[v.point] = 1);

@@ -221,9 +221,10 @@ impl NodeKind for ClipText {
     }
 }
 
-struct Tower<'a>(&'a ClipModel);
+/// The CLIP image tower as fusion's patch encoder.
+pub struct ImageTower<'a>(pub &'a ClipModel);
 
-impl PatchEncoder for Tower<'_> {
+impl PatchEncoder for ImageTower<'_> {
     fn dim(&self) -> usize {
         self.0.dim
     }
@@ -302,7 +303,7 @@ impl NodeKind for FuseClip {
             let seen = visible(&points, cam, &depths.distance[i], depths.sizes[i], &params);
             if !seen.is_empty() {
                 let img = image::DynamicImage::ImageRgba8(scene.image(i)?).to_rgb8();
-                patches += fuse_view(&img, &seen, &Tower(&model), &params, &mut acc, &cancelled).map_err(|e| {
+                patches += fuse_view(&img, &seen, &ImageTower(&model), &params, &mut acc, &cancelled).map_err(|e| {
                     if e == "cancelled" {
                         NodeError::Cancelled
                     } else {

@@ -233,6 +233,34 @@ impl NodeKind for GroundTruthKind {
 
 #[cfg(test)]
 mod tests {
+    /// The same formulas in NumPy (scripts/metrics_reference.py) on the same numbers.
+    #[test]
+    fn metrics_match_numpy() {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/metrics_reference.json")).expect("fixture");
+        let f: serde_json::Value = serde_json::from_str(&text).expect("json");
+        let v = |k: &str| -> Vec<f64> { f[k].as_array().expect(k).iter().map(|x| x.as_f64().expect("number")).collect() };
+        let r = |lo: f64, hi: f64| super::ScalarRange {
+            format: 1,
+            property: "mass".into(),
+            unit: "kg".into(),
+            low: lo,
+            high: hi,
+            object: None,
+            method: None,
+        };
+        let pairs: Vec<_> = v("truth").iter().zip(v("low")).zip(v("high")).map(|((t, lo), hi)| (r(lo, hi), r(*t, *t))).collect();
+        let m = super::metrics(&pairs, 0.01, 100.0).expect("metrics");
+        for (got, key) in [(m.ade, "ade"), (m.alde, "alde"), (m.ape, "ape"), (m.mnre, "mnre")] {
+            let want = f[key].as_f64().expect(key);
+            assert!((got - want).abs() < 1e-12 * want.abs().max(1.0), "{key}: {got} vs NumPy's {want}");
+        }
+        for (o, want) in m.objects.iter().zip(v("per_object_ade")) {
+            assert!((o.ade - want).abs() < 1e-12);
+        }
+        let pra = super::pra(&v("predicted"), &v("measured")).expect("pairs");
+        assert!((pra - f["pra"].as_f64().expect("pra")).abs() < 1e-12, "PRA {pra}");
+    }
+
     #[test]
     fn pra_counts_agreeing_pairs() {
         // Pairs (0,1) agree, (0,2) agree, (1,2) disagree; (2,3) has equal measurements and is skipped

@@ -64,6 +64,7 @@ pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
     r.register(Arc::new(ProposeThickness::new()))?;
     r.register(Arc::new(RenderDepth::new()))?;
     r.register(Arc::new(report::Report::new()))?;
+    r.register(Arc::new(report::Summary::new()))?;
     r.register(Arc::new(regress::Regress::new()))?;
     r.register(Arc::new(regress::Integrate::new()))?;
     Ok(())

@@ -34,12 +34,18 @@ fn setup(d: &Dir, graph: &str) {
 }
 
 fn rgbd_mass(d: &Dir, extra: &[&str], with_runtime: bool) -> n2p_tests::harness::TestCommand {
+    let mut args = vec!["--json"];
+    args.extend(extra);
+    rgbd_mass_with(d, &args, with_runtime)
+}
+
+/// The small rgbd-mass run with the random test CLIP; `extra` goes on the command line.
+fn rgbd_mass_with(d: &Dir, extra: &[&str], with_runtime: bool) -> n2p_tests::harness::TestCommand {
     let model = var("N2P_TEST_CLIP");
     let mut args = vec![
         "graph",
         "run",
         "graphs/rgbd-mass.ron",
-        "--json",
         "--set",
         "scene=../data/mug",
         "--set",
@@ -98,25 +104,7 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
 
     // Nothing changed: everything is cached, and the human-readable summary shows the result.
     let again = rgbd_mass(&d, &[], true).ok();
-    let text = d
-        .cmd(&[
-            "graph",
-            "run",
-            "graphs/rgbd-mass.ron",
-            "--set",
-            "scene=../data/mug",
-            "--set",
-            "source_samples=1500",
-            "--set",
-            "dense_samples=20000",
-            "--set",
-            "patch=16",
-            "--set",
-            &format!("clip_model={}", var("N2P_TEST_CLIP")),
-        ])
-        .env("N2P_CLIP_VOCAB", var("N2P_CLIP_VOCAB"))
-        .env("ORT_DYLIB_PATH", var("ORT_DYLIB_PATH"))
-        .ok();
+    let text = rgbd_mass_with(&d, &[], true).ok();
     text.assert_stdout_has("results:").assert_stdout_has("  mass: ").assert_stdout_has("  truth: ").assert_stderr_has("up to date");
     assert!(
         again.nodes_with("node_started").iter().all(|n| ["load", "clip", "export", "report"].contains(&n.as_str())),
