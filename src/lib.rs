@@ -61,6 +61,15 @@ enum Command {
     /// List, fetch and verify CLIP models (stored in $N2P_MODELS or the XDG data directory).
     #[command(subcommand)]
     Models(ModelsCommand),
+    /// Write the HTML reports of a graph's latest run, with the run's provenance (every node's
+    /// status, key, parameters and outputs, so model and plugin digests and what was cached).
+    Report {
+        /// The graph's name, or its file.
+        graph: String,
+        /// The directory to write (default: report/<graph>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Print metrics (an `evaluate` node's output) as a table, and write them as CSV or JSON.
     Eval {
         /// The `metrics` artifact's digest (`n2p graph run` prints it).
@@ -325,6 +334,7 @@ fn dispatch(cli: Cli, registry: Arc<Registry>) -> Result<u8> {
         Command::Models(cmd) => models_command(cmd),
         Command::Plugin(cmd) => plugin_command(cmd),
         Command::Eval { digest, csv, json } => eval_command(cli.cache, &digest, csv, json),
+        Command::Report { graph, out } => report_command(cli.cache, &graph, out),
     }
 }
 
@@ -1369,6 +1379,95 @@ fn eval_command(cache: Option<PathBuf>, digest: &str, csv: Option<PathBuf>, json
     if let Some(p) = json {
         std::fs::write(&p, &bytes).with_context(|| format!("writing {}", p.display()))?;
         println!("wrote {}", p.display());
+    }
+    Ok(exit::OK)
+}
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+fn report_command(cache: Option<PathBuf>, graph: &str, out: Option<PathBuf>) -> Result<u8> {
+    // A file names its graph in `name: "..."`.
+    let name = if graph.ends_with(".ron") && Path::new(graph).is_file() {
+        let text = std::fs::read_to_string(graph).with_context(|| format!("reading {graph}"))?;
+        let Some(n) = text.split("name:").nth(1).and_then(|r| r.split('"').nth(1)) else {
+            bail!("{graph} names no graph (`name: \"...\"`)");
+        };
+        n.to_string()
+    } else {
+        graph.to_string()
+    };
+    let store = open_store(cache, LockMode::Shared)?;
+    let Some(run) = store.get_run(&name)? else {
+        output::eprint_line(&format!("error: graph `{name}` has not run with the cache at {}; run it first", store.location()));
+        return Ok(exit::ERROR);
+    };
+    let out = out.unwrap_or_else(|| PathBuf::from("report").join(&name));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let mut rows = String::new();
+    let mut prov = Vec::new();
+    for n in &run.nodes {
+        let c = n.components.as_ref();
+        let kind = c.map(|c| c.kind.as_str()).unwrap_or("?");
+        let params: Vec<String> = c.map(|c| c.params.iter().map(|(k, v)| format!("{k} = {v}")).collect()).unwrap_or_default();
+        let outputs: Vec<String> = n.outputs.iter().map(|(k, d)| format!("{k}: {}", d.short())).collect();
+        rows.push_str(&format!(
+            "<tr><td>{}</td><td>{}</td><td>{:?}</td><td><code>{}</code></td><td>{}</td><td><code>{}</code></td></tr>",
+            html_escape(&n.id),
+            html_escape(kind),
+            n.status,
+            n.key.map(|k| k.short()).unwrap_or_default(),
+            html_escape(&params.join(", ")),
+            html_escape(&outputs.join(" "))
+        ));
+        prov.push(serde_json::json!({
+            "node": n.id, "kind": kind, "status": format!("{:?}", n.status), "key": n.key.map(|k| k.hex()),
+            "params": c.map(|c| serde_json::to_value(&c.params).unwrap_or_default()),
+            "outputs": n.outputs.iter().map(|(k, d)| (k.clone(), d.hex())).collect::<std::collections::BTreeMap<_, _>>(),
+            "reason": n.reason,
+        }));
+    }
+    let cached = run.nodes.iter().filter(|n| format!("{:?}", n.status) == "Cached").count();
+    let section = format!(
+        "<h2>Run provenance</h2><p>graph <b>{}</b>, n2p {}, finished at unix time {}; {} of {} nodes were cached. Model and plugin digests are the outputs of the <code>clip_model</code>, <code>text_model</code> and <code>plugin</code> nodes.</p><table><tr><th>node</th><th>kind</th><th>status</th><th>key</th><th>parameters</th><th>outputs</th></tr>{rows}</table>",
+        html_escape(&name),
+        env!("CARGO_PKG_VERSION"),
+        run.finished_unix,
+        cached,
+        run.nodes.len()
+    );
+    let mut written = Vec::new();
+    for n in &run.nodes {
+        if n.components.as_ref().map(|c| c.kind.as_str()) != Some("report")
+            && n.components.as_ref().map(|c| c.kind.as_str()) != Some("summary_report")
+        {
+            continue;
+        }
+        let Some(d) = n.outputs.get("html") else { continue };
+        let Some(bytes) = store.get_blob(d)? else { continue };
+        let page = String::from_utf8_lossy(&bytes);
+        let page = match page.rfind("</body>") {
+            Some(i) => format!("{}{section}{}", &page[..i], &page[i..]),
+            None => format!("{page}{section}"),
+        };
+        let file = out.join(format!("{}.html", n.id.replace('/', "_")));
+        std::fs::write(&file, page).with_context(|| format!("writing {}", file.display()))?;
+        written.push(file);
+    }
+    let json = out.join("provenance.json");
+    std::fs::write(
+        &json,
+        serde_json::to_vec_pretty(&serde_json::json!({ "graph": name, "finished_unix": run.finished_unix, "nodes": prov }))?,
+    )
+    .with_context(|| format!("writing {}", json.display()))?;
+    if written.is_empty() {
+        println!("graph `{name}` has no report node in its latest run; wrote {}", json.display());
+    } else {
+        for w in &written {
+            println!("wrote {}", w.display());
+        }
+        println!("wrote {}", json.display());
     }
     Ok(exit::OK)
 }

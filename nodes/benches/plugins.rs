@@ -52,7 +52,11 @@ fn main() {
         stops.push(t.elapsed().as_secs_f64());
         assert!(matches!(r, Err(n2p_plugin_host::PluginError::Call { stop: n2p_plugin_host::Stop::OutOfFuel, .. })), "{r:?}");
     }
-    println!("an endless loop in a property plugin is stopped by its fuel ({} instructions) after {:.0} ms", n2p_plugin_host::DEFAULT_FUEL, median(stops) * 1e3);
+    println!(
+        "an endless loop in a property plugin is stopped by its fuel ({} instructions) after {:.0} ms",
+        n2p_plugin_host::DEFAULT_FUEL,
+        median(stops) * 1e3
+    );
 
     let plugin = host.load(&bytes, "ym").expect("loads");
     let reply = "(oak wood: 9-12 GPa);(stainless steel: 190-200 GPa);(glass: 50-90 GPa);(polypropylene: 1.3-1.8 GPa);(ceramic: 70-300 GPa)";

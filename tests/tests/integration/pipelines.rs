@@ -130,6 +130,14 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     }
     let mass = artifact(&d, &ablation, "mass");
     assert!(mass["method"].as_str().is_some_and(|m| m.starts_with("clip retrieval")), "{mass}");
+
+    // `n2p report` adds the latest run's provenance to the report page.
+    d.cmd(&["report", "graphs/rgbd-mass.ron", "--out", "rep"]).ok().assert_stdout_has("rep/report.html");
+    let page = d.read("rep/report.html");
+    for needle in ["Run provenance", "clip_model", "Cached", "mode = \"retrieval\""] {
+        assert!(page.contains(needle), "the report's provenance lacks {needle}");
+    }
+    assert!(d.read("rep/provenance.json").contains("\"node\": \"fuse\""));
 }
 
 #[test]
