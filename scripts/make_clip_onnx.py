@@ -19,7 +19,9 @@ import os
 
 import numpy as np
 import onnx
-from onnx import TensorProto, helper, numpy_helper
+from onnx import TensorProto, helper
+
+import onnx_graph
 
 CONFIGS = {
     # name: (embed, image width, image layers, image heads, patch, text width, text layers, text heads)
@@ -33,21 +35,12 @@ VOCAB = 49408
 OPSET = 17
 
 
-class Graph:
+class Graph(onnx_graph.Graph):
+    """Random weights, scaled so activations stay in range."""
+
     def __init__(self, rng):
+        super().__init__()
         self.rng = rng
-        self.nodes = []
-        self.inits = []
-        self.n = 0
-
-    def name(self, base):
-        self.n += 1
-        return f"{base}_{self.n}"
-
-    def const(self, base, array):
-        name = self.name(base)
-        self.inits.append(numpy_helper.from_array(np.asarray(array), name))
-        return name
 
     def weight(self, base, shape, std):
         return self.const(base, (self.rng.standard_normal(shape) * std).astype(np.float32))
@@ -71,25 +64,11 @@ class Graph:
             epsilon=1e-5,
         )
 
-    def gelu(self, x):
-        # 0.5 x (1 + erf(x / sqrt 2)): nn.GELU, as OpenCLIP's non-OpenAI models use.
-        e = self.op("Erf", [self.op("Mul", [x, self.const("c", np.array(2 ** -0.5, np.float32))])])
-        one = self.op("Add", [e, self.const("c", np.array(1.0, np.float32))])
-        return self.op("Mul", [self.op("Mul", [x, one]), self.const("c", np.array(0.5, np.float32))])
-
     def attention(self, x, width, heads, mask=None):
         hd = width // heads
         split = self.const("shape", np.array([0, 0, heads, hd], np.int64))
-        def proj():
-            return self.op("Transpose", [self.op("Reshape", [self.linear(x, width, width), split])], perm=[0, 2, 1, 3])
-        q, k, v = proj(), proj(), proj()
-        s = self.op("MatMul", [q, self.op("Transpose", [k], perm=[0, 1, 3, 2])])
-        s = self.op("Mul", [s, self.const("c", np.array(hd ** -0.5, np.float32))])
-        if mask is not None:
-            s = self.op("Add", [s, mask])
-        a = self.op("MatMul", [self.op("Softmax", [s], axis=-1), v])
-        a = self.op("Reshape", [self.op("Transpose", [a], perm=[0, 2, 1, 3]), self.const("shape", np.array([0, 0, width], np.int64))])
-        return self.linear(a, width, width)
+        q, k, v = (self.heads(self.linear(x, width, width), split) for _ in range(3))
+        return self.linear(self.attend(q, k, v, width, hd, mask), width, width)
 
     def block(self, x, width, heads, mask=None):
         x = self.op("Add", [x, self.attention(self.layer_norm(x, width), width, heads, mask)])

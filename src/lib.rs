@@ -1383,10 +1383,6 @@ fn eval_command(cache: Option<PathBuf>, digest: &str, csv: Option<PathBuf>, json
     Ok(exit::OK)
 }
 
-fn html_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
-}
-
 fn report_command(cache: Option<PathBuf>, graph: &str, out: Option<PathBuf>) -> Result<u8> {
     // A file names its graph in `name: "..."`.
     let name = if graph.ends_with(".ron") && Path::new(graph).is_file() {
@@ -1414,12 +1410,12 @@ fn report_command(cache: Option<PathBuf>, graph: &str, out: Option<PathBuf>) -> 
         let outputs: Vec<String> = n.outputs.iter().map(|(k, d)| format!("{k}: {}", d.short())).collect();
         rows.push_str(&format!(
             "<tr><td>{}</td><td>{}</td><td>{:?}</td><td><code>{}</code></td><td>{}</td><td><code>{}</code></td></tr>",
-            html_escape(&n.id),
-            html_escape(kind),
+            n2p_nodes::report::esc_text(&n.id),
+            n2p_nodes::report::esc_text(kind),
             n.status,
             n.key.map(|k| k.short()).unwrap_or_default(),
-            html_escape(&params.join(", ")),
-            html_escape(&outputs.join(" "))
+            n2p_nodes::report::esc_text(&params.join(", ")),
+            n2p_nodes::report::esc_text(&outputs.join(" "))
         ));
         prov.push(serde_json::json!({
             "node": n.id, "kind": kind, "status": format!("{:?}", n.status), "key": n.key.map(|k| k.hex()),
@@ -1431,7 +1427,7 @@ fn report_command(cache: Option<PathBuf>, graph: &str, out: Option<PathBuf>) -> 
     let cached = run.nodes.iter().filter(|n| format!("{:?}", n.status) == "Cached").count();
     let section = format!(
         "<h2>Run provenance</h2><p>graph <b>{}</b>, n2p {}, finished at unix time {}; {} of {} nodes were cached. Model and plugin digests are the outputs of the <code>clip_model</code>, <code>text_model</code> and <code>plugin</code> nodes.</p><table><tr><th>node</th><th>kind</th><th>status</th><th>key</th><th>parameters</th><th>outputs</th></tr>{rows}</table>",
-        html_escape(&name),
+        n2p_nodes::report::esc_text(&name),
         env!("CARGO_PKG_VERSION"),
         run.finished_unix,
         cached,

@@ -7,7 +7,7 @@
 
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, LazyLock, Mutex};
 
 use serde::{Deserialize, Serialize};
 
@@ -54,10 +54,27 @@ impl ModelManifest {
     }
 }
 
-/// Digest -> a path holding those bytes, filled by `clip_model` runs in this process.
-static FILES: Mutex<Option<HashMap<String, PathBuf>>> = Mutex::new(None);
+/// Digest -> a path holding those bytes, filled by `clip_model` and `text_model` runs in this process.
+static FILES: LazyLock<Mutex<HashMap<String, PathBuf>>> = LazyLock::new(Default::default);
 type ModelKey = (String, String, String, &'static str, usize);
-static LOADED: Mutex<Option<HashMap<ModelKey, Arc<ClipModel>>>> = Mutex::new(None);
+static LOADED: LazyLock<Mutex<HashMap<ModelKey, Arc<ClipModel>>>> = LazyLock::new(Default::default);
+
+/// The value `cache` holds for `key`, else `load`'s, kept for the rest of the process: models
+/// are loaded once however many nodes use them.
+pub(crate) fn shared<K: std::hash::Hash + Eq, V>(
+    cache: &Mutex<HashMap<K, Arc<V>>>,
+    key: K,
+    load: impl FnOnce() -> Result<V, NodeError>,
+) -> Result<Arc<V>, NodeError> {
+    if let Some(v) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {
+        return Ok(v);
+    }
+    let v = Arc::new(load()?);
+    if let Ok(mut c) = cache.lock() {
+        c.insert(key, v.clone());
+    }
+    Ok(v)
+}
 
 pub(crate) fn digest_file(path: &std::path::Path) -> Result<FileDigest, NodeError> {
     let mut h = blake3::Hasher::new();
@@ -65,7 +82,7 @@ pub(crate) fn digest_file(path: &std::path::Path) -> Result<FileDigest, NodeErro
     let size = std::fs::metadata(path).map_err(|e| NodeError::failed(format!("{}: {e}", path.display())))?.len();
     let d = h.finalize().to_hex().to_string();
     if let Ok(mut m) = FILES.lock() {
-        m.get_or_insert_with(HashMap::new).insert(d.clone(), path.to_path_buf());
+        m.insert(d.clone(), path.to_path_buf());
     }
     Ok(FileDigest { blake3: d, size })
 }
@@ -74,28 +91,23 @@ pub(crate) fn path_of(d: &FileDigest) -> Result<PathBuf, NodeError> {
     FILES
         .lock()
         .ok()
-        .and_then(|m| m.as_ref().and_then(|m| m.get(&d.blake3).cloned()))
+        .and_then(|m| m.get(&d.blake3).cloned())
         .ok_or_else(|| NodeError::failed("the model's files were not resolved in this run; a `clip_model` node must feed this one"))
 }
 
 /// Hashes a resolved model's files into a manifest.
 pub fn manifest_of(files: &ModelFiles) -> Result<ModelManifest, NodeError> {
-    let random = std::fs::read_to_string(files.image.with_file_name("model.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v.get("random_weights").and_then(|b| b.as_bool()))
-        .unwrap_or(false);
     Ok(ModelManifest {
         format: 1,
         name: files.name.clone(),
         image: digest_file(&files.image)?,
         text: digest_file(&files.text)?,
         vocab: digest_file(&files.vocab)?,
-        random_weights: random,
+        random_weights: files.random_weights,
     })
 }
 
-fn runtime_error(e: RuntimeError) -> NodeError {
+pub(crate) fn runtime_error(e: RuntimeError) -> NodeError {
     match e {
         RuntimeError::Library(_) => NodeError::failed_with_help(e.to_string(), HELP_LIBRARY),
         other => NodeError::failed(other.to_string()),
@@ -106,19 +118,12 @@ fn runtime_error(e: RuntimeError) -> NodeError {
 pub fn load(manifest: &ModelManifest, provider: ExecutionProvider, threads: usize) -> Result<Arc<ClipModel>, NodeError> {
     let p = if provider == ExecutionProvider::Cuda { "cuda" } else { "cpu" };
     let key = (manifest.image.blake3.clone(), manifest.text.blake3.clone(), manifest.vocab.blake3.clone(), p, threads);
-    if let Some(m) = LOADED.lock().ok().and_then(|l| l.as_ref().and_then(|l| l.get(&key).cloned())) {
-        return Ok(m);
-    }
-    let vocab = path_of(&manifest.vocab)?;
-    let tokenizer = Tokenizer::from_file(&vocab).map_err(|e| NodeError::failed(format!("{}: {e}", vocab.display())))?;
-    let model = Arc::new(
+    shared(&LOADED, key, || {
+        let vocab = path_of(&manifest.vocab)?;
+        let tokenizer = Tokenizer::from_file(&vocab).map_err(|e| NodeError::failed(format!("{}: {e}", vocab.display())))?;
         ClipModel::load(&manifest.feature_model(), &path_of(&manifest.image)?, &path_of(&manifest.text)?, tokenizer, provider, threads)
-            .map_err(runtime_error)?,
-    );
-    if let Ok(mut l) = LOADED.lock() {
-        l.get_or_insert_with(HashMap::new).insert(key, model.clone());
-    }
-    Ok(model)
+            .map_err(runtime_error)
+    })
 }
 
 /// The execution provider (a parameter: CUDA's numbers differ slightly from the CPU's) and the
@@ -277,11 +282,7 @@ impl NodeKind for FuseClip {
         let tr = scene.header.transform;
         let points: Vec<[f32; 3]> = match space {
             Space::World => cloud.positions.clone(),
-            Space::Field => cloud
-                .positions
-                .iter()
-                .map(|p| tr.field_to_world(glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)).as_vec3().to_array())
-                .collect(),
+            Space::Field => tr.points_to_world(&cloud.positions),
         };
         if depths.distance.len() != scene.len() {
             return Err(NodeError::failed(format!("{} depth maps for {} views", depths.distance.len(), scene.len())));

@@ -6,17 +6,17 @@
 
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, LazyLock, Mutex};
 
 use serde::{Deserialize, Serialize};
 
-use n2p_engine::registry::{Artifact, NodeContext, Outputs};
+use n2p_engine::registry::{NodeContext, Outputs};
 use n2p_engine::{ArtifactType, Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value};
 
-use crate::artifacts::{PropertyField, point_cloud_from_artifact};
-use crate::clip::runtime::HELP_LIBRARY;
-use crate::clip_nodes::{FileDigest, digest_file, path_of};
+use crate::artifacts::{Features, PropertyField, point_cloud_from_artifact};
+use crate::clip_nodes::{FileDigest, digest_file, path_of, runtime_error, shared};
 use crate::materials::{Caption, MaterialDict};
+use crate::regress::material_probabilities;
 use crate::textenc::TextEncoder;
 
 pub const TEXT_MODEL: ArtifactType = ArtifactType::known("text_model");
@@ -91,25 +91,16 @@ impl NodeKind for TextModelNode {
     }
 }
 
-type Loaded = HashMap<(String, String), Arc<TextEncoder>>;
-static LOADED: Mutex<Option<Loaded>> = Mutex::new(None);
+static LOADED: LazyLock<Mutex<HashMap<(String, String), Arc<TextEncoder>>>> = LazyLock::new(Default::default);
 
 fn load(m: &TextModelManifest) -> Result<Arc<TextEncoder>, NodeError> {
-    let key = (m.model.blake3.clone(), m.vocab.blake3.clone());
-    if let Some(e) = LOADED.lock().ok().and_then(|l| l.as_ref().and_then(|l| l.get(&key).cloned())) {
-        return Ok(e);
-    }
-    let enc = Arc::new(TextEncoder::load(&m.name, &path_of(&m.model)?, &path_of(&m.vocab)?).map_err(|e| match e {
-        crate::clip::runtime::RuntimeError::Library(_) => NodeError::failed_with_help(e.to_string(), HELP_LIBRARY),
-        other => NodeError::failed(other.to_string()),
-    })?);
-    if let Ok(mut l) = LOADED.lock() {
-        l.get_or_insert_with(HashMap::new).insert(key, enc.clone());
-    }
-    Ok(enc)
+    shared(&LOADED, (m.model.blake3.clone(), m.vocab.blake3.clone()), || {
+        TextEncoder::load(&m.name, &path_of(&m.model)?, &path_of(&m.vocab)?).map_err(runtime_error)
+    })
 }
 
-/// `softmax(cos(caption, name_k) / T)`, one mixture for every query point.
+/// `softmax(cos(caption, name_k) / T)` (regression's own softmax), one mixture for every point.
+#[allow(clippy::too_many_arguments)]
 pub fn caption_field(
     caption: &[f32],
     names: &[f32],
@@ -120,11 +111,9 @@ pub fn caption_field(
     space: crate::artifacts::Space,
     method: String,
 ) -> PropertyField {
-    let mut w: Vec<f32> = names.chunks_exact(dim).map(|n| n.iter().zip(caption).map(|(a, b)| a * b).sum::<f32>() / t.max(1e-6)).collect();
-    let m = w.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    w.iter_mut().for_each(|x| *x = (*x - m).exp());
-    let sum: f32 = w.iter().sum();
-    w.iter_mut().for_each(|x| *x /= sum);
+    let texts = Features { model: String::new(), dim, vectors: names.to_vec(), positions: None, names: None };
+    let mut w = Vec::new();
+    material_probabilities(caption, &texts, t, &mut w);
     let low: f32 = w.iter().zip(&dict.entries).map(|(p, e)| p * e.low as f32).sum();
     let high: f32 = w.iter().zip(&dict.entries).map(|(p, e)| p * e.high as f32).sum();
     let n = points.len();
@@ -168,10 +157,6 @@ impl Default for CaptionMatch {
     }
 }
 
-fn caption_of(a: &Artifact) -> Result<Caption, NodeError> {
-    Caption::from_artifact(a)
-}
-
 impl NodeKind for CaptionMatch {
     fn schema(&self) -> &NodeSchema {
         &self.schema
@@ -180,7 +165,7 @@ impl NodeKind for CaptionMatch {
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         let m: TextModelManifest =
             serde_json::from_slice(&ctx.input("model")?.bytes).map_err(|e| NodeError::failed(format!("text model manifest: {e}")))?;
-        let caption = caption_of(ctx.input("caption")?)?;
+        let caption = Caption::from_artifact(ctx.input("caption")?)?;
         let dict = MaterialDict::from_artifact(ctx.input("materials")?)?;
         let (cloud, space) = point_cloud_from_artifact(ctx.input("points")?)?;
         if cloud.is_empty() {

@@ -56,8 +56,14 @@ fn png(img: &RgbImage) -> Result<Vec<u8>, NodeError> {
     Ok(out.into_inner())
 }
 
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+/// Element text for HTML: `&`, `<` and `>` escaped.
+pub fn esc_text(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+/// Text that may also stand in a quoted attribute.
+pub fn esc(s: &str) -> String {
+    esc_text(s).replace('"', "&quot;")
 }
 
 fn colour_bar(lo: f32, hi: f32, unit: &str) -> String {
@@ -109,10 +115,7 @@ impl Default for Report {
 fn world(scene: &Scene, positions: &[[f32; 3]], space: Space) -> Vec<[f32; 3]> {
     match space {
         Space::World => positions.to_vec(),
-        Space::Field => positions
-            .iter()
-            .map(|p| scene.header.transform.field_to_world(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)).as_vec3().to_array())
-            .collect(),
+        Space::Field => scene.header.transform.points_to_world(positions),
     }
 }
 
@@ -188,8 +191,9 @@ impl NodeKind for Report {
         }
 
         h.push_str("<h2>Views</h2><p>The canonical view (75th percentile of mask area) is outlined in red.</p>");
+        // Every eighth view or so, and the canonical one if that skipped it.
         let step = (scene.len() / 8).max(1);
-        for i in (0..scene.len()).step_by(step) {
+        for i in (0..scene.len()).step_by(step).chain(canonical.filter(|c| c % step != 0)) {
             ctx.check_cancelled()?;
             let img = image::DynamicImage::ImageRgba8(scene.image(i)?).to_rgb8();
             let thumb = image::imageops::resize(
@@ -204,18 +208,6 @@ impl NodeKind for Report {
             } else {
                 h.push_str(&fig);
             }
-        }
-        if let Some(c) = canonical
-            && c % step != 0
-        {
-            let img = image::DynamicImage::ImageRgba8(scene.image(c)?).to_rgb8();
-            let thumb = image::imageops::resize(
-                &img,
-                size / 2,
-                ((img.height() * (size / 2)) / img.width().max(1)).max(1),
-                image::imageops::FilterType::Triangle,
-            );
-            let _ = write!(h, "<span class=canon>{}</span>", save(format!("view_{c:03}.png"), &thumb)?);
         }
 
         for a in ctx.inputs_of("materials") {

@@ -137,7 +137,7 @@ pub enum Stop {
 impl std::fmt::Display for Stop {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Stop::OutOfFuel => write!(f, "it ran out of fuel (an endless loop, or far more work than a {} needs)", "call"),
+            Stop::OutOfFuel => f.write_str("it ran out of fuel (an endless loop, or far more work than a call needs)"),
             Stop::Deadline(d) => write!(f, "it ran past its {:.1} s deadline", d.as_secs_f64()),
             Stop::Memory => write!(f, "it tried to grow its memory past {} MiB", DEFAULT_MEMORY >> 20),
             Stop::Trap(t) => write!(f, "it trapped: {t}"),

@@ -146,6 +146,8 @@ pub fn model_dir(name: &str) -> PathBuf {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelFiles {
     pub name: String,
+    /// `model.json` says the weights are random (a test model written by scripts/make_clip_onnx.py).
+    pub random_weights: bool,
     pub image: PathBuf,
     pub text: PathBuf,
     pub vocab: PathBuf,
@@ -155,19 +157,18 @@ pub struct ModelFiles {
 pub fn resolve(model: &str) -> Result<ModelFiles, ModelError> {
     let as_path = Path::new(model);
     let (name, dir) = if as_path.is_dir() {
-        // The name an export or the generator wrote beside the towers, else the folder's.
-        let named = fs::read_to_string(as_path.join("model.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|v| v.get("name").and_then(|n| n.as_str()).map(str::to_string));
         let folder = as_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| model.to_string());
-        (named.unwrap_or(folder), as_path.to_path_buf())
+        (folder, as_path.to_path_buf())
     } else if model.contains(std::path::MAIN_SEPARATOR) && !registry()?.iter().any(|m| m.name == model) {
         return Err(ModelError::Io { path: as_path.to_path_buf(), message: "no such model directory".into() });
     } else {
         let spec = find(model)?;
         (spec.name.clone(), model_dir(&spec.name))
     };
+    // What an export or the generator wrote beside the towers: its name wins over the folder's.
+    let info = fs::read_to_string(dir.join("model.json")).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    let name = info.as_ref().and_then(|v| v.get("name")?.as_str().map(str::to_string)).filter(|_| as_path.is_dir()).unwrap_or(name);
+    let random_weights = info.as_ref().and_then(|v| v.get("random_weights")?.as_bool()).unwrap_or(false);
     let image = dir.join(IMAGE_FILE);
     let text = dir.join(TEXT_FILE);
     if !image.is_file() || !text.is_file() {
@@ -190,7 +191,7 @@ pub fn resolve(model: &str) -> Result<ModelFiles, ModelError> {
             help: format!("no {VOCAB_FILE} beside the towers and N2P_CLIP_VOCAB is not set (`source scripts/setup.sh` sets it)"),
         });
     };
-    Ok(ModelFiles { name, image, text, vocab })
+    Ok(ModelFiles { name, random_weights, image, text, vocab })
 }
 
 pub fn sha256_file(path: &Path) -> Result<String, ModelError> {

@@ -41,6 +41,11 @@ impl FieldTransform {
         self.rotation.transpose() * (p / self.scale) + self.centre
     }
 
+    /// Field-space points (f32, as artifacts hold them) in world space.
+    pub fn points_to_world(&self, points: &[[f32; 3]]) -> Vec<[f32; 3]> {
+        points.iter().map(|p| self.field_to_world(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)).as_vec3().to_array()).collect()
+    }
+
     /// A world-space length in field units.
     pub fn length_to_field(&self, l: f64) -> f64 {
         l * self.scale
