@@ -21,6 +21,16 @@ if [ -z "$clip" ]; then
     if [ -s "$("$n2p" models path "$name")/image.onnx" ]; then clip="$name"; break; fi
   done
 fi
+# Not in the store: fetch the public ViT-B-32 export where the network allows (a resumable,
+# checksummed download, about 600 MB); N2P_OFFLINE=1 skips the attempt.
+if [ -z "$clip" ] && [ "${N2P_OFFLINE:-0}" != 1 ]; then
+  echo "no CLIP model in the store; trying \`n2p models fetch ViT-B-32/openai\` (N2P_OFFLINE=1 skips this)" >&2
+  if "$n2p" models fetch ViT-B-32/openai >&2; then
+    clip=ViT-B-32/openai
+  else
+    echo "could not fetch it (no network to Hugging Face?)" >&2
+  fi
+fi
 if [ -n "$clip" ]; then
   echo "running graphs/mass.ron with CLIP model $clip" >&2
   exec "$n2p" graph run graphs/mass.ron "${cpu_nerf[@]}" --set clip_model="$clip" "$@"

@@ -2,12 +2,13 @@
 # Installs what n2p needs to build and test, idempotently: a Rust toolchain (checked), a Vulkan
 # driver for the wgpu backend's tests (Mesa's software lavapipe where no GPU driver is installed),
 # OpenCLIP's BPE vocabulary (exported as N2P_CLIP_VOCAB), ONNX Runtime from the PyPI wheel
-# (ORT_DYLIB_PATH), and a random-weight test CLIP (N2P_TEST_CLIP). Source this script to keep the
-# variables.
+# (ORT_DYLIB_PATH), and a random-weight test CLIP (N2P_TEST_CLIP). Scripts source it to keep the
+# variables; it also writes target/n2p-assets/env.sh, which an interactive shell can source safely
+# (this script sets -euo pipefail).
 set -euo pipefail
 if ! command -v cargo >/dev/null 2>&1; then
   echo "n2p needs a Rust toolchain (rustup, https://rustup.rs) with cargo on PATH" >&2
-  exit 1
+  return 1 2>/dev/null || exit 1
 fi
 need=()
 for pkg in libvulkan1 mesa-vulkan-drivers; do
@@ -16,7 +17,7 @@ done
 if [ ${#need[@]} -gt 0 ]; then
   if [ "$(id -u)" -ne 0 ] && ! command -v sudo >/dev/null 2>&1; then
     echo "n2p's GPU tests need ${need[*]}: install them (apt-get install ${need[*]})" >&2
-    exit 1
+    return 1 2>/dev/null || exit 1
   fi
   SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
   export DEBIAN_FRONTEND=noninteractive
@@ -66,3 +67,14 @@ export N2P_TEXT_MODEL="$minilm"
 # The example and test plugins (wasm32-wasip2 components).
 bash "$(dirname "${BASH_SOURCE[0]}")/build-plugins.sh"
 export N2P_TEST_PLUGINS="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/target/n2p-assets/plugins"
+# The variables for an interactive shell, and the freshly built binary on PATH.
+n2p_repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cat > "$assets/env.sh" <<ENV
+# Written by scripts/setup.sh: \`source target/n2p-assets/env.sh\` to run n2p by hand.
+export ORT_DYLIB_PATH="$ORT_DYLIB_PATH"
+export N2P_CLIP_VOCAB="$N2P_CLIP_VOCAB"
+export N2P_TEXT_MODEL="$N2P_TEXT_MODEL"
+export N2P_PYTHON="$N2P_PYTHON"
+export XDG_RUNTIME_DIR="\${XDG_RUNTIME_DIR:-/tmp}"
+export PATH="$n2p_repo/target/debug:\$PATH"
+ENV

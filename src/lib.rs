@@ -156,6 +156,26 @@ enum SceneCommand {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Render an ABO-500-style dataset of synthetic scenes (splits.json, filtered_product_weights.json,
+    /// scenes/<ASIN>_SYN/) for graphs/abo500.ron.
+    Dataset {
+        /// Scene descriptions (graphs/scenes/*.ron).
+        #[arg(required = true)]
+        descs: Vec<PathBuf>,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        /// The split of splits.json the scenes go in.
+        #[arg(long, default_value = "test", value_parser = ["train", "val", "test"])]
+        split: String,
+        #[arg(long, default_value_t = 30)]
+        views: usize,
+        /// Image width and height in pixels.
+        #[arg(long, default_value_t = 256)]
+        size: u32,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Load a nerfstudio scene directory, check it, and summarise it.
     Check { dir: PathBuf },
 }
@@ -620,22 +640,34 @@ fn print_results(s: &Summary, store: &LocalStore) {
             let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
             let unit = v.get("unit").and_then(|u| u.as_str()).unwrap_or("");
             let method = v.get("method").and_then(|m| m.as_str()).map(|m| format!("  ({m})")).unwrap_or_default();
-            if let (Some(lo), Some(hi), Some(_)) = (num("low"), num("high"), v.get("property")) {
+            if let (Some(why), Some(_)) = (v.get("absent").and_then(|a| a.as_str()), v.get("property")) {
+                lines.push(format!("  {name}: not known ({why})"));
+            } else if let (Some(n), Some(_)) = (v.get("count").and_then(serde_json::Value::as_u64), v.get("unmatched")) {
+                let pra = num("pra").map_or("-".to_string(), |p| format!("{p:.3}"));
+                let mae = num("mean_abs_error").map_or("-".to_string(), sig);
+                lines.push(format!("  {name}: PRA {pra}, mean absolute error {mae} {unit} over {n} true points"));
+            } else if let (Some(lo), Some(hi), Some(_)) = (num("low"), num("high"), v.get("property")) {
                 if (hi - lo).abs() <= 1e-12 * hi.abs().max(1.0) {
                     lines.push(format!("  {name}: {} {unit}{method}", sig(lo)));
                 } else {
                     lines.push(format!("  {name}: {} {unit} [{} .. {}]{method}", sig((lo + hi) / 2.0), sig(lo), sig(hi)));
                 }
-            } else if let (Some(ade), Some(alde), Some(ape), Some(mnre)) = (num("ade"), num("alde"), num("ape"), num("mnre")) {
-                let n = v.get("count").and_then(serde_json::Value::as_u64).unwrap_or(0);
-                lines.push(format!(
-                    "  {name}: ADE {} {unit}, ALDE {:.3}, APE {:.3}, MnRE {:.3} over {n} object{}",
-                    sig(ade),
-                    alde,
-                    ape,
-                    mnre,
-                    if n == 1 { "" } else { "s" }
-                ));
+            } else if let (Some(n), Some(_)) = (v.get("count").and_then(serde_json::Value::as_u64), v.get("objects")) {
+                let skipped = v.get("skipped").and_then(|s| s.as_array()).map_or(0, Vec::len);
+                let without = match skipped {
+                    0 => String::new(),
+                    1 => " (1 object without ground truth skipped)".to_string(),
+                    k => format!(" ({k} objects without ground truth skipped)"),
+                };
+                if let (Some(ade), Some(alde), Some(ape), Some(mnre), true) = (num("ade"), num("alde"), num("ape"), num("mnre"), n > 0) {
+                    let plural = if n == 1 { "" } else { "s" };
+                    lines.push(format!(
+                        "  {name}: ADE {} {unit}, ALDE {alde:.3}, APE {ape:.3}, MnRE {mnre:.3} over {n} object{plural}{without}",
+                        sig(ade)
+                    ));
+                } else {
+                    lines.push(format!("  {name}: nothing evaluated{without}"));
+                }
             }
         }
     }
@@ -951,6 +983,40 @@ fn scene_command(cmd: SceneCommand) -> Result<u8> {
             );
             Ok(exit::OK)
         }
+        SceneCommand::Dataset { descs, out, split, views, size, seed } => {
+            let mut objects = Vec::with_capacity(descs.len());
+            for d in &descs {
+                match n2p_nodes::synth::Object::load(d) {
+                    Ok(o) => objects.push(o),
+                    Err(e) => {
+                        output::eprint_line(&format!("error: {e}"));
+                        return Ok(exit::GRAPH_ERROR);
+                    }
+                }
+            }
+            let opts = n2p_nodes::synth::SynthOptions { views, width: size, height: size, seed, ..Default::default() };
+            let bar = indicatif::ProgressBar::new(objects.len() as u64);
+            if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+                bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+            }
+            let started = std::time::Instant::now();
+            let written = n2p_nodes::synth::write_dataset(&objects, &out, &opts, &split, |i, name| {
+                bar.set_position(i as u64);
+                bar.set_message(format!("rendering {name}"));
+            })
+            .with_context(|| format!("writing the dataset to {}", out.display()))?;
+            bar.finish_and_clear();
+            for w in &written {
+                println!("  {}: {} ({:.4} kg)", w.scene, w.truth.description, w.truth.mass_kg);
+            }
+            println!(
+                "wrote {} scenes ({views} views of {size}x{size}) in split `{split}` to {} in {:.1} s",
+                written.len(),
+                out.display(),
+                started.elapsed().as_secs_f64()
+            );
+            Ok(exit::OK)
+        }
         SceneCommand::Check { dir } => {
             let scene = match n2p_nodes::scene::nerfstudio::load(&dir, &Default::default()) {
                 Ok(s) => s,
@@ -1015,21 +1081,6 @@ fn human_bytes(b: u64) -> String {
         u += 1;
     }
     if u == 0 { format!("{b} B") } else { format!("{v:.1} {}", UNITS[u]) }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn sizes_parse() {
-        assert_eq!(parse_size("500M"), Some(500_000_000));
-        assert_eq!(parse_size("1.5GiB"), Some(1_610_612_736));
-        assert_eq!(parse_size("123"), Some(123));
-        assert_eq!(parse_size("10 G"), Some(10_000_000_000));
-        assert_eq!(parse_size("ten"), None);
-        assert_eq!(parse_size("5Q"), None);
-    }
 }
 
 struct FetchBar(indicatif::ProgressBar);
@@ -1330,6 +1381,19 @@ export_provider!(Plugin);
     }
 }
 
+/// Where `n2p report` writes a report node's page: `<node>.html`, and for a node of a foreach
+/// item (`each/<item>/<node>`) `<item>/<node>.html`, the layout the summary page links to.
+fn report_page_path(out: &Path, node_id: &str) -> PathBuf {
+    let safe = |s: &str| -> String {
+        let t: String = s.chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect();
+        if t.trim_matches('.').is_empty() { "_".to_string() } else { t }
+    };
+    match node_id.split('/').collect::<Vec<_>>().as_slice() {
+        [_, item, node] => out.join(safe(item)).join(format!("{}.html", safe(node))),
+        _ => out.join(format!("{}.html", safe(&node_id.replace('/', "_")))),
+    }
+}
+
 fn eval_command(cache: Option<PathBuf>, digest: &str, csv: Option<PathBuf>, json: Option<PathBuf>) -> Result<u8> {
     let (d, bytes) = match load_blob(cache, digest)? {
         Ok(b) => b,
@@ -1371,6 +1435,9 @@ fn eval_command(cache: Option<PathBuf>, digest: &str, csv: Option<PathBuf>, json
         m.ape,
         m.mnre
     );
+    for s in &m.skipped {
+        println!("{:<width$}  not evaluated: {}", s.object.as_deref().unwrap_or("-"), s.reason);
+    }
     println!("({}; ADE in {})", m.property, m.unit);
     if let Some(p) = csv {
         std::fs::write(&p, n2p_nodes::evaluate::metrics_csv(&m)).with_context(|| format!("writing {}", p.display()))?;
@@ -1447,7 +1514,10 @@ fn report_command(cache: Option<PathBuf>, graph: &str, out: Option<PathBuf>) -> 
             Some(i) => format!("{}{section}{}", &page[..i], &page[i..]),
             None => format!("{page}{section}"),
         };
-        let file = out.join(format!("{}.html", n.id.replace('/', "_")));
+        let file = report_page_path(&out, &n.id);
+        if let Some(dir) = file.parent() {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
         std::fs::write(&file, page).with_context(|| format!("writing {}", file.display()))?;
         written.push(file);
     }
@@ -1466,4 +1536,19 @@ fn report_command(cache: Option<PathBuf>, graph: &str, out: Option<PathBuf>) -> 
         println!("wrote {}", json.display());
     }
     Ok(exit::OK)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse() {
+        assert_eq!(parse_size("500M"), Some(500_000_000));
+        assert_eq!(parse_size("1.5GiB"), Some(1_610_612_736));
+        assert_eq!(parse_size("123"), Some(123));
+        assert_eq!(parse_size("10 G"), Some(10_000_000_000));
+        assert_eq!(parse_size("ten"), None);
+        assert_eq!(parse_size("5Q"), None);
+    }
 }

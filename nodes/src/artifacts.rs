@@ -21,6 +21,10 @@ pub struct ScalarRange {
     /// How the value was found (for a mass, the method of the density field it integrates).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub method: Option<String>,
+    /// Set when there is no value, with the reason (a scene without ground truth); `low` and
+    /// `high` are then meaningless. Consumers that need a value refuse it, `evaluate` skips it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub absent: Option<String>,
 }
 
 impl ScalarRange {
@@ -29,6 +33,20 @@ impl ScalarRange {
     /// The point estimate: the centre of the range, as the paper evaluates it.
     pub fn point(&self) -> f64 {
         0.5 * (self.low + self.high)
+    }
+
+    /// No value, and why.
+    pub fn absent(property: &str, unit: &str, object: Option<String>, reason: String) -> Self {
+        Self {
+            format: Self::FORMAT,
+            property: property.into(),
+            unit: unit.into(),
+            low: 0.0,
+            high: 0.0,
+            object,
+            method: None,
+            absent: Some(reason),
+        }
     }
 
     pub fn to_bytes(&self) -> Vec<u8> {

@@ -1,6 +1,8 @@
 //! `evaluate`: the paper's metrics (REFERENCE section 5) over predicted and true values.
 //! ADE = |m - m̂|, ALDE = |ln m - ln m̂|, APE = |m - m̂| / m, MnRE = min(m/m̂, m̂/m), averaged over
 //! objects; predictions are the centres of their ranges, clamped (mass: [0.01, 100] kg).
+//! Objects whose true value is absent (a scene without ground truth) are skipped and listed, so
+//! one pipeline serves scenes with and without ground truth.
 
 use serde::{Deserialize, Serialize};
 
@@ -26,17 +28,35 @@ pub struct ObjectMetrics {
     pub mnre: f64,
 }
 
+/// Means over `count` objects; with none evaluated they are NaN, written as JSON `null`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     pub format: u32,
     pub property: String,
     pub unit: String,
     pub count: usize,
+    #[serde(deserialize_with = "nan_if_null")]
     pub ade: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub alde: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub ape: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub mnre: f64,
     pub objects: Vec<ObjectMetrics>,
+    /// Objects without a true value, and why.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub skipped: Vec<SkippedObject>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkippedObject {
+    pub object: Option<String>,
+    pub reason: String,
+}
+
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// Pairwise relationship accuracy: over all pairs of points whose measured values differ, the
@@ -73,7 +93,15 @@ pub fn metrics_csv(m: &Metrics) -> String {
 /// `[clamp_low, clamp_high]`; truths must be positive (ALDE and MnRE need it).
 pub fn metrics(pairs: &[(ScalarRange, ScalarRange)], clamp_low: f64, clamp_high: f64) -> Result<Metrics, String> {
     let mut objects = Vec::with_capacity(pairs.len());
+    let mut skipped = Vec::new();
     for (pred, truth) in pairs {
+        if let Some(reason) = &truth.absent {
+            skipped.push(SkippedObject { object: pred.object.clone().or_else(|| truth.object.clone()), reason: reason.clone() });
+            continue;
+        }
+        if let Some(reason) = &pred.absent {
+            return Err(format!("the prediction for {} has no value: {reason}", pred.object.as_deref().unwrap_or("an object")));
+        }
         let m = truth.point();
         if !(m > 0.0 && m.is_finite()) {
             return Err(format!("true value {m} of {} must be positive and finite", truth.object.as_deref().unwrap_or("an object")));
@@ -110,12 +138,17 @@ pub fn metrics(pairs: &[(ScalarRange, ScalarRange)], clamp_low: f64, clamp_high:
         ape: mean(|o| o.ape),
         mnre: mean(|o| o.mnre),
         objects,
+        skipped,
     })
 }
 
 impl Evaluate {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("evaluate", 1, "ADE, ALDE, APE and MnRE of predictions against true values (the paper's metrics).")
+        let schema = NodeSchema::new(
+            "evaluate",
+            2,
+            "ADE, ALDE, APE and MnRE of predictions against true values (the paper's metrics); objects without a true value are skipped and listed.",
+        )
             .param(
                 "clamp_low",
                 ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None },
@@ -174,6 +207,9 @@ impl NodeKind for Evaluate {
             return Err(NodeError::failed(format!("clamp_low {lo} is above clamp_high {hi}")));
         }
         let m = metrics(&pairs, lo, hi).map_err(NodeError::failed)?;
+        for s in &m.skipped {
+            ctx.note(format!("{}: not evaluated ({})", s.object.as_deref().unwrap_or("an object"), s.reason));
+        }
         let bytes = serde_json::to_vec_pretty(&m).map_err(|e| NodeError::failed(format!("serialising metrics: {e}")))?;
         Ok(Outputs::from([("metrics".to_string(), bytes), ("table".to_string(), metrics_csv(&m).into_bytes())]))
     }
@@ -189,11 +225,17 @@ impl GroundTruthKind {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "ground_truth",
-            1,
-            "A scene's true mass, from its ground_truth.json or the ABO dataset's filtered_product_weights.json.",
+            2,
+            "A scene's true mass, from its ground_truth.json or the ABO dataset's filtered_product_weights.json; for a scene without one, an absent value that `evaluate` skips (or an error).",
         )
-        .input("scene", ArtifactType::SCENE, "a scene with ground truth")
-        .output("mass", ArtifactType::SCALAR_RANGE, "the true mass in kg");
+        .param(
+            "when_missing",
+            ParamType::Choice { options: vec!["skip".into(), "error".into()] },
+            Some(Value::Str("skip".into())),
+            "skip: a scene without ground truth gives an absent value, which `evaluate` skips and lists; error: it fails the node",
+        )
+        .input("scene", ArtifactType::SCENE, "a scene")
+        .output("mass", ArtifactType::SCALAR_RANGE, "the true mass in kg (absent when the scene has none)");
         Self { schema }
     }
 }
@@ -213,10 +255,16 @@ impl NodeKind for GroundTruthKind {
         let scene = crate::scene::Scene::from_artifact(ctx.input("scene")?)?;
         let gt = scene.header.ground_truth.as_ref().and_then(|g| g.mass_kg.map(|m| (m, g.source.clone())));
         let Some((mass, source)) = gt else {
-            return Err(NodeError::failed_with_help(
-                format!("scene `{}` has no ground-truth mass", scene.header.name),
-                "add a ground_truth.json with mass_kg beside transforms.json, or drop the evaluation from the graph",
-            ));
+            let problem = format!("scene `{}` has no ground-truth mass", scene.header.name);
+            if ctx.str_param("when_missing")? == "error" {
+                return Err(NodeError::failed_with_help(
+                    problem,
+                    "add a ground_truth.json with mass_kg beside transforms.json, or set when_missing to skip",
+                ));
+            }
+            ctx.note(format!("{problem}: the evaluation skips it"));
+            let out = ScalarRange::absent("mass", "kg", Some(scene.header.name.clone()), problem);
+            return Ok(Outputs::from([("mass".to_string(), out.to_bytes())]));
         };
         let out = ScalarRange {
             format: ScalarRange::FORMAT,
@@ -226,13 +274,158 @@ impl NodeKind for GroundTruthKind {
             high: mass,
             object: Some(scene.header.name.clone()),
             method: Some(format!("ground truth ({source})")),
+            absent: None,
         };
         Ok(Outputs::from([("mass".to_string(), out.to_bytes())]))
     }
 }
 
+/// `point_metrics` artifacts: how a per-point property field agrees with a scene's per-point
+/// truth (synthetic scenes): PRA, the paper's metric for friction and hardness, and the mean
+/// absolute error of the range centres.
+pub const POINT_METRICS: ArtifactType = ArtifactType::known("point_metrics");
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointMetrics {
+    pub format: u32,
+    pub property: String,
+    pub unit: String,
+    pub object: Option<String>,
+    /// True points matched to a field point within the distance.
+    pub count: usize,
+    /// True points with no field point near enough.
+    pub unmatched: usize,
+    pub pra: Option<f64>,
+    pub mean_abs_error: Option<f64>,
+    /// Why nothing was evaluated (no per-point truth for this property).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub absent: Option<String>,
+}
+
+/// Each true point takes the prediction (range centre) of its nearest field point, if within
+/// `max_distance`; PRA and the mean absolute error are over the matched points.
+pub fn point_metrics(
+    truth: &[([f64; 3], f64)],
+    field_positions: &[[f32; 3]],
+    predicted: &[f64],
+    max_distance: f64,
+) -> (usize, usize, Option<f64>, Option<f64>) {
+    let knn = crate::geometry::pointcloud::Knn::new(field_positions);
+    let (mut p, mut m) = (Vec::new(), Vec::new());
+    for (pos, value) in truth {
+        let q = [pos[0] as f32, pos[1] as f32, pos[2] as f32];
+        if let Some((i, d)) = knn.nearest_one(&q)
+            && f64::from(d) <= max_distance
+        {
+            p.push(predicted[i]);
+            m.push(*value);
+        }
+    }
+    let mae = (!p.is_empty()).then(|| p.iter().zip(&m).map(|(a, b)| (a - b).abs()).sum::<f64>() / p.len() as f64);
+    (p.len(), truth.len() - p.len(), pra(&p, &m), mae)
+}
+
+pub struct EvaluatePoints {
+    schema: NodeSchema,
+}
+
+impl EvaluatePoints {
+    pub fn new() -> Self {
+        let schema = NodeSchema::new(
+            "evaluate_points",
+            1,
+            "PRA (pairwise relationship accuracy) and mean absolute error of a per-point property field against a scene's per-point truth (synthetic scenes); absent where the scene has none.",
+        )
+        .param(
+            "max_distance",
+            ParamType::Float { min: Some(0.0), max: None },
+            Some(Value::Float(0.02)),
+            "a true point is matched to its nearest field point within this distance (world units, metres)",
+        )
+        .input("field", ArtifactType::PROPERTY_FIELD, "a per-point property field in world space (friction, hardness, density)")
+        .input("scene", ArtifactType::SCENE, "the scene, with per-point truth in its ground_truth.json")
+        .output("metrics", POINT_METRICS, "count, PRA and mean absolute error (JSON)");
+        Self { schema }
+    }
+}
+
+impl Default for EvaluatePoints {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl NodeKind for EvaluatePoints {
+    fn schema(&self) -> &NodeSchema {
+        &self.schema
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let field = crate::artifacts::PropertyField::from_artifact(ctx.input("field")?)?;
+        let scene = crate::scene::Scene::from_artifact(ctx.input("scene")?)?;
+        if field.space != crate::artifacts::Space::World {
+            return Err(NodeError::failed("`field` must be in world space (the output of `regress` or `caption_match`)"));
+        }
+        let truth: Vec<([f64; 3], f64)> = scene
+            .header
+            .ground_truth
+            .iter()
+            .flat_map(|g| &g.points)
+            .filter_map(|p| p.values.get(&field.property).map(|v| (p.position, *v)))
+            .collect();
+        let mut out = PointMetrics {
+            format: 1,
+            property: field.property.clone(),
+            unit: field.unit.clone(),
+            object: Some(scene.header.name.clone()),
+            count: 0,
+            unmatched: 0,
+            pra: None,
+            mean_abs_error: None,
+            absent: None,
+        };
+        if truth.is_empty() {
+            let why = format!("scene `{}` has no per-point {} truth", scene.header.name, field.property);
+            ctx.note(format!("{why}: nothing evaluated"));
+            out.absent = Some(why);
+        } else {
+            let predicted: Vec<f64> = field.low.iter().zip(&field.high).map(|(l, h)| 0.5 * (f64::from(*l) + f64::from(*h))).collect();
+            let (count, unmatched, pra, mae) = point_metrics(&truth, &field.positions, &predicted, ctx.f64_param("max_distance")?);
+            if count == 0 {
+                return Err(NodeError::failed_with_help(
+                    format!("none of the {} true points has a field point within the distance", truth.len()),
+                    "raise `max_distance`, or check that the field and the scene are the same object in the same units",
+                ));
+            }
+            ctx.note(format!("{count} of {} true points matched", truth.len()));
+            (out.count, out.unmatched, out.pra, out.mean_abs_error) = (count, unmatched, pra, mae);
+        }
+        let bytes = serde_json::to_vec_pretty(&out).map_err(|e| NodeError::failed(format!("serialising point metrics: {e}")))?;
+        Ok(Outputs::from([("metrics".to_string(), bytes)]))
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn point_metrics_match_nearest_points_and_rank_them() {
+        // Four true points, a field point beside each; a fifth true point far from everything.
+        let truth =
+            [([0.0, 0.0, 0.0], 0.2), ([1.0, 0.0, 0.0], 0.4), ([2.0, 0.0, 0.0], 0.6), ([3.0, 0.0, 0.0], 0.6), ([9.0, 9.0, 9.0], 1.0)];
+        let field = [[0.01f32, 0.0, 0.0], [1.0, 0.01, 0.0], [2.0, 0.0, 0.01], [3.0, 0.0, 0.0]];
+        let (count, unmatched, pra, mae) = super::point_metrics(&truth, &field, &[0.1, 0.3, 0.5, 0.9], 0.05);
+        assert_eq!((count, unmatched), (4, 1));
+        // Pairs with differing truth: 5 of 6; all ordered alike.
+        assert_eq!(pra, Some(1.0));
+        assert!((mae.expect("mae") - (0.1 + 0.1 + 0.1 + 0.3) / 4.0).abs() < 1e-12);
+        // Reversed predictions get every pair wrong.
+        let (_, _, pra, _) = super::point_metrics(&truth, &field, &[0.9, 0.5, 0.3, 0.1], 0.05);
+        assert_eq!(pra, Some(0.0));
+    }
+}
+
+#[cfg(test)]
+mod metric_tests {
     /// The same formulas in NumPy (scripts/metrics_reference.py) on the same numbers.
     #[test]
     fn metrics_match_numpy() {
@@ -247,6 +440,7 @@ mod tests {
             high: hi,
             object: None,
             method: None,
+            absent: None,
         };
         let pairs: Vec<_> = v("truth").iter().zip(v("low")).zip(v("high")).map(|((t, lo), hi)| (r(lo, hi), r(*t, *t))).collect();
         let m = super::metrics(&pairs, 0.01, 100.0).expect("metrics");
@@ -275,7 +469,7 @@ mod tests {
     use super::*;
 
     fn r(v: f64) -> ScalarRange {
-        ScalarRange { format: 1, property: "mass".into(), unit: "kg".into(), low: v, high: v, object: None, method: None }
+        ScalarRange { format: 1, property: "mass".into(), unit: "kg".into(), low: v, high: v, object: None, method: None, absent: None }
     }
 
     #[test]
@@ -298,6 +492,25 @@ mod tests {
         assert_eq!(m.objects[0].predicted, 100.0);
         assert_eq!(m.objects[1].predicted, 0.01);
         assert!((m.objects[1].mnre - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn absent_truths_are_skipped_and_listed() {
+        let absent = ScalarRange::absent("mass", "kg", Some("x".into()), "scene `x` has no ground-truth mass".into());
+        let m = metrics(&[(r(2.0), r(1.0)), (r(3.0), absent.clone())], 0.01, 100.0).expect("metrics");
+        assert_eq!(m.count, 1);
+        assert_eq!(m.skipped, vec![SkippedObject { object: Some("x".into()), reason: "scene `x` has no ground-truth mass".into() }]);
+        assert!((m.mnre - 0.5).abs() < 1e-12);
+        // Nothing to evaluate: NaN means, written as null and read back.
+        let none = metrics(&[(r(2.0), absent)], 0.01, 100.0).expect("metrics");
+        assert_eq!(none.count, 0);
+        let text = serde_json::to_string(&none).expect("json");
+        assert!(text.contains("\"ade\":null"), "{text}");
+        let back: Metrics = serde_json::from_str(&text).expect("reads back");
+        assert!(back.ade.is_nan() && back.skipped.len() == 1);
+        // An absent prediction is an error, not a skip.
+        let pred = ScalarRange::absent("mass", "kg", None, "no value".into());
+        assert!(metrics(&[(pred, r(1.0))], 0.01, 100.0).is_err());
     }
 
     #[test]

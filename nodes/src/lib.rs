@@ -30,7 +30,7 @@ use n2p_engine::Registry;
 use n2p_engine::registry::RegistryError;
 
 pub use depth_points::DepthPoints;
-pub use evaluate::{Evaluate, GroundTruthKind, Metrics, ObjectMetrics, metrics};
+pub use evaluate::{Evaluate, EvaluatePoints, GroundTruthKind, Metrics, ObjectMetrics, PointMetrics, metrics};
 pub use load_scene::LoadScene;
 pub use measured::Measured;
 pub use nerf_nodes::{DepthExtract, NerfTrain, RenderDepth, look_at_point, training_views};
@@ -55,6 +55,7 @@ pub fn register_builtins(r: &mut Registry) -> Result<(), RegistryError> {
     r.register(Arc::new(DepthPoints::new()))?;
     r.register(Arc::new(Evaluate::new()))?;
     r.register(Arc::new(GroundTruthKind::new()))?;
+    r.register(Arc::new(EvaluatePoints::new()))?;
     r.register(Arc::new(LoadScene::new()))?;
     r.register(Arc::new(Measured::new()))?;
     r.register(Arc::new(NerfTrain::new()))?;

@@ -46,6 +46,7 @@ impl NodeKind for Measured {
             high: value + tol,
             object: (!object.is_empty()).then(|| object.to_string()),
             method: Some("measured".into()),
+            absent: None,
         };
         Ok(Outputs::from([("value".to_string(), out.to_bytes())]))
     }

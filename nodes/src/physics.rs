@@ -298,6 +298,9 @@ impl NodeKind for PhysicsExport {
         let field = PropertyField::from_artifact(ctx.input("density")?)?;
         let thick = MaterialDict::from_artifact(ctx.input("thickness")?)?;
         let mass = ScalarRange::from_artifact(ctx.input("mass")?, "mass")?;
+        if let Some(why) = &mass.absent {
+            return Err(NodeError::failed(format!("the mass to export has no value: {why}")));
+        }
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
         if field.space != Space::World || field.property != "density" {
             return Err(NodeError::failed("`density` must be a density field in world space"));

@@ -134,6 +134,9 @@ impl NodeKind for CaptionKind {
         let areas: Vec<u64> = scene.header.views.iter().map(|v| v.mask_area).collect();
         let view = canonical_view(&areas);
         let view_name = view.map(|i| scene.header.views[i].name.clone());
+        if ctx.str_param("source")? != "vlm" && !ctx.inputs_of("prompt_plugin").is_empty() {
+            ctx.note("the prompt plugin is not used: only a vision-language caption (source `vlm`) sends a prompt");
+        }
         let (text, source) = match ctx.str_param("source")? {
             "fixed" => {
                 let t = ctx.str_param("text")?.trim().to_string();
@@ -151,12 +154,21 @@ impl NodeKind for CaptionKind {
                 let mut png = std::io::Cursor::new(Vec::new());
                 img.write_to(&mut png, image::ImageFormat::Png)
                     .map_err(|e| NodeError::failed(format!("encoding the canonical view: {e}")))?;
+                // A prompt plugin sees the text; the view goes with the last user message after.
+                let mut messages = styled(ctx, "caption", vec![Message::text("user", ctx.str_param("prompt")?)])?;
+                let last_user = messages
+                    .iter_mut()
+                    .rev()
+                    .find(|m| m.role == "user")
+                    .ok_or_else(|| NodeError::failed("the prompt plugin returned no user message to attach the canonical view to"))?;
+                let text = match &last_user.content {
+                    Content::Text(t) => t.clone(),
+                    _ => String::new(),
+                };
+                last_user.content = Content::TextAndImage { text, png: png.into_inner() };
                 let req = Request {
                     model: ctx.str_param("model")?.to_string(),
-                    messages: vec![Message {
-                        role: "user".into(),
-                        content: Content::TextAndImage { text: ctx.str_param("prompt")?.to_string(), png: png.into_inner() },
-                    }],
+                    messages,
                     temperature: Some(0.0),
                     seed: None,
                     max_tokens: Some(ctx.i64_param("max_tokens")? as u32),

@@ -293,6 +293,7 @@ impl NodeKind for Integrate {
             high: hi * c,
             object: Some(scene.header.name.clone()),
             method: Some(field.method.clone()),
+            absent: None,
         };
         Ok(Outputs::from([("mass".to_string(), out.to_bytes())]))
     }

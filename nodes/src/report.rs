@@ -166,6 +166,10 @@ impl NodeKind for Report {
         if !values.is_empty() {
             h.push_str("<h2>Results</h2><table><tr><th>what</th><th>value</th><th>range</th><th>method</th></tr>");
             for v in &values {
+                if let Some(why) = &v.absent {
+                    let _ = write!(h, "<tr><td>{}</td><td>not known</td><td></td><td>{}</td></tr>", esc(&v.property), esc(why));
+                    continue;
+                }
                 let range = if (v.high - v.low).abs() > 1e-12 { format!("[{:.4}, {:.4}]", v.low, v.high) } else { String::new() };
                 let _ = write!(
                     h,
@@ -330,7 +334,10 @@ mod tests {
 }
 
 /// The batch summary page: the metrics table and predicted against true values on log axes.
-pub fn summary_html(m: &crate::evaluate::Metrics) -> String {
+/// `link` is a relative address pattern for each object's own page (`{object}/report.html`), or
+/// empty for none.
+pub fn summary_html(m: &crate::evaluate::Metrics, link: &str) -> String {
+    let num = |v: f64, digits: usize| if v.is_finite() { format!("{v:.digits$}") } else { "-".to_string() };
     let mut h = String::new();
     let _ = write!(
         h,
@@ -340,20 +347,24 @@ pub fn summary_html(m: &crate::evaluate::Metrics) -> String {
     );
     let _ = write!(
         h,
-        "<table><tr><th>metric</th><th>value</th></tr><tr><td>ADE</td><td>{:.4} {}</td></tr><tr><td>ALDE</td><td>{:.4}</td></tr><tr><td>APE</td><td>{:.4}</td></tr><tr><td>MnRE</td><td>{:.4}</td></tr></table>",
-        m.ade,
+        "<table><tr><th>metric</th><th>value</th></tr><tr><td>ADE</td><td>{} {}</td></tr><tr><td>ALDE</td><td>{}</td></tr><tr><td>APE</td><td>{}</td></tr><tr><td>MnRE</td><td>{}</td></tr></table>",
+        num(m.ade, 4),
         esc(&m.unit),
-        m.alde,
-        m.ape,
-        m.mnre
+        num(m.alde, 4),
+        num(m.ape, 4),
+        num(m.mnre, 4)
     );
+    let object_cell = |o: Option<&str>| match (o, link.is_empty()) {
+        (Some(name), false) => format!("<a href=\"{}\">{}</a>", esc(&link.replace("{object}", name)), esc(name)),
+        (o, _) => esc(o.unwrap_or("-")),
+    };
     h.push_str(&scatter_svg(m));
     h.push_str("<h2>Objects</h2><table><tr><th>object</th><th>truth</th><th>predicted</th><th>low</th><th>high</th><th>ADE</th><th>ALDE</th><th>APE</th><th>MnRE</th></tr>");
     for o in &m.objects {
         let _ = write!(
             h,
             "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td><td>{:.3}</td><td>{:.3}</td><td>{:.3}</td></tr>",
-            esc(o.object.as_deref().unwrap_or("-")),
+            object_cell(o.object.as_deref()),
             o.truth,
             o.predicted,
             o.low,
@@ -364,7 +375,16 @@ pub fn summary_html(m: &crate::evaluate::Metrics) -> String {
             o.mnre
         );
     }
-    h.push_str("</table></body></html>");
+    h.push_str("</table>");
+    if !m.skipped.is_empty() {
+        h.push_str("<h2>Not evaluated</h2><table><tr><th>object</th><th>why</th></tr>");
+        for o in &m.skipped {
+            let _ =
+                write!(h, "<tr><td>{}</td><td style=\"text-align:left\">{}</td></tr>", object_cell(o.object.as_deref()), esc(&o.reason));
+        }
+        h.push_str("</table>");
+    }
+    h.push_str("</body></html>");
     h
 }
 
@@ -433,10 +453,16 @@ impl Summary {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "summary_report",
-            1,
+            2,
             "Writes a batch's summary page (HTML): the metrics table, every object's row, and predicted against true values on log axes.",
         )
         .param("dir", ParamType::Path, None, "the directory to write (created)")
+        .param(
+            "links",
+            ParamType::Str,
+            Some(Value::Str(String::new())),
+            "each object's own page relative to the summary, `{object}` standing for its name (`{object}/report.html`); empty: no links",
+        )
         .input("metrics", ArtifactType::METRICS, "an `evaluate` node's metrics")
         .output("html", ArtifactType::REPORT, "the summary page")
         .determinism(Determinism::Volatile);
@@ -461,7 +487,7 @@ impl NodeKind for Summary {
             serde_json::from_slice(&a.bytes).map_err(|e| NodeError::failed(format!("metrics {}: {e}", a.digest.short())))?;
         let dir = Path::new(ctx.str_param("dir")?);
         std::fs::create_dir_all(dir).map_err(|e| NodeError::failed(format!("creating {}: {e}", dir.display())))?;
-        let h = summary_html(&m);
+        let h = summary_html(&m, ctx.str_param("links")?);
         let path = dir.join("summary.html");
         std::fs::write(&path, h.as_bytes()).map_err(|e| NodeError::failed(format!("writing {}: {e}", path.display())))?;
         ctx.note(format!("wrote {}", path.display()));
@@ -484,12 +510,21 @@ mod summary_tests {
             high: hi,
             object: Some(o.into()),
             method: None,
+            absent: None,
         };
         let pairs = vec![(r("a", 0.5, 1.5), r("a", 2.0, 2.0)), (r("b", 20.0, 40.0), r("b", 25.0, 25.0))];
         let m = crate::evaluate::metrics(&pairs, 0.01, 100.0).expect("metrics");
-        let h = summary_html(&m);
+        let h = summary_html(&m, "");
         assert_eq!(h.matches("<circle").count(), 2);
         assert!(h.contains(">0.1<") && h.contains(">100<"), "decades from 0.1 to 100 label the axes");
         assert!(h.contains("<td>a</td>") && h.contains("<td>b</td>"));
+        // Links to each object's page, and the objects without ground truth listed.
+        let absent = ScalarRange::absent("mass", "kg", Some("c".into()), "scene `c` has no ground-truth mass".into());
+        let with_c = [pairs, vec![(r("c", 1.0, 2.0), absent)]].concat();
+        let m = crate::evaluate::metrics(&with_c, 0.01, 100.0).expect("metrics");
+        let h = summary_html(&m, "{object}/report.html");
+        assert!(h.contains("<a href=\"a/report.html\">a</a>") && h.contains("<a href=\"c/report.html\">c</a>"), "{h}");
+        assert!(h.contains("Not evaluated") && h.contains("has no ground-truth mass"));
+        assert_eq!(h.matches("<circle").count(), 2, "an object without a true value is not plotted");
     }
 }

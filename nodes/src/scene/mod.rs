@@ -56,6 +56,16 @@ pub struct GroundTruth {
     pub mass_kg: Option<f64>,
     /// Where it came from: `filtered_product_weights.json`, `ground_truth.json`.
     pub source: String,
+    /// Surface points with their true property values (synthetic scenes), in world space.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub points: Vec<TruthPoint>,
+}
+
+/// A surface point and its true values by property name (`density`, `friction`, `hardness`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TruthPoint {
+    pub position: [f64; 3],
+    pub values: std::collections::BTreeMap<String, f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

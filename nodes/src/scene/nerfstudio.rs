@@ -28,6 +28,9 @@ pub struct LoadOptions {
     /// scene folder's name up to the first `_`. Without it, a scene at `<dataset>/scenes/<name>`
     /// uses its dataset's table when there is one.
     pub weights: Option<std::collections::BTreeMap<String, f64>>,
+    /// Metres per unit of the poses (and of the stored depth after its unit factor), for captures
+    /// whose poses are not metric (COLMAP's are up to scale); `None` is 1: already metres.
+    pub scale: Option<f64>,
 }
 
 /// Camera parameters that may be given at the top level or per frame.
@@ -212,8 +215,19 @@ pub fn load(dir: &Path, opts: &LoadOptions) -> Result<Scene, SceneError> {
     for l in loaded {
         views.push(l?);
     }
+    let scale = opts.scale.unwrap_or(1.0);
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(file_err(dir, format!("the scale {scale} must be a positive number of metres per pose unit")));
+    }
+    if scale != 1.0 {
+        // Metric poses: only the camera centres move; rotations are unit-free.
+        for v in &mut views {
+            let c2w = &mut v.meta.camera.camera_to_world;
+            c2w.w_axis = (c2w.w_axis.truncate() * scale).extend(c2w.w_axis.w);
+        }
+    }
     let poses: Vec<DMat4> = views.iter().map(|v| v.meta.camera.camera_to_world).collect();
-    let depth_scale = top.get("depth_unit_scale_factor").and_then(Json::as_f64).unwrap_or(1e-3);
+    let depth_scale = top.get("depth_unit_scale_factor").and_then(Json::as_f64).unwrap_or(1e-3) * scale;
     let name = root_canonical.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let (ground_truth, description) = ground_truth(dir, &name, opts)?;
     let header = SceneHeader {
@@ -234,6 +248,27 @@ pub fn load(dir: &Path, opts: &LoadOptions) -> Result<Scene, SceneError> {
     Ok(scene)
 }
 
+/// The per-point truth of a synthetic scene's `ground_truth.json` (`points`: position, density,
+/// friction, shore), positions scaled to metres like the poses; Shore values are `hardness`.
+fn truth_points(v: &Json, scale: f64) -> Vec<crate::scene::TruthPoint> {
+    let Some(points) = v.get("points").and_then(Json::as_array) else {
+        return Vec::new();
+    };
+    points
+        .iter()
+        .filter_map(|p| {
+            let pos = p.get("position")?.as_array()?;
+            let c = |i: usize| pos.get(i).and_then(Json::as_f64);
+            let position = [c(0)? * scale, c(1)? * scale, c(2)? * scale];
+            let values = [("density", "density"), ("friction", "friction"), ("shore", "hardness")]
+                .into_iter()
+                .filter_map(|(key, name)| p.get(key).and_then(Json::as_f64).map(|x| (name.to_string(), x)))
+                .collect();
+            Some(crate::scene::TruthPoint { position, values })
+        })
+        .collect()
+}
+
 /// `ground_truth.json` in the scene (synthetic scenes) or the ABO weights table.
 fn ground_truth(dir: &Path, name: &str, opts: &LoadOptions) -> Result<(Option<GroundTruth>, Option<String>), SceneError> {
     let gt_path = dir.join("ground_truth.json");
@@ -242,7 +277,8 @@ fn ground_truth(dir: &Path, name: &str, opts: &LoadOptions) -> Result<(Option<Gr
         let v: Json = serde_json::from_str(&text).map_err(|e| file_err(&gt_path, format!("not valid JSON: {e}")))?;
         let mass = v.get("mass_kg").and_then(Json::as_f64);
         let description = v.get("description").and_then(Json::as_str).map(String::from);
-        return Ok((Some(GroundTruth { mass_kg: mass, source: "ground_truth.json".into() }), description));
+        let points = truth_points(&v, opts.scale.unwrap_or(1.0));
+        return Ok((Some(GroundTruth { mass_kg: mass, source: "ground_truth.json".into(), points }), description));
     }
     // Product metadata (an ABO listing's name, a capture app's note): `metadata.json` with a
     // `description` or `name`.
@@ -265,7 +301,10 @@ fn ground_truth(dir: &Path, name: &str, opts: &LoadOptions) -> Result<(Option<Gr
     if let Some(w) = weights {
         let asin = name.split('_').next().unwrap_or(name);
         if let Some(m) = w.get(asin) {
-            return Ok((Some(GroundTruth { mass_kg: Some(*m), source: "filtered_product_weights.json".into() }), description));
+            return Ok((
+                Some(GroundTruth { mass_kg: Some(*m), source: "filtered_product_weights.json".into(), points: Vec::new() }),
+                description,
+            ));
         }
     }
     Ok((None, description))

@@ -161,3 +161,28 @@ fn simple_pinhole_and_opencv_intrinsics_are_read_as_their_models() {
     let k = s.header.views[0].camera.intrinsics;
     assert_eq!((k.fy, k.distortion.k1, k.distortion.p2), (999.0, 0.3, -0.01));
 }
+
+/// A capture whose poses are a quarter of metric size loads back metric with `scale: 4`.
+#[test]
+fn a_non_metric_capture_is_scaled_to_metres() {
+    let d = tempfile::tempdir().expect("tmp");
+    small_scene("mug.ron", d.path(), 3, 32);
+    let metric = load(d.path(), &LoadOptions::default()).expect("loads");
+    edit_transforms(d.path(), |v| {
+        let f = v["depth_unit_scale_factor"].as_f64().expect("factor");
+        v["depth_unit_scale_factor"] = serde_json::json!(f / 4.0);
+        for frame in v["frames"].as_array_mut().expect("frames") {
+            for row in frame["transform_matrix"].as_array_mut().expect("matrix").iter_mut().take(3) {
+                row[3] = serde_json::json!(row[3].as_f64().expect("t") / 4.0);
+            }
+        }
+    });
+    let small = load(d.path(), &LoadOptions::default()).expect("loads");
+    let scaled = load(d.path(), &LoadOptions { scale: Some(4.0), ..Default::default() }).expect("loads");
+    let c = |s: &super::Scene| s.header.views[1].camera.center();
+    assert!((c(&small) * 4.0 - c(&metric)).length() < 1e-9);
+    assert!((c(&scaled) - c(&metric)).length() < 1e-9, "{} vs {}", c(&scaled), c(&metric));
+    let (a, b) = (scaled.depth(1).expect("depth").expect("has depth"), metric.depth(1).expect("depth").expect("has depth"));
+    assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1e-6 * y.abs().max(1.0)));
+    assert!(load(d.path(), &LoadOptions { scale: Some(-1.0), ..Default::default() }).is_err());
+}

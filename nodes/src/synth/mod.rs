@@ -7,6 +7,7 @@
 pub mod desc;
 pub mod shapes;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use glam::{DMat3, DVec2, DVec3};
@@ -472,9 +473,82 @@ pub fn write_scene(
     Ok(gt)
 }
 
+/// One scene of a synthetic dataset: its directory name under `scenes/` and its truth.
+#[derive(Debug, Clone)]
+pub struct DatasetScene {
+    pub scene: String,
+    pub truth: GroundTruthFile,
+}
+
+/// The ABO-500 scene name of a synthetic object: an upper-case "ASIN" without underscores (the
+/// loader reads the ASIN up to the first `_`) and the marketplace `SYN`.
+pub fn dataset_scene_name(object: &str) -> String {
+    let asin: String = object.chars().filter(char::is_ascii_alphanumeric).map(|c| c.to_ascii_uppercase()).collect();
+    format!("{asin}_SYN")
+}
+
+/// Writes an ABO-500-style dataset of synthetic objects: `scenes/<ASIN>_SYN/` (each a scene as
+/// [`write_scene`] writes it, with the truth moved to `synth_truth.json` and the description to
+/// `metadata.json`, so the ground truth comes from the weights table as for ABO),
+/// `filtered_product_weights.json` and `splits.json` with every scene in `split`.
+pub fn write_dataset(
+    objects: &[Object],
+    root: &Path,
+    opts: &SynthOptions,
+    split: &str,
+    mut on_scene: impl FnMut(usize, &str),
+) -> Result<Vec<DatasetScene>, SynthError> {
+    let werr = |path: &Path, e: String| SynthError::Write { path: path.display().to_string(), problem: e };
+    let mut written = Vec::new();
+    let mut weights = BTreeMap::new();
+    for (i, obj) in objects.iter().enumerate() {
+        let scene = dataset_scene_name(&obj.desc.name);
+        if written.iter().any(|w: &DatasetScene| w.scene == scene) {
+            return Err(werr(root, format!("two objects map to the scene name {scene}: give them distinct names")));
+        }
+        on_scene(i, &scene);
+        let dir = root.join("scenes").join(&scene);
+        let truth = write_scene(obj, &dir, opts, |_, _| {})?;
+        let (from, to) = (dir.join("ground_truth.json"), dir.join("synth_truth.json"));
+        std::fs::rename(&from, &to).map_err(|e| werr(&to, e.to_string()))?;
+        let meta = dir.join("metadata.json");
+        let text = serde_json::to_vec_pretty(&serde_json::json!({ "name": truth.description })).map_err(|e| werr(&meta, e.to_string()))?;
+        std::fs::write(&meta, text).map_err(|e| werr(&meta, e.to_string()))?;
+        weights.insert(scene.split('_').next().unwrap_or(&scene).to_string(), truth.mass_kg);
+        written.push(DatasetScene { scene, truth });
+    }
+    let mut splits: BTreeMap<&str, Vec<&str>> = ["train", "val", "test"].into_iter().map(|s| (s, Vec::new())).collect();
+    splits.insert(split, written.iter().map(|w| w.scene.as_str()).collect());
+    for (name, value) in [("filtered_product_weights.json", serde_json::json!(weights)), ("splits.json", serde_json::json!(splits))] {
+        let p = root.join(name);
+        let text = serde_json::to_vec_pretty(&value).map_err(|e| werr(&p, e.to_string()))?;
+        std::fs::write(&p, text).map_err(|e| werr(&p, e.to_string()))?;
+    }
+    Ok(written)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_dataset_loads_with_truth_from_its_weights_table() {
+        let d = tempfile::tempdir().expect("tmp");
+        let obj = mesh_scene(d.path());
+        let opts = SynthOptions { views: 3, width: 24, height: 24, ..Default::default() };
+        let root = d.path().join("ds");
+        let written = write_dataset(std::slice::from_ref(&obj), &root, &opts, "test", |_, _| {}).expect("writes");
+        assert_eq!(written[0].scene, "MESHY_SYN");
+        let ds = crate::scene::dataset::Dataset::open(&root).expect("opens");
+        assert_eq!(ds.split("test"), Some(&["MESHY_SYN".to_string()][..]));
+        assert_eq!(ds.split("train"), Some(&[][..]));
+        let scene = crate::scene::nerfstudio::load(&ds.scene_dir("MESHY_SYN"), &Default::default()).expect("loads");
+        let gt = scene.header.ground_truth.expect("ground truth");
+        assert_eq!(gt.source, "filtered_product_weights.json");
+        assert!((gt.mass_kg.expect("mass") - obj.mass()).abs() < 1e-12);
+        assert_eq!(scene.header.description.as_deref(), Some("a textured cube mesh beside a sphere"));
+        assert_eq!(dataset_scene_name("plastic_box"), "PLASTICBOX_SYN");
+    }
 
     const CUBE_OBJ: &str = "v -0.05 -0.05 0\nv 0.05 -0.05 0\nv 0.05 0.05 0\nv -0.05 0.05 0\nv -0.05 -0.05 0.1\nv 0.05 -0.05 0.1\nv 0.05 0.05 0.1\nv -0.05 0.05 0.1\nf 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";
 

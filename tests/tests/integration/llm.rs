@@ -259,6 +259,24 @@ fn vision_captions_send_the_canonical_view_and_json_mode_asks_for_a_schema() {
     let cap: serde_json::Value = serde_json::from_str(&d.cmd(&["cache", "cat", &cap]).ok().stdout).expect("json");
     assert_eq!(cap["source"], "vlm:vision-1");
     assert!(cap["view"].is_u64());
+
+    // A prompt plugin styles the caption's prompt too; the view stays with the user message.
+    let plugins =
+        std::path::PathBuf::from(std::env::var_os("N2P_TEST_PLUGINS").expect("N2P_TEST_PLUGINS: run the tests through scripts/test.sh"));
+    std::fs::copy(plugins.join("house-style.wasm"), d.root.join("style.wasm")).expect("copy plugin");
+    d.create("styled.ron", r#"Graph(name: "styled", params: { "url": Str(default: "") }, nodes: [
+        Node(id: "load", kind: "load_scene", params: { "path": "box" }),
+        Node(id: "style", kind: "plugin", params: { "path": "style.wasm" }),
+        Node(id: "caption", kind: "caption", params: { "source": "vlm", "provider": "openai", "base_url": Param("url"), "api_key_env": "N2P_TEST_API_KEY", "model": "vision-1" }, inputs: { "scene": "load.scene", "prompt_plugin": "style.plugin" }),
+    ], outputs: { "caption": "caption.caption" })"#);
+    server.push(Scripted::ok("a red plastic box"));
+    d.cmd(&["graph", "run", "styled.ron", "--set", &url]).env("N2P_TEST_API_KEY", SECRET).ok();
+    let reqs = server.requests();
+    let styled = &reqs.last().expect("a request").body["messages"];
+    assert_eq!(styled[0]["role"], "system", "{styled}");
+    assert!(styled[0]["content"].as_str().is_some_and(|c| c.contains("plain decimals")), "{styled}");
+    assert_eq!(styled[1]["content"][0]["text"], "Question: Give a detailed description of the object. Answer:");
+    assert!(styled[1]["content"][1]["image_url"]["url"].as_str().is_some_and(|u| u.starts_with("data:image/png;base64,")), "{styled}");
 }
 
 /// Runs only when `N2P_TEST_LLM_URL` names a real OpenAI-compatible server (docs/materials.md

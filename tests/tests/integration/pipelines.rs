@@ -204,3 +204,169 @@ fn models_are_listed_with_their_state_and_unknown_names_are_errors() {
         .expect_code(1)
         .assert_stderr_has("export_open_clip.py");
 }
+
+/// NeRF, point and CLIP settings that make the NeRF pipelines take seconds on a CI machine.
+const SMALL_NERF: [&str; 18] = [
+    "--set",
+    "steps=40",
+    "--set",
+    "rays=512",
+    "--set",
+    "levels=6",
+    "--set",
+    "log2_table=12",
+    "--set",
+    "max_res=128",
+    "--set",
+    "hidden=16",
+    "--set",
+    "source_rays=2000",
+    "--set",
+    "dense_rays=8000",
+    "--set",
+    "patch=16",
+];
+
+fn with_clip(c: n2p_tests::harness::TestCommand) -> n2p_tests::harness::TestCommand {
+    c.env("N2P_CLIP_VOCAB", var("N2P_CLIP_VOCAB")).env("ORT_DYLIB_PATH", var("ORT_DYLIB_PATH"))
+}
+
+#[test]
+fn the_mass_pipeline_runs_end_to_end_with_provenance_and_a_cached_second_run() {
+    let d = dir("mass-e2e");
+    setup(&d, "mass.ron");
+    let model = format!("clip_model={}", var("N2P_TEST_CLIP"));
+    let run = |extra: &[&str]| {
+        let mut args = vec!["graph", "run", "graphs/mass.ron", "--json", "--set", "scene=../data/mug", "--set", &model];
+        args.extend(SMALL_NERF);
+        args.extend(extra);
+        with_clip(d.cmd(&args)).ok()
+    };
+    let first = run(&[]);
+    let mass = artifact(&d, &first, "mass");
+    let (lo, hi) = (mass["low"].as_f64().expect("low"), mass["high"].as_f64().expect("high"));
+    assert!(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo <= hi, "mass range [{lo}, {hi}]{}", first.dump());
+    let metrics = artifact(&d, &first, "metrics");
+    let predicted = metrics["objects"][0]["predicted"].as_f64().expect("predicted");
+    assert!(
+        lo.max(0.01) <= predicted + 1e-12 && predicted <= hi.max(0.01) + 1e-12,
+        "the point estimate {predicted} lies in its range [{lo}, {hi}]"
+    );
+    assert_eq!(metrics["count"], 1, "{metrics}");
+    assert!((metrics["objects"][0]["truth"].as_f64().expect("truth") - 0.4173).abs() < 1e-3, "{metrics}");
+
+    // Recorded with provenance: the report names the run's mass node with the digest it produced.
+    d.cmd(&["report", "graphs/mass.ron", "--out", "rep"]).ok();
+    let prov: serde_json::Value = serde_json::from_str(&d.read("rep/provenance.json")).expect("provenance JSON");
+    let node = prov["nodes"].as_array().expect("nodes").iter().find(|n| n["node"] == "mass").cloned().expect("the mass node");
+    let produced = first.summary()["outputs"]["mass"][0].clone();
+    assert!(node.to_string().contains(produced.as_str().expect("digest")), "{node} lacks {produced}");
+    assert!(d.read("rep/report.html").contains("Run provenance"));
+
+    // The second run is fully cached: only the volatile nodes look at the world again.
+    let again = run(&[]);
+    let started = again.nodes_with("node_started");
+    assert!(started.iter().all(|n| ["load", "clip", "export", "report"].contains(&n.as_str())), "{started:?}");
+    assert_eq!(again.summary()["outputs"]["mass"], first.summary()["outputs"]["mass"]);
+}
+
+#[test]
+fn abo500_runs_over_a_synthetic_dataset_with_a_report_per_scene() {
+    let d = dir("abo500-e2e");
+    let scenes = ["mug", "plastic_box"].map(|s| repo().join(format!("graphs/scenes/{s}.ron")).to_string_lossy().into_owned());
+    let mut args = vec!["scene", "dataset"];
+    args.extend(scenes.iter().map(String::as_str));
+    args.extend(["--out", "data/synth", "--views", "8", "--size", "64"]);
+    d.cmd(&args).ok().assert_stdout_has("MUG_SYN").assert_stdout_has("PLASTICBOX_SYN");
+    d.create("graphs/abo500.ron", &std::fs::read_to_string(repo().join("graphs/abo500.ron")).expect("graph"));
+    let model = format!("clip_model={}", var("N2P_TEST_CLIP"));
+    let run = |extra: &[&str]| {
+        let mut args = vec!["graph", "run", "graphs/abo500.ron", "--json", "--set", "dataset=../data/synth", "--set", &model];
+        args.extend(SMALL_NERF);
+        args.extend(extra);
+        with_clip(d.cmd(&args)).ok()
+    };
+    let first = run(&[]);
+    let metrics = artifact(&d, &first, "metrics");
+    assert_eq!(metrics["count"], 2, "{metrics}");
+    for o in metrics["objects"].as_array().expect("objects") {
+        assert!(o["predicted"].as_f64().is_some_and(f64::is_finite) && o["alde"].as_f64().is_some_and(f64::is_finite), "{o}");
+    }
+    let table = d.cmd(&["cache", "cat", first.summary()["outputs"]["table"][0].as_str().expect("table")]).ok().stdout;
+    assert!(table.contains("\"MUG_SYN\",0.417") && table.contains("mean (2 objects)"), "{table}");
+    // A report page per scene, linked from the summary page.
+    let summary = d.read("out/abo500/summary.html");
+    for scene in ["MUG_SYN", "PLASTICBOX_SYN"] {
+        assert!(summary.contains(&format!("<a href=\"{scene}/report.html\">{scene}</a>")), "{summary}");
+        let page = d.read(&format!("out/abo500/{scene}/report.html"));
+        assert!(page.contains("<h2>Results</h2>") && page.contains("filtered_product_weights.json"), "{scene}'s report");
+    }
+    // `n2p report` writes the pages in the layout the summary links to.
+    d.cmd(&["report", "graphs/abo500.ron", "--out", "rep"]).ok().assert_stdout_has("rep/MUG_SYN/report.html");
+    assert!(d.read("rep/summary.html").contains("Run provenance"));
+
+    // A new density prompt re-runs the two proposals and nothing else the knowledge base answers the same.
+    let edited = run(&["--set", "density_prompt=List {k} materials of this object with densities in kg/m^3."]);
+    let mut started: Vec<String> =
+        edited.nodes_with("node_started").into_iter().filter(|n| !n.ends_with("/load") && !n.ends_with("report")).collect();
+    started.sort();
+    assert_eq!(started, ["clip", "each/MUG_SYN/density", "each/PLASTICBOX_SYN/density", "summary"], "{}", edited.dump());
+
+    // A scene without a weight is listed, not evaluated; the others still are.
+    d.create("data/synth/filtered_product_weights.json", r#"{"MUG": 0.4173479689633737}"#);
+    let partial = run(&[]);
+    let metrics = artifact(&d, &partial, "metrics");
+    assert_eq!(metrics["count"], 1, "{metrics}");
+    assert_eq!(metrics["skipped"][0]["object"], "PLASTICBOX_SYN", "{metrics}");
+    assert!(d.read("out/abo500/summary.html").contains("Not evaluated"));
+    let text = with_clip(
+        d.cmd(&[&["graph", "run", "graphs/abo500.ron", "--set", "dataset=../data/synth", "--set", &model][..], &SMALL_NERF[..]].concat()),
+    )
+    .ok();
+    text.assert_stdout_has("over 1 object (1 object without ground truth skipped)");
+}
+
+/// Friction per point on a two-material synthetic table, scored against its per-point truth by
+/// PRA (the paper's metric for friction and hardness); a scene without that truth is not scored.
+#[test]
+fn per_point_properties_are_scored_by_pra_against_synthetic_truth() {
+    let d = dir("pra");
+    let desc = repo().join("graphs/scenes/table.ron").to_string_lossy().into_owned();
+    d.cmd(&["scene", "synth", &desc, "--out", "data/table", "--views", "8", "--size", "96"]).ok();
+    let graph = |scene: &str| {
+        format!(
+            r#"Graph(name: "friction-points", params: {{ "model": Str(default: "") }}, nodes: [
+        Node(id: "load", kind: "load_scene", params: {{ "path": "{scene}" }}),
+        Node(id: "source", kind: "depth_points", params: {{ "samples": 3000 }}, inputs: {{ "scene": "load.scene" }}),
+        Node(id: "caption", kind: "caption", inputs: {{ "scene": "load.scene" }}),
+        Node(id: "friction", kind: "propose_materials", params: {{ "property": "friction" }}, inputs: {{ "caption": "caption.caption" }}),
+        Node(id: "clip", kind: "clip_model", params: {{ "model": Param("model") }}),
+        Node(id: "fuse", kind: "fuse_clip", params: {{ "patch": 16 }}, inputs: {{ "model": "clip.model", "scene": "load.scene", "points": "source.points", "depths": "source.depths" }}),
+        Node(id: "names", kind: "clip_text", inputs: {{ "model": "clip.model", "materials": "friction.materials" }}),
+        Node(id: "field", kind: "regress", inputs: {{ "features": "fuse.features", "text": "names.text", "materials": "friction.materials" }}),
+        Node(id: "score", kind: "evaluate_points", inputs: {{ "field": "field.field", "scene": "load.scene" }}),
+    ], outputs: {{ "pra": "score.metrics" }})"#
+        )
+    };
+    d.create("g.ron", &graph("data/table"));
+    let model = format!("model={}", var("N2P_TEST_CLIP"));
+    let r = with_clip(d.cmd(&["graph", "run", "g.ron", "--json", "--set", &model])).ok();
+    let m = artifact(&d, &r, "pra");
+    assert_eq!(m["property"], "friction", "{m}");
+    let (count, unmatched) = (m["count"].as_u64().expect("count"), m["unmatched"].as_u64().expect("unmatched"));
+    assert!(count > 100 && count > 4 * unmatched, "most true points lie on the sampled surface: {m}");
+    let pra = m["pra"].as_f64().expect("wood and steel differ in friction, so PRA is defined");
+    assert!((0.0..=1.0).contains(&pra), "{m}");
+    assert!(m["mean_abs_error"].as_f64().is_some_and(|e| e.is_finite() && e >= 0.0), "{m}");
+    with_clip(d.cmd(&["graph", "run", "g.ron", "--set", &model])).ok().assert_stdout_has("  pra: PRA ");
+
+    // Without per-point truth (here: no ground_truth.json at all) the score is absent, not an error.
+    std::fs::remove_file(d.root.join("data/table/ground_truth.json")).expect("remove truth");
+    std::fs::write(
+        d.root.join("data/table/metadata.json"),
+        r#"{"description": "a small side table with a wooden top and four thin steel legs"}"#,
+    )
+    .expect("metadata");
+    let r = with_clip(d.cmd(&["graph", "run", "g.ron", "--set", &model])).ok();
+    r.assert_stdout_has("  pra: not known (scene `table` has no per-point friction truth)");
+}
