@@ -43,10 +43,17 @@ export N2P_CLIP_VOCAB="$vocab"
 # A Python environment with onnx, numpy and onnxruntime: the runtime library n2p loads
 # dynamically, and what scripts/make_clip_onnx.py and the benchmarks' reference loop need.
 venv="$assets/py"
-if ! "$venv/bin/python" -c "import onnx, numpy, onnxruntime, PIL" >/dev/null 2>&1; then
-  rm -rf "$venv"
-  python3 -m venv "$venv"
-  "$venv/bin/python" -m pip install -q --disable-pip-version-check onnx==1.23.2 numpy==2.4.6 onnxruntime==1.32.0 pillow==13.0.0 >/dev/null
+pins="onnx==1.23.2 numpy==2.4.6 onnxruntime==1.32.0 pillow==13.0.0"
+# A stamp of the pins, written once the imports work, keeps a second run fast (no Python start).
+if [ "$(cat "$venv/.n2p-pins" 2>/dev/null)" != "$pins" ]; then
+  if ! "$venv/bin/python" -c "import onnx, numpy, onnxruntime, PIL" >/dev/null 2>&1; then
+    rm -rf "$venv"
+    python3 -m venv "$venv"
+    # shellcheck disable=SC2086
+    "$venv/bin/python" -m pip install -q --disable-pip-version-check $pins >/dev/null
+  fi
+  "$venv/bin/python" -c "import onnx, numpy, onnxruntime, PIL"
+  echo "$pins" > "$venv/.n2p-pins"
 fi
 ORT_DYLIB_PATH="$(ls "$venv"/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.1.* | head -n 1)"
 export ORT_DYLIB_PATH
