@@ -86,10 +86,18 @@ enum Command {
 
 #[derive(Subcommand)]
 enum PluginCommand {
-    /// The plugins in ./plugins, target/n2p-assets/plugins and the user data directory.
+    /// The plugins in ./plugins, target/n2p-assets/plugins, $N2P_PLUGIN_PATH and the user data directory.
     List,
     /// Load a component, check it against the n2p:plugin@0.1.0 worlds, print its manifest.
     Check { file: PathBuf },
+    /// Check a component and copy it into the user data directory's n2p/plugins as
+    /// `<manifest name>.wasm`, so graphs can name it (`Node(kind: "plugin", params: { "name": .. })`).
+    Install {
+        file: PathBuf,
+        /// Replace an installed plugin of the same name.
+        #[arg(long)]
+        force: bool,
+    },
     /// Scaffold a plugin crate.
     New {
         name: String,
@@ -1207,8 +1215,10 @@ fn plugin_command(cmd: PluginCommand) -> Result<u8> {
     match cmd {
         PluginCommand::List => {
             let mut dirs = vec![PathBuf::from("plugins"), PathBuf::from("target/n2p-assets/plugins")];
-            if let Some(d) = dirs::data_dir() {
-                dirs.push(d.join("n2p").join("plugins"));
+            for d in n2p_nodes::plugin_nodes::installed_dirs() {
+                if !dirs.contains(&d) {
+                    dirs.push(d);
+                }
             }
             let mut found = 0;
             for d in dirs {
@@ -1225,8 +1235,43 @@ fn plugin_command(cmd: PluginCommand) -> Result<u8> {
                 }
             }
             if found == 0 {
-                println!("no plugins found (looked in ./plugins, target/n2p-assets/plugins and the user data directory's n2p/plugins)");
+                println!(
+                    "no plugins found (looked in ./plugins, target/n2p-assets/plugins, $N2P_PLUGIN_PATH and the user data directory's n2p/plugins)"
+                );
             }
+            Ok(exit::OK)
+        }
+        PluginCommand::Install { file, force } => {
+            let bytes = std::fs::read(&file).with_context(|| format!("reading {}", file.display()))?;
+            let plugin = match n2p_nodes::plugin_nodes::load_component(&bytes, &file.display().to_string()) {
+                Ok(p) => p,
+                Err(e) => {
+                    output::eprint_line(&format!("error: {e}"));
+                    return Ok(exit::ERROR);
+                }
+            };
+            let Some(dir) = n2p_nodes::plugin_nodes::install_dir() else {
+                output::eprint_line("error: no user data directory (set XDG_DATA_HOME or HOME)");
+                return Ok(exit::ERROR);
+            };
+            let name = n2p_nodes::plugin_nodes::normalise_name(&plugin.manifest.name);
+            let to = dir.join(format!("{name}.wasm"));
+            if to.exists() && !force {
+                output::eprint_line(&format!("error: {} is installed already; --force replaces it", to.display()));
+                return Ok(exit::ERROR);
+            }
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            // Copy then rename, so a graph never loads a half-written component.
+            let tmp = dir.join(format!(".{name}.wasm.partial"));
+            std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
+            std::fs::rename(&tmp, &to).with_context(|| format!("installing {}", to.display()))?;
+            println!(
+                "installed `{}` {} ({} plugin) as {}; a graph names it with `\"name\": \"{name}\"` on a `plugin` node",
+                plugin.manifest.name,
+                plugin.manifest.version,
+                plugin.kind.as_str(),
+                to.display()
+            );
             Ok(exit::OK)
         }
         PluginCommand::Check { file } => match describe_plugin(&file) {

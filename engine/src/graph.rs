@@ -289,7 +289,8 @@ fn parse_override(raw: &str, ty: &ParamType) -> Result<Value, String> {
 
 fn resolve_path(v: Value, ty: &ParamType, base_dir: &Path) -> Value {
     match (ty, v) {
-        (ParamType::Path, Value::Str(s)) => Value::Str(base_dir.join(s).to_string_lossy().into_owned()),
+        // An empty path means "none given" (an optional path parameter), not the graph's folder.
+        (ParamType::Path, Value::Str(s)) if !s.is_empty() => Value::Str(base_dir.join(s).to_string_lossy().into_owned()),
         (ParamType::List { item }, Value::List(items)) => Value::List(items.into_iter().map(|v| resolve_path(v, item, base_dir)).collect()),
         (_, v) => v,
     }
@@ -702,5 +703,20 @@ impl<'a> Resolver<'a> {
             }
         }
         self.nodes[idx].inputs = inputs;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_resolve_against_the_graph_folder_except_an_empty_one() {
+        let base = Path::new("/g");
+        let p = |s: &str| resolve_path(Value::Str(s.into()), &ParamType::Path, base);
+        assert_eq!(p("data/x"), Value::Str("/g/data/x".into()));
+        assert_eq!(p("/abs"), Value::Str("/abs".into()));
+        // An optional path left empty is "none given", not the graph's folder.
+        assert_eq!(p(""), Value::Str(String::new()));
     }
 }

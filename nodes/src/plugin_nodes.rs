@@ -93,10 +93,16 @@ impl PluginNode {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "plugin",
-            1,
+            2,
             "Loads a sandboxed plugin (a wasm32-wasip2 component of n2p:plugin@0.1.0: a property, a prompt transform or an LLM provider), checks it, and grants it capabilities. Its digest enters the key of every node it feeds.",
         )
-        .param("path", ParamType::Path, None, "the component (.wasm)")
+        .param("path", ParamType::Path, Some(Value::Str(String::new())), "the component (.wasm); or leave it out and give `name`")
+        .param(
+            "name",
+            ParamType::Str,
+            Some(Value::Str(String::new())),
+            "an installed plugin by name (`n2p plugin install`): found in $N2P_PLUGIN_PATH, then the user data directory's n2p/plugins",
+        )
         .param("allow_http", ParamType::Str, Some(Value::Str(String::new())), "comma-separated URL prefixes the plugin may reach (of those its manifest declares)")
         .param("allow_secrets", ParamType::Str, Some(Value::Str(String::new())), "comma-separated secrets (environment variables) the host may put into its requests")
         .output("plugin", PLUGIN, "the component, its manifest and its grants")
@@ -117,7 +123,22 @@ impl NodeKind for PluginNode {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
-        let path = Path::new(ctx.str_param("path")?);
+        let (given, name) = (ctx.str_param("path")?, ctx.str_param("name")?);
+        let found;
+        let path = match (given.is_empty(), name.is_empty()) {
+            (false, true) => Path::new(given),
+            (true, false) => {
+                found = find_installed(name)?;
+                ctx.note(format!("plugin `{name}`: {}", found.display()));
+                found.as_path()
+            }
+            _ => {
+                return Err(NodeError::failed_with_help(
+                    "a `plugin` node needs exactly one of `path` and `name`",
+                    "give `path` (a .wasm file) or `name` (an installed plugin, `n2p plugin list`)",
+                ));
+            }
+        };
         let bytes = std::fs::read(path).map_err(|e| {
             NodeError::failed_with_help(
                 format!("cannot read plugin {}: {e}", path.display()),
@@ -142,6 +163,46 @@ impl NodeKind for PluginNode {
         b.push("component", bytes);
         Ok(Outputs::from([("plugin".to_string(), b.to_bytes())]))
     }
+}
+
+/// Where installed plugins are looked up by name, in order: `$N2P_PLUGIN_PATH` (a `:`-separated
+/// list of directories), then the user data directory's `n2p/plugins` (where `n2p plugin install`
+/// puts them).
+pub fn installed_dirs() -> Vec<PathBuf> {
+    let mut dirs: Vec<PathBuf> = std::env::var_os("N2P_PLUGIN_PATH").map(|v| std::env::split_paths(&v).collect()).unwrap_or_default();
+    if let Some(d) = install_dir() {
+        dirs.push(d);
+    }
+    dirs
+}
+
+/// Where `n2p plugin install` copies components.
+pub fn install_dir() -> Option<PathBuf> {
+    dirs::data_dir().map(|d| d.join("n2p").join("plugins"))
+}
+
+/// A plugin's name as file stems and manifests may spell it: `youngs-modulus`, `youngs_modulus`.
+pub fn normalise_name(name: &str) -> String {
+    name.trim().to_ascii_lowercase().replace('-', "_")
+}
+
+/// The first `<name>.wasm` (any spelling of `-` / `_`) in [`installed_dirs`].
+pub fn find_installed(name: &str) -> Result<PathBuf, NodeError> {
+    let want = normalise_name(name);
+    let dirs = installed_dirs();
+    for d in &dirs {
+        let Ok(entries) = std::fs::read_dir(d) else { continue };
+        let mut files: Vec<PathBuf> = entries.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "wasm")).collect();
+        files.sort();
+        if let Some(f) = files.into_iter().find(|f| f.file_stem().is_some_and(|s| normalise_name(&s.to_string_lossy()) == want)) {
+            return Ok(f);
+        }
+    }
+    let looked: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
+    Err(NodeError::failed_with_help(
+        format!("no installed plugin `{name}` (looked in {})", if looked.is_empty() { "no directory".into() } else { looked.join(", ") }),
+        "`n2p plugin install FILE.wasm` installs one, `n2p plugin list` lists them; or give the node a `path`",
+    ))
 }
 
 /// A property plugin as a property definition (its prompts rendered by the plugin).

@@ -499,13 +499,16 @@ pub fn write_dataset(
     mut on_scene: impl FnMut(usize, &str),
 ) -> Result<Vec<DatasetScene>, SynthError> {
     let werr = |path: &Path, e: String| SynthError::Write { path: path.display().to_string(), problem: e };
+    let names: Vec<String> = objects.iter().map(|o| dataset_scene_name(&o.desc.name)).collect();
+    // Checked before rendering anything, so a clash costs nothing.
+    for (i, n) in names.iter().enumerate() {
+        if names[..i].contains(n) {
+            return Err(werr(root, format!("two objects map to the scene name {n}: give them distinct names")));
+        }
+    }
     let mut written = Vec::new();
     let mut weights = BTreeMap::new();
-    for (i, obj) in objects.iter().enumerate() {
-        let scene = dataset_scene_name(&obj.desc.name);
-        if written.iter().any(|w: &DatasetScene| w.scene == scene) {
-            return Err(werr(root, format!("two objects map to the scene name {scene}: give them distinct names")));
-        }
+    for (i, (obj, scene)) in objects.iter().zip(names).enumerate() {
         on_scene(i, &scene);
         let dir = root.join("scenes").join(&scene);
         let truth = write_scene(obj, &dir, opts, |_, _| {})?;
@@ -548,6 +551,11 @@ mod tests {
         assert!((gt.mass_kg.expect("mass") - obj.mass()).abs() < 1e-12);
         assert_eq!(scene.header.description.as_deref(), Some("a textured cube mesh beside a sphere"));
         assert_eq!(dataset_scene_name("plastic_box"), "PLASTICBOX_SYN");
+        // Two objects with one name are refused before anything is rendered.
+        let again = Object::load(&d.path().join("meshy.ron")).expect("loads");
+        let twice = write_dataset(&[again, obj], &d.path().join("twice"), &opts, "test", |_, _| {});
+        assert!(twice.is_err_and(|e| e.to_string().contains("MESHY_SYN")));
+        assert!(!d.path().join("twice").exists());
     }
 
     const CUBE_OBJ: &str = "v -0.05 -0.05 0\nv 0.05 -0.05 0\nv 0.05 0.05 0\nv -0.05 0.05 0\nv -0.05 -0.05 0.1\nv 0.05 -0.05 0.1\nv 0.05 0.05 0.1\nv -0.05 0.05 0.1\nf 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n";

@@ -184,3 +184,44 @@ fn plugin_check_prints_the_manifest_and_refuses_what_is_not_a_plugin() {
     scaffold.assert_stdout_has("property plugin");
     assert!(d.read("my_prop/src/lib.rs").contains("simple_property!"));
 }
+
+#[test]
+fn an_installed_plugin_is_found_by_name() {
+    let d = dir("plugin-install");
+    scene(&d);
+    copy_plugin(&d, "youngs-modulus", "ym.wasm");
+    d.create("g.ron", &PROPERTY.replace(r#""path": "property.wasm""#, r#""name": "youngs_modulus""#));
+    let run = |env: &[(&str, &str)]| {
+        let mut c = d.cmd(&["graph", "run", "g.ron", "--json"]).env("N2P_PLUGIN_CACHE", "compiled");
+        for (k, v) in env {
+            c = c.env(k, v);
+        }
+        c
+    };
+    // Not installed yet: the node fails saying where it looked and how to install.
+    d.cmd(&["graph", "run", "g.ron"])
+        .env("N2P_PLUGIN_CACHE", "compiled")
+        .expect_code(3)
+        .assert_stderr_has("no installed plugin `youngs_modulus`")
+        .assert_stderr_has("n2p plugin install");
+
+    d.cmd(&["plugin", "install", "ym.wasm"])
+        .env("N2P_PLUGIN_CACHE", "compiled")
+        .ok()
+        .assert_stdout_has(".local/share/n2p/plugins/youngs_modulus.wasm");
+    d.cmd(&["plugin", "install", "ym.wasm"]).env("N2P_PLUGIN_CACHE", "compiled").expect_code(1).assert_stderr_has("--force");
+    d.cmd(&["plugin", "install", "g.ron"]).expect_code(1);
+    d.cmd(&["plugin", "list"]).ok().assert_stdout_has("youngs_modulus.wasm: youngs_modulus 0.1.0");
+    let ok = run(&[]).ok();
+    assert_eq!(output(&d, &ok, "youngs")["unit"], "GPa");
+
+    // $N2P_PLUGIN_PATH is searched first (any spelling of - and _).
+    std::fs::create_dir_all(d.root.join("mine")).expect("dir");
+    copy_plugin(&d, "thermal-conductivity", "mine/youngs-modulus.wasm");
+    let mine = run(&[("N2P_PLUGIN_PATH", "mine")]).ok();
+    assert_eq!(output(&d, &mine, "youngs")["unit"], "W/mK");
+
+    // Both a path and a name is an error that says so.
+    d.create("both.ron", &PROPERTY.replace(r#""path": "property.wasm""#, r#""path": "ym.wasm", "name": "youngs_modulus""#));
+    d.cmd(&["graph", "run", "both.ron"]).expect_code(3).assert_stderr_has("exactly one of `path` and `name`");
+}
