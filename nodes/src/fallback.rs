@@ -91,7 +91,10 @@ impl NodeKind for TextModelNode {
     }
 }
 
-static LOADED: LazyLock<Mutex<HashMap<(String, String), Arc<TextEncoder>>>> = LazyLock::new(Default::default);
+/// Loaded encoders by (model file digest, tokenizer digest).
+type EncoderCache = Mutex<HashMap<(String, String), Arc<TextEncoder>>>;
+
+static LOADED: LazyLock<EncoderCache> = LazyLock::new(Default::default);
 
 fn load(m: &TextModelManifest) -> Result<Arc<TextEncoder>, NodeError> {
     shared(&LOADED, (m.model.blake3.clone(), m.vocab.blake3.clone()), || {

@@ -80,13 +80,15 @@ fn clip8(v: i64) -> u8 {
     (v >> PRECISION_BITS).clamp(0, 255) as u8
 }
 
+/// A resize's filter taps: per output pixel, the first input pixel and the weights.
+type Taps = std::rc::Rc<Vec<(usize, Vec<i64>)>>;
+
 thread_local! {
     /// Filter taps by (input size, output size): fusion resizes thousands of same-sized patches.
-    static COEFFS: std::cell::RefCell<std::collections::HashMap<(u32, u32), std::rc::Rc<Vec<(usize, Vec<i64>)>>>> =
-        Default::default();
+    static COEFFS: std::cell::RefCell<std::collections::HashMap<(u32, u32), Taps>> = Default::default();
 }
 
-fn cached_coefficients(in_size: u32, out_size: u32) -> std::rc::Rc<Vec<(usize, Vec<i64>)>> {
+fn cached_coefficients(in_size: u32, out_size: u32) -> Taps {
     COEFFS.with(|c| c.borrow_mut().entry((in_size, out_size)).or_insert_with(|| std::rc::Rc::new(coefficients(in_size, out_size))).clone())
 }
 
