@@ -83,6 +83,5 @@ export N2P_CLIP_VOCAB="$N2P_CLIP_VOCAB"
 export N2P_TEXT_MODEL="$N2P_TEXT_MODEL"
 export N2P_PYTHON="$N2P_PYTHON"
 export XDG_RUNTIME_DIR="\${XDG_RUNTIME_DIR:-/tmp}"
-export N2P_PLUGIN_PATH="$N2P_TEST_PLUGINS"
 export PATH="$n2p_repo/target/debug:\$PATH"
 ENV

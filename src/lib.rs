@@ -1214,12 +1214,12 @@ fn describe_plugin(path: &Path) -> std::result::Result<String, String> {
 fn plugin_command(cmd: PluginCommand) -> Result<u8> {
     match cmd {
         PluginCommand::List => {
+            let by_name = n2p_nodes::plugin_nodes::installed_dirs();
             let mut dirs = vec![PathBuf::from("plugins"), PathBuf::from("target/n2p-assets/plugins")];
-            for d in n2p_nodes::plugin_nodes::installed_dirs() {
-                if !dirs.contains(&d) {
-                    dirs.push(d);
-                }
-            }
+            dirs.extend(by_name.iter().cloned());
+            // One listing per directory, however it was spelled.
+            let mut seen = std::collections::BTreeSet::new();
+            dirs.retain(|d| seen.insert(d.canonicalize().unwrap_or_else(|_| d.clone())));
             let mut found = 0;
             for d in dirs {
                 let Ok(entries) = std::fs::read_dir(&d) else { continue };
@@ -1239,6 +1239,8 @@ fn plugin_command(cmd: PluginCommand) -> Result<u8> {
                     "no plugins found (looked in ./plugins, target/n2p-assets/plugins, $N2P_PLUGIN_PATH and the user data directory's n2p/plugins)"
                 );
             }
+            let shown: Vec<String> = by_name.iter().map(|d| d.display().to_string()).collect();
+            println!("graphs find plugins by name (`\"name\": ..` on a `plugin` node) in: {}", shown.join(", "));
             Ok(exit::OK)
         }
         PluginCommand::Install { file, force } => {
@@ -1254,7 +1256,16 @@ fn plugin_command(cmd: PluginCommand) -> Result<u8> {
                 output::eprint_line("error: no user data directory (set XDG_DATA_HOME or HOME)");
                 return Ok(exit::ERROR);
             };
+            // The name comes from the plugin itself: only a plain identifier becomes a file name.
             let name = n2p_nodes::plugin_nodes::normalise_name(&plugin.manifest.name);
+            if name.is_empty() || !name.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_') {
+                output::eprint_line(&format!(
+                    "error: plugin {} names itself `{}`; an installed plugin's name must be letters, digits, `-` and `_`",
+                    file.display(),
+                    plugin.manifest.name
+                ));
+                return Ok(exit::ERROR);
+            }
             let to = dir.join(format!("{name}.wasm"));
             if to.exists() && !force {
                 output::eprint_line(&format!("error: {} is installed already; --force replaces it", to.display()));
@@ -1427,10 +1438,11 @@ export_provider!(Plugin);
 }
 
 /// Where `n2p report` writes a report node's page: `<node>.html`, and for a node of a foreach
-/// item (`each/<item>/<node>`) `<item>/<node>.html`, the layout the summary page links to.
+/// item (`each/<item>/<node>`) `<item>/<node>.html`, the layout the summary page links to (so an
+/// item keeps its name; only what would leave the directory is replaced).
 fn report_page_path(out: &Path, node_id: &str) -> PathBuf {
     let safe = |s: &str| -> String {
-        let t: String = s.chars().map(|c| if c.is_ascii_alphanumeric() || "-_.".contains(c) { c } else { '_' }).collect();
+        let t: String = s.chars().map(|c| if c == '/' || c == '\\' || c.is_control() { '_' } else { c }).collect();
         if t.trim_matches('.').is_empty() { "_".to_string() } else { t }
     };
     match node_id.split('/').collect::<Vec<_>>().as_slice() {
@@ -1451,7 +1463,8 @@ fn eval_command(cache: Option<PathBuf>, digest: &str, csv: Option<PathBuf>, json
             return Ok(exit::ERROR);
         }
     };
-    let width = m.objects.iter().filter_map(|o| o.object.as_ref().map(String::len)).max().unwrap_or(6).max(6);
+    let names = m.objects.iter().filter_map(|o| o.object.as_ref()).chain(m.skipped.iter().filter_map(|o| o.object.as_ref()));
+    let width = names.map(String::len).max().unwrap_or(6).max(6);
     println!(
         "{:<width$}  {:>10}  {:>10}  {:>22}  {:>9}  {:>6}  {:>6}  {:>6}",
         "object", "truth", "predicted", "range", "ADE", "ALDE", "APE", "MnRE"
@@ -1469,16 +1482,18 @@ fn eval_command(cache: Option<PathBuf>, digest: &str, csv: Option<PathBuf>, json
             o.mnre
         );
     }
+    // No object evaluated: the means are undefined, shown as `-`.
+    let mean = |v: f64, digits: usize| if v.is_finite() { format!("{v:.digits$}") } else { "-".to_string() };
     println!(
-        "{:<width$}  {:>10}  {:>10}  {:>22}  {:>9.4}  {:>6.3}  {:>6.3}  {:>6.3}",
+        "{:<width$}  {:>10}  {:>10}  {:>22}  {:>9}  {:>6}  {:>6}  {:>6}",
         format!("mean of {}", m.count),
         "",
         "",
         "",
-        m.ade,
-        m.alde,
-        m.ape,
-        m.mnre
+        mean(m.ade, 4),
+        mean(m.alde, 3),
+        mean(m.ape, 3),
+        mean(m.mnre, 3)
     );
     for s in &m.skipped {
         println!("{:<width$}  not evaluated: {}", s.object.as_deref().unwrap_or("-"), s.reason);
@@ -1586,6 +1601,14 @@ fn report_command(cache: Option<PathBuf>, graph: &str, out: Option<PathBuf>) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn report_pages_of_foreach_items_go_in_a_folder_per_item() {
+        let out = Path::new("/r");
+        assert_eq!(report_page_path(out, "report"), PathBuf::from("/r/report.html"));
+        assert_eq!(report_page_path(out, "each/MUG SYN/report"), PathBuf::from("/r/MUG SYN/report.html"));
+        assert_eq!(report_page_path(out, "each/../report"), PathBuf::from("/r/_/report.html"));
+    }
 
     #[test]
     fn sizes_parse() {

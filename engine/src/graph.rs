@@ -287,10 +287,19 @@ fn parse_override(raw: &str, ty: &ParamType) -> Result<Value, String> {
     }
 }
 
+/// A node kind's default for a parameter the graph leaves out. An empty `Path` default means
+/// "none given" (an optional path, such as `plugin`'s when it is named instead) and stays empty;
+/// an empty path written in a graph or with `--set` still means the graph's folder.
+fn resolve_schema_default(v: &Value, ty: &ParamType, base_dir: &Path) -> Value {
+    match (ty, v) {
+        (ParamType::Path, Value::Str(s)) if s.is_empty() => v.clone(),
+        _ => resolve_path(v.clone(), ty, base_dir),
+    }
+}
+
 fn resolve_path(v: Value, ty: &ParamType, base_dir: &Path) -> Value {
     match (ty, v) {
-        // An empty path means "none given" (an optional path parameter), not the graph's folder.
-        (ParamType::Path, Value::Str(s)) if !s.is_empty() => Value::Str(base_dir.join(s).to_string_lossy().into_owned()),
+        (ParamType::Path, Value::Str(s)) => Value::Str(base_dir.join(s).to_string_lossy().into_owned()),
         (ParamType::List { item }, Value::List(items)) => Value::List(items.into_iter().map(|v| resolve_path(v, item, base_dir)).collect()),
         (_, v) => v,
     }
@@ -444,7 +453,7 @@ impl<'a> Resolver<'a> {
                     }
                     match &spec.default {
                         Some(v) => {
-                            values.insert(spec.name.clone(), resolve_path(v.clone(), &spec.ty, self.base_dir));
+                            values.insert(spec.name.clone(), resolve_schema_default(v, &spec.ty, self.base_dir));
                         }
                         None => self.diags.push(
                             Diagnostic::error("E0004", format!("node `{}` is missing the required parameter `{}`", d.id.value, spec.name))
@@ -711,12 +720,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn paths_resolve_against_the_graph_folder_except_an_empty_one() {
+    fn paths_resolve_against_the_graph_folder_except_an_empty_kind_default() {
         let base = Path::new("/g");
         let p = |s: &str| resolve_path(Value::Str(s.into()), &ParamType::Path, base);
         assert_eq!(p("data/x"), Value::Str("/g/data/x".into()));
         assert_eq!(p("/abs"), Value::Str("/abs".into()));
-        // An optional path left empty is "none given", not the graph's folder.
-        assert_eq!(p(""), Value::Str(String::new()));
+        assert_eq!(p(""), Value::Str("/g/".into()), "written in a graph, an empty path is the graph's folder");
+        // A kind's empty default is "none given", not the graph's folder.
+        let d = |s: &str| resolve_schema_default(&Value::Str(s.into()), &ParamType::Path, base);
+        assert_eq!(d(""), Value::Str(String::new()));
+        assert_eq!(d("x"), Value::Str("/g/x".into()));
     }
 }

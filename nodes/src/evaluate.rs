@@ -78,14 +78,24 @@ pub fn pra(predicted: &[f64], measured: &[f64]) -> Option<f64> {
     (pairs > 0).then(|| right as f64 / pairs as f64)
 }
 
-/// Per-object rows and the means as CSV.
+/// Per-object rows, the objects not evaluated (with why, in `note`) and the means as CSV; an
+/// undefined mean (no object evaluated) is an empty cell.
 pub fn metrics_csv(m: &Metrics) -> String {
-    let mut s = format!("object,truth_{u},predicted_{u},low_{u},high_{u},ade_{u},alde,ape,mnre\n", u = m.unit.replace('/', "_per_"));
+    let quote = |t: &str| format!("\"{}\"", t.replace('"', "'"));
+    let num = |v: f64| if v.is_finite() { v.to_string() } else { String::new() };
+    let mut s = format!("object,truth_{u},predicted_{u},low_{u},high_{u},ade_{u},alde,ape,mnre,note\n", u = m.unit.replace('/', "_per_"));
     for o in &m.objects {
-        let name = o.object.clone().unwrap_or_default().replace('"', "'");
-        s.push_str(&format!("\"{name}\",{},{},{},{},{},{},{},{}\n", o.truth, o.predicted, o.low, o.high, o.ade, o.alde, o.ape, o.mnre));
+        let name = quote(o.object.as_deref().unwrap_or_default());
+        s.push_str(&format!("{name},{},{},{},{},{},{},{},{},\n", o.truth, o.predicted, o.low, o.high, o.ade, o.alde, o.ape, o.mnre));
     }
-    s.push_str(&format!("\"mean ({} objects)\",,,,,{},{},{},{}\n", m.count, m.ade, m.alde, m.ape, m.mnre));
+    for o in &m.skipped {
+        s.push_str(&format!(
+            "{},,,,,,,,,{}\n",
+            quote(o.object.as_deref().unwrap_or_default()),
+            quote(&format!("not evaluated: {}", o.reason))
+        ));
+    }
+    s.push_str(&format!("\"mean ({} objects)\",,,,,{},{},{},{},\n", m.count, num(m.ade), num(m.alde), num(m.ape), num(m.mnre)));
     s
 }
 
@@ -95,12 +105,12 @@ pub fn metrics(pairs: &[(ScalarRange, ScalarRange)], clamp_low: f64, clamp_high:
     let mut objects = Vec::with_capacity(pairs.len());
     let mut skipped = Vec::new();
     for (pred, truth) in pairs {
+        if let Some(reason) = &pred.absent {
+            return Err(format!("the prediction for {} has no value: {reason}", pred.object.as_deref().unwrap_or("an object")));
+        }
         if let Some(reason) = &truth.absent {
             skipped.push(SkippedObject { object: pred.object.clone().or_else(|| truth.object.clone()), reason: reason.clone() });
             continue;
-        }
-        if let Some(reason) = &pred.absent {
-            return Err(format!("the prediction for {} has no value: {reason}", pred.object.as_deref().unwrap_or("an object")));
         }
         let m = truth.point();
         if !(m > 0.0 && m.is_finite()) {
@@ -412,15 +422,111 @@ mod tests {
         // Four true points, a field point beside each; a fifth true point far from everything.
         let truth =
             [([0.0, 0.0, 0.0], 0.2), ([1.0, 0.0, 0.0], 0.4), ([2.0, 0.0, 0.0], 0.6), ([3.0, 0.0, 0.0], 0.6), ([9.0, 9.0, 9.0], 1.0)];
-        let field = [[0.01f32, 0.0, 0.0], [1.0, 0.01, 0.0], [2.0, 0.0, 0.01], [3.0, 0.0, 0.0]];
-        let (count, unmatched, pra, mae) = super::point_metrics(&truth, &field, &[0.1, 0.3, 0.5, 0.9], 0.05);
+        // Field points in another order than the truth, so a match must go by position.
+        let field = [[3.0f32, 0.0, 0.0], [1.0, 0.01, 0.0], [0.01, 0.0, 0.0], [2.0, 0.0, 0.01]];
+        let (count, unmatched, pra, mae) = super::point_metrics(&truth, &field, &[0.9, 0.3, 0.1, 0.5], 0.05);
         assert_eq!((count, unmatched), (4, 1));
         // Pairs with differing truth: 5 of 6; all ordered alike.
         assert_eq!(pra, Some(1.0));
         assert!((mae.expect("mae") - (0.1 + 0.1 + 0.1 + 0.3) / 4.0).abs() < 1e-12);
         // Reversed predictions get every pair wrong.
-        let (_, _, pra, _) = super::point_metrics(&truth, &field, &[0.9, 0.5, 0.3, 0.1], 0.05);
+        let (_, _, pra, _) = super::point_metrics(&truth, &field, &[0.1, 0.5, 0.9, 0.3], 0.05);
         assert_eq!(pra, Some(0.0));
+    }
+
+    use std::collections::BTreeMap;
+    use std::sync::atomic::AtomicBool;
+
+    use n2p_engine::registry::{Artifact, ProgressSink};
+    use n2p_engine::{ArtifactType, Digest, NodeContext, NodeKind, Value};
+
+    struct Quiet;
+    impl ProgressSink for Quiet {
+        fn progress(&self, _: &str, _: u64, _: u64, _: &str) {}
+    }
+
+    fn artifact(ty: ArtifactType, bytes: Vec<u8>) -> Artifact {
+        Artifact { ty, digest: Digest::of(&bytes), bytes: bytes.into() }
+    }
+
+    fn run(
+        kind: &dyn NodeKind,
+        set: &[(&str, Value)],
+        inputs: Vec<(&str, Artifact)>,
+    ) -> Result<n2p_engine::registry::Outputs, n2p_engine::NodeError> {
+        let mut params: BTreeMap<String, Value> =
+            kind.schema().params.iter().filter_map(|p| p.default.clone().map(|d| (p.name.clone(), d))).collect();
+        params.extend(set.iter().map(|(k, v)| (k.to_string(), v.clone())));
+        let inputs = inputs.into_iter().map(|(k, a)| (k.to_string(), vec![a])).collect();
+        let cancel = AtomicBool::new(false);
+        kind.run(&NodeContext::new("t", &params, &inputs, &cancel, &Quiet))
+    }
+
+    /// The node on the synthetic table (oak top, steel legs): a field holding the true friction at
+    /// the true points scores PRA 1 and no error; the reciprocal scores PRA 0; a scene without
+    /// per-point truth is absent.
+    #[test]
+    fn evaluate_points_scores_a_field_against_the_scenes_truth() {
+        let d = tempfile::tempdir().expect("tmp");
+        crate::scene::tests::small_scene("table.ron", d.path(), 4, 48);
+        let scene = crate::scene::nerfstudio::load(d.path(), &Default::default()).expect("loads");
+        let truth: Vec<_> = scene
+            .header
+            .ground_truth
+            .as_ref()
+            .expect("truth")
+            .points
+            .iter()
+            .filter_map(|p| Some((p.position, *p.values.get("friction")?)))
+            .collect();
+        assert!(truth.len() > 50);
+        let field = |f: &dyn Fn(f64) -> f64| {
+            let n = truth.len();
+            let values: Vec<f32> = truth.iter().rev().map(|(_, v)| f(*v) as f32).collect();
+            crate::artifacts::PropertyField {
+                property: "friction".into(),
+                unit: String::new(),
+                materials: vec![crate::materials::Entry { name: "any".into(), low: 0.0, high: 1.0 }],
+                positions: truth.iter().rev().map(|(p, _)| [p[0] as f32, p[1] as f32, p[2] as f32]).collect(),
+                space: crate::artifacts::Space::World,
+                probabilities: vec![1.0; n],
+                low: values.clone(),
+                high: values,
+                method: "test".into(),
+            }
+            .to_bytes()
+            .expect("bytes")
+        };
+        let scene_art = artifact(ArtifactType::SCENE, scene.to_bytes().expect("bytes"));
+        let score = |f: &dyn Fn(f64) -> f64, scene: &Artifact| -> super::PointMetrics {
+            let out = run(
+                &super::EvaluatePoints::new(),
+                &[],
+                vec![("field", artifact(ArtifactType::PROPERTY_FIELD, field(f))), ("scene", scene.clone())],
+            )
+            .expect("runs");
+            serde_json::from_slice(&out["metrics"]).expect("json")
+        };
+        let same = score(&|v| v, &scene_art);
+        assert_eq!((same.count, same.unmatched, same.pra), (truth.len(), 0, Some(1.0)));
+        assert!(same.mean_abs_error.expect("mae") < 1e-6);
+        assert_eq!(score(&|v| 1.0 / v, &scene_art).pra, Some(0.0));
+
+        // No ground truth at all: absent, and ground_truth skips or fails as asked.
+        std::fs::remove_file(d.path().join("ground_truth.json")).expect("rm");
+        std::fs::write(d.path().join("metadata.json"), r#"{"description": "a table"}"#).expect("w");
+        let bare = artifact(
+            ArtifactType::SCENE,
+            crate::scene::nerfstudio::load(d.path(), &Default::default()).expect("loads").to_bytes().expect("bytes"),
+        );
+        let none = score(&|v| v, &bare);
+        assert!(none.absent.is_some_and(|a| a.contains("no per-point friction truth")) && none.count == 0);
+        let skip = run(&super::GroundTruthKind::new(), &[], vec![("scene", bare.clone())]).expect("skips");
+        let m = super::ScalarRange::from_artifact(&artifact(ArtifactType::SCALAR_RANGE, skip["mass"].clone()), "truth").expect("range");
+        assert!(m.absent.is_some_and(|a| a.contains("has no ground-truth mass")));
+        let err =
+            run(&super::GroundTruthKind::new(), &[("when_missing", Value::Str("error".into()))], vec![("scene", bare)]).expect_err("fails");
+        assert!(err.to_string().contains("has no ground-truth mass"), "{err}");
     }
 }
 

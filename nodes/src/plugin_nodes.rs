@@ -166,8 +166,8 @@ impl NodeKind for PluginNode {
 }
 
 /// Where installed plugins are looked up by name, in order: `$N2P_PLUGIN_PATH` (a `:`-separated
-/// list of directories), then the user data directory's `n2p/plugins` (where `n2p plugin install`
-/// puts them).
+/// list of directories, an explicit override), then the user data directory's `n2p/plugins`
+/// (where `n2p plugin install` puts them).
 pub fn installed_dirs() -> Vec<PathBuf> {
     let mut dirs: Vec<PathBuf> = std::env::var_os("N2P_PLUGIN_PATH").map(|v| std::env::split_paths(&v).collect()).unwrap_or_default();
     if let Some(d) = install_dir() {
@@ -201,7 +201,7 @@ pub fn find_installed(name: &str) -> Result<PathBuf, NodeError> {
     let looked: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
     Err(NodeError::failed_with_help(
         format!("no installed plugin `{name}` (looked in {})", if looked.is_empty() { "no directory".into() } else { looked.join(", ") }),
-        "`n2p plugin install FILE.wasm` installs one, `n2p plugin list` lists them; or give the node a `path`",
+        "`n2p plugin install FILE.wasm` installs one (`n2p plugin list` says where names are looked up); or give the node a `path`",
     ))
 }
 

@@ -107,7 +107,7 @@ pub struct CaptionKind {
 
 impl CaptionKind {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("caption", 1, "A description of the object: from the scene's metadata, a fixed text, or a vision-language model shown the canonical view (75th percentile of mask area).")
+        let schema = NodeSchema::new("caption", 2, "A description of the object: from the scene's metadata, a fixed text, or a vision-language model shown the canonical view (75th percentile of mask area).")
             .param("source", ParamType::Choice { options: vec!["metadata".into(), "fixed".into(), "vlm".into()] }, s("metadata"), "`metadata`: the scene's own description; `fixed`: `text`; `vlm`: ask a vision-language model (openai provider settings)")
             .param("text", ParamType::Str, s(""), "the caption, for source `fixed`")
             .param("prompt", ParamType::Str, s(CAPTION_PROMPT), "the question asked of a vision-language model")

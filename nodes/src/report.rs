@@ -334,6 +334,21 @@ mod tests {
 }
 
 /// The batch summary page: the metrics table and predicted against true values on log axes.
+/// What must be escaped in one segment of a relative URL (an object's name in a link).
+const URL_SEGMENT: &percent_encoding::AsciiSet = &percent_encoding::CONTROLS
+    .add(b' ')
+    .add(b'"')
+    .add(b'#')
+    .add(b'%')
+    .add(b'<')
+    .add(b'>')
+    .add(b'?')
+    .add(b'`')
+    .add(b'{')
+    .add(b'}')
+    .add(b'/')
+    .add(b'\\');
+
 /// `link` is a relative address pattern for each object's own page (`{object}/report.html`), or
 /// empty for none.
 pub fn summary_html(m: &crate::evaluate::Metrics, link: &str) -> String {
@@ -355,7 +370,10 @@ pub fn summary_html(m: &crate::evaluate::Metrics, link: &str) -> String {
         num(m.mnre, 4)
     );
     let object_cell = |o: Option<&str>| match (o, link.is_empty()) {
-        (Some(name), false) => format!("<a href=\"{}\">{}</a>", esc(&link.replace("{object}", name)), esc(name)),
+        (Some(name), false) => {
+            let segment = percent_encoding::utf8_percent_encode(name, URL_SEGMENT).to_string();
+            format!("<a href=\"{}\">{}</a>", esc(&link.replace("{object}", &segment)), esc(name))
+        }
         (o, _) => esc(o.unwrap_or("-")),
     };
     h.push_str(&scatter_svg(m));
@@ -519,11 +537,13 @@ mod summary_tests {
         assert!(h.contains(">0.1<") && h.contains(">100<"), "decades from 0.1 to 100 label the axes");
         assert!(h.contains("<td>a</td>") && h.contains("<td>b</td>"));
         // Links to each object's page, and the objects without ground truth listed.
-        let absent = ScalarRange::absent("mass", "kg", Some("c".into()), "scene `c` has no ground-truth mass".into());
-        let with_c = [pairs, vec![(r("c", 1.0, 2.0), absent)]].concat();
+        let absent = ScalarRange::absent("mass", "kg", Some("c d#1".into()), "scene `c d#1` has no ground-truth mass".into());
+        let with_c = [pairs, vec![(r("c d#1", 1.0, 2.0), absent)]].concat();
         let m = crate::evaluate::metrics(&with_c, 0.01, 100.0).expect("metrics");
         let h = summary_html(&m, "{object}/report.html");
-        assert!(h.contains("<a href=\"a/report.html\">a</a>") && h.contains("<a href=\"c/report.html\">c</a>"), "{h}");
+        assert!(h.contains("<a href=\"a/report.html\">a</a>"), "{h}");
+        // A name that is not URL-safe is encoded in the link, and written as-is in the text.
+        assert!(h.contains("<a href=\"c%20d%231/report.html\">c d#1</a>"), "{h}");
         assert!(h.contains("Not evaluated") && h.contains("has no ground-truth mass"));
         assert_eq!(h.matches("<circle").count(), 2, "an object without a true value is not plotted");
     }

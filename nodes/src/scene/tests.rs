@@ -184,5 +184,9 @@ fn a_non_metric_capture_is_scaled_to_metres() {
     assert!((c(&scaled) - c(&metric)).length() < 1e-9, "{} vs {}", c(&scaled), c(&metric));
     let (a, b) = (scaled.depth(1).expect("depth").expect("has depth"), metric.depth(1).expect("depth").expect("has depth"));
     assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1e-6 * y.abs().max(1.0)));
+    // The per-point truth is scaled with the poses.
+    let truth = |s: &super::Scene| s.header.ground_truth.as_ref().expect("truth").points[0].position;
+    let (ts, tm) = (truth(&scaled), truth(&metric));
+    assert!((0..3).all(|i| (ts[i] - 4.0 * tm[i]).abs() < 1e-9), "{ts:?} vs 4 x {tm:?}");
     assert!(load(d.path(), &LoadOptions { scale: Some(-1.0), ..Default::default() }).is_err());
 }

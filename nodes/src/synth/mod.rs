@@ -502,6 +502,9 @@ pub fn write_dataset(
     let names: Vec<String> = objects.iter().map(|o| dataset_scene_name(&o.desc.name)).collect();
     // Checked before rendering anything, so a clash costs nothing.
     for (i, n) in names.iter().enumerate() {
+        if n == "_SYN" {
+            return Err(werr(root, format!("object `{}` needs a name with ASCII letters or digits for its ASIN", objects[i].desc.name)));
+        }
         if names[..i].contains(n) {
             return Err(werr(root, format!("two objects map to the scene name {n}: give them distinct names")));
         }
@@ -538,13 +541,16 @@ mod tests {
     fn a_dataset_loads_with_truth_from_its_weights_table() {
         let d = tempfile::tempdir().expect("tmp");
         let obj = mesh_scene(d.path());
+        let mug = Object::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs/scenes/mug.ron")).expect("mug");
         let opts = SynthOptions { views: 3, width: 24, height: 24, ..Default::default() };
         let root = d.path().join("ds");
-        let written = write_dataset(std::slice::from_ref(&obj), &root, &opts, "test", |_, _| {}).expect("writes");
-        assert_eq!(written[0].scene, "MESHY_SYN");
+        let written = write_dataset(&[mug, obj], &root, &opts, "test", |_, _| {}).expect("writes");
+        assert_eq!(written[1].scene, "MESHY_SYN");
         let ds = crate::scene::dataset::Dataset::open(&root).expect("opens");
-        assert_eq!(ds.split("test"), Some(&["MESHY_SYN".to_string()][..]));
+        assert_eq!(ds.split("test"), Some(&["MUG_SYN".to_string(), "MESHY_SYN".to_string()][..]));
         assert_eq!(ds.split("train"), Some(&[][..]));
+        assert_eq!(ds.mass("MUG_SYN"), Some(written[0].truth.mass_kg));
+        let obj = Object::load(&d.path().join("meshy.ron")).expect("loads");
         let scene = crate::scene::nerfstudio::load(&ds.scene_dir("MESHY_SYN"), &Default::default()).expect("loads");
         let gt = scene.header.ground_truth.expect("ground truth");
         assert_eq!(gt.source, "filtered_product_weights.json");

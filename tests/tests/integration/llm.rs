@@ -277,6 +277,11 @@ fn vision_captions_send_the_canonical_view_and_json_mode_asks_for_a_schema() {
     assert!(styled[0]["content"].as_str().is_some_and(|c| c.contains("plain decimals")), "{styled}");
     assert_eq!(styled[1]["content"][0]["text"], "Question: Give a detailed description of the object. Answer:");
     assert!(styled[1]["content"][1]["image_url"]["url"].as_str().is_some_and(|u| u.starts_with("data:image/png;base64,")), "{styled}");
+    // A caption from metadata sends nothing: the run says the plugin was not used.
+    d.create("styled.ron", &d.read("styled.ron").replace(r#""source": "vlm""#, r#""source": "metadata""#));
+    let quiet = d.cmd(&["graph", "run", "styled.ron", "--set", &url]).env("N2P_TEST_API_KEY", SECRET).ok();
+    quiet.assert_stderr_has("the prompt plugin is not used");
+    assert_eq!(server.requests().len(), reqs.len(), "no request for a metadata caption");
 }
 
 /// Runs only when `N2P_TEST_LLM_URL` names a real OpenAI-compatible server (docs/materials.md

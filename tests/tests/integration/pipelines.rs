@@ -265,8 +265,9 @@ fn the_mass_pipeline_runs_end_to_end_with_provenance_and_a_cached_second_run() {
 
     // The second run is fully cached: only the volatile nodes look at the world again.
     let again = run(&[]);
-    let started = again.nodes_with("node_started");
-    assert!(started.iter().all(|n| ["load", "clip", "export", "report"].contains(&n.as_str())), "{started:?}");
+    let mut started = again.nodes_with("node_started");
+    started.sort();
+    assert_eq!(started, ["clip", "export", "load", "report"], "{}", again.dump());
     assert_eq!(again.summary()["outputs"]["mass"], first.summary()["outputs"]["mass"]);
 }
 
