@@ -1316,35 +1316,40 @@ fn plugin_command(cmd: PluginCommand) -> Result<u8> {
             Ok(exit::OK)
         }
         PluginCommand::Build { dir } => {
-            let status = std::process::Command::new("cargo")
-                .args(["build", "--release", "--target", "wasm32-wasip2"])
+            // Cargo names the components it built (wherever CARGO_TARGET_DIR puts them); its
+            // diagnostics still go to stderr, rendered.
+            let run = std::process::Command::new("cargo")
+                .args(["build", "--release", "--target", "wasm32-wasip2", "--message-format=json-render-diagnostics"])
                 .current_dir(&dir)
-                .status()
+                .stdout(std::process::Stdio::piped())
+                .output()
                 .context(
                     "running cargo (is a Rust toolchain with the wasm32-wasip2 target installed? `rustup target add wasm32-wasip2`)",
                 )?;
-            if !status.success() {
+            if !run.status.success() {
                 output::eprint_line("error: the plugin did not build (see cargo's output above)");
                 return Ok(exit::ERROR);
             }
-            let out = dir.join("target/wasm32-wasip2/release");
-            let mut built = 0;
-            for e in std::fs::read_dir(&out).with_context(|| format!("reading {}", out.display()))?.flatten() {
-                let p = e.path();
-                if p.extension().is_some_and(|x| x == "wasm") {
-                    built += 1;
-                    match describe_plugin(&p) {
-                        Ok(text) => println!("built {}: {}", p.display(), text.lines().next().unwrap_or("")),
-                        Err(e) => {
-                            output::eprint_line(&format!("error: {e}"));
-                            return Ok(exit::ERROR);
-                        }
+            let components: Vec<PathBuf> = String::from_utf8_lossy(&run.stdout)
+                .lines()
+                .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+                .filter(|m| m["reason"] == "compiler-artifact")
+                .flat_map(|m| m["filenames"].as_array().cloned().unwrap_or_default())
+                .filter_map(|f| f.as_str().map(PathBuf::from))
+                .filter(|p| p.extension().is_some_and(|x| x == "wasm"))
+                .collect();
+            if components.is_empty() {
+                output::eprint_line(&format!("error: cargo built no component in {} (is its crate-type cdylib?)", dir.display()));
+                return Ok(exit::ERROR);
+            }
+            for p in components {
+                match describe_plugin(&p) {
+                    Ok(text) => println!("built {}: {}", p.display(), text.lines().next().unwrap_or("")),
+                    Err(e) => {
+                        output::eprint_line(&format!("error: {e}"));
+                        return Ok(exit::ERROR);
                     }
                 }
-            }
-            if built == 0 {
-                output::eprint_line(&format!("error: no component in {}", out.display()));
-                return Ok(exit::ERROR);
             }
             Ok(exit::OK)
         }
@@ -1378,7 +1383,7 @@ n2p_plugin_sdk::simple_property! {{
     temperature: 0.1,
     integrated: false,
     system_prompt: "You will be provided with captions that each describe an image of an object. Based on the caption, give me {{k}} materials that the object might be made of, along with the {name} (in unit) of each. Format: (material 1: low-high unit);(material 2: low-high unit)",
-    user_message: ""{{caption}}"",
+    user_message: "Caption: \"{{caption}}\" Materials: \"{{materials}}\"",
 }}
 "#
         ),

@@ -185,6 +185,28 @@ fn plugin_check_prints_the_manifest_and_refuses_what_is_not_a_plugin() {
     assert!(d.read("my_prop/src/lib.rs").contains("simple_property!"));
 }
 
+/// Regression: the property scaffold once wrote `user_message: ""{caption}""`, which does not
+/// compile. Every kind's scaffold must build into a component of its kind.
+#[test]
+fn every_scaffold_builds_into_a_plugin_of_its_kind() {
+    let d = dir("plugin-scaffolds");
+    let sdk = repo().join("plugins/sdk").to_string_lossy().into_owned();
+    let home = std::env::var("HOME").expect("HOME");
+    for kind in ["property", "prompt", "provider"] {
+        let name = format!("my_{kind}");
+        d.cmd(&["plugin", "new", &name, "--kind", kind, "--sdk", &sdk]).ok();
+        // The real toolchain, and the plugins' shared target folder so the SDK builds once.
+        let built = d
+            .cmd(&["plugin", "build", &name])
+            .env("RUSTUP_HOME", std::env::var("RUSTUP_HOME").unwrap_or_else(|_| format!("{home}/.rustup")))
+            .env("CARGO_HOME", std::env::var("CARGO_HOME").unwrap_or_else(|_| format!("{home}/.cargo")))
+            .env("CARGO_TARGET_DIR", repo().join("target/plugins"))
+            .env("N2P_PLUGIN_CACHE", "compiled")
+            .ok();
+        built.assert_stdout_has(&format!("{name} 0.1.0 ({kind} plugin"));
+    }
+}
+
 #[test]
 fn an_installed_plugin_is_found_by_name() {
     let d = dir("plugin-install");
