@@ -45,11 +45,6 @@ class Graph(onnx_graph.Graph):
     def weight(self, base, shape, std):
         return self.const(base, (self.rng.standard_normal(shape) * std).astype(np.float32))
 
-    def op(self, kind, inputs, **attrs):
-        out = self.name(kind.lower())
-        self.nodes.append(helper.make_node(kind, inputs, [out], **attrs))
-        return out
-
     def linear(self, x, din, dout, bias=True):
         y = self.op("MatMul", [x, self.weight("w", (din, dout), din ** -0.5)])
         if bias:

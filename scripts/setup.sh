@@ -73,9 +73,8 @@ fi
 export N2P_TEXT_MODEL="$minilm"
 # The example and test plugins (wasm32-wasip2 components).
 bash "$(dirname "${BASH_SOURCE[0]}")/build-plugins.sh"
-export N2P_TEST_PLUGINS="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/target/n2p-assets/plugins"
+export N2P_TEST_PLUGINS="$assets/plugins"
 # The variables for an interactive shell, and the freshly built binary on PATH.
-n2p_repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cat > "$assets/env.sh" <<ENV
 # Written by scripts/setup.sh: \`source target/n2p-assets/env.sh\` to run n2p by hand.
 export ORT_DYLIB_PATH="$ORT_DYLIB_PATH"
@@ -83,5 +82,5 @@ export N2P_CLIP_VOCAB="$N2P_CLIP_VOCAB"
 export N2P_TEXT_MODEL="$N2P_TEXT_MODEL"
 export N2P_PYTHON="$N2P_PYTHON"
 export XDG_RUNTIME_DIR="\${XDG_RUNTIME_DIR:-/tmp}"
-export PATH="$n2p_repo/target/debug:\$PATH"
+export PATH="${assets%/n2p-assets}/debug:\$PATH"
 ENV

@@ -156,13 +156,8 @@ enum SceneCommand {
         /// Output directory (created).
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value_t = 30)]
-        views: usize,
-        /// Image width and height in pixels.
-        #[arg(long, default_value_t = 256)]
-        size: u32,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
+        #[command(flatten)]
+        render: RenderArgs,
     },
     /// Render an ABO-500-style dataset of synthetic scenes (splits.json, filtered_product_weights.json,
     /// scenes/<ASIN>_SYN/) for graphs/abo500.ron.
@@ -176,16 +171,29 @@ enum SceneCommand {
         /// The split of splits.json the scenes go in.
         #[arg(long, default_value = "test", value_parser = ["train", "val", "test"])]
         split: String,
-        #[arg(long, default_value_t = 30)]
-        views: usize,
-        /// Image width and height in pixels.
-        #[arg(long, default_value_t = 256)]
-        size: u32,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
+        #[command(flatten)]
+        render: RenderArgs,
     },
     /// Load a nerfstudio scene directory, check it, and summarise it.
     Check { dir: PathBuf },
+}
+
+/// How synthetic scenes are rendered (`scene synth`, `scene dataset`).
+#[derive(clap::Args, Clone, Copy)]
+struct RenderArgs {
+    #[arg(long, default_value_t = 30)]
+    views: usize,
+    /// Image width and height in pixels.
+    #[arg(long, default_value_t = 256)]
+    size: u32,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+impl RenderArgs {
+    fn options(self) -> n2p_nodes::synth::SynthOptions {
+        n2p_nodes::synth::SynthOptions { views: self.views, width: self.size, height: self.size, seed: self.seed, ..Default::default() }
+    }
 }
 
 #[derive(clap::Args, Clone)]
@@ -819,37 +827,29 @@ fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
                 Ok(b) => b,
                 Err(code) => return Ok(code),
             };
-            let mut art = n2p_engine::registry::Artifact { ty: n2p_engine::ArtifactType::POINT_CLOUD, digest: d, bytes: bytes.into() };
+            // The readers go by the bytes' own format, not the artifact's type.
+            let art = n2p_engine::registry::Artifact { ty: n2p_engine::ArtifactType::POINT_CLOUD, digest: d, bytes: bytes.into() };
             let (ply, what) = if let Ok((cloud, space)) = n2p_nodes::artifacts::point_cloud_from_artifact(&art) {
                 let mut ply = n2p_nodes::ply::PlyCloud { positions: cloud.positions.clone(), columns: Vec::new() };
                 if let Some(c) = &cloud.colors {
                     ply = ply.with_colors(c);
                 }
                 (ply, format!("{} points ({space:?} space)", cloud.len()))
-            } else if let Ok(f) = {
-                art.ty = n2p_engine::ArtifactType::FEATURES;
-                n2p_nodes::artifacts::Features::from_artifact(&art)
-            } && let Some((pos, space)) = &f.positions
+            } else if let Ok(f) = n2p_nodes::artifacts::Features::from_artifact(&art)
+                && let Some((pos, space)) = &f.positions
             {
                 let colours = n2p_nodes::colour::pca_colours(&f.vectors, f.dim);
                 let ply = n2p_nodes::ply::PlyCloud { positions: pos.clone(), columns: Vec::new() }.with_colors(&colours);
                 (ply, format!("{} points ({space:?} space) coloured by the PCA of their {}-d `{}` features", pos.len(), f.dim, f.model))
-            } else if let Ok(f) = {
-                art.ty = n2p_engine::ArtifactType::PROPERTY_FIELD;
-                n2p_nodes::artifacts::PropertyField::from_artifact(&art)
-            } {
-                let mean: Vec<f32> = f.low.iter().zip(&f.high).map(|(a, b)| 0.5 * (a + b)).collect();
+            } else if let Ok(f) = n2p_nodes::artifacts::PropertyField::from_artifact(&art) {
+                let mean = f.centres();
                 let (colours, how) = if by_material {
                     let idx = n2p_nodes::regress::material_index(&f);
                     let legend: Vec<String> =
                         f.materials.iter().enumerate().map(|(k, m)| format!("{} {:?}", m.name, n2p_nodes::colour::palette(k))).collect();
                     (idx.iter().map(|&k| n2p_nodes::colour::palette(k)).collect::<Vec<_>>(), format!("by material: {}", legend.join(", ")))
                 } else {
-                    let (lo, hi) = mean.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-                    let c = mean
-                        .iter()
-                        .map(|&v| n2p_nodes::colour::viridis(if hi > lo { ((v - lo) / (hi - lo)) as f64 } else { 0.5 }))
-                        .collect();
+                    let (c, lo, hi) = n2p_nodes::colour::by_value(&mean);
                     (c, format!("by {} from {lo} to {hi} {} (viridis)", f.property, f.unit))
                 };
                 let mut ply = n2p_nodes::ply::PlyCloud { positions: f.positions.clone(), columns: Vec::new() }.with_colors(&colours);
@@ -961,54 +961,50 @@ fn field_command(cmd: FieldCommand, cache: Option<PathBuf>) -> Result<u8> {
     Ok(exit::OK)
 }
 
+/// A synthetic scene description, or the exit code after printing why it does not load.
+fn load_synth_object(desc: &Path) -> std::result::Result<n2p_nodes::synth::Object, u8> {
+    n2p_nodes::synth::Object::load(desc).map_err(|e| {
+        output::eprint_line(&format!("error: {e}"));
+        exit::GRAPH_ERROR
+    })
+}
+
 fn scene_command(cmd: SceneCommand) -> Result<u8> {
     match cmd {
-        SceneCommand::Synth { desc, out, views, size, seed } => {
-            let object = match n2p_nodes::synth::Object::load(&desc) {
+        SceneCommand::Synth { desc, out, render } => {
+            let object = match load_synth_object(&desc) {
                 Ok(o) => o,
-                Err(e) => {
-                    output::eprint_line(&format!("error: {e}"));
-                    return Ok(exit::GRAPH_ERROR);
-                }
+                Err(code) => return Ok(code),
             };
-            let opts = n2p_nodes::synth::SynthOptions { views, width: size, height: size, seed, ..Default::default() };
-            let bar = indicatif::ProgressBar::new(views as u64);
-            if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-                bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-            }
+            let bar = output::stderr_bar(render.views as u64);
             bar.set_message("rendering views");
             let started = std::time::Instant::now();
-            let gt = n2p_nodes::synth::write_scene(&object, &out, &opts, |done, _| bar.set_position(done as u64))
+            let gt = n2p_nodes::synth::write_scene(&object, &out, &render.options(), |done, _| bar.set_position(done as u64))
                 .with_context(|| format!("writing the scene to {}", out.display()))?;
             bar.finish_and_clear();
             println!(
-                "wrote {} ({views} views of {size}x{size}) to {} in {:.1} s: mass {:.4} kg, volume {:.6} m^3",
+                "wrote {} ({} views of {s}x{s}) to {} in {:.1} s: mass {:.4} kg, volume {:.6} m^3",
                 gt.name,
+                render.views,
                 out.display(),
                 started.elapsed().as_secs_f64(),
                 gt.mass_kg,
-                gt.volume_m3
+                gt.volume_m3,
+                s = render.size
             );
             Ok(exit::OK)
         }
-        SceneCommand::Dataset { descs, out, split, views, size, seed } => {
+        SceneCommand::Dataset { descs, out, split, render } => {
             let mut objects = Vec::with_capacity(descs.len());
             for d in &descs {
-                match n2p_nodes::synth::Object::load(d) {
+                match load_synth_object(d) {
                     Ok(o) => objects.push(o),
-                    Err(e) => {
-                        output::eprint_line(&format!("error: {e}"));
-                        return Ok(exit::GRAPH_ERROR);
-                    }
+                    Err(code) => return Ok(code),
                 }
             }
-            let opts = n2p_nodes::synth::SynthOptions { views, width: size, height: size, seed, ..Default::default() };
-            let bar = indicatif::ProgressBar::new(objects.len() as u64);
-            if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-                bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-            }
+            let bar = output::stderr_bar(objects.len() as u64);
             let started = std::time::Instant::now();
-            let written = n2p_nodes::synth::write_dataset(&objects, &out, &opts, &split, |i, name| {
+            let written = n2p_nodes::synth::write_dataset(&objects, &out, &render.options(), &split, |i, name| {
                 bar.set_position(i as u64);
                 bar.set_message(format!("rendering {name}"));
             })
@@ -1018,10 +1014,12 @@ fn scene_command(cmd: SceneCommand) -> Result<u8> {
                 println!("  {}: {} ({:.4} kg)", w.scene, w.truth.description, w.truth.mass_kg);
             }
             println!(
-                "wrote {} scenes ({views} views of {size}x{size}) in split `{split}` to {} in {:.1} s",
+                "wrote {} scenes ({} views of {s}x{s}) in split `{split}` to {} in {:.1} s",
                 written.len(),
+                render.views,
                 out.display(),
-                started.elapsed().as_secs_f64()
+                started.elapsed().as_secs_f64(),
+                s = render.size
             );
             Ok(exit::OK)
         }
@@ -1134,14 +1132,11 @@ fn models_command(cmd: ModelsCommand) -> Result<u8> {
                 Ok(s) => s,
                 Err(e) => return fail(e),
             };
-            let bar = indicatif::ProgressBar::new(0);
+            let bar = output::stderr_bar(0);
             bar.set_style(
                 indicatif::ProgressStyle::with_template("{msg:>12} [{bar:30}] {bytes}/{total_bytes} {bytes_per_sec} eta {eta}")
                     .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
             );
-            if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-                bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-            }
             let r = models::fetch(&spec, &FetchBar(bar.clone()));
             bar.finish_and_clear();
             match r {
@@ -1556,7 +1551,7 @@ fn report_command(cache: Option<PathBuf>, graph: &str, out: Option<PathBuf>) -> 
             "reason": n.reason,
         }));
     }
-    let cached = run.nodes.iter().filter(|n| format!("{:?}", n.status) == "Cached").count();
+    let cached = run.nodes.iter().filter(|n| n.status == n2p_engine::store::NodeStatus::Cached).count();
     let section = format!(
         "<h2>Run provenance</h2><p>graph <b>{}</b>, n2p {}, finished at unix time {}; {} of {} nodes were cached. Model and plugin digests are the outputs of the <code>clip_model</code>, <code>text_model</code> and <code>plugin</code> nodes.</p><table><tr><th>node</th><th>kind</th><th>status</th><th>key</th><th>parameters</th><th>outputs</th></tr>{rows}</table>",
         n2p_nodes::report::esc_text(&name),
@@ -1567,9 +1562,7 @@ fn report_command(cache: Option<PathBuf>, graph: &str, out: Option<PathBuf>) -> 
     );
     let mut written = Vec::new();
     for n in &run.nodes {
-        if n.components.as_ref().map(|c| c.kind.as_str()) != Some("report")
-            && n.components.as_ref().map(|c| c.kind.as_str()) != Some("summary_report")
-        {
+        if !matches!(n.components.as_ref().map(|c| c.kind.as_str()), Some("report" | "summary_report")) {
             continue;
         }
         let Some(d) = n.outputs.get("html") else { continue };

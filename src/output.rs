@@ -12,6 +12,15 @@ use n2p_engine::events::{EVENT_SCHEMA_VERSION, Event, EventSink};
 /// The live display, if any; the tracing writer prints around it.
 pub static MULTI: OnceLock<MultiProgress> = OnceLock::new();
 
+/// A progress bar on stderr, drawn only when stderr is a terminal.
+pub fn stderr_bar(len: u64) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    bar
+}
+
 /// Prints a line to stderr without tearing the progress display.
 pub fn eprint_line(line: &str) {
     match MULTI.get() {

@@ -287,16 +287,6 @@ fn parse_override(raw: &str, ty: &ParamType) -> Result<Value, String> {
     }
 }
 
-/// A node kind's default for a parameter the graph leaves out. An empty `Path` default means
-/// "none given" (an optional path, such as `plugin`'s when it is named instead) and stays empty;
-/// an empty path written in a graph or with `--set` still means the graph's folder.
-fn resolve_schema_default(v: &Value, ty: &ParamType, base_dir: &Path) -> Value {
-    match (ty, v) {
-        (ParamType::Path, Value::Str(s)) if s.is_empty() => v.clone(),
-        _ => resolve_path(v.clone(), ty, base_dir),
-    }
-}
-
 fn resolve_path(v: Value, ty: &ParamType, base_dir: &Path) -> Value {
     match (ty, v) {
         (ParamType::Path, Value::Str(s)) => Value::Str(base_dir.join(s).to_string_lossy().into_owned()),
@@ -452,8 +442,11 @@ impl<'a> Resolver<'a> {
                         continue;
                     }
                     match &spec.default {
+                        // A kind's default is used as it is: paths are resolved against a graph's
+                        // folder only when a graph writes them, so an empty default path stays
+                        // "none given" (`plugin`'s, when the plugin is named instead).
                         Some(v) => {
-                            values.insert(spec.name.clone(), resolve_schema_default(v, &spec.ty, self.base_dir));
+                            values.insert(spec.name.clone(), v.clone());
                         }
                         None => self.diags.push(
                             Diagnostic::error("E0004", format!("node `{}` is missing the required parameter `{}`", d.id.value, spec.name))
@@ -720,15 +713,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn paths_resolve_against_the_graph_folder_except_an_empty_kind_default() {
+    fn paths_written_in_a_graph_resolve_against_its_folder() {
         let base = Path::new("/g");
         let p = |s: &str| resolve_path(Value::Str(s.into()), &ParamType::Path, base);
         assert_eq!(p("data/x"), Value::Str("/g/data/x".into()));
         assert_eq!(p("/abs"), Value::Str("/abs".into()));
         assert_eq!(p(""), Value::Str("/g/".into()), "written in a graph, an empty path is the graph's folder");
-        // A kind's empty default is "none given", not the graph's folder.
-        let d = |s: &str| resolve_schema_default(&Value::Str(s.into()), &ParamType::Path, base);
-        assert_eq!(d(""), Value::Str(String::new()));
-        assert_eq!(d("x"), Value::Str("/g/x".into()));
     }
 }

@@ -395,6 +395,28 @@ pub struct PropertyField {
 }
 
 impl PropertyField {
+    /// One material everywhere, each point holding `values[i]` (tests build fields this way).
+    #[cfg(test)]
+    pub(crate) fn single_material(property: &str, unit: &str, material: &str, positions: Vec<[f32; 3]>, values: Vec<f32>) -> Self {
+        let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(f64::from(*v)), b.max(f64::from(*v))));
+        Self {
+            property: property.into(),
+            unit: unit.into(),
+            materials: vec![crate::materials::Entry { name: material.into(), low: lo, high: hi }],
+            probabilities: vec![1.0; positions.len()],
+            positions,
+            space: Space::World,
+            low: values.clone(),
+            high: values,
+            method: "test".into(),
+        }
+    }
+
+    /// Each point's value: the centre of its range.
+    pub fn centres(&self) -> Vec<f32> {
+        self.low.iter().zip(&self.high).map(|(a, b)| 0.5 * (a + b)).collect()
+    }
+
     pub fn probs(&self, i: usize) -> &[f32] {
         let k = self.materials.len();
         &self.probabilities[i * k..(i + 1) * k]

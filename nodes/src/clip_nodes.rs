@@ -20,7 +20,7 @@ use crate::clip::models::{self, ModelFiles};
 use crate::clip::preprocess::preprocess;
 use crate::clip::runtime::{ClipModel, ExecutionProvider, HELP_LIBRARY, RuntimeError};
 use crate::clip::tokenizer::Tokenizer;
-use crate::materials::{MaterialDict, canonical_view};
+use crate::materials::MaterialDict;
 use crate::scene::Scene;
 
 pub const CLIP_MODEL: ArtifactType = ArtifactType::known("clip_model");
@@ -334,8 +334,7 @@ impl NodeKind for FuseClip {
             positions: Some((keep.iter().map(|&i| points[i]).collect(), Space::World)),
             names: None,
         };
-        let areas: Vec<u64> = scene.header.views.iter().map(|v| v.mask_area).collect();
-        let view = canonical_view(&areas).ok_or_else(|| NodeError::failed("the scene has no views"))?;
+        let view = scene.header.canonical_view().ok_or_else(|| NodeError::failed("the scene has no views"))?;
         let whole = image::DynamicImage::ImageRgba8(scene.image(view)?).to_rgb8();
         let global = Features {
             model: manifest.feature_model(),

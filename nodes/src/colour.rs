@@ -1,6 +1,13 @@
 //! Colours for pictures of point features and fields: PCA of features to RGB, a perceptual
 //! colour map for scalar values, and a palette for material indices.
 
+/// Values coloured by viridis over their own range, and that range (`lo`, `hi`).
+pub fn by_value(values: &[f32]) -> (Vec<[u8; 3]>, f32, f32) {
+    let (lo, hi) = values.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let colours = values.iter().map(|&v| viridis(if hi > lo { ((v - lo) / (hi - lo)) as f64 } else { 0.5 })).collect();
+    (colours, lo, hi)
+}
+
 /// The top three principal components of `n` rows of `dim`, each scaled to [0, 255] by its
 /// 1st..99th percentile range: the usual way to look at a feature field.
 pub fn pca_colours(vectors: &[f32], dim: usize) -> Vec<[u8; 3]> {

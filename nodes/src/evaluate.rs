@@ -399,7 +399,7 @@ impl NodeKind for EvaluatePoints {
             ctx.note(format!("{why}: nothing evaluated"));
             out.absent = Some(why);
         } else {
-            let predicted: Vec<f64> = field.low.iter().zip(&field.high).map(|(l, h)| 0.5 * (f64::from(*l) + f64::from(*h))).collect();
+            let predicted: Vec<f64> = field.centres().into_iter().map(f64::from).collect();
             let (count, unmatched, pra, mae) = point_metrics(&truth, &field.positions, &predicted, ctx.f64_param("max_distance")?);
             if count == 0 {
                 return Err(NodeError::failed_with_help(
@@ -481,21 +481,9 @@ mod tests {
             .collect();
         assert!(truth.len() > 50);
         let field = |f: &dyn Fn(f64) -> f64| {
-            let n = truth.len();
             let values: Vec<f32> = truth.iter().rev().map(|(_, v)| f(*v) as f32).collect();
-            crate::artifacts::PropertyField {
-                property: "friction".into(),
-                unit: String::new(),
-                materials: vec![crate::materials::Entry { name: "any".into(), low: 0.0, high: 1.0 }],
-                positions: truth.iter().rev().map(|(p, _)| [p[0] as f32, p[1] as f32, p[2] as f32]).collect(),
-                space: crate::artifacts::Space::World,
-                probabilities: vec![1.0; n],
-                low: values.clone(),
-                high: values,
-                method: "test".into(),
-            }
-            .to_bytes()
-            .expect("bytes")
+            let positions = truth.iter().rev().map(|(p, _)| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
+            crate::artifacts::PropertyField::single_material("friction", "", "any", positions, values).to_bytes().expect("bytes")
         };
         let scene_art = artifact(ArtifactType::SCENE, scene.to_bytes().expect("bytes"));
         let score = |f: &dyn Fn(f64) -> f64, scene: &Artifact| -> super::PointMetrics {

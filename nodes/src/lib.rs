@@ -16,6 +16,14 @@ pub mod nerf;
 mod nerf_nodes;
 pub mod physics;
 pub mod plugin_nodes;
+
+/// Writes a file that readers never see half-written: a temporary beside it, then a rename.
+pub(crate) fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<(), n2p_engine::NodeError> {
+    let tmp = path.with_extension("n2p-tmp");
+    std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| n2p_engine::NodeError::failed(format!("writing {}: {e}", path.display())))
+}
 pub mod ply;
 mod propose;
 pub mod regress;

@@ -14,6 +14,7 @@ use crate::artifacts::{PropertyField, ScalarRange, Space};
 use crate::materials::MaterialDict;
 use crate::ply::{Column, PlyCloud};
 use crate::scene::Scene;
+use crate::write_atomic;
 
 /// Mass properties in world coordinates (SI units).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -282,13 +283,6 @@ impl Default for PhysicsExport {
     }
 }
 
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), NodeError> {
-    let tmp = path.with_extension("n2p-tmp");
-    std::fs::write(&tmp, bytes)
-        .and_then(|()| std::fs::rename(&tmp, path))
-        .map_err(|e| NodeError::failed(format!("writing {}: {e}", path.display())))
-}
-
 impl NodeKind for PhysicsExport {
     fn schema(&self) -> &NodeSchema {
         &self.schema
@@ -317,7 +311,7 @@ impl NodeKind for PhysicsExport {
         std::fs::create_dir_all(dir).map_err(|e| NodeError::failed(format!("creating {}: {e}", dir.display())))?;
         let name: String = scene.header.name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }).collect();
         let points_file = format!("{name}.ply");
-        let mean: Vec<f32> = field.low.iter().zip(&field.high).map(|(a, b)| 0.5 * (a + b)).collect();
+        let mean = field.centres();
         let ply = PlyCloud { positions: field.positions.clone(), columns: vec![("density".into(), Column::F32(mean))] }
             .to_binary()
             .map_err(|e| NodeError::failed(e.to_string()))?;
@@ -334,7 +328,6 @@ impl NodeKind for PhysicsExport {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::materials::Entry;
 
     /// A solid uniform box, as d-cubes on a grid: the analytic inertia M (b^2 + c^2) / 12.
     #[test]
@@ -353,17 +346,7 @@ mod tests {
             }
         }
         let n = pts.len();
-        let field = PropertyField {
-            property: "density".into(),
-            unit: "kg/m^3".into(),
-            materials: vec![Entry { name: "oak".into(), low: 700.0, high: 700.0 }],
-            positions: pts,
-            space: Space::World,
-            probabilities: vec![1.0; n],
-            low: vec![700.0; n],
-            high: vec![700.0; n],
-            method: "test".into(),
-        };
+        let field = PropertyField::single_material("density", "kg/m^3", "oak", pts, vec![700.0; n]);
         let m = a * b * c * 700.0;
         // Thickness d: each point is a d-cube.
         let i = inertial(&field, &[(d, d)], d, m).expect("inertial");

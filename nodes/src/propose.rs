@@ -10,8 +10,8 @@ use crate::materials::property::{self, PropertyDef};
 use crate::materials::provider::{
     Content, Message, Offline, OpenAi, OpenAiConfig, Provider, ProviderError, Request, proposal_messages, thickness_messages,
 };
-use crate::materials::{Caption, MaterialDict, canonical_view};
-use crate::plugin_nodes::{PLUGIN, PluginProvider};
+use crate::materials::{Caption, MaterialDict};
+use crate::plugin_nodes::{LoadedPlugin, PLUGIN, PluginProvider};
 use crate::scene::Scene;
 use n2p_plugin_host::{Parsed, Plugin, PluginKind};
 
@@ -57,13 +57,7 @@ fn with_provider_params(schema: NodeSchema, default_model: &str) -> NodeSchema {
 fn provider(ctx: &NodeContext<'_>) -> Result<Box<dyn Provider>, NodeError> {
     Ok(match ctx.str_param("provider")? {
         "plugin" => {
-            let a = ctx.inputs_of("provider_plugin").first().ok_or_else(|| {
-                NodeError::failed_with_help(
-                    "provider=plugin but no `provider_plugin` is wired",
-                    "wire a `plugin` node's output to `provider_plugin`",
-                )
-            })?;
-            let loaded = crate::plugin_nodes::from_artifact(a, PluginKind::Provider)?;
+            let loaded = required_plugin(ctx, "provider_plugin", PluginKind::Provider, "provider=plugin")?;
             Box::new(PluginProvider::new(
                 loaded,
                 ctx.str_param("base_url")?.to_string(),
@@ -80,6 +74,14 @@ fn provider(ctx: &NodeContext<'_>) -> Result<Box<dyn Provider>, NodeError> {
         })),
         _ => Box::new(Offline),
     })
+}
+
+/// The plugin wired to `port`, which `why` (a parameter setting) needs.
+fn required_plugin(ctx: &NodeContext<'_>, port: &str, kind: PluginKind, why: &str) -> Result<LoadedPlugin, NodeError> {
+    let a = ctx.inputs_of(port).first().ok_or_else(|| {
+        NodeError::failed_with_help(format!("{why} but no `{port}` is wired"), format!("wire a `plugin` node's output to `{port}`"))
+    })?;
+    crate::plugin_nodes::from_artifact(a, kind)
 }
 
 /// Runs the wired prompt plugin, if any, over the messages `kind` is about to send.
@@ -131,8 +133,7 @@ impl NodeKind for CaptionKind {
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
-        let areas: Vec<u64> = scene.header.views.iter().map(|v| v.mask_area).collect();
-        let view = canonical_view(&areas);
+        let view = scene.header.canonical_view();
         let view_name = view.map(|i| scene.header.views[i].name.clone());
         if ctx.str_param("source")? != "vlm" && !ctx.inputs_of("prompt_plugin").is_empty() {
             ctx.note("the prompt plugin is not used: only a vision-language caption (source `vlm`) sends a prompt");
@@ -319,13 +320,7 @@ impl NodeKind for ProposeMaterials {
         let fixed = ctx.inputs_of("materials").first().map(MaterialDict::from_artifact).transpose()?.map(|d| d.names());
         let prompt = ctx.str_param("prompt")?;
         let (prop, messages, plugin) = if name == "plugin" {
-            let a = ctx.inputs_of("plugin").first().ok_or_else(|| {
-                NodeError::failed_with_help(
-                    "property=plugin but no `plugin` is wired",
-                    "wire a `plugin` node's output to this node's `plugin` input",
-                )
-            })?;
-            let loaded = crate::plugin_nodes::from_artifact(a, PluginKind::Property)?;
+            let loaded = required_plugin(ctx, "plugin", PluginKind::Property, "property=plugin")?;
             let k = fixed.as_ref().map_or(k, Vec::len);
             let prop = crate::plugin_nodes::property_def(&loaded.plugin, k)?;
             let system = if prompt.is_empty() { prop.system_prompt() } else { prompt.replace("{k}", &prop.k.to_string()) };

@@ -428,17 +428,7 @@ mod tests {
         let (_scene, scene_art, depths, d) = box_inputs();
         let pts = box_surface(d);
         let n = pts.len();
-        let field = PropertyField {
-            property: "density".into(),
-            unit: "kg/m^3".into(),
-            materials: vec![Entry { name: "polypropylene".into(), low: 905.0, high: 905.0 }],
-            positions: pts,
-            space: Space::World,
-            probabilities: vec![1.0; n],
-            low: vec![905.0; n],
-            high: vec![905.0; n],
-            method: "test".into(),
-        };
+        let field = PropertyField::single_material("density", "kg/m^3", "polypropylene", pts, vec![905.0; n]);
         let fb = field.to_bytes().expect("bytes");
         let t = dict("thickness", &[("polypropylene", thickness_cm / 100.0, thickness_cm / 100.0)]);
         let tb = t.to_bytes().expect("bytes");

@@ -16,7 +16,7 @@ use n2p_engine::{ArtifactType, Determinism, NodeError, NodeKind, NodeSchema, Par
 
 use crate::artifacts::{Features, PropertyField, ScalarRange, Space};
 use crate::colour::{palette, pca_colours, viridis};
-use crate::materials::{Caption, MaterialDict, canonical_view};
+use crate::materials::{Caption, MaterialDict};
 use crate::scene::{Camera, Scene};
 
 /// Splats points into a camera's image with a z-buffer: a `radius`-pixel disc per point on white.
@@ -132,8 +132,7 @@ impl NodeKind for Report {
         let n_views = (ctx.i64_param("views")? as usize).min(scene.len());
         let cams = scene.cameras();
         let poses: Vec<usize> = (0..n_views).map(|i| i * scene.len() / n_views.max(1)).collect();
-        let areas: Vec<u64> = scene.header.views.iter().map(|v| v.mask_area).collect();
-        let canonical = canonical_view(&areas);
+        let canonical = scene.header.canonical_view();
         let b64 = |bytes: &[u8]| base64::engine::general_purpose::STANDARD.encode(bytes);
         let mut files = Vec::new();
         let mut save = |name: String, img: &RgbImage| -> Result<String, NodeError> {
@@ -263,9 +262,7 @@ impl NodeKind for Report {
             ctx.check_cancelled()?;
             let f = PropertyField::from_artifact(a)?;
             let pts = world(&scene, &f.positions, f.space);
-            let mean: Vec<f32> = f.low.iter().zip(&f.high).map(|(a, b)| 0.5 * (a + b)).collect();
-            let (lo, hi) = mean.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-            let by_value: Vec<[u8; 3]> = mean.iter().map(|&v| viridis(if hi > lo { ((v - lo) / (hi - lo)) as f64 } else { 0.5 })).collect();
+            let (by_value, lo, hi) = crate::colour::by_value(&f.centres());
             let by_material: Vec<[u8; 3]> = crate::regress::material_index(&f).into_iter().map(palette).collect();
             let _ = write!(h, "<h2>{} <small>({} points; {})</small></h2>", esc(&f.property), pts.len(), esc(&f.method));
             h.push_str(&colour_bar(lo, hi, &f.unit));
@@ -300,10 +297,7 @@ impl NodeKind for Report {
             files.len()
         );
         let path = dir.join("report.html");
-        let tmp = dir.join(".report.html.tmp");
-        std::fs::write(&tmp, h.as_bytes())
-            .and_then(|()| std::fs::rename(&tmp, &path))
-            .map_err(|e| NodeError::failed(format!("writing {}: {e}", path.display())))?;
+        crate::write_atomic(&path, h.as_bytes())?;
         ctx.note(format!("wrote {} and {} PNG renders", path.display(), files.len()));
         Ok(Outputs::from([("html".to_string(), h.into_bytes())]))
     }
@@ -507,7 +501,7 @@ impl NodeKind for Summary {
         std::fs::create_dir_all(dir).map_err(|e| NodeError::failed(format!("creating {}: {e}", dir.display())))?;
         let h = summary_html(&m, ctx.str_param("links")?);
         let path = dir.join("summary.html");
-        std::fs::write(&path, h.as_bytes()).map_err(|e| NodeError::failed(format!("writing {}: {e}", path.display())))?;
+        crate::write_atomic(&path, h.as_bytes())?;
         ctx.note(format!("wrote {}", path.display()));
         Ok(Outputs::from([("html".to_string(), h.into_bytes())]))
     }

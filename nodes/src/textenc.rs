@@ -10,7 +10,7 @@ use ort::session::Session;
 use ort::value::TensorRef;
 use unicode_normalization::UnicodeNormalization;
 
-use crate::clip::runtime::{RuntimeError, environment, normalize_rows};
+use crate::clip::runtime::{RuntimeError, normalize_rows};
 
 pub const CLS: i64 = 101;
 pub const SEP: i64 = 102;
@@ -145,9 +145,7 @@ pub struct TextEncoder {
 
 impl TextEncoder {
     pub fn load(name: &str, model: &Path, vocab: &Path) -> Result<Self, RuntimeError> {
-        let env = environment()?;
-        let fail = |e: ort::Error| RuntimeError::Model { path: model.to_path_buf(), message: e.to_string() };
-        let session = Session::builder(env).map_err(fail)?.commit_from_file(model).map_err(fail)?;
+        let session = crate::clip::runtime::session(model, crate::clip::runtime::ExecutionProvider::Cpu, 0)?;
         let tokenizer = WordPiece::from_file(vocab).map_err(|m| RuntimeError::Model { path: vocab.to_path_buf(), message: m })?;
         Ok(Self { name: name.into(), session: Mutex::new(session), tokenizer })
     }

@@ -76,7 +76,8 @@ pub fn environment() -> Result<&'static Environment, RuntimeError> {
     env.as_ref().map_err(|m| RuntimeError::Library(m.clone()))
 }
 
-fn session(path: &Path, provider: ExecutionProvider, threads: usize) -> Result<Session, RuntimeError> {
+/// An ONNX Runtime session of `path` (`threads` 0: ONNX Runtime's choice).
+pub(crate) fn session(path: &Path, provider: ExecutionProvider, threads: usize) -> Result<Session, RuntimeError> {
     let env = environment()?;
     let fail = |e: ort::Error| RuntimeError::Model { path: path.to_path_buf(), message: e.to_string() };
     let mut b = Session::builder(env).map_err(fail)?;

@@ -31,14 +31,19 @@ impl Dataset {
         self.root.join("scenes").join(scene)
     }
 
-    /// The scene's true mass: its ASIN is the name up to the first `_`.
+    /// The scene's true mass, by its [`asin`].
     pub fn mass(&self, scene: &str) -> Option<f64> {
-        self.weights.get(scene.split('_').next().unwrap_or(scene)).copied()
+        self.weights.get(asin(scene)).copied()
     }
 
     pub fn split(&self, name: &str) -> Option<&[String]> {
         self.splits.get(name).map(Vec::as_slice)
     }
+}
+
+/// A scene's ASIN: its name (`<ASIN>_<marketplace>`) up to the first `_`.
+pub fn asin(scene: &str) -> &str {
+    scene.split('_').next().unwrap_or(scene)
 }
 
 pub fn read_weights(path: &Path) -> Result<BTreeMap<String, f64>, SceneError> {

@@ -92,6 +92,14 @@ pub struct Scene {
     pub depths: Vec<Option<Vec<u8>>>,
 }
 
+impl SceneHeader {
+    /// The canonical view (75th percentile of mask area), `None` without views.
+    pub fn canonical_view(&self) -> Option<usize> {
+        let areas: Vec<u64> = self.views.iter().map(|v| v.mask_area).collect();
+        crate::materials::canonical_view(&areas)
+    }
+}
+
 impl Scene {
     pub const FORMAT: u32 = 1;
 

@@ -298,14 +298,11 @@ fn ground_truth(dir: &Path, name: &str, opts: &LoadOptions) -> Result<(Option<Gr
             found.as_ref()
         }
     };
-    if let Some(w) = weights {
-        let asin = name.split('_').next().unwrap_or(name);
-        if let Some(m) = w.get(asin) {
-            return Ok((
-                Some(GroundTruth { mass_kg: Some(*m), source: "filtered_product_weights.json".into(), points: Vec::new() }),
-                description,
-            ));
-        }
+    if let Some(m) = weights.and_then(|w| w.get(super::dataset::asin(name))) {
+        return Ok((
+            Some(GroundTruth { mass_kg: Some(*m), source: "filtered_product_weights.json".into(), points: Vec::new() }),
+            description,
+        ));
     }
     Ok((None, description))
 }

@@ -520,7 +520,7 @@ pub fn write_dataset(
         let meta = dir.join("metadata.json");
         let text = serde_json::to_vec_pretty(&serde_json::json!({ "name": truth.description })).map_err(|e| werr(&meta, e.to_string()))?;
         std::fs::write(&meta, text).map_err(|e| werr(&meta, e.to_string()))?;
-        weights.insert(scene.split('_').next().unwrap_or(&scene).to_string(), truth.mass_kg);
+        weights.insert(crate::scene::dataset::asin(&scene).to_string(), truth.mass_kg);
         written.push(DatasetScene { scene, truth });
     }
     let mut splits: BTreeMap<&str, Vec<&str>> = ["train", "val", "test"].into_iter().map(|s| (s, Vec::new())).collect();

@@ -2,15 +2,9 @@
 //! Runtime (the random-weight test model), the offline fallback, incremental re-runs, and the
 //! errors a machine without ONNX Runtime or models gets.
 
-use std::path::PathBuf;
-
 use n2p_tests::harness::{Dir, Ran};
 
-use crate::dir;
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+use crate::{dir, output_json, repo};
 
 fn var(name: &str) -> String {
     std::env::var(name).unwrap_or_else(|_| panic!("{name} is not set: run the tests through scripts/test.sh (it sources scripts/setup.sh)"))
@@ -65,25 +59,19 @@ fn rgbd_mass_with(d: &Dir, extra: &[&str], with_runtime: bool) -> n2p_tests::har
     c
 }
 
-fn artifact(d: &Dir, r: &Ran, output: &str) -> serde_json::Value {
-    let digest = r.summary()["outputs"][output][0].as_str().unwrap_or_else(|| panic!("no output {output}{}", r.dump())).to_string();
-    let text = d.cmd(&["cache", "cat", &digest]).ok().stdout;
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{output} is not JSON ({e}): {text}"))
-}
-
 #[test]
 fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     let d = dir("rgbd-mass");
     setup(&d, "rgbd-mass.ron");
     let first = rgbd_mass(&d, &[], true).ok();
-    let mass = artifact(&d, &first, "mass");
+    let mass = output_json(&d, &first, "mass");
     let (lo, hi) = (mass["low"].as_f64().expect("low"), mass["high"].as_f64().expect("high"));
     assert!(lo > 0.0 && hi >= lo && hi < 100.0, "mass range [{lo}, {hi}]{}", first.dump());
     assert!(mass["method"].as_str().is_some_and(|m| m.starts_with("clip kernel regression")), "{mass}");
-    let metrics = artifact(&d, &first, "metrics");
+    let metrics = output_json(&d, &first, "metrics");
     assert_eq!(metrics["count"], 1);
     // The physics export: the same mass in URDF, MJCF and USD, beside the points.
-    let inertial = artifact(&d, &first, "inertial");
+    let inertial = output_json(&d, &first, "inertial");
     assert!((inertial["mass"].as_f64().expect("mass") - (lo + hi) / 2.0).abs() < 1e-9 * hi, "{inertial}");
     for f in ["mug.urdf", "mug.xml", "mug.usda", "mug.ply"] {
         let len = std::fs::metadata(d.root.join("out/sample").join(f)).map(|m| m.len()).unwrap_or(0);
@@ -128,7 +116,7 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     for n in ["fuse", "names", "source", "dense", "density", "thickness"] {
         assert!(!started.contains(&n.to_string()), "{n} re-ran: {started:?}");
     }
-    let mass = artifact(&d, &ablation, "mass");
+    let mass = output_json(&d, &ablation, "mass");
     assert!(mass["method"].as_str().is_some_and(|m| m.starts_with("clip retrieval")), "{mass}");
 
     // `n2p report` adds the latest run's provenance to the report page.
@@ -231,22 +219,30 @@ fn with_clip(c: n2p_tests::harness::TestCommand) -> n2p_tests::harness::TestComm
     c.env("N2P_CLIP_VOCAB", var("N2P_CLIP_VOCAB")).env("ORT_DYLIB_PATH", var("ORT_DYLIB_PATH"))
 }
 
+/// `graph run GRAPH --set INPUT` with the random test CLIP and the small NeRF, then `extra`.
+fn small_cmd(d: &Dir, graph: &str, input: &str, extra: &[&str]) -> n2p_tests::harness::TestCommand {
+    let model = format!("clip_model={}", var("N2P_TEST_CLIP"));
+    let mut args = vec!["graph", "run", graph, "--set", input, "--set", &model];
+    args.extend(SMALL_NERF);
+    args.extend(extra);
+    with_clip(d.cmd(&args))
+}
+
+/// [`small_cmd`] with `--json`, run to success.
+fn small_run(d: &Dir, graph: &str, input: &str, extra: &[&str]) -> Ran {
+    small_cmd(d, graph, input, &[&["--json"], extra].concat()).ok()
+}
+
 #[test]
 fn the_mass_pipeline_runs_end_to_end_with_provenance_and_a_cached_second_run() {
     let d = dir("mass-e2e");
     setup(&d, "mass.ron");
-    let model = format!("clip_model={}", var("N2P_TEST_CLIP"));
-    let run = |extra: &[&str]| {
-        let mut args = vec!["graph", "run", "graphs/mass.ron", "--json", "--set", "scene=../data/mug", "--set", &model];
-        args.extend(SMALL_NERF);
-        args.extend(extra);
-        with_clip(d.cmd(&args)).ok()
-    };
+    let run = |extra: &[&str]| small_run(&d, "graphs/mass.ron", "scene=../data/mug", extra);
     let first = run(&[]);
-    let mass = artifact(&d, &first, "mass");
+    let mass = output_json(&d, &first, "mass");
     let (lo, hi) = (mass["low"].as_f64().expect("low"), mass["high"].as_f64().expect("high"));
     assert!(lo.is_finite() && hi.is_finite() && 0.0 < lo && lo <= hi, "mass range [{lo}, {hi}]{}", first.dump());
-    let metrics = artifact(&d, &first, "metrics");
+    let metrics = output_json(&d, &first, "metrics");
     let predicted = metrics["objects"][0]["predicted"].as_f64().expect("predicted");
     assert!(
         lo.max(0.01) <= predicted + 1e-12 && predicted <= hi.max(0.01) + 1e-12,
@@ -280,15 +276,9 @@ fn abo500_runs_over_a_synthetic_dataset_with_a_report_per_scene() {
     args.extend(["--out", "data/synth", "--views", "8", "--size", "64"]);
     d.cmd(&args).ok().assert_stdout_has("MUG_SYN").assert_stdout_has("PLASTICBOX_SYN");
     d.create("graphs/abo500.ron", &std::fs::read_to_string(repo().join("graphs/abo500.ron")).expect("graph"));
-    let model = format!("clip_model={}", var("N2P_TEST_CLIP"));
-    let run = |extra: &[&str]| {
-        let mut args = vec!["graph", "run", "graphs/abo500.ron", "--json", "--set", "dataset=../data/synth", "--set", &model];
-        args.extend(SMALL_NERF);
-        args.extend(extra);
-        with_clip(d.cmd(&args)).ok()
-    };
+    let run = |extra: &[&str]| small_run(&d, "graphs/abo500.ron", "dataset=../data/synth", extra);
     let first = run(&[]);
-    let metrics = artifact(&d, &first, "metrics");
+    let metrics = output_json(&d, &first, "metrics");
     assert_eq!(metrics["count"], 2, "{metrics}");
     for o in metrics["objects"].as_array().expect("objects") {
         assert!(o["predicted"].as_f64().is_some_and(f64::is_finite) && o["alde"].as_f64().is_some_and(f64::is_finite), "{o}");
@@ -316,14 +306,11 @@ fn abo500_runs_over_a_synthetic_dataset_with_a_report_per_scene() {
     // A scene without a weight is listed, not evaluated; the others still are.
     d.create("data/synth/filtered_product_weights.json", r#"{"MUG": 0.4173479689633737}"#);
     let partial = run(&[]);
-    let metrics = artifact(&d, &partial, "metrics");
+    let metrics = output_json(&d, &partial, "metrics");
     assert_eq!(metrics["count"], 1, "{metrics}");
     assert_eq!(metrics["skipped"][0]["object"], "PLASTICBOX_SYN", "{metrics}");
     assert!(d.read("out/abo500/summary.html").contains("Not evaluated"));
-    let text = with_clip(
-        d.cmd(&[&["graph", "run", "graphs/abo500.ron", "--set", "dataset=../data/synth", "--set", &model][..], &SMALL_NERF[..]].concat()),
-    )
-    .ok();
+    let text = small_cmd(&d, "graphs/abo500.ron", "dataset=../data/synth", &[]).ok();
     text.assert_stdout_has("over 1 object (1 object without ground truth skipped)");
 }
 
@@ -352,7 +339,7 @@ fn per_point_properties_are_scored_by_pra_against_synthetic_truth() {
     d.create("g.ron", &graph("data/table"));
     let model = format!("model={}", var("N2P_TEST_CLIP"));
     let r = with_clip(d.cmd(&["graph", "run", "g.ron", "--json", "--set", &model])).ok();
-    let m = artifact(&d, &r, "pra");
+    let m = output_json(&d, &r, "pra");
     assert_eq!(m["property"], "friction", "{m}");
     let (count, unmatched) = (m["count"].as_u64().expect("count"), m["unmatched"].as_u64().expect("unmatched"));
     assert!(count > 100 && count > 4 * unmatched, "most true points lie on the sampled surface: {m}");

@@ -5,16 +5,12 @@ use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpListener;
 use std::path::PathBuf;
 
-use n2p_tests::harness::{Dir, Ran};
+use n2p_tests::harness::Dir;
 
-use crate::dir;
+use crate::{dir, output_json, repo};
 
 fn plugins() -> PathBuf {
     PathBuf::from(std::env::var_os("N2P_TEST_PLUGINS").expect("N2P_TEST_PLUGINS: run the tests through scripts/test.sh"))
-}
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
 fn scene(d: &Dir) {
@@ -38,11 +34,6 @@ const PROPERTY: &str = r#"Graph(
     outputs: { "youngs": "youngs.materials", "density": "density.materials" },
 )"#;
 
-fn output(d: &Dir, r: &Ran, name: &str) -> serde_json::Value {
-    let digest = r.summary()["outputs"][name][0].as_str().unwrap_or_else(|| panic!("no output {name}{}", r.dump())).to_string();
-    serde_json::from_str(&d.cmd(&["cache", "cat", &digest]).ok().stdout).expect("json")
-}
-
 #[test]
 fn a_plugin_property_runs_in_a_graph_and_reruns_only_when_the_plugin_changes() {
     let d = dir("plugin-property");
@@ -50,8 +41,8 @@ fn a_plugin_property_runs_in_a_graph_and_reruns_only_when_the_plugin_changes() {
     copy_plugin(&d, "youngs-modulus", "property.wasm");
     d.create("g.ron", PROPERTY);
     let first = d.cmd(&["graph", "run", "g.ron", "--json"]).env("N2P_PLUGIN_CACHE", "compiled").ok();
-    let ym = output(&d, &first, "youngs");
-    let density = output(&d, &first, "density");
+    let ym = output_json(&d, &first, "youngs");
+    let density = output_json(&d, &first, "density");
     assert_eq!(ym["property"], "youngs_modulus");
     assert_eq!(ym["unit"], "GPa");
     let names = |v: &serde_json::Value| {
@@ -72,7 +63,7 @@ fn a_plugin_property_runs_in_a_graph_and_reruns_only_when_the_plugin_changes() {
     let mut started = changed.nodes_with("node_started");
     started.sort();
     assert_eq!(started, ["load", "ym", "youngs"], "{}", changed.dump());
-    assert_eq!(output(&d, &changed, "youngs")["unit"], "W/mK");
+    assert_eq!(output_json(&d, &changed, "youngs")["unit"], "W/mK");
 }
 
 #[test]
@@ -146,7 +137,7 @@ fn a_provider_plugin_answers_through_the_host_with_an_injected_secret() {
         ),
     );
     let r = d.cmd(&["graph", "run", "g.ron", "--json"]).env("ANTHROPIC_API_KEY", "sk-plugin-test").env("N2P_PLUGIN_CACHE", "compiled").ok();
-    let dict = output(&d, &r, "density");
+    let dict = output_json(&d, &r, "density");
     assert_eq!(dict["provider"], "plugin:anthropic@0.1.0");
     assert_eq!(dict["entries"][0]["name"], "ceramic");
     assert_eq!(dict["entries"].as_array().map(Vec::len), Some(5));
@@ -235,13 +226,13 @@ fn an_installed_plugin_is_found_by_name() {
     d.cmd(&["plugin", "install", "g.ron"]).expect_code(1);
     d.cmd(&["plugin", "list"]).ok().assert_stdout_has("youngs_modulus.wasm: youngs_modulus 0.1.0");
     let ok = run(&[]).ok();
-    assert_eq!(output(&d, &ok, "youngs")["unit"], "GPa");
+    assert_eq!(output_json(&d, &ok, "youngs")["unit"], "GPa");
 
     // $N2P_PLUGIN_PATH is searched first (any spelling of - and _).
     std::fs::create_dir_all(d.root.join("mine")).expect("dir");
     copy_plugin(&d, "thermal-conductivity", "mine/youngs-modulus.wasm");
     let mine = run(&[("N2P_PLUGIN_PATH", "mine")]).ok();
-    assert_eq!(output(&d, &mine, "youngs")["unit"], "W/mK");
+    assert_eq!(output_json(&d, &mine, "youngs")["unit"], "W/mK");
 
     // Both a path and a name is an error that says so.
     d.create("both.ron", &PROPERTY.replace(r#""path": "property.wasm""#, r#""path": "ym.wasm", "name": "youngs_modulus""#));

@@ -1,7 +1,7 @@
 //! Running graphs: caching, re-runs after edits, early cutoff, --refresh, explain, foreach,
 //! failures, exit codes, determinism classes and resource classes.
 
-use crate::dir;
+use crate::{dir, output_digest};
 
 const CHAIN: &str = r#"Graph(
     name: "chain",
@@ -18,10 +18,6 @@ const CHAIN: &str = r#"Graph(
     ],
     outputs: { "joined": "d.text" },
 )"#;
-
-fn output_digest(r: &n2p_tests::harness::Ran, name: &str) -> String {
-    r.summary()["outputs"][name][0].as_str().unwrap_or_else(|| panic!("no output {name}{}", r.dump())).to_string()
-}
 
 #[test]
 fn second_run_does_nothing_and_says_so() {

@@ -4,14 +4,10 @@ use std::path::PathBuf;
 
 use n2p_tests::harness::Dir;
 
-use crate::dir;
+use crate::{dir, repo};
 
 fn shipped() -> PathBuf {
     Dir::shipped_binary(env!("CARGO_BIN_EXE_n2p-test"))
-}
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
 #[test]
