@@ -4,7 +4,7 @@
 224x224 (offsets int(round((size - 224) / 2))), scale to [0, 1], normalise by CLIP's mean/std.
 The test image is a formula both sides compute. Needs `pip install pillow`.
 
-    python3 scripts/clip_preprocess_reference.py > nodes/tests/fixtures/clip_pixels.json
+    python3 scripts/clip_preprocess_reference.py > nodes/clip/tests/fixtures/clip_pixels.json
 """
 import json
 

@@ -4,7 +4,7 @@ algorithm (ftfy + HTML unescaping + whitespace collapsing + lower case, the byte
 bpe_simple_vocab_16e6.txt.gz, start/end tokens, truncation to 77 with the end token last, zero
 padding). Needs `pip install ftfy regex`.
 
-    python3 scripts/clip_reference.py VOCAB.txt.gz > nodes/tests/fixtures/clip_tokens.json
+    python3 scripts/clip_reference.py VOCAB.txt.gz > nodes/clip/tests/fixtures/clip_tokens.json
 """
 import gzip
 import html

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The reference code's CLIP fusion loop, for n2p's benchmark (nodes/benches/clip.rs runs it on the
+"""The reference code's CLIP fusion loop, for n2p's benchmark (nodes/kinds/benches/clip.rs runs it on the
 same scene, model and visibility): per view, the points in fixed-size chunks, every slot of a
 chunk encoded, visible or not (out-of-image patches are zero-padded), then masked, averaged and
 normalised. PIL for cropping and bicubic resizing, onnxruntime for the image tower.

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """The paper's metrics computed with NumPy on fixed numbers, for n2p's evaluate tests:
-writes nodes/tests/fixtures/metrics_reference.json.
+writes nodes/kinds/tests/fixtures/metrics_reference.json.
 
-    python3 scripts/metrics_reference.py > nodes/tests/fixtures/metrics_reference.json
+    python3 scripts/metrics_reference.py > nodes/kinds/tests/fixtures/metrics_reference.json
 """
 import itertools
 import json

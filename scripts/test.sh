@@ -6,6 +6,9 @@ cd "$(dirname "$0")/.."
 # setup.sh exports what the tests need (N2P_CLIP_VOCAB), so it is sourced.
 source scripts/setup.sh
 export CARGO_INCREMENTAL=0
+# Layout rules first (seconds): no module import cycles, no oversized files.
+python3 scripts/check-layout.py --self-test
+python3 scripts/check-layout.py
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 cargo build --workspace --locked
 cargo test --workspace --locked

@@ -1,7 +1,7 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    match n2p_nodes::builtin_registry() {
+    match n2p_kinds::builtin_registry() {
         Ok(registry) => n2p::main_with(registry),
         Err(e) => {
             eprintln!("error: the built-in node kinds are inconsistent: {e}");

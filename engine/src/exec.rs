@@ -14,8 +14,10 @@ use tracing::{info_span, warn};
 use crate::Digest;
 use crate::events::{Event, EventSink, Failure, Summary};
 use crate::graph::ResolvedGraph;
-use crate::key::{Change, KeyComponents};
-use crate::registry::{Artifact, Determinism, NodeContext, NodeError, ProgressSink, Registry, Resource};
+use crate::key::{self, Change, KeyComponents, describe_changes};
+use crate::kind::{Artifact, NodeContext, NodeError, ProgressSink};
+use crate::registry::Registry;
+use crate::schema::{Determinism, Resource};
 use crate::store::{ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, Store, StoreError};
 
 #[derive(Debug, Clone)]
@@ -198,7 +200,7 @@ pub fn execute(
                     input_digests.insert(port.clone(), ds);
                     inputs.insert(port.clone(), recs);
                 }
-                let components = KeyComponents::new(schema, &node.params, input_digests);
+                let components = key::for_node(kind.as_ref(), &node.params, input_digests);
                 let key = components.key();
                 let is_forced = forced.contains(&i);
                 if schema.determinism != Determinism::Volatile
@@ -491,26 +493,6 @@ fn explain_run(
         }
     };
     (reason, changes.unwrap_or_default())
-}
-
-/// Change descriptions, naming the producer of a changed input.
-pub fn describe_changes(changes: &[Change], i: usize, graph: &ResolvedGraph) -> String {
-    let node = &graph.nodes[i];
-    changes
-        .iter()
-        .map(|c| match c {
-            Change::Input { port, .. } => {
-                let producers: Vec<String> = node
-                    .inputs
-                    .get(port)
-                    .map(|refs| refs.iter().map(|r| format!("`{}`", graph.nodes[r.node].id)).collect())
-                    .unwrap_or_default();
-                if producers.is_empty() { c.to_string() } else { format!("input `{port}` has new content from {}", producers.join(", ")) }
-            }
-            other => other.to_string(),
-        })
-        .collect::<Vec<_>>()
-        .join("; ")
 }
 
 fn run_job(

@@ -11,7 +11,8 @@ use petgraph::graph::{DiGraph, NodeIndex};
 use crate::diag::{Diagnostic, SourceFile, SourceId, did_you_mean};
 use crate::dsl::ast::literal;
 use crate::dsl::{GraphFile, NodeDecl, Over, RonValue, Span, Spanned};
-use crate::registry::{ArtifactType, NodeSchema, Registry};
+use crate::registry::Registry;
+use crate::schema::{ArtifactType, NodeSchema};
 use crate::value::{ParamType, Value};
 
 /// A reference to one output of one node of the resolved graph.
@@ -220,7 +221,7 @@ fn graph_params(file: &GraphFile, overrides: &[SourceFile], base_dir: &Path) -> 
     let mut values = BTreeMap::new();
     for p in &file.params {
         if let Some(d) = &p.default {
-            match literal(&d.value).ok_or_else(|| "a default must be a literal".to_string()).and_then(|v| coerce_value(&v, &p.ty)) {
+            match literal(&d.value).ok_or_else(|| "a default must be a literal".to_string()).and_then(|v| p.ty.coerce(&v)) {
                 Ok(v) => {
                     values.insert(p.name.value.clone(), resolve_path(v, &p.ty, base_dir));
                 }
@@ -280,9 +281,9 @@ fn parse_override(raw: &str, ty: &ParamType) -> Result<Value, String> {
     let parsed = crate::dsl::spanned::parse(raw).ok().and_then(|v| literal(&v.value));
     let stringy = matches!(ty, ParamType::Str | ParamType::Path | ParamType::Choice { .. });
     match parsed {
-        Some(Value::Str(s)) if stringy => coerce_value(&Value::Str(s), ty),
-        _ if stringy => coerce_value(&Value::Str(raw.to_string()), ty),
-        Some(v) => coerce_value(&v, ty),
+        Some(Value::Str(s)) if stringy => ty.coerce(&Value::Str(s)),
+        _ if stringy => ty.coerce(&Value::Str(raw.to_string())),
+        Some(v) => ty.coerce(&v),
         None => Err(format!("`{raw}` is not a valid {}", ty.name())),
     }
 }
@@ -292,34 +293,6 @@ fn resolve_path(v: Value, ty: &ParamType, base_dir: &Path) -> Value {
         (ParamType::Path, Value::Str(s)) => Value::Str(base_dir.join(s).to_string_lossy().into_owned()),
         (ParamType::List { item }, Value::List(items)) => Value::List(items.into_iter().map(|v| resolve_path(v, item, base_dir)).collect()),
         (_, v) => v,
-    }
-}
-
-/// Checks a value's shape against a type, converting where the meaning is unambiguous (an integer
-/// for a float parameter), then its range.
-pub fn coerce_value(v: &Value, ty: &ParamType) -> Result<Value, String> {
-    let out = match (ty, v) {
-        (ParamType::Bool, Value::Bool(_)) => v.clone(),
-        (ParamType::Int { .. }, Value::Int(_)) => v.clone(),
-        (ParamType::Float { .. }, Value::Float(_)) => v.clone(),
-        (ParamType::Float { .. }, Value::Int(i)) => Value::Float(*i as f64),
-        (ParamType::Str | ParamType::Path | ParamType::Choice { .. }, Value::Str(_)) => v.clone(),
-        (ParamType::List { item }, Value::List(items)) => {
-            Value::List(items.iter().map(|i| coerce_value(i, item)).collect::<Result<_, _>>()?)
-        }
-        _ => return Err(format!("expected {}, found {}", ty.name(), value_kind(v))),
-    };
-    ty.check_range(&out)?;
-    Ok(out)
-}
-
-fn value_kind(v: &Value) -> &'static str {
-    match v {
-        Value::Bool(_) => "a boolean",
-        Value::Int(_) => "an integer",
-        Value::Float(_) => "a float",
-        Value::Str(_) => "a string",
-        Value::List(_) => "a list",
     }
 }
 
@@ -333,7 +306,7 @@ fn eval_expr(v: &Spanned<RonValue>, params: &BTreeMap<String, Value>, ty: &Param
             };
             match params.get(name) {
                 // Graph parameters of type Path are already resolved.
-                Some(p) => return coerce_value(p, ty).map_err(|e| type_error(v, ty, &e)),
+                Some(p) => return ty.coerce(p).map_err(|e| type_error(v, ty, &e)),
                 None => {
                     let mut diag = Diagnostic::error("E0006", format!("unknown graph parameter `{name}`"))
                         .at(v.span.clone(), "not declared in `params`");
@@ -363,7 +336,7 @@ fn eval_expr(v: &Spanned<RonValue>, params: &BTreeMap<String, Value>, ty: &Param
                 .with_help("a parameter is a literal, `Param(\"name\")` or `Fmt(\"{name}/..\")`")
         })?,
     };
-    let coerced = coerce_value(&value, ty).map_err(|e| type_error(v, ty, &e))?;
+    let coerced = ty.coerce(&value).map_err(|e| type_error(v, ty, &e))?;
     Ok(resolve_path(coerced, ty, base_dir))
 }
 

@@ -7,7 +7,9 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use crate::Digest;
-use crate::registry::NodeSchema;
+use crate::graph::ResolvedGraph;
+use crate::kind::NodeKind;
+use crate::schema::NodeSchema;
 use crate::value::{ParamType, Value, canonical_params};
 
 /// Bumped when the key layout below changes; every old entry then misses.
@@ -24,6 +26,19 @@ pub struct KeyComponents {
     pub params: BTreeMap<String, Value>,
     /// Content digests of the inputs, by port, in wiring order.
     pub inputs: BTreeMap<String, Vec<Digest>>,
+    /// What the kind derives from its parameters (the prompt text it sends), by name; see
+    /// [`NodeKind::derived_key_inputs`]. Empty for most kinds, and then not hashed, so their keys
+    /// are what they were before derived inputs existed.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub derived: BTreeMap<String, String>,
+}
+
+/// The key components of a node of `kind` with these parameters and input digests: the one key
+/// derivation, used by planning and execution alike.
+pub fn for_node(kind: &dyn NodeKind, params: &BTreeMap<String, Value>, inputs: BTreeMap<String, Vec<Digest>>) -> KeyComponents {
+    let mut c = KeyComponents::new(kind.schema(), params, inputs);
+    c.derived = kind.derived_key_inputs(params);
+    c
 }
 
 impl KeyComponents {
@@ -40,6 +55,7 @@ impl KeyComponents {
             implementation: schema.implementation,
             params,
             inputs,
+            derived: BTreeMap::new(),
         }
     }
 
@@ -66,6 +82,15 @@ impl KeyComponents {
             h.update(&(digests.len() as u64).to_le_bytes());
             for d in digests {
                 h.update(&d.0);
+            }
+        }
+        if !self.derived.is_empty() {
+            h.update(b"derived\0");
+            for (name, text) in &self.derived {
+                h.update(&(name.len() as u64).to_le_bytes());
+                h.update(name.as_bytes());
+                h.update(&(text.len() as u64).to_le_bytes());
+                h.update(text.as_bytes());
             }
         }
         Digest(*h.finalize().as_bytes())
@@ -107,6 +132,17 @@ impl KeyComponents {
                 out.push(Change::Input { port: port.clone(), old: o.clone(), new: Vec::new() });
             }
         }
+        let names: std::collections::BTreeSet<&String> = self.derived.keys().chain(old.derived.keys()).collect();
+        for name in names {
+            let (o, n) = (old.derived.get(name), self.derived.get(name));
+            if o != n {
+                out.push(Change::Derived {
+                    name: name.clone(),
+                    old: o.map(|t| short_text_digest(t)),
+                    new: n.map(|t| short_text_digest(t)),
+                });
+            }
+        }
         out
     }
 }
@@ -123,11 +159,38 @@ fn is_path(ty: &ParamType) -> bool {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "what", rename_all = "snake_case")]
 pub enum Change {
-    KeySchema { old: u32, new: u32 },
-    Kind { old: String, new: String },
-    Implementation { old: Option<Digest>, new: Option<Digest> },
-    Param { name: String, old: Option<Value>, new: Option<Value> },
-    Input { port: String, old: Vec<Digest>, new: Vec<Digest> },
+    KeySchema {
+        old: u32,
+        new: u32,
+    },
+    Kind {
+        old: String,
+        new: String,
+    },
+    Implementation {
+        old: Option<Digest>,
+        new: Option<Digest>,
+    },
+    Param {
+        name: String,
+        old: Option<Value>,
+        new: Option<Value>,
+    },
+    Input {
+        port: String,
+        old: Vec<Digest>,
+        new: Vec<Digest>,
+    },
+    /// A derived input (the prompt text sent) changed; old and new are short digests of the text.
+    Derived {
+        name: String,
+        old: Option<String>,
+        new: Option<String>,
+    },
+}
+
+fn short_text_digest(text: &str) -> String {
+    Digest::of(text.as_bytes()).short()
 }
 
 impl fmt::Display for Change {
@@ -154,14 +217,37 @@ impl fmt::Display for Change {
             ),
             Change::Param { name, old, new } => write!(f, "parameter `{name}` changed: {} -> {}", opt(old), opt(new)),
             Change::Input { port, old, new } => write!(f, "input `{port}` changed: {} -> {}", digests(old), digests(new)),
+            Change::Derived { name, old, new } => {
+                write!(f, "the {name} changed (text {} -> {})", old.as_deref().unwrap_or("(none)"), new.as_deref().unwrap_or("(none)"))
+            }
         }
     }
+}
+
+/// Change descriptions, naming the producer of a changed input.
+pub fn describe_changes(changes: &[Change], i: usize, graph: &ResolvedGraph) -> String {
+    let node = &graph.nodes[i];
+    changes
+        .iter()
+        .map(|c| match c {
+            Change::Input { port, .. } => {
+                let producers: Vec<String> = node
+                    .inputs
+                    .get(port)
+                    .map(|refs| refs.iter().map(|r| format!("`{}`", graph.nodes[r.node].id)).collect())
+                    .unwrap_or_default();
+                if producers.is_empty() { c.to_string() } else { format!("input `{port}` has new content from {}", producers.join(", ")) }
+            }
+            other => other.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::registry::Determinism;
+    use crate::schema::Determinism;
 
     fn schema() -> NodeSchema {
         NodeSchema::new("k", 1, "")
@@ -205,5 +291,25 @@ mod tests {
         let k3 = KeyComponents::new(&s3, &p, base.inputs.clone());
         assert_ne!(base.key(), k3.key());
         assert!(matches!(k3.changes_since(&base)[0], Change::Implementation { .. }));
+    }
+
+    #[test]
+    fn derived_inputs_enter_the_key_only_when_a_kind_has_them() {
+        let s = schema();
+        let p = BTreeMap::from([("a".to_string(), Value::Float(1.0))]);
+        let plain = KeyComponents::new(&s, &p, BTreeMap::new());
+        let mut sent = plain.clone();
+        sent.derived.insert("prompt sent".into(), "system: give me 5 materials".into());
+        let mut edited = sent.clone();
+        edited.derived.insert("prompt sent".into(), "system: give me 5 materials, briefly".into());
+        assert_ne!(plain.key(), sent.key());
+        assert_ne!(sent.key(), edited.key());
+        let changes = edited.changes_since(&sent);
+        assert_eq!(changes.len(), 1);
+        assert!(changes[0].to_string().starts_with("the prompt sent changed (text "), "{}", changes[0]);
+        // Components recorded before derived inputs existed read back as having none.
+        let old: KeyComponents =
+            serde_json::from_str(&serde_json::to_string(&plain).expect("json").replace(",\"derived\":{}", "")).expect("parses");
+        assert_eq!(old.key(), plain.key());
     }
 }

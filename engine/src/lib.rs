@@ -2,8 +2,8 @@
 //! planning and the parallel scheduler. It knows nothing of any particular node kind.
 //!
 //! Layers, each knowing nothing of those above it: [`diag`] and [`value`] → [`dsl`] (syntax) →
-//! [`registry`] + [`graph`] (meaning) → [`key`] + [`store`] (caching) → [`plan`] (salsa) and
-//! [`exec`] (running).
+//! [`schema`], [`kind`] and [`registry`] (what kinds declare and how they run) → [`graph`]
+//! (meaning) → [`key`] + [`store`] (caching) → [`plan`] (salsa) and [`exec`] (running).
 
 pub mod diag;
 mod digest;
@@ -12,11 +12,15 @@ pub mod events;
 pub mod exec;
 pub mod graph;
 pub mod key;
+pub mod kind;
 pub mod plan;
 pub mod registry;
+pub mod schema;
 pub mod store;
 pub mod value;
 
 pub use digest::{BadDigest, Digest};
-pub use registry::{ArtifactType, Determinism, NodeContext, NodeError, NodeKind, NodeSchema, Outputs, Registry, Resource};
+pub use kind::{Artifact, NodeContext, NodeError, NodeKind, Outputs, ProgressSink};
+pub use registry::{Registry, RegistryError};
+pub use schema::{ArtifactType, Determinism, NodeSchema, ParamSpec, PortSpec, Resource};
 pub use value::{ParamType, Value};

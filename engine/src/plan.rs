@@ -14,10 +14,10 @@ use salsa::Setter;
 use crate::Digest;
 use crate::diag::{Diagnostic, SourceFile};
 use crate::dsl::{GraphFile, parse_graph};
-use crate::exec::describe_changes;
 use crate::graph::{ResolvedGraph, required_files, resolve};
-use crate::key::KeyComponents;
-use crate::registry::{Determinism, Registry};
+use crate::key::{self, KeyComponents, describe_changes};
+use crate::registry::Registry;
+use crate::schema::Determinism;
 use crate::store::{NodeStatus, RunRecord, Store, StoreError};
 
 #[salsa::db]
@@ -147,7 +147,7 @@ pub fn plan(db: &dyn Db, s: Session) -> Result<Plan, Vec<Diagnostic>> {
         let state = if !upstream.is_empty() {
             PlanState::Run { key: None, reason: PlanReason::Upstream(upstream) }
         } else {
-            let comps = KeyComponents::new(schema, &node.params, inputs);
+            let comps = key::for_node(kind.as_ref(), &node.params, inputs);
             let key = comps.key();
             if refresh.contains(&i) {
                 PlanState::Run { key: Some((key, comps)), reason: PlanReason::Refresh }

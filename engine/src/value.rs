@@ -17,6 +17,17 @@ pub enum Value {
 }
 
 impl Value {
+    /// The value's shape in words, for type errors.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Value::Bool(_) => "a boolean",
+            Value::Int(_) => "an integer",
+            Value::Float(_) => "a float",
+            Value::Str(_) => "a string",
+            Value::List(_) => "a list",
+        }
+    }
+
     /// Bytes that identify the value in a cache key: typed, length-prefixed, and independent of
     /// how the value was written (`1.0`, `1.`, `1e0` and, for a float parameter, `1` agree; `-0.0`
     /// equals `0.0`).
@@ -128,6 +139,22 @@ pub enum ParamType {
 }
 
 impl ParamType {
+    /// Checks a value's shape against this type, converting where the meaning is unambiguous
+    /// (an integer for a float parameter), then its range.
+    pub fn coerce(&self, v: &Value) -> Result<Value, String> {
+        let out = match (self, v) {
+            (ParamType::Bool, Value::Bool(_)) => v.clone(),
+            (ParamType::Int { .. }, Value::Int(_)) => v.clone(),
+            (ParamType::Float { .. }, Value::Float(_)) => v.clone(),
+            (ParamType::Float { .. }, Value::Int(i)) => Value::Float(*i as f64),
+            (ParamType::Str | ParamType::Path | ParamType::Choice { .. }, Value::Str(_)) => v.clone(),
+            (ParamType::List { item }, Value::List(items)) => Value::List(items.iter().map(|i| item.coerce(i)).collect::<Result<_, _>>()?),
+            _ => return Err(format!("expected {}, found {}", self.name(), v.kind())),
+        };
+        self.check_range(&out)?;
+        Ok(out)
+    }
+
     pub fn int() -> Self {
         ParamType::Int { min: None, max: None }
     }

@@ -137,7 +137,7 @@ fn bench_cache_hits(dir: &Path) {
         key: comps.key(),
         components: comps,
         determinism: Determinism::Pure,
-        outputs: BTreeMap::from([("out".to_string(), OutputRecord { digest, ty: ArtifactType::TEXT, size: blob.len() as u64 })]),
+        outputs: BTreeMap::from([("out".to_string(), OutputRecord { digest, ty: ArtifactType::known("text"), size: blob.len() as u64 })]),
         duration_ms: 0,
         notes: Vec::new(),
     };

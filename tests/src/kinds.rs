@@ -4,8 +4,9 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use n2p_engine::registry::{NodeContext, Outputs, RegistryError};
-use n2p_engine::{ArtifactType, Determinism, NodeError, NodeKind, NodeSchema, ParamType, Registry, Resource, Value};
+use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Registry, Resource, Value};
+use n2p_engine::{NodeContext, Outputs, RegistryError};
+use n2p_kinds::language::PropertyTable;
 
 type RunFn = dyn Fn(&NodeContext<'_>) -> Result<Outputs, NodeError> + Send + Sync;
 
@@ -53,10 +54,29 @@ fn sleep_steps(ctx: &NodeContext<'_>, millis: i64) -> Result<(), NodeError> {
     Ok(())
 }
 
+/// The built-in properties, with `$N2P_TEST_PROMPT_EDIT` (`property:text`, e.g.
+/// `density: Be brief.`) appended to that property's prompt: a prompt edited in the code, for
+/// the tests of what such an edit re-runs, without building a second binary.
+fn properties() -> PropertyTable {
+    let Some((name, text)) =
+        std::env::var("N2P_TEST_PROMPT_EDIT").ok().and_then(|e| e.split_once(':').map(|(n, t)| (n.to_string(), t.to_string())))
+    else {
+        return n2p_kinds::language::builtin_properties();
+    };
+    Arc::new(move |property: &str| {
+        let mut def = n2p_materials::properties::builtin(property)?;
+        if property == name {
+            def.prompt.push_str(&text);
+        }
+        Some(def)
+    })
+}
+
 /// The test kinds plus every built-in kind.
 pub fn registry() -> Result<Registry, RegistryError> {
-    let mut r = n2p_nodes::builtin_registry()?;
-    let text = ArtifactType::TEXT;
+    let mut r = Registry::new();
+    n2p_kinds::register_builtins_with(&mut r, properties())?;
+    let text = n2p_kinds::artifacts::types::TEXT;
 
     r.register(kind(
         NodeSchema::new("text", 1, "Outputs its `text` parameter.").param("text", ParamType::Str, None, "the text").output(

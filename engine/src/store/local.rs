@@ -24,7 +24,7 @@ use tracing::warn;
 
 use super::{ActionRecord, GcReport, KeyLock, RunRecord, Store, StoreError, StoreStats};
 use crate::Digest;
-use crate::registry::Determinism;
+use crate::schema::Determinism;
 
 const FORMAT: &str = "n2p-cache 1";
 /// Temp files older than this are leftovers of killed processes.
@@ -401,7 +401,7 @@ impl Store for LocalStore {
 mod tests {
     use super::*;
     use crate::key::KeyComponents;
-    use crate::registry::{ArtifactType, NodeSchema};
+    use crate::schema::{ArtifactType, NodeSchema};
     use crate::store::OutputRecord;
 
     fn action(store: &LocalStore, payload: &[u8], kind: &str) -> ActionRecord {
@@ -411,7 +411,10 @@ mod tests {
             key: comps.key(),
             components: comps,
             determinism: Determinism::Pure,
-            outputs: BTreeMap::from([("out".into(), OutputRecord { digest: d, ty: ArtifactType::TEXT, size: payload.len() as u64 })]),
+            outputs: BTreeMap::from([(
+                "out".into(),
+                OutputRecord { digest: d, ty: ArtifactType::known("text"), size: payload.len() as u64 },
+            )]),
             duration_ms: 0,
             notes: Vec::new(),
         };

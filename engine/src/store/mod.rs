@@ -13,7 +13,7 @@ pub use local::{LocalStore, LockMode};
 
 use crate::Digest;
 use crate::key::{Change, KeyComponents};
-use crate::registry::{ArtifactType, Determinism};
+use crate::schema::{ArtifactType, Determinism};
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct OutputRecord {

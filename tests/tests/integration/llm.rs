@@ -3,7 +3,7 @@
 
 use std::time::{Duration, Instant};
 
-use n2p_nodes::materials::provider::{Message, OpenAi, OpenAiConfig, Provider, ProviderError, Request};
+use n2p_materials::provider::{Message, OpenAi, OpenAiConfig, Provider, ProviderError, Request};
 use n2p_tests::fake_llm::{FakeLlm, Scripted};
 
 use crate::dir;
@@ -27,6 +27,7 @@ fn request() -> Request {
         seed: Some(7),
         max_tokens: None,
         json_schema: None,
+        proposal: None,
     }
 }
 
@@ -301,6 +302,7 @@ fn a_real_server_when_one_is_configured() {
         seed: Some(1),
         max_tokens: Some(16),
         json_schema: None,
+        proposal: None,
     };
     let r = p.complete(&req).expect("the configured server answers");
     assert!(!r.text.trim().is_empty());

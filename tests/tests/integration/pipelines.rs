@@ -358,3 +358,38 @@ fn per_point_properties_are_scored_by_pra_against_synthetic_truth() {
     let r = with_clip(d.cmd(&["graph", "run", "g.ron", "--set", &model])).ok();
     r.assert_stdout_has("  pra: not known (scene `table` has no per-point friction truth)");
 }
+
+/// An edit of a built-in prompt in the code (the test binary appends text to it, as a rebuilt n2p
+/// would hold) re-runs exactly the nodes that send that prompt; the offline knowledge base
+/// answers the same dictionary, so early cutoff keeps everything downstream cached. Before the
+/// prompt entered the key, such an edit re-ran nothing until someone bumped the kind's version.
+#[test]
+fn editing_a_built_in_prompt_reruns_exactly_the_nodes_that_send_it() {
+    let d = dir("prompt-edit");
+    setup(&d, "materials.ron");
+    let run = |edit: Option<&str>| {
+        let mut c = d.cmd(&["graph", "run", "graphs/materials.ron", "--json", "--set", "scene=../data/mug"]);
+        if let Some(e) = edit {
+            c = c.env("N2P_TEST_PROMPT_EDIT", e);
+        }
+        c.ok()
+    };
+    let first = run(None);
+    assert_eq!(first.nodes_with("node_started"), ["caption", "density", "load", "thickness"], "{}", first.dump());
+    assert_eq!(run(None).nodes_with("node_started"), ["load"]);
+
+    let density = run(Some("density: Answer in kg/m^3."));
+    assert_eq!(density.nodes_with("node_started"), ["density", "load"], "{}", density.dump());
+    assert_eq!(density.nodes_with("node_cached"), ["caption", "thickness"], "{}", density.dump());
+    let explain = d
+        .cmd(&["graph", "explain", "graphs/materials.ron", "--set", "scene=../data/mug"])
+        .env("N2P_TEST_PROMPT_EDIT", "density: Other.")
+        .ok();
+    assert!(explain.stdout.contains("the prompt sent changed"), "{}", explain.dump());
+
+    // Back to the compiled-in density prompt (its first result is still cached), thickness edited.
+    let thickness = run(Some("thickness: Answer in cm."));
+    assert_eq!(thickness.nodes_with("node_started"), ["load", "thickness"], "{}", thickness.dump());
+    // The friction prompt is sent by no node of this graph: nothing but the volatile load re-runs.
+    assert_eq!(run(Some("friction: Be brief.")).nodes_with("node_started"), ["load"]);
+}

@@ -106,7 +106,7 @@ fn a_synthetic_scene_runs_through_the_rgbd_graph_and_exports_ply() {
         .ok()
         .assert_stderr_has("nothing changed: all 2 nodes up to date; 1 volatile node re-read unchanged data");
     d.cmd_with(&shipped(), &["cache", "ply", &points, "box.ply"]).ok().assert_stdout_has("World");
-    let ply = n2p_nodes::ply::PlyCloud::read(&std::fs::read(d.root.join("box.ply")).expect("ply")).expect("parses");
+    let ply = n2p_scene::ply::PlyCloud::read(&std::fs::read(d.root.join("box.ply")).expect("ply")).expect("parses");
     assert!(ply.positions.len() > 50, "{} points", ply.positions.len());
     assert!(ply.colors().is_some());
     // A broken scene fails the node with the file named.
@@ -156,7 +156,7 @@ fn the_nerf_path_trains_renders_depth_extracts_points_and_renders_images() {
     let img = std::fs::read(d.root.join("orbit.png")).expect("png");
     assert!(img.starts_with(b"\x89PNG"));
     d.cmd_with(&shipped(), &["cache", "ply", &points, "p.ply"]).ok();
-    let ply = n2p_nodes::ply::PlyCloud::read(&std::fs::read(d.root.join("p.ply")).expect("ply")).expect("parses");
+    let ply = n2p_scene::ply::PlyCloud::read(&std::fs::read(d.root.join("p.ply")).expect("ply")).expect("parses");
     assert!(!ply.positions.is_empty());
     // Same seed, same field: a second run is cached through, and --refresh reproduces the bytes.
     let again = d.cmd_with(&shipped(), &[&args[..], &["--refresh", "nerf"]].concat()).ok();

@@ -1,0 +1,135 @@
+//! How a node kind runs: the [`NodeKind`] trait, what a running node sees ([`NodeContext`]),
+//! and how it fails ([`NodeError`]).
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::Digest;
+use crate::schema::{ArtifactType, NodeSchema};
+use crate::value::Value;
+
+/// An artifact handed to a running node.
+#[derive(Debug, Clone)]
+pub struct Artifact {
+    pub ty: ArtifactType,
+    pub digest: Digest,
+    pub bytes: Arc<[u8]>,
+}
+
+/// Why a node failed. Retryable failures (network, out of memory) give exit code 4.
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+pub enum NodeError {
+    #[error("{message}")]
+    Failed { message: String, help: Option<String> },
+    #[error("{message} (retryable)")]
+    Retryable { message: String },
+    #[error("cancelled")]
+    Cancelled,
+}
+
+impl NodeError {
+    pub fn failed(message: impl Into<String>) -> Self {
+        NodeError::Failed { message: message.into(), help: None }
+    }
+
+    pub fn failed_with_help(message: impl Into<String>, help: impl Into<String>) -> Self {
+        NodeError::Failed { message: message.into(), help: Some(help.into()) }
+    }
+
+    pub fn retryable(message: impl Into<String>) -> Self {
+        NodeError::Retryable { message: message.into() }
+    }
+}
+
+/// Progress a running node reports: `done` of `total` units, with a short message.
+pub trait ProgressSink: Send + Sync {
+    fn progress(&self, node: &str, done: u64, total: u64, message: &str);
+}
+
+/// What a running node sees: its validated parameters, its input artifacts, a cancellation flag
+/// and a progress sink. Nodes must not read anything else that could change their output, or
+/// they must be declared `volatile`.
+pub struct NodeContext<'a> {
+    pub node_id: &'a str,
+    pub params: &'a BTreeMap<String, Value>,
+    pub inputs: &'a BTreeMap<String, Vec<Artifact>>,
+    pub(crate) cancel: &'a AtomicBool,
+    pub(crate) progress: &'a dyn ProgressSink,
+    notes: std::sync::Mutex<Vec<String>>,
+}
+
+impl<'a> NodeContext<'a> {
+    pub fn new(
+        node_id: &'a str,
+        params: &'a BTreeMap<String, Value>,
+        inputs: &'a BTreeMap<String, Vec<Artifact>>,
+        cancel: &'a AtomicBool,
+        progress: &'a dyn ProgressSink,
+    ) -> Self {
+        Self { node_id, params, inputs, cancel, progress, notes: std::sync::Mutex::new(Vec::new()) }
+    }
+
+    /// Something the user should know about this result (which provider answered, what was
+    /// assumed). Kept with the cached result and shown in every run's summary.
+    pub fn note(&self, message: impl Into<String>) {
+        self.notes.lock().unwrap_or_else(|p| p.into_inner()).push(message.into());
+    }
+
+    pub fn take_notes(&self) -> Vec<String> {
+        std::mem::take(&mut *self.notes.lock().unwrap_or_else(|p| p.into_inner()))
+    }
+
+    /// Returns `Err(Cancelled)` once the user pressed Ctrl-C; long loops call this often.
+    pub fn check_cancelled(&self) -> Result<(), NodeError> {
+        if self.cancel.load(Ordering::Relaxed) { Err(NodeError::Cancelled) } else { Ok(()) }
+    }
+
+    pub fn progress(&self, done: u64, total: u64, message: &str) {
+        self.progress.progress(self.node_id, done, total, message);
+    }
+
+    pub fn param(&self, name: &str) -> Result<&Value, NodeError> {
+        self.params.get(name).ok_or_else(|| NodeError::failed(format!("parameter `{name}` is missing")))
+    }
+
+    pub fn str_param(&self, name: &str) -> Result<&str, NodeError> {
+        self.param(name)?.as_str().ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not a string")))
+    }
+
+    pub fn f64_param(&self, name: &str) -> Result<f64, NodeError> {
+        self.param(name)?.as_f64().ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not a number")))
+    }
+
+    pub fn i64_param(&self, name: &str) -> Result<i64, NodeError> {
+        self.param(name)?.as_i64().ok_or_else(|| NodeError::failed(format!("parameter `{name}` is not an integer")))
+    }
+
+    /// The single artifact on a port.
+    pub fn input(&self, port: &str) -> Result<&Artifact, NodeError> {
+        self.inputs.get(port).and_then(|v| v.first()).ok_or_else(|| NodeError::failed(format!("input `{port}` is not connected")))
+    }
+
+    /// Every artifact on a `many` port, in the order the graph lists them.
+    pub fn inputs_of(&self, port: &str) -> &[Artifact] {
+        self.inputs.get(port).map_or(&[], Vec::as_slice)
+    }
+}
+
+/// A node's outputs: the bytes of each declared output port.
+pub type Outputs = BTreeMap<String, Vec<u8>>;
+
+/// A kind of node. Implementations are stateless between runs: everything a run depends on
+/// arrives through the [`NodeContext`].
+pub trait NodeKind: Send + Sync {
+    fn schema(&self) -> &NodeSchema;
+    fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError>;
+
+    /// What the kind derives from its parameters, that its outputs depend on, and that is no
+    /// parameter itself: the prompt text a language kind sends, by name. It enters the cache key
+    /// (see `key::for_node`), so editing a built-in prompt in the code re-runs exactly the nodes
+    /// that send it. Planning calls it: it must be a pure function of the parameters.
+    fn derived_key_inputs(&self, _params: &BTreeMap<String, Value>) -> BTreeMap<String, String> {
+        BTreeMap::new()
+    }
+}

@@ -1,0 +1,133 @@
+//! `depth_extract`: the NeRF path's source point cloud, from rendered depth at the training poses.
+
+use glam::{DMat3, DVec2, DVec3};
+use rayon::prelude::*;
+
+use crate::artifacts::SceneArtifact;
+use crate::artifacts::types;
+use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
+
+use crate::artifacts::radiance_field;
+use crate::artifacts::{Space, point_cloud_to_bytes};
+use crate::params::{float, int};
+use n2p_nerf::net::{Rng, SampleCache};
+use n2p_nerf::train::{Field, field_ray};
+use n2p_scene::geometry::{PointCloud, statistical_outlier_removal, voxel_downsample};
+use n2p_scene::{Camera, Scene};
+
+pub struct DepthExtract {
+    schema: NodeSchema,
+}
+
+impl DepthExtract {
+    pub fn new() -> Self {
+        let schema = NodeSchema::new("depth_extract", 1, "The source point cloud: N rays from the training views, kept where opacity > 0.5, at their median depth; cropped, outliers removed, voxel down-sampled.")
+            .param("rays", ParamType::int_at_least(1), int(100_000), "rays sampled from the training views (the reference: 100 000)")
+            .param("seed", ParamType::int_at_least(0), int(0), "which rays")
+            .param("opacity", ParamType::Float { min: Some(0.0), max: Some(1.0) }, float(0.5), "keep rays whose accumulated opacity exceeds this")
+            .param("crop_ns", ParamType::Float { min: Some(0.0), max: None }, float(0.5), "keep points within this of the crop centre in field units (0: no crop; the reference: 0.5)")
+            .param("crop_center", ParamType::Choice { options: vec!["look_at".into(), "origin".into()] }, Some(Value::Str("look_at".into())), "`origin`: the reference's [-c, c]^3; `look_at`: centred where the cameras' optical axes meet (right for hemisphere captures too)")
+            .param("outlier_neighbors", ParamType::int_at_least(1), int(20), "statistical outlier removal: neighbours")
+            .param("outlier_std_ratio", ParamType::Float { min: Some(0.0), max: None }, float(10.0), "statistical outlier removal: std ratio")
+            .param("voxel_ns", ParamType::Float { min: Some(0.0), max: None }, float(0.01), "voxel down-sampling cell, field units")
+            .input("field", types::RADIANCE_FIELD, "a trained field")
+            .input("scene", types::SCENE, "the training views")
+            .output("points", types::POINT_CLOUD, "source points with rendered colours (world space)");
+        Self { schema }
+    }
+}
+
+impl Default for DepthExtract {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The field-space point closest (least squares) to every camera's optical axis.
+pub fn look_at_point(field: &Field, cameras: &[Camera]) -> DVec3 {
+    let mut a = DMat3::ZERO;
+    let mut b = DVec3::ZERO;
+    for c in cameras {
+        let (o, d) = field_ray(&field.transform, c, DVec2::new(c.intrinsics.cx, c.intrinsics.cy));
+        let (o, d) = (DVec3::new(o[0] as f64, o[1] as f64, o[2] as f64), DVec3::new(d[0] as f64, d[1] as f64, d[2] as f64));
+        let m = DMat3::IDENTITY - DMat3::from_cols(d * d.x, d * d.y, d * d.z);
+        a += m;
+        b += m * o;
+    }
+    if a.determinant().abs() < 1e-9 { DVec3::ZERO } else { a.inverse() * b }
+}
+
+impl NodeKind for DepthExtract {
+    fn schema(&self) -> &NodeSchema {
+        &self.schema
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let (field, _) = radiance_field::from_artifact(ctx.input("field")?)?;
+        let scene = Scene::from_artifact(ctx.input("scene")?)?;
+        let cams = scene.cameras();
+        let n = ctx.i64_param("rays")? as usize;
+        let mut rng = Rng::new(ctx.i64_param("seed")? as u64);
+        let sizes: Vec<usize> = cams.iter().map(|c| (c.intrinsics.width * c.intrinsics.height) as usize).collect();
+        let total: usize = sizes.iter().sum();
+        let picks: Vec<(usize, usize)> = (0..n)
+            .map(|_| {
+                let mut k = (rng.u64() % total as u64) as usize;
+                let mut v = 0;
+                while k >= sizes[v] {
+                    k -= sizes[v];
+                    v += 1;
+                }
+                (v, k)
+            })
+            .collect();
+        let threshold = ctx.f64_param("opacity")? as f32;
+        ctx.progress(0, 3, "rendering rays");
+        let hits: Vec<Option<([f32; 3], [u8; 3])>> = picks
+            .par_iter()
+            .map_init(
+                || (SampleCache::new(&field.layout), Vec::new()),
+                |(cache, samples), &(v, k)| {
+                    let c = &cams[v];
+                    let w = c.intrinsics.width as usize;
+                    let (o, d) = field_ray(&field.transform, c, DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5));
+                    let r = field.render_ray(o, d, [1.0; 3], cache, samples);
+                    let t = r.median.filter(|_| r.opacity > threshold)?;
+                    let col = [r.color[0], r.color[1], r.color[2]].map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8);
+                    Some(([o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t], col))
+                },
+            )
+            .collect();
+        ctx.check_cancelled()?;
+        let crop = ctx.f64_param("crop_ns")?;
+        let centre = if ctx.str_param("crop_center")? == "look_at" { look_at_point(&field, &cams) } else { DVec3::ZERO };
+        let mut cloud = PointCloud { positions: Vec::new(), colors: Some(Vec::new()) };
+        for (p, c) in hits.into_iter().flatten() {
+            let pf = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            if crop > 0.0 && (pf - centre).abs().max_element() > crop {
+                continue;
+            }
+            let w = field.transform.field_to_world(pf);
+            cloud.positions.push([w.x as f32, w.y as f32, w.z as f32]);
+            if let Some(cs) = cloud.colors.as_mut() {
+                cs.push(c);
+            }
+        }
+        if cloud.is_empty() {
+            return Err(NodeError::failed_with_help(
+                format!("no ray of {n} reached opacity {threshold} inside the crop"),
+                "train longer, or check crop_ns / crop_center (the object must lie inside the crop box)",
+            ));
+        }
+        ctx.progress(1, 3, "removing outliers");
+        let kept = statistical_outlier_removal(&cloud, ctx.i64_param("outlier_neighbors")? as usize, ctx.f64_param("outlier_std_ratio")?);
+        cloud = cloud.select(&kept);
+        let voxel = field.transform.length_to_world(ctx.f64_param("voxel_ns")?) as f32;
+        if voxel > 0.0 {
+            cloud = voxel_downsample(&cloud, voxel);
+        }
+        ctx.progress(3, 3, "done");
+        Ok(Outputs::from([("points".to_string(), point_cloud_to_bytes(&cloud, Space::World)?)]))
+    }
+}

@@ -1,0 +1,87 @@
+//! `evaluate`: the paper's metrics over predicted and true values (see [`crate::metrics`]).
+//! Objects whose true value is absent (a scene without ground truth) are skipped and listed, so
+//! one pipeline serves scenes with and without ground truth.
+
+use crate::artifacts::types;
+use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
+
+use crate::artifacts::ScalarRange;
+use crate::metrics::{metrics, metrics_csv};
+
+pub struct Evaluate {
+    schema: NodeSchema,
+}
+
+impl Evaluate {
+    pub fn new() -> Self {
+        let schema = NodeSchema::new(
+            "evaluate",
+            2,
+            "ADE, ALDE, APE and MnRE of predictions against true values (the paper's metrics); objects without a true value are skipped and listed.",
+        )
+            .param(
+                "clamp_low",
+                ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None },
+                Some(Value::Float(0.01)),
+                "predictions below this are raised to it (mass: 0.01 kg)",
+            )
+            .param(
+                "clamp_high",
+                ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None },
+                Some(Value::Float(100.0)),
+                "predictions above this are lowered to it (mass: 100 kg)",
+            )
+            .many_input("predictions", types::SCALAR_RANGE, "predicted values, one per object")
+            .many_input("truths", types::SCALAR_RANGE, "true values, in the same order")
+            .output("metrics", types::METRICS, "per-object and mean metrics (JSON)")
+            .output("table", types::TEXT, "the same as CSV: one row per object and the means");
+        Self { schema }
+    }
+}
+
+impl Default for Evaluate {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl NodeKind for Evaluate {
+    fn schema(&self) -> &NodeSchema {
+        &self.schema
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let preds = ctx.inputs_of("predictions");
+        let truths = ctx.inputs_of("truths");
+        if preds.len() != truths.len() {
+            return Err(NodeError::failed_with_help(
+                format!("{} predictions but {} true values", preds.len(), truths.len()),
+                "wire one true value per prediction, in the same order",
+            ));
+        }
+        if preds.is_empty() {
+            return Err(NodeError::failed("nothing to evaluate: no predictions are wired"));
+        }
+        let mut pairs = Vec::with_capacity(preds.len());
+        for (k, (p, t)) in preds.iter().zip(truths).enumerate() {
+            let p = ScalarRange::from_artifact(p, &format!("prediction {k}"))?;
+            let t = ScalarRange::from_artifact(t, &format!("true value {k}"))?;
+            if p.unit != t.unit {
+                return Err(NodeError::failed(format!("prediction {k} is in `{}` but its true value is in `{}`", p.unit, t.unit)));
+            }
+            pairs.push((p, t));
+        }
+        let lo = ctx.f64_param("clamp_low")?;
+        let hi = ctx.f64_param("clamp_high")?;
+        if lo > hi {
+            return Err(NodeError::failed(format!("clamp_low {lo} is above clamp_high {hi}")));
+        }
+        let m = metrics(&pairs, lo, hi).map_err(NodeError::failed)?;
+        for s in &m.skipped {
+            ctx.note(format!("{}: not evaluated ({})", s.object.as_deref().unwrap_or("an object"), s.reason));
+        }
+        let bytes = serde_json::to_vec_pretty(&m).map_err(|e| NodeError::failed(format!("serialising metrics: {e}")))?;
+        Ok(Outputs::from([("metrics".to_string(), bytes), ("table".to_string(), metrics_csv(&m).into_bytes())]))
+    }
+}

@@ -1,0 +1,73 @@
+//! `ground_truth`: a scene's true mass as a value to evaluate against.
+
+use crate::artifacts::SceneArtifact;
+use crate::artifacts::types;
+use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
+
+use crate::artifacts::ScalarRange;
+
+/// `ground_truth`: a scene's true mass (from its ground_truth.json, or the ABO dataset's weights
+/// file) as a value to evaluate against.
+pub struct GroundTruthKind {
+    schema: NodeSchema,
+}
+
+impl GroundTruthKind {
+    pub fn new() -> Self {
+        let schema = NodeSchema::new(
+            "ground_truth",
+            2,
+            "A scene's true mass, from its ground_truth.json or the ABO dataset's filtered_product_weights.json; for a scene without one, an absent value that `evaluate` skips (or an error).",
+        )
+        .param(
+            "when_missing",
+            ParamType::Choice { options: vec!["skip".into(), "error".into()] },
+            Some(Value::Str("skip".into())),
+            "skip: a scene without ground truth gives an absent value, which `evaluate` skips and lists; error: it fails the node",
+        )
+        .input("scene", types::SCENE, "a scene")
+        .output("mass", types::SCALAR_RANGE, "the true mass in kg (absent when the scene has none)");
+        Self { schema }
+    }
+}
+
+impl Default for GroundTruthKind {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl NodeKind for GroundTruthKind {
+    fn schema(&self) -> &NodeSchema {
+        &self.schema
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let scene = n2p_scene::Scene::from_artifact(ctx.input("scene")?)?;
+        let gt = scene.header.ground_truth.as_ref().and_then(|g| g.mass_kg.map(|m| (m, g.source.clone())));
+        let Some((mass, source)) = gt else {
+            let problem = format!("scene `{}` has no ground-truth mass", scene.header.name);
+            if ctx.str_param("when_missing")? == "error" {
+                return Err(NodeError::failed_with_help(
+                    problem,
+                    "add a ground_truth.json with mass_kg beside transforms.json, or set when_missing to skip",
+                ));
+            }
+            ctx.note(format!("{problem}: the evaluation skips it"));
+            let out = ScalarRange::absent("mass", "kg", Some(scene.header.name.clone()), problem);
+            return Ok(Outputs::from([("mass".to_string(), out.to_bytes())]));
+        };
+        let out = ScalarRange {
+            format: ScalarRange::FORMAT,
+            property: "mass".into(),
+            unit: "kg".into(),
+            low: mass,
+            high: mass,
+            object: Some(scene.header.name.clone()),
+            method: Some(format!("ground truth ({source})")),
+            absent: None,
+        };
+        Ok(Outputs::from([("mass".to_string(), out.to_bytes())]))
+    }
+}

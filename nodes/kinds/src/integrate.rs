@@ -1,0 +1,228 @@
+//! `integrate`: mass by integrating density times thickness over the surface, bounded by the
+//! carved volume.
+
+use crate::files::failed;
+use glam::DVec3;
+
+use crate::artifacts::SceneArtifact;
+use crate::artifacts::types;
+use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
+
+use crate::artifacts::MaterialDict;
+use crate::artifacts::{DepthMaps, PropertyField, ScalarRange, Space};
+use n2p_scene::Scene;
+use n2p_scene::geometry::{CarveView, DepthConvention, Grid, carve};
+
+/// Mass of the surface cuboids: per point `sum_k p_k rho_k t_k d^2` (low and high separately),
+/// and their volume `sum_k p_k t_k d^2`; `rho` are the field's material ranges.
+pub fn cuboid_mass(field: &PropertyField, thickness: &[(f64, f64)], d: f64) -> ((f64, f64), (f64, f64)) {
+    let rho: Vec<(f64, f64)> = field.materials.iter().map(|e| (e.low, e.high)).collect();
+    let (mut m, mut v) = ((0.0, 0.0), (0.0, 0.0));
+    let area = d * d;
+    for i in 0..field.positions.len() {
+        for (k, &p) in field.probs(i).iter().enumerate() {
+            let p = p as f64;
+            m.0 += p * rho[k].0 * thickness[k].0 * area;
+            m.1 += p * rho[k].1 * thickness[k].1 * area;
+            v.0 += p * thickness[k].0 * area;
+            v.1 += p * thickness[k].1 * area;
+        }
+    }
+    (m, v)
+}
+
+pub struct Integrate {
+    schema: NodeSchema,
+}
+
+impl Integrate {
+    pub fn new() -> Self {
+        let schema = NodeSchema::new("integrate", 1, "Mass [low, high] in kg: density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where the cuboids exceed it, times c.")
+            .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(Value::Float(0.005)), "the dense points' voxel size in field units (cuboid side d = voxel / scale)")
+            .param("carve_cell_ns", ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(1.0 / 512.0)), "carving grid cell, field units (0 disables carving)")
+            .param("carve_tolerance_ns", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.05)), "a cell survives unless it is in front of the observed depth by more than this")
+            .param("c", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.6)), "the final scale factor (the paper's c)")
+            .input("density", types::PROPERTY_FIELD, "density at the dense surface points")
+            .input("thickness", types::MATERIAL_DICT, "thickness of the same materials")
+            .input("scene", types::SCENE, "masks and cameras for carving")
+            .input("depths", types::DEPTH_MAPS, "per-view depth for carving")
+            .output("mass", types::SCALAR_RANGE, "the predicted mass range");
+        Self { schema }
+    }
+}
+
+impl Default for Integrate {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl NodeKind for Integrate {
+    fn schema(&self) -> &NodeSchema {
+        &self.schema
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let field = PropertyField::from_artifact(ctx.input("density")?)?;
+        let thick = MaterialDict::from_artifact(ctx.input("thickness")?)?;
+        let scene = Scene::from_artifact(ctx.input("scene")?)?;
+        let depths = DepthMaps::from_artifact(ctx.input("depths")?)?;
+        if field.space != Space::World {
+            return Err(NodeError::failed("the density field must be in world space"));
+        }
+        if field.property != "density" {
+            return Err(NodeError::failed(format!("`density` is a field of `{}`", field.property)));
+        }
+        // Thickness per material, in the field's order (densities travel in the field).
+        let mut t = Vec::with_capacity(field.materials.len());
+        for m in &field.materials {
+            let e = thick.entries.iter().find(|e| e.name.eq_ignore_ascii_case(&m.name)).ok_or_else(|| {
+                NodeError::failed_with_help(
+                    format!("the thickness dictionary has no `{}`", m.name),
+                    "wire the thickness proposed for the same materials",
+                )
+            })?;
+            t.push((e.low, e.high));
+        }
+        let d = scene.header.transform.length_to_world(ctx.f64_param("voxel_ns")?);
+        let ((mut lo, mut hi), (vlo, vhi)) = cuboid_mass(&field, &t, d);
+        let cell_ns = ctx.f64_param("carve_cell_ns")?;
+        if cell_ns > 0.0 && !field.positions.is_empty() {
+            let tr = scene.header.transform;
+            let (mut a, mut b) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+            for p in &field.positions {
+                let v = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                a = a.min(v);
+                b = b.max(v);
+            }
+            let grid = Grid::covering(a, b, tr.length_to_world(cell_ns));
+            let masks: Vec<image::GrayImage> = (0..scene.len()).map(|i| scene.mask(i)).collect::<Result<_, _>>().map_err(failed)?;
+            let cams = scene.cameras();
+            if depths.distance.len() != cams.len() {
+                return Err(NodeError::failed(format!("{} depth maps for {} views", depths.distance.len(), cams.len())));
+            }
+            let views: Vec<CarveView<'_>> = cams
+                .iter()
+                .zip(&masks)
+                .zip(&depths.distance)
+                .map(|((c, m), dd)| CarveView { camera: c, mask: m, depth: Some((dd.as_slice(), DepthConvention::Distance)) })
+                .collect();
+            ctx.check_cancelled()?;
+            let carved = carve(grid, &views, tr.length_to_world(ctx.f64_param("carve_tolerance_ns")?)).volume();
+            if vlo > carved && vlo > 0.0 {
+                lo *= carved / vlo;
+            }
+            if vhi > carved && vhi > 0.0 {
+                hi *= carved / vhi;
+            }
+            ctx.note(format!("carved volume {carved:.3e} m^3; cuboid volume {vlo:.3e}..{vhi:.3e} m^3"));
+        }
+        let c = ctx.f64_param("c")?;
+        let out = ScalarRange {
+            format: ScalarRange::FORMAT,
+            property: "mass".into(),
+            unit: "kg".into(),
+            low: lo * c,
+            high: hi * c,
+            object: Some(scene.header.name.clone()),
+            method: Some(field.method.clone()),
+            absent: None,
+        };
+        Ok(Outputs::from([("mass".to_string(), out.to_bytes())]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::artifacts::SceneArtifact;
+    use std::collections::BTreeMap;
+    use std::sync::atomic::AtomicBool;
+
+    use n2p_engine::{Artifact, Digest, NodeContext};
+
+    use crate::test_support::{Quiet, dict};
+
+    /// The plastic box: a closed 0.4 x 0.3 x 0.2 m shell with 3 mm walls of polypropylene.
+    fn box_inputs() -> (Scene, Artifact, Artifact, f64) {
+        let dir = tempfile::tempdir().expect("tmp");
+        n2p_scene::testing::small_scene("plastic_box.ron", dir.path(), 16, 64);
+        let scene = n2p_scene::nerfstudio::load(dir.path(), &Default::default()).expect("loads");
+        let bytes = scene.to_bytes().expect("bytes");
+        let scene_art = Artifact { ty: types::SCENE, digest: Digest::of(&bytes), bytes: bytes.into() };
+        let dp = crate::depth_points::DepthPoints::new();
+        let params: BTreeMap<String, Value> =
+            dp.schema().params.iter().map(|p| (p.name.clone(), p.default.clone().expect("default"))).collect();
+        let inputs = BTreeMap::from([("scene".to_string(), vec![scene_art.clone()])]);
+        let cancel = AtomicBool::new(false);
+        let out = dp.run(&NodeContext::new("d", &params, &inputs, &cancel, &Quiet)).expect("depth points");
+        let depths = Artifact { ty: types::DEPTH_MAPS, digest: Digest::of(&out["depths"]), bytes: out["depths"].clone().into() };
+        let d = scene.header.transform.length_to_world(0.005);
+        (scene, scene_art, depths, d)
+    }
+
+    /// Points tiling the box's surface at spacing `d`, one cuboid each.
+    fn box_surface(d: f64) -> Vec<[f32; 3]> {
+        let (sx, sy, sz, cz) = (0.4, 0.3, 0.2, 0.1);
+        let mut pts = Vec::new();
+        let mut face = |n_u: f64, n_v: f64, f: &dyn Fn(f64, f64) -> [f64; 3]| {
+            let (nu, nv) = ((n_u / d).round() as usize, (n_v / d).round() as usize);
+            for i in 0..nu {
+                for j in 0..nv {
+                    let p = f((i as f64 + 0.5) / nu as f64, (j as f64 + 0.5) / nv as f64);
+                    pts.push([p[0] as f32, p[1] as f32, p[2] as f32]);
+                }
+            }
+        };
+        for s in [-0.5, 0.5] {
+            face(sx, sy, &|u, v| [(u - 0.5) * sx, (v - 0.5) * sy, cz + s * sz]);
+            face(sx, sz, &|u, v| [(u - 0.5) * sx, s * sy, cz + (v - 0.5) * sz]);
+            face(sy, sz, &|u, v| [s * sx, (u - 0.5) * sy, cz + (v - 0.5) * sz]);
+        }
+        pts
+    }
+
+    fn integrate_box(thickness_cm: f64) -> (f64, f64) {
+        let (_scene, scene_art, depths, d) = box_inputs();
+        let pts = box_surface(d);
+        let n = pts.len();
+        let field = PropertyField::single_material("density", "kg/m^3", "polypropylene", pts, vec![905.0; n]);
+        let fb = field.to_bytes().expect("bytes");
+        let t = dict("thickness", &[("polypropylene", thickness_cm / 100.0, thickness_cm / 100.0)]);
+        let tb = t.to_bytes().expect("bytes");
+        let node = Integrate::new();
+        let mut params: BTreeMap<String, Value> =
+            node.schema().params.iter().map(|p| (p.name.clone(), p.default.clone().expect("default"))).collect();
+        params.insert("c".into(), Value::Float(1.0));
+        params.insert("carve_cell_ns".into(), Value::Float(1.0 / 128.0));
+        let inputs = BTreeMap::from([
+            ("density".to_string(), vec![Artifact { ty: types::PROPERTY_FIELD, digest: Digest::of(&fb), bytes: fb.into() }]),
+            ("thickness".to_string(), vec![Artifact { ty: types::MATERIAL_DICT, digest: Digest::of(&tb), bytes: tb.into() }]),
+            ("scene".to_string(), vec![scene_art]),
+            ("depths".to_string(), vec![depths]),
+        ]);
+        let cancel = AtomicBool::new(false);
+        let out = node.run(&NodeContext::new("i", &params, &inputs, &cancel, &Quiet)).expect("integrates");
+        let a = Artifact { ty: types::SCALAR_RANGE, digest: Digest::of(&out["mass"]), bytes: out["mass"].clone().into() };
+        let m = ScalarRange::from_artifact(&a, "mass").expect("mass");
+        (m.low, m.high)
+    }
+
+    #[test]
+    fn integrating_a_thin_shell_gives_area_times_thickness_times_density() {
+        let (lo, hi) = integrate_box(0.3);
+        let want = 0.52 * 0.003 * 905.0; // surface area 0.52 m^2
+        assert!((lo - want).abs() < 0.03 * want && (hi - lo).abs() < 1e-9, "{lo} vs {want}");
+        // The box's true mass (3 mm walls) is 1.3827 kg: the cuboids overcount the edges slightly.
+        assert!((lo - 1.3827).abs() < 0.05 * 1.3827);
+    }
+
+    #[test]
+    fn cuboids_larger_than_the_carved_volume_are_scaled_down_to_it() {
+        let (lo, _) = integrate_box(50.0);
+        let solid = 0.4 * 0.3 * 0.2 * 905.0; // the carved volume is about the box's
+        assert!(lo < 0.52 * 0.5 * 905.0 * 0.5, "not clamped: {lo}");
+        assert!((lo - solid).abs() < 0.15 * solid, "{lo} vs the solid box's {solid}");
+    }
+}

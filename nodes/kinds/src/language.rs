@@ -1,0 +1,225 @@
+//! What the language kinds (`caption`, `propose_materials`, `propose_thickness`) share: provider
+//! parameters and construction, plugin wiring, asking until a reply parses.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::Duration;
+
+use n2p_engine::{Determinism, NodeContext, NodeError, NodeSchema, ParamType, Resource, Value};
+use n2p_materials::grammar::{Entry, parse_reply};
+use n2p_materials::offline::Offline;
+use n2p_materials::properties;
+use n2p_materials::property::PropertyDef;
+use n2p_materials::provider::{Message, OpenAi, OpenAiConfig, Proposal, Provider, ProviderError, Request};
+use n2p_plugin_host::{Parsed, Plugin, PluginKind};
+
+use crate::artifacts::types;
+use crate::params::string as s;
+use crate::plugin::LoadedPlugin;
+use crate::plugin_adapters::PluginProvider;
+
+/// Where the language kinds find the built-in properties, by name: [`properties::builtin`] in
+/// n2p; the test binary injects an edited table to stand for a prompt edited in the code.
+pub type PropertyTable = Arc<dyn Fn(&str) -> Option<PropertyDef> + Send + Sync>;
+
+/// The built-in properties as compiled in.
+pub fn builtin_properties() -> PropertyTable {
+    Arc::new(properties::builtin)
+}
+
+/// A language kind's derived key inputs: the text of the messages it sends (placeholders for
+/// its inputs) and the property's definition.
+pub(crate) fn derived(prop: &PropertyDef, messages: &[Message]) -> BTreeMap<String, String> {
+    BTreeMap::from([
+        ("prompt sent".to_string(), n2p_materials::prompt::sent_text(messages)),
+        // A definition of plain data serialises; an empty string would still key consistently.
+        ("property definition".to_string(), serde_json::to_string(prop).unwrap_or_default()),
+    ])
+}
+
+/// The BLIP-2 prompt of the reference, used for vision-language captions.
+pub const CAPTION_PROMPT: &str = "Question: Give a detailed description of the object. Answer:";
+
+/// Parameters every LLM-calling kind shares.
+pub(crate) fn with_provider_params(schema: NodeSchema, default_model: &str) -> NodeSchema {
+    schema
+        .param(
+            "provider",
+            ParamType::Choice { options: vec!["offline".into(), "openai".into(), "plugin".into()] },
+            s("offline"),
+            "`offline`: the built-in materials knowledge base (no LLM); `openai`: any OpenAI-compatible chat-completions server; `plugin`: the provider plugin wired to `provider_plugin`",
+        )
+        .param("base_url", ParamType::Str, s("https://api.openai.com/v1"), "the server's API root (openai provider)")
+        .param("model", ParamType::Str, s(default_model), "model name (openai provider)")
+        .param(
+            "api_key_env",
+            ParamType::Str,
+            s("OPENAI_API_KEY"),
+            "environment variable holding the API key; the key itself never enters a graph, key or log",
+        )
+        .param("timeout_s", ParamType::Float { min: Some(0.1), max: None }, Some(Value::Float(60.0)), "per-request timeout")
+        .param(
+            "http_retries",
+            ParamType::int_at_least(0),
+            Some(Value::Int(4)),
+            "retries on 429, 5xx and network errors (honouring Retry-After)",
+        )
+        .param("backoff_s", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(1.0)), "first retry delay, doubling")
+        .param("concurrency", ParamType::int_at_least(1), Some(Value::Int(4)), "requests in flight at once in this process")
+        .optional_input("provider_plugin", types::PLUGIN, "an LLM provider plugin, for provider=plugin")
+        .optional_input("prompt_plugin", types::PLUGIN, "a prompt plugin that rewrites the messages before they are sent")
+        .determinism(Determinism::Recorded)
+        .resource(Resource::Network)
+}
+
+pub(crate) fn provider(ctx: &NodeContext<'_>) -> Result<Box<dyn Provider>, NodeError> {
+    Ok(match ctx.str_param("provider")? {
+        "plugin" => {
+            let loaded = required_plugin(ctx, "provider_plugin", PluginKind::Provider, "provider=plugin")?;
+            Box::new(PluginProvider::new(
+                loaded,
+                ctx.str_param("base_url")?.to_string(),
+                Duration::from_secs_f64(ctx.f64_param("timeout_s")?),
+            ))
+        }
+        "openai" => Box::new(OpenAi::new(OpenAiConfig {
+            base_url: ctx.str_param("base_url")?.to_string(),
+            api_key_env: ctx.str_param("api_key_env")?.to_string(),
+            timeout: Duration::from_secs_f64(ctx.f64_param("timeout_s")?),
+            max_retries: ctx.i64_param("http_retries")? as u32,
+            backoff: Duration::from_secs_f64(ctx.f64_param("backoff_s")?),
+            concurrency: ctx.i64_param("concurrency")? as usize,
+        })),
+        _ => Box::new(Offline),
+    })
+}
+
+/// The plugin wired to `port`, which `why` (a parameter setting) needs.
+pub(crate) fn required_plugin(ctx: &NodeContext<'_>, port: &str, kind: PluginKind, why: &str) -> Result<LoadedPlugin, NodeError> {
+    let a = ctx.inputs_of(port).first().ok_or_else(|| {
+        NodeError::failed_with_help(format!("{why} but no `{port}` is wired"), format!("wire a `plugin` node's output to `{port}`"))
+    })?;
+    crate::plugin::from_artifact(a, kind)
+}
+
+/// Runs the wired prompt plugin, if any, over the messages `kind` is about to send.
+pub(crate) fn styled(ctx: &NodeContext<'_>, kind: &str, messages: Vec<Message>) -> Result<Vec<Message>, NodeError> {
+    match ctx.inputs_of("prompt_plugin").first() {
+        Some(a) => {
+            let loaded = crate::plugin::from_artifact(a, PluginKind::Prompt)?;
+            crate::plugin_adapters::transform(&loaded.plugin, kind, messages)
+        }
+        None => Ok(messages),
+    }
+}
+
+pub(crate) fn provider_error(e: ProviderError, who: &str) -> NodeError {
+    match e {
+        ProviderError::Provider { retryable: true, .. } => NodeError::retryable(format!("{who}: {e}")),
+        ProviderError::InvalidInput(_) => NodeError::failed_with_help(format!("{who}: {e}"), "check the prompt and the provider settings"),
+        other => NodeError::failed(format!("{who}: {other}")),
+    }
+}
+
+/// Asks until a reply parses (and passes `check`), feeding each parse error back; the request
+/// carries `proposal`, the structured form of what the messages ask.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn ask_until_parsed(
+    ctx: &NodeContext<'_>,
+    provider: &dyn Provider,
+    mut messages: Vec<Message>,
+    proposal: &Proposal,
+    prop: &PropertyDef,
+    expected: usize,
+    check: &dyn Fn(Vec<Entry>) -> Result<Vec<Entry>, String>,
+    parser: Option<&Plugin>,
+) -> Result<(Vec<Entry>, Vec<String>), NodeError> {
+    let tries = ctx.i64_param("tries")?.max(1) as usize;
+    let json = ctx.param("json")?.as_bool() == Some(true);
+    let seed = ctx.i64_param("seed")?;
+    let mut replies = Vec::new();
+    let mut errors = Vec::new();
+    for attempt in 0..tries {
+        ctx.check_cancelled()?;
+        ctx.progress(attempt as u64, tries as u64, "asking");
+        let req = Request {
+            model: ctx.str_param("model")?.to_string(),
+            messages: messages.clone(),
+            temperature: Some(ctx.f64_param("temperature")?),
+            // The reference reseeds each try (100 + try).
+            seed: Some(seed + attempt as i64),
+            max_tokens: None,
+            json_schema: json.then(|| {
+                serde_json::json!({"type": "array", "items": {"type": "object", "properties": {"name": {"type": "string"}, "low": {"type": "number"}, "high": {"type": "number"}}, "required": ["name", "low", "high"]}})
+            }),
+            proposal: Some(proposal.clone()),
+        };
+        let reply = provider.complete(&req).map_err(|e| provider_error(e, &format!("asking {} for {}", provider.name(), prop.name)))?;
+        replies.push(reply.text.clone());
+        let host_grammar = || parse_reply(&reply.text, prop, Some(expected)).map_err(|e| e.to_string());
+        let parsed = match parser {
+            None => host_grammar(),
+            Some(p) => match p.parse(&reply.text).map_err(crate::plugin::plugin_error)? {
+                Parsed::Materials(m) => Ok(m.into_iter().map(|m| Entry { name: m.name, low: m.low, high: m.high }).collect()),
+                Parsed::UseHostGrammar => host_grammar(),
+                Parsed::Invalid(why) => Err(why),
+            },
+        }
+        .and_then(check);
+        match parsed {
+            Ok(entries) => return Ok((entries, replies)),
+            Err(e) => {
+                tracing::warn!("reply {} of {tries} for {} could not be used: {e}", attempt + 1, prop.name);
+                errors.push(e.clone());
+                messages.push(Message::text("assistant", reply.text));
+                messages.push(Message::text("user", format!("Your answer could not be parsed: {e}. Answer again with exactly {expected} (material: value) pairs in the required format and nothing else.")));
+            }
+        }
+    }
+    let seen: Vec<String> =
+        replies.iter().zip(&errors).enumerate().map(|(i, (r, e))| format!("  reply {}: {r:?}\n    -> {e}", i + 1)).collect();
+    Err(NodeError::failed_with_help(
+        format!("no usable {} reply after {tries} tries:\n{}", prop.name, seen.join("\n")),
+        "raise `tries`, try another model, or adjust the prompt",
+    ))
+}
+
+pub(crate) fn proposal_params(schema: NodeSchema) -> NodeSchema {
+    schema
+        .param("prompt", ParamType::Str, s(""), "replaces the property's system prompt (`{k}` stands for K); empty keeps the paper's")
+        .param(
+            "temperature",
+            ParamType::Float { min: Some(0.0), max: Some(2.0) },
+            Some(Value::Float(1.0)),
+            "sampling temperature of the LLM",
+        )
+        .param("seed", ParamType::int(), Some(Value::Int(100)), "sampling seed (try t uses seed + t, as the reference)")
+        .param("tries", ParamType::int_at_least(1), Some(Value::Int(5)), "replies asked for before giving up; parse errors are fed back")
+        .param("json", ParamType::Bool, Some(Value::Bool(false)), "ask for a JSON reply (servers supporting response_format)")
+}
+
+pub(crate) fn note_offline(ctx: &NodeContext<'_>, p: &dyn Provider, what: &str) {
+    if p.name() == "offline" {
+        ctx.note(format!("{what} came from the offline materials knowledge base (no LLM configured; set provider=openai to use one)"));
+    }
+}
+
+pub(crate) fn reorder(wanted: &[String], entries: Vec<Entry>, what: &str) -> Result<Vec<Entry>, String> {
+    let mut out = Vec::with_capacity(wanted.len());
+    for w in wanted {
+        let found = entries
+            .iter()
+            .find(|e| e.name.eq_ignore_ascii_case(w))
+            .or_else(|| entries.iter().find(|e| e.name.to_lowercase().contains(&w.to_lowercase())));
+        match found {
+            Some(e) => out.push(Entry { name: w.clone(), low: e.low, high: e.high }),
+            None => {
+                return Err(format!(
+                    "the reply gives no {what} for `{w}` (it names {})",
+                    entries.iter().map(|e| e.name.as_str()).collect::<Vec<_>>().join(", ")
+                ));
+            }
+        }
+    }
+    Ok(out)
+}

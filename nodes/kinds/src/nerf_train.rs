@@ -1,0 +1,156 @@
+//! `nerf_train`: a radiance field from a scene's views, on the GPU where one exists, else the CPU.
+
+use crate::files::failed;
+use rayon::prelude::*;
+
+use crate::artifacts::SceneArtifact;
+use crate::artifacts::types;
+use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
+
+use crate::artifacts::radiance_field;
+use crate::params::{float, int};
+use n2p_nerf::net::FieldConfig;
+use n2p_nerf::train::{TrainConfig, View, train};
+use n2p_scene::{MaskSource, Scene};
+
+pub fn training_views(scene: &Scene) -> Result<Vec<View>, NodeError> {
+    (0..scene.len())
+        .into_par_iter()
+        .map(|i| {
+            let v = &scene.header.views[i];
+            let img =
+                image::load_from_memory(&scene.images[i]).map_err(|e| NodeError::failed(format!("decoding {}: {e}", v.name)))?.to_rgba8();
+            let mask = scene.mask(i).map_err(failed)?;
+            let rgba = img
+                .pixels()
+                .zip(mask.pixels())
+                .map(|(p, m)| {
+                    let a = if m.0[0] == 0 {
+                        0.0
+                    } else if v.mask == MaskSource::Alpha {
+                        p.0[3] as f32 / 255.0
+                    } else {
+                        1.0
+                    };
+                    [p.0[0] as f32 / 255.0, p.0[1] as f32 / 255.0, p.0[2] as f32 / 255.0, a]
+                })
+                .collect();
+            Ok(View { camera: v.camera, rgba })
+        })
+        .collect()
+}
+
+pub struct NerfTrain {
+    schema: NodeSchema,
+}
+
+impl NerfTrain {
+    pub fn new() -> Self {
+        let d = FieldConfig::default();
+        let t = TrainConfig::default();
+        let schema = NodeSchema::new("nerf_train", 1, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds, Adam) on a scene's views.")
+            .param("backend", ParamType::Choice { options: vec!["auto".into(), "cpu".into(), "gpu".into()] }, Some(Value::Str("auto".into())), "`auto`: wgpu on a hardware GPU adapter if there is one, else the CPU backend; `gpu`: wgpu on any adapter, software ones (lavapipe) included; `cpu`: the CPU backend")
+            .param("steps", ParamType::int_at_least(1), int(t.steps as i64), "training iterations (the reference: 20 000)")
+            .param("rays_per_step", ParamType::int_at_least(1), int(t.rays_per_step as i64), "rays per iteration")
+            .param("lr", ParamType::Float { min: Some(0.0), max: None }, float(t.lr as f64), "Adam learning rate")
+            .param("seed", ParamType::int_at_least(0), int(0), "initialisation and ray sampling seed")
+            .param("near", ParamType::Float { min: Some(0.0), max: None }, float(t.near as f64), "near plane, field units")
+            .param("far", ParamType::Float { min: Some(0.0), max: None }, float(t.far as f64), "far plane, field units")
+            .param("samples_per_diagonal", ParamType::int_at_least(8), int(t.samples_per_diagonal as i64), "marching steps across the box diagonal")
+            .param("target_psnr", ParamType::Float { min: Some(0.0), max: None }, float(0.0), "stop early when the training PSNR reaches this (0: never)")
+            .param("levels", ParamType::int_at_least(1), int(d.levels as i64), "hash-grid levels")
+            .param("features", ParamType::Int { min: Some(1), max: Some(8) }, int(d.features as i64), "features per level")
+            .param("log2_table", ParamType::Int { min: Some(8), max: Some(24) }, int(d.log2_table as i64), "log2 of the hash-table size per level")
+            .param("base_res", ParamType::int_at_least(2), int(d.base_res as i64), "coarsest grid resolution")
+            .param("max_res", ParamType::int_at_least(2), int(d.max_res as i64), "finest grid resolution")
+            .param("hidden", ParamType::int_at_least(4), int(d.hidden as i64), "MLP width")
+            .param("occupancy_res", ParamType::int_at_least(8), int(t.occupancy_res as i64), "occupancy grid resolution")
+            .input("scene", types::SCENE, "posed views with masks")
+            .output("field", types::RADIANCE_FIELD, "weights, encoding, occupancy grid, the world-to-field transform, training cameras")
+            // GPU gradient sums use atomics, so a GPU-trained field is not bit-reproducible; the
+            // first result is kept. (The CPU backend is deterministic for a seed.)
+            .determinism(n2p_engine::Determinism::Recorded);
+        Self { schema }
+    }
+}
+
+impl Default for NerfTrain {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl NodeKind for NerfTrain {
+    fn schema(&self) -> &NodeSchema {
+        &self.schema
+    }
+
+    fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let scene = Scene::from_artifact(ctx.input("scene")?)?;
+        let views = training_views(&scene)?;
+        let p = |n: &str| ctx.i64_param(n).map(|v| v as usize);
+        let field_cfg = FieldConfig {
+            levels: p("levels")?,
+            features: p("features")?,
+            log2_table: ctx.i64_param("log2_table")? as u32,
+            base_res: ctx.i64_param("base_res")? as u32,
+            max_res: ctx.i64_param("max_res")? as u32,
+            hidden: p("hidden")?,
+            geo_features: FieldConfig::default().geo_features,
+        };
+        if field_cfg.max_res < field_cfg.base_res {
+            return Err(NodeError::failed(format!("max_res {} is below base_res {}", field_cfg.max_res, field_cfg.base_res)));
+        }
+        let target = ctx.f64_param("target_psnr")? as f32;
+        let cfg = TrainConfig {
+            steps: p("steps")?,
+            rays_per_step: p("rays_per_step")?,
+            lr: ctx.f64_param("lr")? as f32,
+            seed: ctx.i64_param("seed")? as u64,
+            near: ctx.f64_param("near")? as f32,
+            far: ctx.f64_param("far")? as f32,
+            samples_per_diagonal: p("samples_per_diagonal")?,
+            max_samples: p("samples_per_diagonal")?,
+            occupancy_res: p("occupancy_res")?,
+            target_psnr: (target > 0.0).then_some(target),
+            ..TrainConfig::default()
+        };
+        let steps = cfg.steps as u64;
+        let mut cancelled = false;
+        let on_step = |s: &n2p_nerf::train::StepStats| {
+            if ctx.check_cancelled().is_err() {
+                cancelled = true;
+                return false;
+            }
+            ctx.progress(s.step as u64 + 1, steps, &format!("loss {:.5} PSNR {:.2} dB", s.loss, s.psnr));
+            true
+        };
+        let choice = ctx.str_param("backend")?;
+        let gpu = match choice {
+            "cpu" => None,
+            "gpu" => {
+                Some(n2p_nerf_gpu::Gpu::new(true).map_err(|e| NodeError::failed_with_help(e.to_string(), "use backend `cpu` or `auto`"))?)
+            }
+            _ => n2p_nerf_gpu::Gpu::new(false).ok(),
+        };
+        let (field, history, backend) = match &gpu {
+            Some(g) => {
+                let (f, h) = n2p_nerf::gpu::train_gpu(g, &views, scene.header.transform, &field_cfg, &cfg, on_step)
+                    .map_err(|e| NodeError::failed(format!("GPU training on `{}`: {e}", g.info.name)))?;
+                (f, h, format!("gpu ({})", g.info.name))
+            }
+            None => {
+                let (f, h) = train(&views, scene.header.transform, &field_cfg, &cfg, on_step);
+                (f, h, "cpu".to_string())
+            }
+        };
+        if cancelled {
+            return Err(NodeError::Cancelled);
+        }
+        let last = history.last().map_or(0.0, |s| s.psnr);
+        ctx.note(format!("trained on the {backend} backend: {} steps, final training PSNR {last:.2} dB", history.len()));
+        let bytes = radiance_field::to_bytes(&field, &backend, history.len(), last, scene.cameras())?;
+        Ok(Outputs::from([("field".to_string(), bytes)]))
+    }
+}

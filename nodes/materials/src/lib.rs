@@ -1,0 +1,14 @@
+//! Materials from language: property definitions (`property`, one file per built-in property
+//! under `properties`), prompt composition (`prompt`), the reply grammar, LLM providers, and
+//! the offline knowledge base with its provider. Artifact formats built on these live in
+//! `n2p-kinds`.
+
+pub mod grammar;
+pub mod kb;
+pub mod offline;
+pub mod prompt;
+pub mod properties;
+pub mod property;
+pub mod provider;
+
+pub use grammar::Entry;

@@ -1,0 +1,56 @@
+//! Properties as data: one definition per property (name, unit, prompt, K, regression
+//! temperature, how replies are parsed and normalised, whether it is integrated). Built-in
+//! properties (`properties/`) and plugin properties use the same definition.
+
+use serde::{Deserialize, Serialize};
+
+/// A unit a reply may use, and how it converts to the property's canonical unit:
+/// `canonical = value * factor + offset`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UnitSpec {
+    /// Spellings, compared case-insensitively after removing spaces, `^`, `·`, `*` and brackets
+    /// (so `kg/m^3`, `kg/m³`, `kg / m3` and `kg m^-3` are all one unit).
+    pub names: Vec<String>,
+    pub factor: f64,
+    pub offset: f64,
+}
+
+impl UnitSpec {
+    pub fn new(names: &[&str], factor: f64, offset: f64) -> Self {
+        Self { names: names.iter().map(|s| s.to_string()).collect(), factor, offset }
+    }
+}
+
+/// A few-shot example: a question's caption and materials, and the reply to learn from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Example {
+    pub caption: String,
+    pub materials: String,
+    pub reply: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PropertyDef {
+    pub name: String,
+    /// The canonical unit values are normalised to (`kg/m^3`, `m`, `` for unitless).
+    pub unit: String,
+    /// The system prompt; `{k}` stands for K (see `prompt::system_prompt`).
+    pub prompt: String,
+    /// How many materials to ask for.
+    pub k: usize,
+    /// Kernel-regression temperature used downstream.
+    pub temperature: f64,
+    /// Whether the property is integrated over the object (mass density) or reported per point.
+    pub integrated: bool,
+    /// Units replies may use. Empty: the value is unitless.
+    pub units: Vec<UnitSpec>,
+    /// Whether a reply must name a unit (hardness must say Shore A or D).
+    pub unit_required: bool,
+    /// Few-shot examples sent before the question (thickness has the paper's four).
+    #[serde(default)]
+    pub examples: Vec<Example>,
+    /// Plausible values in the canonical unit, `(low, high)`: a reply outside them misread a unit
+    /// or is nonsense, and is refused (and asked again). `None`: any finite value.
+    #[serde(default)]
+    pub limits: Option<(f64, f64)>,
+}

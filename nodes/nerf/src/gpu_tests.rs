@@ -1,0 +1,259 @@
+//! The wgpu kernels against the CPU reference, on whatever adapter exists (lavapipe on the build
+//! machines: `scripts/setup.sh` installs it). Tiny sizes: correctness, not speed.
+
+use super::gpu::{flatten, train_gpu};
+use super::net::{FieldConfig, Layout, Rng, SampleCache, Scratch};
+use super::render::{Occupancy, composite, composite_backward};
+use super::train::tests::synthetic_views;
+use super::train::{Field, TrainConfig, make_batch};
+use n2p_nerf_gpu::{Gpu, GpuField};
+use n2p_scene::FieldTransform;
+
+fn gpu() -> Gpu {
+    Gpu::new(true).unwrap_or_else(|e| panic!("the GPU tests need a wgpu adapter: {e}"))
+}
+
+fn small() -> FieldConfig {
+    FieldConfig { levels: 4, features: 2, log2_table: 10, base_res: 4, max_res: 64, hidden: 16, geo_features: 5 }
+}
+
+fn random_samples(n: usize, seed: u64) -> (Vec<[f32; 4]>, Vec<[f32; 4]>) {
+    let mut r = Rng::new(seed);
+    let pos = (0..n).map(|_| [r.f32(), r.f32(), r.f32(), 0.01]).collect();
+    let dirs = (0..n)
+        .map(|_| {
+            let v = [r.f32() - 0.5, r.f32() - 0.5, r.f32() - 0.5];
+            let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            [v[0] / l, v[1] / l, v[2] / l, 0.0]
+        })
+        .collect();
+    (pos, dirs)
+}
+
+fn params_with_visible_tables(l: &Layout, seed: u64) -> Vec<f32> {
+    let mut p = l.init(seed);
+    let mut r = Rng::new(seed + 1);
+    for v in &mut p[..l.cfg.levels * l.table * l.cfg.features] {
+        *v = r.f32() - 0.5;
+    }
+    p
+}
+
+#[test]
+fn gpu_forward_matches_the_cpu_backend() {
+    let g = gpu();
+    let l = Layout::new(&small());
+    let p = params_with_visible_tables(&l, 3);
+    let dev = GpuField::new(&g, l.gpu_desc(), &p).expect("field");
+    let (pos, dirs) = random_samples(300, 5);
+    let out = dev.forward(&pos, &dirs).expect("forward");
+    let mut c = SampleCache::new(&l);
+    for i in 0..pos.len() {
+        let (s, rgb) = l.forward(&p, [pos[i][0], pos[i][1], pos[i][2]], [dirs[i][0], dirs[i][1], dirs[i][2]], &mut c);
+        assert!((out[i][0] - s).abs() <= 1e-4 * s.max(1.0), "sigma {i}: gpu {} cpu {s}", out[i][0]);
+        for k in 0..3 {
+            assert!((out[i][k + 1] - rgb[k]).abs() < 1e-5, "rgb {i}.{k}");
+        }
+    }
+    let dens = dev.density(&pos).expect("density");
+    assert!((dens[7] - out[7][0]).abs() <= 1e-6 * out[7][0].max(1.0));
+    eprintln!("adapter: {} ({:?})", g.info.name, g.info.device_type);
+}
+
+#[test]
+fn gpu_backward_matches_the_cpu_backend_and_finite_differences() {
+    let g = gpu();
+    let l = Layout::new(&small());
+    let p = params_with_visible_tables(&l, 11);
+    let dev = GpuField::new(&g, l.gpu_desc(), &p).expect("field");
+    let (pos, dirs) = random_samples(40, 13);
+    let mut r = Rng::new(17);
+    let d_out: Vec<[f32; 4]> = (0..pos.len()).map(|_| [r.f32() - 0.5, r.f32() - 0.5, r.f32() - 0.5, r.f32() - 0.5]).collect();
+    let gpu_g = dev.gradients(&pos, &dirs, &d_out).expect("gradients");
+    // CPU reference.
+    let mut cpu_g = vec![0.0f32; l.total];
+    let mut c = SampleCache::new(&l);
+    let mut s = Scratch::new(&l);
+    for i in 0..pos.len() {
+        l.forward(&p, [pos[i][0], pos[i][1], pos[i][2]], [dirs[i][0], dirs[i][1], dirs[i][2]], &mut c);
+        l.backward(&p, &c, d_out[i][0], [d_out[i][1], d_out[i][2], d_out[i][3]], &mut cpu_g, &mut s);
+    }
+    let scale = cpu_g.iter().fold(0.0f32, |a, b| a.max(b.abs()));
+    for i in 0..l.total {
+        assert!((gpu_g[i] - cpu_g[i]).abs() <= 1e-4 * scale, "param {i}: gpu {} cpu {}", gpu_g[i], cpu_g[i]);
+    }
+    // Finite differences of the GPU forward pass against the GPU backward pass.
+    let objective = |q: &[f32]| -> f64 {
+        dev.set_params(q);
+        let out = dev.forward(&pos, &dirs).expect("forward");
+        out.iter().zip(&d_out).map(|(o, d)| (0..4).map(|k| (o[k] * d[k]) as f64).sum::<f64>()).sum()
+    };
+    let d = l.d1;
+    for i in [0usize, 3, 50, d.offset + 5, d.offset + d.inputs * d.outputs + 2, l.c3.offset + 1, l.total - 1] {
+        let h = 1e-2f32;
+        let mut q = p.clone();
+        q[i] += h;
+        let up = objective(&q);
+        q[i] -= 2.0 * h;
+        let down = objective(&q);
+        let fd = ((up - down) / (2.0 * h as f64)) as f32;
+        assert!((fd - gpu_g[i]).abs() < 2e-3 + 3e-2 * fd.abs(), "param {i}: backward {} vs finite difference {fd}", gpu_g[i]);
+    }
+    dev.set_params(&p);
+}
+
+#[test]
+fn one_training_step_on_the_gpu_matches_the_cpu_step() {
+    let g = gpu();
+    let (views, _, _) = synthetic_views("plastic_box.ron", 3, 12);
+    let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+    let fc = small();
+    let cfg = TrainConfig {
+        steps: 1,
+        rays_per_step: 64,
+        samples_per_diagonal: 48,
+        max_samples: 48,
+        occupancy_res: 8,
+        occupancy_warmup: 100,
+        ..Default::default()
+    };
+    let layout = Layout::new(&fc);
+    let field = Field {
+        config: fc.clone(),
+        params: layout.init(cfg.seed),
+        layout: layout.clone(),
+        occupancy: Occupancy::full(8),
+        transform: t,
+        march: cfg.march(),
+    };
+    let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
+    let total = pixels.iter().sum();
+    let batch = make_batch(0, &cfg, &pixels, total);
+    let flat = flatten(&field, &views, &batch);
+    // CPU: composite, loss, backward, one Adam step (the first step moves by lr * sign(g)).
+    let mut grads = vec![0.0f32; layout.total];
+    let mut cache = SampleCache::new(&layout);
+    let mut scratch = Scratch::new(&layout);
+    let mut loss = 0.0f32;
+    for (r, span) in flat.spans.iter().enumerate() {
+        let (a, n) = (span[0] as usize, span[1] as usize);
+        let mut sig = Vec::new();
+        let mut col = Vec::new();
+        let mut del = Vec::new();
+        let mut caches = Vec::new();
+        for i in a..a + n {
+            let (s, c) = layout.forward(
+                &field.params,
+                [flat.pos_dt[i][0], flat.pos_dt[i][1], flat.pos_dt[i][2]],
+                [flat.dirs[i][0], flat.dirs[i][1], flat.dirs[i][2]],
+                &mut cache,
+            );
+            sig.push(s);
+            col.push(c);
+            del.push(flat.pos_dt[i][3]);
+            caches.push(cache.clone());
+        }
+        let bg = flat.backgrounds[r];
+        let comp = composite(&sig, &col, &del, [bg[0], bg[1], bg[2]]);
+        let tg = flat.targets[r];
+        let scale = 2.0 / (3.0 * flat.spans.len() as f32);
+        let mut dc = [0.0f32; 3];
+        for k in 0..3 {
+            let e = comp.color[k] - tg[k];
+            loss += e * e / 3.0;
+            dc[k] = scale * e;
+        }
+        let (mut ds, mut dcol) = (Vec::new(), Vec::new());
+        composite_backward(&comp, &col, &del, dc, &mut ds, &mut dcol);
+        for (k, cc) in caches.iter().enumerate() {
+            layout.backward(&field.params, cc, ds[k], dcol[k], &mut grads, &mut scratch);
+        }
+    }
+    loss /= flat.spans.len() as f32;
+    let mut dev = GpuField::new(&g, layout.gpu_desc(), &field.params).expect("field");
+    let gpu_loss = dev.train_step(&flat.as_batch(), cfg.lr).expect("step");
+    assert!((gpu_loss - loss).abs() < 1e-5 * loss.max(1.0), "loss gpu {gpu_loss} cpu {loss}");
+    let after = dev.params().expect("params");
+    let scale = grads.iter().fold(0.0f32, |a, b| a.max(b.abs()));
+    let mut compared = 0;
+    for i in 0..layout.total {
+        // Where the gradient is clearly non-zero, both moved by lr against its sign.
+        if grads[i].abs() > 1e-3 * scale {
+            let want = field.params[i] - cfg.lr * grads[i].signum();
+            assert!((after[i] - want).abs() < 1e-5, "param {i}: gpu {} want {want}", after[i]);
+            compared += 1;
+        } else if grads[i] == 0.0 {
+            assert_eq!(after[i], field.params[i], "param {i} untouched");
+        }
+    }
+    assert!(compared > 100, "{compared} parameters compared");
+}
+
+#[test]
+fn a_short_gpu_training_run_lowers_the_loss() {
+    let g = gpu();
+    let (views, _, _) = synthetic_views("plastic_box.ron", 4, 16);
+    let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+    let cfg = TrainConfig {
+        steps: 12,
+        rays_per_step: 128,
+        samples_per_diagonal: 48,
+        max_samples: 48,
+        occupancy_res: 8,
+        occupancy_warmup: 4,
+        occupancy_every: 4,
+        ..Default::default()
+    };
+    let (_, history) = train_gpu(&g, &views, t, &small(), &cfg, |_| true).expect("trains");
+    let first = history[0].loss;
+    let last = history.last().map_or(first, |s| s.loss);
+    assert!(last < first, "loss {first} -> {last}");
+}
+
+/// Finite differences of the GPU's batch loss (network, compositing, MSE) against its backward
+/// kernels: checks the volume-rendering backward pass on the device end to end.
+#[test]
+fn gpu_rendering_backward_matches_finite_differences_of_the_loss() {
+    let g = gpu();
+    let (views, _, _) = synthetic_views("mug.ron", 3, 10);
+    let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+    let fc = small();
+    let cfg =
+        TrainConfig { steps: 1, rays_per_step: 48, samples_per_diagonal: 32, max_samples: 32, occupancy_res: 8, ..Default::default() };
+    let layout = Layout::new(&fc);
+    let mut params = params_with_visible_tables(&layout, 21);
+    // A density bias that makes rays partly opaque, so compositing gradients are not trivial.
+    params[layout.d2.offset + layout.d2.inputs * layout.d2.outputs] = 1.5;
+    let field = Field {
+        config: fc,
+        params: params.clone(),
+        layout: layout.clone(),
+        occupancy: Occupancy::full(8),
+        transform: t,
+        march: cfg.march(),
+    };
+    let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
+    let batch = make_batch(0, &cfg, &pixels, pixels.iter().sum());
+    let flat = flatten(&field, &views, &batch);
+    let dev = GpuField::new(&g, layout.gpu_desc(), &params).expect("field");
+    let (_, grads) = dev.loss_and_gradients(&flat.as_batch()).expect("gradients");
+    let loss_at = |q: &[f32]| -> f64 {
+        dev.set_params(q);
+        dev.loss_and_gradients(&flat.as_batch()).expect("loss").0 as f64
+    };
+    let mut order: Vec<usize> = (0..layout.total).collect();
+    order.sort_by(|a, b| grads[*b].abs().total_cmp(&grads[*a].abs()));
+    let mut checked = 0;
+    for &i in order.iter().take(12) {
+        let h = 2e-3f32;
+        let mut q = params.clone();
+        q[i] += h;
+        let up = loss_at(&q);
+        q[i] -= 2.0 * h;
+        let down = loss_at(&q);
+        let fd = ((up - down) / (2.0 * h as f64)) as f32;
+        assert!((fd - grads[i]).abs() < 1e-4 + 0.05 * grads[i].abs(), "param {i}: backward {} vs finite difference {fd}", grads[i]);
+        checked += 1;
+    }
+    assert_eq!(checked, 12);
+}

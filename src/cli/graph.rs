@@ -1,0 +1,317 @@
+//! `n2p graph check|plan|run|explain|watch`: loading a graph file, planning it against the
+//! cache, running it, and the summary printed after a run.
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, SystemTime};
+
+use anyhow::{Context, Result};
+use n2p_engine::diag::{Diagnostic, SourceFile, did_you_mean};
+use n2p_engine::events::EventSink;
+use n2p_engine::exec::{ExecOptions, execute};
+use n2p_engine::graph::ResolvedGraph;
+use n2p_engine::plan::{PlanState, Planner, explain};
+use n2p_engine::store::{LocalStore, LockMode, RunRecord, Store};
+use n2p_engine::{Digest, Registry};
+
+use super::results::print_summary;
+use super::{CANCEL, exit, install_ctrlc, open_store};
+use crate::{output, render};
+
+#[derive(clap::Args, Clone)]
+pub(crate) struct GraphArgs {
+    /// The graph file (RON).
+    file: PathBuf,
+    /// Override a graph parameter: --set name=value (repeatable).
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    set: Vec<String>,
+}
+
+#[derive(clap::Args, Clone)]
+pub(crate) struct RunArgs {
+    #[command(flatten)]
+    graph: GraphArgs,
+    /// Run this node even if cached (an id, or the last part of ids inside a foreach; repeatable).
+    #[arg(long, value_name = "NODE")]
+    refresh: Vec<String>,
+    /// Run everything that does not depend on a failure, and report every failure at the end.
+    #[arg(long)]
+    keep_going: bool,
+    /// Workers for cpu nodes (default: the number of cores).
+    #[arg(long, short = 'j')]
+    jobs: Option<usize>,
+    /// Gpu nodes at once.
+    #[arg(long, default_value_t = 1)]
+    gpu_slots: usize,
+    /// Network calls at once.
+    #[arg(long, default_value_t = 4)]
+    network_slots: usize,
+    /// Write NDJSON events to stdout instead of a progress display.
+    #[arg(long)]
+    json: bool,
+    /// Also list cached nodes.
+    #[arg(long, short = 'v')]
+    verbose: bool,
+}
+
+#[derive(clap::Subcommand)]
+pub(crate) enum GraphCommand {
+    /// Report every error in a graph (exit 2 if any).
+    Check(GraphArgs),
+    /// Show what would run, what is cached, and why; runs nothing.
+    Plan {
+        #[command(flatten)]
+        graph: GraphArgs,
+        #[arg(long, value_name = "NODE")]
+        refresh: Vec<String>,
+    },
+    /// Run a graph; only stale nodes run.
+    Run(RunArgs),
+    /// Explain why each node ran last time and whether it will run next time.
+    Explain {
+        #[command(flatten)]
+        graph: GraphArgs,
+        /// Only this node (or nodes whose id ends with it).
+        node: Option<String>,
+    },
+    /// Re-plan on every save and re-run only what changed.
+    Watch(RunArgs),
+}
+
+struct Loaded {
+    source: SourceFile,
+    overrides: Vec<SourceFile>,
+    planner: Planner,
+}
+
+fn load(args: &GraphArgs, registry: Arc<Registry>, refresh: Vec<String>) -> Result<Result<Loaded, u8>> {
+    let text = match std::fs::read_to_string(&args.file) {
+        Ok(t) => t,
+        Err(e) => {
+            output::eprint_line(&format!("error: cannot read graph file {}: {e}", args.file.display()));
+            return Ok(Err(exit::GRAPH_ERROR));
+        }
+    };
+    let source = SourceFile::new(args.file.display().to_string(), text);
+    let overrides: Vec<SourceFile> = args.set.iter().map(|s| SourceFile::new("--set", s.as_str())).collect();
+    let base_dir = absolute_parent(&args.file)?;
+    let planner = Planner::new(registry, source.clone(), base_dir, overrides.clone(), refresh);
+    Ok(Ok(Loaded { source, overrides, planner }))
+}
+
+fn absolute_parent(file: &Path) -> Result<PathBuf> {
+    let parent = file.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let cwd = std::env::current_dir().context("reading the current directory")?;
+    Ok(cwd.join(parent))
+}
+
+fn report_diags(l: &Loaded, diags: &[Diagnostic]) -> u8 {
+    render::to_stderr(&l.source, &l.overrides, diags);
+    let n = diags.len();
+    output::eprint_line(&format!("error: {} has {n} error{}", l.source.name, if n == 1 { "" } else { "s" }));
+    exit::GRAPH_ERROR
+}
+
+fn refresh_indices(graph: &ResolvedGraph, patterns: &[String]) -> Result<HashSet<usize>, String> {
+    let mut out = HashSet::new();
+    for p in patterns {
+        let found = graph.matching(p);
+        if found.is_empty() {
+            let mut msg = format!("--refresh {p}: graph `{}` has no such node", graph.name);
+            let last: Vec<&str> = graph.nodes.iter().map(|n| n.id.rsplit('/').next().unwrap_or(&n.id)).collect();
+            if let Some(s) = did_you_mean(p, last) {
+                msg.push_str(&format!(" (did you mean `{s}`?)"));
+            }
+            return Err(msg);
+        }
+        out.extend(found);
+    }
+    Ok(out)
+}
+
+pub(crate) fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry: Arc<Registry>) -> Result<u8> {
+    match cmd {
+        GraphCommand::Check(args) => {
+            let mut l = match load(&args, registry, Vec::new())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            match l.planner.resolved() {
+                Ok(g) => {
+                    let groups: HashSet<_> = g.nodes.iter().filter_map(|n| n.group.as_ref()).collect();
+                    println!("ok: graph `{}` in {}: {} nodes, {} foreach items", g.name, l.source.name, g.nodes.len(), groups.len());
+                    Ok(exit::OK)
+                }
+                Err(diags) => Ok(report_diags(&l, &diags)),
+            }
+        }
+        GraphCommand::Plan { graph, refresh } => {
+            let mut l = match load(&graph, registry, refresh.clone())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            let g = match l.planner.resolved() {
+                Ok(g) => g,
+                Err(diags) => return Ok(report_diags(&l, &diags)),
+            };
+            if let Err(msg) = refresh_indices(&g, &refresh) {
+                output::eprint_line(&format!("error: {msg}"));
+                return Ok(exit::GRAPH_ERROR);
+            }
+            let store = open_store(cache, LockMode::Shared)?;
+            let previous = store.get_run(&g.name)?;
+            let plan = match l.planner.plan(&store)? {
+                Ok(p) => p,
+                Err(diags) => return Ok(report_diags(&l, &diags)),
+            };
+            let width = g.nodes.iter().map(|n| n.id.len()).max().unwrap_or(4).max(4);
+            let mut to_run = 0;
+            for &i in &g.order {
+                let n = &g.nodes[i];
+                let state = match &plan.states[i] {
+                    PlanState::Cached { .. } => "cached",
+                    PlanState::Run { .. } => {
+                        to_run += 1;
+                        "run"
+                    }
+                };
+                println!("{state:<7} {:<width$}  {:<18} {}", n.id, n.kind, explain(&g, &plan, i, previous.as_ref()));
+            }
+            println!("{to_run} of {} nodes to run", g.nodes.len());
+            Ok(exit::OK)
+        }
+        GraphCommand::Run(args) => {
+            install_ctrlc();
+            let mut l = match load(&args.graph, registry.clone(), args.refresh.clone())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            let store = open_store(cache, LockMode::Shared)?;
+            run_once(&mut l, &args, &registry, &store)
+        }
+        GraphCommand::Explain { graph, node } => {
+            let mut l = match load(&graph, registry, Vec::new())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            let g = match l.planner.resolved() {
+                Ok(g) => g,
+                Err(diags) => return Ok(report_diags(&l, &diags)),
+            };
+            let store = open_store(cache, LockMode::Shared)?;
+            let previous = store.get_run(&g.name)?;
+            let plan = match l.planner.plan(&store)? {
+                Ok(p) => p,
+                Err(diags) => return Ok(report_diags(&l, &diags)),
+            };
+            let selected: Vec<usize> = match &node {
+                Some(p) => {
+                    let m = g.matching(p);
+                    if m.is_empty() {
+                        output::eprint_line(&format!("error: graph `{}` has no node `{p}`", g.name));
+                        return Ok(exit::GRAPH_ERROR);
+                    }
+                    g.order.iter().copied().filter(|i| m.contains(i)).collect()
+                }
+                None => g.order.clone(),
+            };
+            if previous.is_none() {
+                println!("graph `{}` has not run with this cache yet", g.name);
+            }
+            for i in selected {
+                let n = &g.nodes[i];
+                println!("{} ({})", n.id, n.kind);
+                if let Some(p) = previous.as_ref().and_then(|p| p.node(&n.id)) {
+                    let status = serde_json::to_value(p.status).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default();
+                    println!("  last run: {status}: {}", p.reason);
+                }
+                println!("  next run: {}", explain(&g, &plan, i, previous.as_ref()));
+            }
+            Ok(exit::OK)
+        }
+        GraphCommand::Watch(args) => {
+            install_ctrlc();
+            let mut l = match load(&args.graph, registry.clone(), args.refresh.clone())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            let store = open_store(cache, LockMode::Shared)?;
+            let mut last_seen = file_stamp(&args.graph.file);
+            loop {
+                let _ = run_once(&mut l, &args, &registry, &store)?;
+                // --refresh applies to the first run only.
+                l.planner.set_refresh(Vec::new());
+                output::eprint_line(&format!("watching {} for changes (Ctrl-C to stop)", args.graph.file.display()));
+                loop {
+                    if CANCEL.load(Ordering::SeqCst) {
+                        return Ok(exit::INTERRUPTED);
+                    }
+                    std::thread::sleep(Duration::from_millis(200));
+                    let now = file_stamp(&args.graph.file);
+                    if now != last_seen {
+                        last_seen = now;
+                        break;
+                    }
+                }
+                match std::fs::read_to_string(&args.graph.file) {
+                    Ok(text) => {
+                        l.source = SourceFile::new(args.graph.file.display().to_string(), text);
+                        l.planner.set_source(l.source.clone());
+                    }
+                    Err(e) => output::eprint_line(&format!("error: cannot read {}: {e}", args.graph.file.display())),
+                }
+            }
+        }
+    }
+}
+
+fn file_stamp(path: &Path) -> Option<(SystemTime, u64, Digest)> {
+    let meta = std::fs::metadata(path).ok()?;
+    let bytes = std::fs::read(path).ok()?;
+    Some((meta.modified().ok()?, meta.len(), Digest::of(&bytes)))
+}
+
+fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &LocalStore) -> Result<u8> {
+    let g = match l.planner.resolved() {
+        Ok(g) => g,
+        Err(diags) => return Ok(report_diags(l, &diags)),
+    };
+    let refresh = match refresh_indices(&g, &args.refresh) {
+        Ok(r) => r,
+        Err(msg) => {
+            output::eprint_line(&format!("error: {msg}"));
+            return Ok(exit::GRAPH_ERROR);
+        }
+    };
+    let previous: Option<RunRecord> = store.get_run(&g.name)?;
+    let opts = ExecOptions {
+        jobs: args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())),
+        gpu_slots: args.gpu_slots,
+        network_slots: args.network_slots,
+        keep_going: args.keep_going,
+        refresh,
+    };
+    let (summary, _) = if args.json {
+        let sink = output::Json::new();
+        execute(registry, store, &g, previous.as_ref(), &opts, &CANCEL, &sink)?
+    } else {
+        let sink = output::Human::new(g.nodes.len(), args.verbose);
+        let r = execute(registry, store, &g, previous.as_ref(), &opts, &CANCEL, &sink as &dyn EventSink);
+        sink.finish();
+        r?
+    };
+    if !args.json {
+        print_summary(&summary, g.nodes.len(), store);
+    }
+    Ok(if summary.cancelled {
+        exit::INTERRUPTED
+    } else if summary.failed > summary.retryable_failures {
+        exit::NODE_FAILED
+    } else if summary.failed > 0 {
+        exit::RETRYABLE
+    } else {
+        exit::OK
+    })
+}

@@ -1,0 +1,154 @@
+//! `n2p scene synth|dataset|check`: synthetic scenes with exact ground truth, and checking
+//! captured ones.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+
+use super::exit;
+use crate::output;
+
+#[derive(clap::Subcommand)]
+pub(crate) enum SceneCommand {
+    /// Render a synthetic scene with exact ground truth from a RON description (graphs/scenes/).
+    Synth {
+        /// The scene description.
+        desc: PathBuf,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        render: RenderArgs,
+    },
+    /// Render an ABO-500-style dataset of synthetic scenes (splits.json, filtered_product_weights.json,
+    /// scenes/<ASIN>_SYN/) for graphs/abo500.ron.
+    Dataset {
+        /// Scene descriptions (graphs/scenes/*.ron).
+        #[arg(required = true)]
+        descs: Vec<PathBuf>,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        /// The split of splits.json the scenes go in.
+        #[arg(long, default_value = "test", value_parser = ["train", "val", "test"])]
+        split: String,
+        #[command(flatten)]
+        render: RenderArgs,
+    },
+    /// Load a nerfstudio scene directory, check it, and summarise it.
+    Check { dir: PathBuf },
+}
+
+/// How synthetic scenes are rendered (`scene synth`, `scene dataset`).
+#[derive(clap::Args, Clone, Copy)]
+pub(crate) struct RenderArgs {
+    #[arg(long, default_value_t = 30)]
+    views: usize,
+    /// Image width and height in pixels.
+    #[arg(long, default_value_t = 256)]
+    size: u32,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+impl RenderArgs {
+    fn options(self) -> n2p_scene::synth::SynthOptions {
+        n2p_scene::synth::SynthOptions { views: self.views, width: self.size, height: self.size, seed: self.seed, ..Default::default() }
+    }
+}
+
+/// A synthetic scene description, or the exit code after printing why it does not load.
+fn load_synth_object(desc: &Path) -> std::result::Result<n2p_scene::synth::Object, u8> {
+    n2p_scene::synth::Object::load(desc).map_err(|e| {
+        output::eprint_line(&format!("error: {e}"));
+        exit::GRAPH_ERROR
+    })
+}
+
+pub(crate) fn scene_command(cmd: SceneCommand) -> Result<u8> {
+    match cmd {
+        SceneCommand::Synth { desc, out, render } => {
+            let object = match load_synth_object(&desc) {
+                Ok(o) => o,
+                Err(code) => return Ok(code),
+            };
+            let bar = output::stderr_bar(render.views as u64);
+            bar.set_message("rendering views");
+            let started = std::time::Instant::now();
+            let gt = n2p_scene::synth::write_scene(&object, &out, &render.options(), |done, _| bar.set_position(done as u64))
+                .with_context(|| format!("writing the scene to {}", out.display()))?;
+            bar.finish_and_clear();
+            println!(
+                "wrote {} ({} views of {s}x{s}) to {} in {:.1} s: mass {:.4} kg, volume {:.6} m^3",
+                gt.name,
+                render.views,
+                out.display(),
+                started.elapsed().as_secs_f64(),
+                gt.mass_kg,
+                gt.volume_m3,
+                s = render.size
+            );
+            Ok(exit::OK)
+        }
+        SceneCommand::Dataset { descs, out, split, render } => {
+            let mut objects = Vec::with_capacity(descs.len());
+            for d in &descs {
+                match load_synth_object(d) {
+                    Ok(o) => objects.push(o),
+                    Err(code) => return Ok(code),
+                }
+            }
+            let bar = output::stderr_bar(objects.len() as u64);
+            let started = std::time::Instant::now();
+            let written = n2p_scene::synth::write_dataset(&objects, &out, &render.options(), &split, |i, name| {
+                bar.set_position(i as u64);
+                bar.set_message(format!("rendering {name}"));
+            })
+            .with_context(|| format!("writing the dataset to {}", out.display()))?;
+            bar.finish_and_clear();
+            for w in &written {
+                println!("  {}: {} ({:.4} kg)", w.scene, w.truth.description, w.truth.mass_kg);
+            }
+            println!(
+                "wrote {} scenes ({} views of {s}x{s}) in split `{split}` to {} in {:.1} s",
+                written.len(),
+                render.views,
+                out.display(),
+                started.elapsed().as_secs_f64(),
+                s = render.size
+            );
+            Ok(exit::OK)
+        }
+        SceneCommand::Check { dir } => {
+            let scene = match n2p_scene::nerfstudio::load(&dir, &Default::default()) {
+                Ok(s) => s,
+                Err(e) => {
+                    output::eprint_line(&format!("error: {e}"));
+                    return Ok(exit::GRAPH_ERROR);
+                }
+            };
+            let h = &scene.header;
+            println!("scene `{}`: {} views", h.name, h.views.len());
+            if let Some(v) = h.views.first() {
+                let k = v.camera.intrinsics;
+                println!(
+                    "  first view {}: {}x{}, fx {:.1} fy {:.1} cx {:.1} cy {:.1}, mask from {:?}",
+                    v.name, k.width, k.height, k.fx, k.fy, k.cx, k.cy, v.mask
+                );
+            }
+            let with_depth = h.views.iter().filter(|v| v.depth.is_some()).count();
+            println!("  depth maps: {with_depth} of {}", h.views.len());
+            println!("  world to field: scale {:.4} (1 field unit = {:.4} world units)", h.transform.scale, 1.0 / h.transform.scale);
+            match &h.ground_truth {
+                Some(gt) => {
+                    println!("  ground truth: mass {} kg (from {})", gt.mass_kg.map_or("unknown".into(), |m| format!("{m:.4}")), gt.source)
+                }
+                None => println!("  ground truth: none"),
+            }
+            if let Some(d) = &h.description {
+                println!("  description: {d}");
+            }
+            Ok(exit::OK)
+        }
+    }
+}
