@@ -172,17 +172,23 @@ fn forward(x: vec3<f32>, dir: vec3<f32>, with_color: bool) -> Fwd {
     return s;
 }
 
+// The item an invocation handles. Dispatches of more than 65,535 workgroups continue in y
+// (`Field::run`), so the index runs over rows of `groups.x` workgroups of `size` invocations.
+fn linear(id: vec3<u32>, groups: vec3<u32>, size: u32) -> u32 {
+    return id.x + id.y * groups.x * size;
+}
+
 @compute @workgroup_size(64)
-fn sample_forward(@builtin(global_invocation_id) id: vec3<u32>) {
-    let i = id.x;
+fn sample_forward(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear(id, groups, 64u);
     if (i >= cfg.count) { return; }
     let s = forward(pos_dt[i].xyz, dirs[i].xyz, true);
     out_s[i] = vec4<f32>(s.sigma, s.rgb);
 }
 
 @compute @workgroup_size(64)
-fn density_only(@builtin(global_invocation_id) id: vec3<u32>) {
-    let i = id.x;
+fn density_only(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear(id, groups, 64u);
     if (i >= cfg.count) { return; }
     let s = forward(pos_dt[i].xyz, vec3<f32>(0.0, 0.0, 1.0), false);
     out_s[i] = vec4<f32>(s.sigma, 0.0, 0.0, 0.0);
@@ -190,8 +196,8 @@ fn density_only(@builtin(global_invocation_id) id: vec3<u32>) {
 
 // Recomputes the forward pass, then back-propagates dL/dsigma and dL/drgb into the gradients.
 @compute @workgroup_size(64)
-fn sample_backward(@builtin(global_invocation_id) id: vec3<u32>) {
-    let i = id.x;
+fn sample_backward(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear(id, groups, 64u);
     if (i >= cfg.count) { return; }
     let x = pos_dt[i].xyz;
     let s = forward(x, dirs[i].xyz, true);
@@ -279,8 +285,8 @@ fn sample_backward(@builtin(global_invocation_id) id: vec3<u32>) {
 // Front-to-back compositing of one ray over its background, the MSE against its target, and the
 // gradients of that loss with respect to each sample's density and colour.
 @compute @workgroup_size(64)
-fn ray_composite(@builtin(global_invocation_id) id: vec3<u32>) {
-    let r = id.x;
+fn ray_composite(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let r = linear(id, groups, 64u);
     if (r >= cfg.n_rays) { return; }
     let span = ray_span[r];
     let bg = ray_bg[r].xyz;
@@ -317,8 +323,8 @@ fn ray_composite(@builtin(global_invocation_id) id: vec3<u32>) {
 
 // Adam with bias correction; zeroes each gradient after use.
 @compute @workgroup_size(256)
-fn adam(@builtin(global_invocation_id) id: vec3<u32>) {
-    let i = id.x + id.y * 65535u * 256u;
+fn adam(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = linear(id, groups, 256u);
     if (i >= cfg.total) { return; }
     let g = bitcast<f32>(atomicLoad(&grads[i]));
     atomicStore(&grads[i], 0u);

@@ -60,6 +60,32 @@ fn gpu_forward_matches_the_cpu_backend() {
     eprintln!("adapter: {} ({:?})", g.info.name, g.info.device_type);
 }
 
+/// Regression: a dispatch of more than 65,535 workgroups continues in `id.y`, which the sample
+/// kernels ignored, so past 65,535 x 64 = 4,194,240 samples the first ones were computed twice
+/// and the rest never. Every sample past the first row, and a stride through the rest, must
+/// match the CPU backend.
+#[test]
+fn a_batch_beyond_one_row_of_workgroups_is_computed_whole() {
+    let g = gpu();
+    let l = Layout::new(&small());
+    let p = params_with_visible_tables(&l, 3);
+    let dev = GpuField::new(&g, l.gpu_desc(), &p).expect("field");
+    let row = 65_535 * 64;
+    let n = row + 3_000;
+    let (pos, dirs) = random_samples(n, 11);
+    let out = dev.forward(&pos, &dirs).expect("forward");
+    let dens = dev.density(&pos).expect("density");
+    let mut c = SampleCache::new(&l);
+    for i in (0..row).step_by(4_099).chain(row..n) {
+        let (s, rgb) = l.forward(&p, [pos[i][0], pos[i][1], pos[i][2]], [dirs[i][0], dirs[i][1], dirs[i][2]], &mut c);
+        assert!((out[i][0] - s).abs() <= 1e-4 * s.max(1.0), "sigma {i}: gpu {} cpu {s}", out[i][0]);
+        assert!((dens[i] - s).abs() <= 1e-4 * s.max(1.0), "density {i}: gpu {} cpu {s}", dens[i]);
+        for k in 0..3 {
+            assert!((out[i][k + 1] - rgb[k]).abs() < 1e-5, "rgb {i}.{k}");
+        }
+    }
+}
+
 #[test]
 fn gpu_backward_matches_the_cpu_backend_and_finite_differences() {
     let g = gpu();
