@@ -42,6 +42,8 @@ pub fn for_node(kind: &dyn NodeKind, params: &BTreeMap<String, Value>, inputs: B
 }
 
 impl KeyComponents {
+    /// The components from a schema alone, without the kind's derived inputs: for tests and
+    /// records. A node's key comes from [`for_node`].
     pub fn new(schema: &NodeSchema, params: &BTreeMap<String, Value>, inputs: BTreeMap<String, Vec<Digest>>) -> Self {
         let params = params
             .iter()

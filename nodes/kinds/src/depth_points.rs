@@ -176,20 +176,12 @@ impl NodeKind for DepthPoints {
 
 #[cfg(test)]
 mod tests {
-    use std::collections::BTreeMap;
-    use std::sync::atomic::AtomicBool;
-
-    use n2p_engine::{Artifact, ProgressSink};
-    use n2p_engine::{Digest, NodeContext, Value};
+    use n2p_engine::Value;
 
     use super::*;
     use crate::artifacts::point_cloud_from_artifact;
+    use crate::test_support::{artifact, run};
     use n2p_scene::geometry::Knn;
-
-    struct Quiet;
-    impl ProgressSink for Quiet {
-        fn progress(&self, _: &str, _: u64, _: u64, _: &str) {}
-    }
 
     #[test]
     fn points_from_depth_lie_on_the_true_surface() {
@@ -197,18 +189,9 @@ mod tests {
         let gt = n2p_scene::testing::scene_with_points("mug.ron", d.path(), 12, 128, 50_000);
         let scene = n2p_scene::nerfstudio::load(d.path(), &Default::default()).expect("loads");
         let bytes = scene.to_bytes().expect("bytes");
-        let art = Artifact { ty: types::SCENE, digest: Digest::of(&bytes), bytes: bytes.into() };
-        let kind = DepthPoints::new();
-        let mut params = BTreeMap::new();
-        for p in &kind.schema().params {
-            params.insert(p.name.clone(), p.default.clone().expect("defaults"));
-        }
-        params.insert("samples".into(), Value::Int(20_000));
-        let inputs = BTreeMap::from([("scene".to_string(), vec![art])]);
-        let cancel = AtomicBool::new(false);
-        let out = kind.run(&NodeContext::new("t", &params, &inputs, &cancel, &Quiet)).expect("runs");
-        let pts_bytes = &out["points"];
-        let pts_art = Artifact { ty: types::POINT_CLOUD, digest: Digest::of(pts_bytes), bytes: pts_bytes.clone().into() };
+        let out = run(&DepthPoints::new(), &[("samples", Value::Int(20_000))], vec![("scene", artifact(types::SCENE, bytes.clone()))])
+            .expect("runs");
+        let pts_art = artifact(types::POINT_CLOUD, out["points"].clone());
         let (cloud, space) = point_cloud_from_artifact(&pts_art).expect("decodes");
         assert_eq!(space, Space::World);
         assert!(cloud.len() > 500, "{} points", cloud.len());
@@ -218,15 +201,11 @@ mod tests {
         dists.sort_by(f32::total_cmp);
         let median = dists[dists.len() / 2];
         assert!(median < 0.002, "median distance to the true surface {median} m");
-        let depths = DepthMaps::from_artifact(&Artifact {
-            ty: types::DEPTH_MAPS,
-            digest: Digest::of(&out["depths"]),
-            bytes: out["depths"].clone().into(),
-        })
-        .expect("depths");
+        let depths = DepthMaps::from_artifact(&artifact(types::DEPTH_MAPS, out["depths"].clone())).expect("depths");
         assert_eq!(depths.distance.len(), 12);
         // Same input, same output: the node is pure.
-        let again = kind.run(&NodeContext::new("t", &params, &inputs, &cancel, &Quiet)).expect("runs");
+        let again =
+            run(&DepthPoints::new(), &[("samples", Value::Int(20_000))], vec![("scene", artifact(types::SCENE, bytes))]).expect("runs");
         assert_eq!(again, out);
     }
 }

@@ -17,6 +17,7 @@ use n2p_clip::preprocess::preprocess;
 use n2p_clip::runtime::ClipModel;
 use n2p_scene::Scene;
 
+/// The CLIP image tower as fusion's patch encoder.
 pub struct ImageTower<'a>(pub &'a ClipModel);
 
 impl PatchEncoder for ImageTower<'_> {

@@ -137,12 +137,9 @@ impl NodeKind for Integrate {
 mod tests {
     use super::*;
     use crate::artifacts::SceneArtifact;
-    use std::collections::BTreeMap;
-    use std::sync::atomic::AtomicBool;
+    use n2p_engine::Artifact;
 
-    use n2p_engine::{Artifact, Digest, NodeContext};
-
-    use crate::test_support::{Quiet, dict};
+    use crate::test_support::{artifact, dict, run};
 
     /// The plastic box: a closed 0.4 x 0.3 x 0.2 m shell with 3 mm walls of polypropylene.
     fn box_inputs() -> (Scene, Artifact, Artifact, f64) {
@@ -150,14 +147,9 @@ mod tests {
         n2p_scene::testing::small_scene("plastic_box.ron", dir.path(), 16, 64);
         let scene = n2p_scene::nerfstudio::load(dir.path(), &Default::default()).expect("loads");
         let bytes = scene.to_bytes().expect("bytes");
-        let scene_art = Artifact { ty: types::SCENE, digest: Digest::of(&bytes), bytes: bytes.into() };
-        let dp = crate::depth_points::DepthPoints::new();
-        let params: BTreeMap<String, Value> =
-            dp.schema().params.iter().map(|p| (p.name.clone(), p.default.clone().expect("default"))).collect();
-        let inputs = BTreeMap::from([("scene".to_string(), vec![scene_art.clone()])]);
-        let cancel = AtomicBool::new(false);
-        let out = dp.run(&NodeContext::new("d", &params, &inputs, &cancel, &Quiet)).expect("depth points");
-        let depths = Artifact { ty: types::DEPTH_MAPS, digest: Digest::of(&out["depths"]), bytes: out["depths"].clone().into() };
+        let scene_art = artifact(types::SCENE, bytes);
+        let out = run(&crate::depth_points::DepthPoints::new(), &[], vec![("scene", scene_art.clone())]).expect("depth points");
+        let depths = artifact(types::DEPTH_MAPS, out["depths"].clone());
         let d = scene.header.transform.length_to_world(0.005);
         (scene, scene_art, depths, d)
     }
@@ -191,21 +183,18 @@ mod tests {
         let fb = field.to_bytes().expect("bytes");
         let t = dict("thickness", &[("polypropylene", thickness_cm / 100.0, thickness_cm / 100.0)]);
         let tb = t.to_bytes().expect("bytes");
-        let node = Integrate::new();
-        let mut params: BTreeMap<String, Value> =
-            node.schema().params.iter().map(|p| (p.name.clone(), p.default.clone().expect("default"))).collect();
-        params.insert("c".into(), Value::Float(1.0));
-        params.insert("carve_cell_ns".into(), Value::Float(1.0 / 128.0));
-        let inputs = BTreeMap::from([
-            ("density".to_string(), vec![Artifact { ty: types::PROPERTY_FIELD, digest: Digest::of(&fb), bytes: fb.into() }]),
-            ("thickness".to_string(), vec![Artifact { ty: types::MATERIAL_DICT, digest: Digest::of(&tb), bytes: tb.into() }]),
-            ("scene".to_string(), vec![scene_art]),
-            ("depths".to_string(), vec![depths]),
-        ]);
-        let cancel = AtomicBool::new(false);
-        let out = node.run(&NodeContext::new("i", &params, &inputs, &cancel, &Quiet)).expect("integrates");
-        let a = Artifact { ty: types::SCALAR_RANGE, digest: Digest::of(&out["mass"]), bytes: out["mass"].clone().into() };
-        let m = ScalarRange::from_artifact(&a, "mass").expect("mass");
+        let out = run(
+            &Integrate::new(),
+            &[("c", Value::Float(1.0)), ("carve_cell_ns", Value::Float(1.0 / 128.0))],
+            vec![
+                ("density", artifact(types::PROPERTY_FIELD, fb)),
+                ("thickness", artifact(types::MATERIAL_DICT, tb)),
+                ("scene", scene_art),
+                ("depths", depths),
+            ],
+        )
+        .expect("integrates");
+        let m = ScalarRange::from_artifact(&artifact(types::SCALAR_RANGE, out["mass"].clone()), "mass").expect("mass");
         (m.low, m.high)
     }
 

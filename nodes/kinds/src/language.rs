@@ -8,9 +8,9 @@ use std::time::Duration;
 use n2p_engine::{Determinism, NodeContext, NodeError, NodeSchema, ParamType, Resource, Value};
 use n2p_materials::grammar::{Entry, parse_reply};
 use n2p_materials::offline::Offline;
-use n2p_materials::properties;
 use n2p_materials::property::PropertyDef;
 use n2p_materials::provider::{Message, OpenAi, OpenAiConfig, Proposal, Provider, ProviderError, Request};
+use n2p_materials::{prompt, properties};
 use n2p_plugin_host::{Parsed, Plugin, PluginKind};
 
 use crate::artifacts::types;
@@ -28,12 +28,16 @@ pub fn builtin_properties() -> PropertyTable {
 }
 
 /// A language kind's derived key inputs: the text of the messages it sends (placeholders for
-/// its inputs) and the property's definition.
+/// its inputs), with the message a retry sends, and the rest of the property's definition (its
+/// prompt template is left out: a node with a prompt override never sends it).
 pub(crate) fn derived(prop: &PropertyDef, messages: &[Message]) -> BTreeMap<String, String> {
+    let mut sent = prompt::sent_text(messages);
+    sent.push_str(&prompt::sent_text(&[Message::text("user", prompt::retry_message("{error}", prop.k))]));
+    let definition = PropertyDef { prompt: String::new(), ..prop.clone() };
     BTreeMap::from([
-        ("prompt sent".to_string(), n2p_materials::prompt::sent_text(messages)),
+        ("prompt sent".to_string(), sent),
         // A definition of plain data serialises; an empty string would still key consistently.
-        ("property definition".to_string(), serde_json::to_string(prop).unwrap_or_default()),
+        ("property definition".to_string(), serde_json::to_string(&definition).unwrap_or_default()),
     ])
 }
 
@@ -130,10 +134,10 @@ pub(crate) fn ask_until_parsed(
     mut messages: Vec<Message>,
     proposal: &Proposal,
     prop: &PropertyDef,
-    expected: usize,
     check: &dyn Fn(Vec<Entry>) -> Result<Vec<Entry>, String>,
     parser: Option<&Plugin>,
 ) -> Result<(Vec<Entry>, Vec<String>), NodeError> {
+    let expected = proposal.k;
     let tries = ctx.i64_param("tries")?.max(1) as usize;
     let json = ctx.param("json")?.as_bool() == Some(true);
     let seed = ctx.i64_param("seed")?;
@@ -172,7 +176,7 @@ pub(crate) fn ask_until_parsed(
                 tracing::warn!("reply {} of {tries} for {} could not be used: {e}", attempt + 1, prop.name);
                 errors.push(e.clone());
                 messages.push(Message::text("assistant", reply.text));
-                messages.push(Message::text("user", format!("Your answer could not be parsed: {e}. Answer again with exactly {expected} (material: value) pairs in the required format and nothing else.")));
+                messages.push(Message::text("user", prompt::retry_message(&e, expected)));
             }
         }
     }
@@ -204,6 +208,7 @@ pub(crate) fn note_offline(ctx: &NodeContext<'_>, p: &dyn Provider, what: &str) 
     }
 }
 
+/// The reply must name exactly the given materials; puts them in the given order.
 pub(crate) fn reorder(wanted: &[String], entries: Vec<Entry>, what: &str) -> Result<Vec<Entry>, String> {
     let mut out = Vec::with_capacity(wanted.len());
     for w in wanted {

@@ -14,6 +14,7 @@ use n2p_nerf::net::FieldConfig;
 use n2p_nerf::train::{TrainConfig, View, train};
 use n2p_scene::{MaskSource, Scene};
 
+/// Training views from a scene: straight RGBA, alpha from the mask.
 pub fn training_views(scene: &Scene) -> Result<Vec<View>, NodeError> {
     (0..scene.len())
         .into_par_iter()

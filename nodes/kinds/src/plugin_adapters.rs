@@ -10,6 +10,7 @@ use crate::plugin::{LoadedPlugin, plugin_error};
 use n2p_materials::property::{PropertyDef, UnitSpec};
 use n2p_materials::provider::{Content, Message, Provider, ProviderError, Reply, Request, Usage};
 
+/// A property plugin as a property definition (its prompts rendered by the plugin).
 pub fn property_def(p: &Plugin, k_override: usize) -> Result<PropertyDef, NodeError> {
     let d = p.definition().map_err(plugin_error)?;
     let k = if k_override > 0 { k_override } else { d.k as usize };

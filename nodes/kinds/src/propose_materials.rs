@@ -6,7 +6,6 @@ use std::collections::BTreeMap;
 use n2p_engine::{NodeContext, NodeError, NodeKind, NodeSchema, Outputs, ParamType, Value};
 use n2p_materials::grammar::Entry;
 use n2p_materials::property::PropertyDef;
-use n2p_materials::provider::Message;
 use n2p_materials::{prompt, properties};
 use n2p_plugin_host::PluginKind;
 
@@ -88,8 +87,8 @@ impl NodeKind for ProposeMaterials {
             let k = fixed.as_ref().map_or(k, Vec::len);
             let prop = crate::plugin_adapters::property_def(&loaded.plugin, k)?;
             let user = loaded.plugin.user_message(&caption.text, fixed.as_deref().unwrap_or(&[])).map_err(crate::plugin::plugin_error)?;
-            let system = prompt::system_message(&prop, (!prompt.is_empty()).then_some(prompt));
-            (prop, vec![system, Message::text("user", user)], Some(loaded.plugin))
+            let messages = prompt::plugin_proposal_messages(&prop, user, (!prompt.is_empty()).then_some(prompt));
+            (prop, messages, Some(loaded.plugin))
         } else {
             if fixed.is_some() {
                 return Err(NodeError::failed_with_help(
@@ -108,7 +107,7 @@ impl NodeKind for ProposeMaterials {
             None => Ok(entries),
         };
         let proposal = prompt::proposal(&prop, &caption.text, fixed.as_deref().unwrap_or(&[]));
-        let (entries, replies) = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, prop.k, &check, plugin.as_deref())?;
+        let (entries, replies) = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, &check, plugin.as_deref())?;
         note_offline(ctx, p.as_ref(), &format!("the {} materials", prop.name));
         let dict = MaterialDict {
             format: 1,
@@ -138,7 +137,7 @@ mod tests {
         let mut params = defaults(&kind);
         let paper = kind.derived_key_inputs(&params);
         let density = properties::builtin("density").expect("built in");
-        assert_eq!(paper["prompt sent"], prompt::sent_text(&prompt::proposal_messages(&density, "{caption}", None)));
+        assert!(paper["prompt sent"].starts_with(&prompt::sent_text(&prompt::proposal_messages(&density, "{caption}", None))));
         assert!(paper["prompt sent"].contains("give me 5 materials"));
         params.insert("k".into(), Value::Int(3));
         let k3 = kind.derived_key_inputs(&params);
@@ -155,5 +154,11 @@ mod tests {
             })
         }));
         assert_ne!(edited.derived_key_inputs(&defaults(&edited))["prompt sent"], paper["prompt sent"]);
+        // A node with its own prompt never sends the built-in one: the edit leaves its key alone.
+        let mut custom = defaults(&kind);
+        custom.insert("prompt".into(), Value::Str("List {k} materials.".into()));
+        assert_eq!(edited.derived_key_inputs(&custom), kind.derived_key_inputs(&custom));
+        // The retry message is sent text too.
+        assert!(paper["prompt sent"].contains("Answer again with exactly 5 (material: value) pairs"));
     }
 }

@@ -76,7 +76,7 @@ impl NodeKind for ProposeThickness {
         let messages = styled(ctx, "propose_thickness", messages)?;
         let check = |entries: Vec<Entry>| reorder(&names, entries, "thickness");
         let proposal = prompt::proposal(&prop, &caption.text, &names);
-        let (entries, replies) = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, names.len(), &check, None)?;
+        let (entries, replies) = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, &check, None)?;
         note_offline(ctx, p.as_ref(), "the thicknesses");
         let dict = MaterialDict {
             format: 1,

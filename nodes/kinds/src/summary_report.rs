@@ -25,6 +25,7 @@ const URL_SEGMENT: &percent_encoding::AsciiSet = &percent_encoding::CONTROLS
     .add(b'/')
     .add(b'\\');
 
+/// The batch summary page: the metrics table and predicted against true values on log axes.
 /// `link` is a relative address pattern for each object's own page (`{object}/report.html`), or
 /// empty for none.
 pub fn summary_html(m: &crate::artifacts::Metrics, link: &str) -> String {

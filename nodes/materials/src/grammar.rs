@@ -552,6 +552,16 @@ mod tests {
     }
 
     #[test]
+    fn values_outside_a_propertys_limits_are_refused_naming_the_material() {
+        // A density read as kg/m^3 from a reply that meant g/cm^3 times a thousand twice over.
+        let e =
+            parse_reply("(oak: 600-900 kg/m^3);(lead: 11000000 kg/m^3);(glass: 2500 kg/m^3)", &density(), Some(3)).expect_err("refused");
+        assert!(e.to_string().contains("`lead` is outside the plausible 0-25000 kg/m^3"), "{e}");
+        assert!(parse_reply("(rubber: 0.8);(ice: 7)", &friction(), Some(2)).is_err());
+        assert!(parse_reply("(rubber: 0.8);(ice: 0.05)", &friction(), Some(2)).is_ok());
+    }
+
+    #[test]
     fn the_papers_format_parses() {
         let r =
             parse_reply("(oak wood: 600-900 kg/m^3);(steel: 7850 kg/m^3);(fabric: 100-300 kg/m^3)", &density(), Some(3)).expect("parses");

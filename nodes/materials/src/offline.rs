@@ -31,6 +31,9 @@ fn answer(p: &Proposal) -> Result<String, ProviderError> {
             known.join(", ")
         ))
     })?;
+    if p.property == "thickness" && p.materials.is_empty() {
+        return Err(ProviderError::InvalidInput("a thickness proposal must name its materials".into()));
+    }
     let entries: Vec<String> = if p.materials.is_empty() {
         kb::materials_for(&p.caption, p.k).iter().filter_map(|m| values.entry(m, m.name)).collect()
     } else {
@@ -89,6 +92,36 @@ mod tests {
         let parsed = parse_reply(&reply, &d, Some(3)).expect("three density entries");
         assert_eq!(parsed[0].name, "oak wood");
         assert!(parsed.iter().all(|e| e.low >= 10.0), "densities, not another property: {reply}");
+    }
+
+    /// Every value the knowledge base holds, for every property, parses back inside the
+    /// property's limits (so the offline provider never gives a reply the grammar refuses).
+    #[test]
+    fn every_knowledge_base_value_parses_inside_its_propertys_limits() {
+        let names: Vec<String> = kb::MATERIALS.iter().map(|m| m.name.to_string()).collect();
+        for b in properties::BUILTIN {
+            let mut def = (b.definition)();
+            def.k = names.len();
+            let req = Request { proposal: Some(proposal(&def, "anything", &names)), ..proposal_request(&def, "anything", None) };
+            let reply = Offline.complete(&req).expect("answers").text;
+            let parsed = parse_reply(&reply, &def, Some(names.len())).unwrap_or_else(|e| panic!("{}: {e}", b.name));
+            assert_eq!(parsed.iter().map(|e| e.name.clone()).collect::<Vec<_>>(), names, "{}", b.name);
+        }
+    }
+
+    /// Named materials (a plugin property's fixed materials) are answered for exactly those
+    /// names, in their order, with the values of the material each name finds.
+    #[test]
+    fn named_materials_are_answered_as_named() {
+        let mut d = density();
+        let names = vec!["Oak".to_string(), "stainless steel".to_string()];
+        d.k = names.len();
+        let req = Request { proposal: Some(proposal(&d, "a table", &names)), ..proposal_request(&d, "a table", None) };
+        assert_eq!(Offline.complete(&req).expect("answers").text, "(Oak: 600-900 kg/m^3);(stainless steel: 7700-8000 kg/m^3)");
+        let mut t = thickness();
+        t.k = 0;
+        let req = Request { proposal: Some(proposal(&t, "a chair", &[])), ..proposal_request(&t, "a chair", None) };
+        assert!(Offline.complete(&req).expect_err("refused").to_string().contains("must name its materials"));
     }
 
     #[test]

@@ -29,6 +29,19 @@ pub fn proposal_messages(prop: &PropertyDef, caption: &str, prompt_override: Opt
     vec![system_message(prop, prompt_override), Message::text("user", user_message(caption))]
 }
 
+/// The messages of a plugin property's proposal: its system prompt (rendered by the plugin with
+/// K, or the override) and the user message the plugin wrote.
+pub fn plugin_proposal_messages(prop: &PropertyDef, user: String, prompt_override: Option<&str>) -> Vec<Message> {
+    vec![system_message(prop, prompt_override), Message::text("user", user)]
+}
+
+/// What a retry sends after a reply that could not be used: why, and the format again.
+pub fn retry_message(error: &str, k: usize) -> String {
+    format!(
+        "Your answer could not be parsed: {error}. Answer again with exactly {k} (material: value) pairs in the required format and nothing else."
+    )
+}
+
 /// The thickness messages: the system prompt for as many materials as named, the property's
 /// few-shot pairs, then the question.
 pub fn thickness_messages(prop: &PropertyDef, caption: &str, materials: &[String], prompt_override: Option<&str>) -> Vec<Message> {

@@ -1,4 +1,4 @@
-// The radiance field's kernels: the same network as the CPU backend (nodes/src/nerf/net.rs),
+// The radiance field's kernels: the same network as the CPU backend (nodes/nerf/src/net.rs),
 // one thread per sample or ray. Gradients accumulate with a compare-exchange loop on the f32 bit
 // pattern, which every adapter supports (float atomics are an optional feature).
 
