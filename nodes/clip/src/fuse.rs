@@ -245,7 +245,7 @@ mod tests {
         let dir = tempfile::tempdir().expect("tmp");
         let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../graphs/scenes/mug.ron");
         let obj = n2p_scene::synth::Object::load(&root).expect("loads");
-        let gt = n2p_scene::testing::scene_with_points("mug.ron", dir.path(), 6, 256, 3000);
+        let gt = n2p_scene::testing::scene_with_points("mug.ron", dir.path(), 6, 256, 3000).expect("synthetic scene");
         let scene = n2p_scene::nerfstudio::load(dir.path(), &Default::default()).expect("loads");
         let points: Vec<[f32; 3]> = gt.points.iter().map(|p| p.position.map(|x| x as f32)).collect();
         let tr = scene.header.transform;

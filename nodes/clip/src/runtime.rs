@@ -21,6 +21,8 @@ pub enum RuntimeError {
     Inference { model: String, tower: &'static str, message: String },
     #[error("the {tower} tower of {model} {message}")]
     Interface { model: String, tower: &'static str, message: String },
+    #[error("execution provider `{provider}` is not usable: {message}")]
+    Provider { provider: &'static str, message: String },
 }
 
 pub const HELP_LIBRARY: &str = "run `source scripts/setup.sh` (it installs ONNX Runtime from the PyPI `onnxruntime` wheel and sets ORT_DYLIB_PATH), \
@@ -30,8 +32,8 @@ pub const HELP_LIBRARY: &str = "run `source scripts/setup.sh` (it installs ONNX 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ExecutionProvider {
     Cpu,
-    /// CUDA where the library was built with it and a device exists; ONNX Runtime falls back to
-    /// the CPU otherwise (the run notes which one was asked for).
+    /// CUDA: the library must be built with it and a device must exist, else loading fails
+    /// naming what is missing (never a silent fall back to the CPU).
     Cuda,
 }
 
@@ -76,6 +78,14 @@ pub fn environment() -> Result<&'static Environment, RuntimeError> {
     env.as_ref().map_err(|m| RuntimeError::Library(m.clone()))
 }
 
+/// Whether the loaded ONNX Runtime library was built with the CUDA execution provider (a device
+/// may still be missing).
+pub fn cuda_built_in() -> Result<bool, RuntimeError> {
+    use ort::ep::ExecutionProvider as _;
+    environment()?;
+    ort::ep::CUDA::is_available().map_err(|e| RuntimeError::Provider { provider: "cuda", message: e.to_string() })
+}
+
 /// An ONNX Runtime session of `path` (`threads` 0: ONNX Runtime's choice).
 pub(crate) fn session(path: &Path, provider: ExecutionProvider, threads: usize) -> Result<Session, RuntimeError> {
     let env = environment()?;
@@ -85,7 +95,19 @@ pub(crate) fn session(path: &Path, provider: ExecutionProvider, threads: usize) 
         b = b.with_intra_threads(threads).map_err(|e| fail(e.into()))?;
     }
     if provider == ExecutionProvider::Cuda {
-        b = b.with_execution_providers([ort::ep::CUDA::default().build()]).map_err(|e| fail(e.into()))?;
+        let library = library_path().map(|p| p.display().to_string()).unwrap_or_default();
+        let unusable = |message: String| RuntimeError::Provider { provider: "cuda", message };
+        if !cuda_built_in()? {
+            return Err(unusable(format!(
+                "the ONNX Runtime library {library} has no CUDA execution provider (the PyPI `onnxruntime` wheel is CPU-only: \
+                 install `onnxruntime-gpu` and point ORT_DYLIB_PATH at its libonnxruntime.so, or use provider `cpu`)"
+            )));
+        }
+        b = b.with_execution_providers([ort::ep::CUDA::default().build().error_on_failure()]).map_err(|e| {
+            unusable(format!(
+                "registering it with {library} failed ({e}); is a CUDA device with its driver and the CUDA and cuDNN libraries present?"
+            ))
+        })?;
     }
     b.commit_from_file(path).map_err(fail)
 }

@@ -144,4 +144,20 @@ mod tests {
         let e = load(&m, ExecutionProvider::Cpu, 1).err().expect("fails").to_string();
         assert!(e.contains("text.onnx"), "{e}");
     }
+
+    /// `provider: cuda` never falls back to the CPU in silence: on a library without the CUDA
+    /// execution provider (the CPU-only PyPI wheel setup installs) loading fails, naming it.
+    #[test]
+    fn cuda_on_a_library_without_it_fails_naming_what_is_missing() {
+        let m = test_model();
+        if n2p_clip::runtime::cuda_built_in().expect("runtime") {
+            eprintln!("this ONNX Runtime has CUDA; the refusal is not exercised here");
+            return;
+        }
+        let e = match load(&m, ExecutionProvider::Cuda, 1) {
+            Ok(_) => panic!("provider cuda loaded on a library without CUDA"),
+            Err(e) => e.to_string(),
+        };
+        assert!(e.contains("no CUDA execution provider") && e.contains("onnxruntime-gpu"), "{e}");
+    }
 }

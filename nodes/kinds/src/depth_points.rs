@@ -186,7 +186,7 @@ mod tests {
     #[test]
     fn points_from_depth_lie_on_the_true_surface() {
         let d = tempfile::tempdir().expect("tmp");
-        let gt = n2p_scene::testing::scene_with_points("mug.ron", d.path(), 12, 128, 50_000);
+        let gt = n2p_scene::testing::scene_with_points("mug.ron", d.path(), 12, 128, 50_000).expect("synthetic scene");
         let scene = n2p_scene::nerfstudio::load(d.path(), &Default::default()).expect("loads");
         let bytes = scene.to_bytes().expect("bytes");
         let out = run(&DepthPoints::new(), &[("samples", Value::Int(20_000))], vec![("scene", artifact(types::SCENE, bytes.clone()))])

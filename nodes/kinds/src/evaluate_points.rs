@@ -143,7 +143,7 @@ mod tests {
     #[test]
     fn evaluate_points_scores_a_field_against_the_scenes_truth() {
         let d = tempfile::tempdir().expect("tmp");
-        n2p_scene::testing::small_scene("table.ron", d.path(), 4, 48);
+        n2p_scene::testing::small_scene("table.ron", d.path(), 4, 48).expect("synthetic scene");
         let scene = n2p_scene::nerfstudio::load(d.path(), &Default::default()).expect("loads");
         let truth: Vec<_> = scene
             .header

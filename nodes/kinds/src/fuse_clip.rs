@@ -149,7 +149,7 @@ mod tests {
     #[test]
     fn fuse_clip_features_every_seen_point_and_the_canonical_view() {
         let dir = tempfile::tempdir().expect("tmp");
-        n2p_scene::testing::small_scene("table.ron", dir.path(), 4, 96);
+        n2p_scene::testing::small_scene("table.ron", dir.path(), 4, 96).expect("synthetic scene");
         let scene = n2p_scene::nerfstudio::load(dir.path(), &Default::default()).expect("loads");
         let scene_art = artifact(types::SCENE, scene.to_bytes().expect("bytes"));
         let cancel = AtomicBool::new(false);

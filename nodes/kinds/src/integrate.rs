@@ -144,7 +144,7 @@ mod tests {
     /// The plastic box: a closed 0.4 x 0.3 x 0.2 m shell with 3 mm walls of polypropylene.
     fn box_inputs() -> (Scene, Artifact, Artifact, f64) {
         let dir = tempfile::tempdir().expect("tmp");
-        n2p_scene::testing::small_scene("plastic_box.ron", dir.path(), 16, 64);
+        n2p_scene::testing::small_scene("plastic_box.ron", dir.path(), 16, 64).expect("synthetic scene");
         let scene = n2p_scene::nerfstudio::load(dir.path(), &Default::default()).expect("loads");
         let bytes = scene.to_bytes().expect("bytes");
         let scene_art = artifact(types::SCENE, bytes);

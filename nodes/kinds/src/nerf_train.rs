@@ -119,7 +119,7 @@ impl NodeKind for NerfTrain {
         };
         let steps = cfg.steps as u64;
         let mut cancelled = false;
-        let on_step = |s: &n2p_nerf::train::StepStats| {
+        let mut on_step = |s: &n2p_nerf::train::StepStats| {
             if ctx.check_cancelled().is_err() {
                 cancelled = true;
                 return false;
@@ -133,16 +133,29 @@ impl NodeKind for NerfTrain {
             "gpu" => {
                 Some(n2p_nerf_gpu::Gpu::new(true).map_err(|e| NodeError::failed_with_help(e.to_string(), "use backend `cpu` or `auto`"))?)
             }
-            _ => n2p_nerf_gpu::Gpu::new(false).ok(),
+            // `auto` never falls back in silence: the note says why the CPU trained.
+            _ => match n2p_nerf_gpu::Gpu::new(false) {
+                Ok(g) => Some(g),
+                Err(e) => {
+                    ctx.note(format!("backend auto: training on the CPU, as no GPU is usable: {e}"));
+                    None
+                }
+            },
         };
-        let (field, history, backend) = match &gpu {
-            Some(g) => {
-                let (f, h) = n2p_nerf::gpu::train_gpu(g, &views, scene.header.transform, &field_cfg, &cfg, on_step)
-                    .map_err(|e| NodeError::failed(format!("GPU training on `{}`: {e}", g.info.name)))?;
-                (f, h, format!("gpu ({})", g.info.name))
+        let mut on_gpu = None;
+        if let Some(g) = &gpu {
+            match n2p_nerf::gpu::train_gpu(g, &views, scene.header.transform, &field_cfg, &cfg, &mut on_step) {
+                Ok((f, h)) => on_gpu = Some((f, h, format!("gpu ({})", g.info.name))),
+                Err(e @ n2p_nerf_gpu::GpuError::Unsupported(_)) if choice == "auto" => {
+                    ctx.note(format!("backend auto: training on the CPU, as `{}` cannot train this field: {e}", g.info.name));
+                }
+                Err(e) => return Err(NodeError::failed(format!("GPU training on `{}`: {e}", g.info.name))),
             }
+        }
+        let (field, history, backend) = match on_gpu {
+            Some(trained) => trained,
             None => {
-                let (f, h) = train(&views, scene.header.transform, &field_cfg, &cfg, on_step);
+                let (f, h) = train(&views, scene.header.transform, &field_cfg, &cfg, &mut on_step);
                 (f, h, "cpu".to_string())
             }
         };

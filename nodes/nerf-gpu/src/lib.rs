@@ -11,6 +11,8 @@ use wgpu::util::DeviceExt;
 pub enum GpuError {
     #[error("no wgpu adapter: {0} (install a Vulkan driver; Debian's mesa-vulkan-drivers gives a software one)")]
     NoAdapter(String),
+    #[error("every adapter is hidden by {HIDE_ADAPTERS}={0} (unset it to use the GPU)")]
+    Hidden(String),
     #[error("the only adapter is `{0}`, a CPU software renderer; the CPU backend is faster there")]
     SoftwareOnly(String),
     #[error("requesting a device from `{adapter}`: {message}")]
@@ -22,6 +24,10 @@ pub enum GpuError {
     #[error("reading back from the GPU: {0}")]
     Readback(String),
 }
+
+/// Setting this variable (to anything but empty or `0`) hides every adapter from n2p, so the CPU
+/// paths and their messages can be exercised on machines with a GPU.
+pub const HIDE_ADAPTERS: &str = "N2P_NO_GPU";
 
 /// The network's shape and where each block sits in the flat parameter vector (the same layout
 /// as the CPU backend's `Layout`).
@@ -81,6 +87,9 @@ impl Gpu {
     /// The first adapter wgpu finds (`WGPU_ADAPTER_NAME`, `WGPU_BACKEND` select one). With
     /// `allow_software` false, a CPU software adapter (lavapipe) is refused.
     pub fn new(allow_software: bool) -> Result<Self, GpuError> {
+        if let Some(v) = std::env::var_os(HIDE_ADAPTERS).map(|v| v.to_string_lossy().into_owned()).filter(|v| !v.is_empty() && v != "0") {
+            return Err(GpuError::Hidden(v));
+        }
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter = pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(&instance, None))
             .map_err(|e| GpuError::NoAdapter(e.to_string()))?;

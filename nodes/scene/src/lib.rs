@@ -14,7 +14,6 @@ pub mod nerfstudio;
 pub mod normalize;
 pub mod ply;
 pub mod synth;
-#[cfg(any(test, feature = "testing"))]
 pub mod testing;
 
 use image::{GrayImage, RgbaImage};

@@ -17,7 +17,7 @@ fn edit_transforms(dir: &Path, f: impl FnOnce(&mut serde_json::Value)) {
 #[test]
 fn a_synthetic_scene_loads_with_consistent_geometry() {
     let d = tempfile::tempdir().expect("tmp");
-    let gt = small_scene("mug.ron", d.path(), 8, 96);
+    let gt = small_scene("mug.ron", d.path(), 8, 96).expect("synthetic scene");
     let scene = load(d.path(), &LoadOptions::default()).expect("loads");
     assert_eq!(scene.len(), 8);
     assert_eq!(scene.header.ground_truth.as_ref().and_then(|g| g.mass_kg), Some(gt.mass_kg));
@@ -55,7 +55,7 @@ fn a_synthetic_scene_loads_with_consistent_geometry() {
 #[test]
 fn per_frame_intrinsics_mask_files_and_npy_depth_load() {
     let d = tempfile::tempdir().expect("tmp");
-    small_scene("plastic_box.ron", d.path(), 3, 48);
+    small_scene("plastic_box.ron", d.path(), 3, 48).expect("synthetic scene");
     // A mask file for frame 0, a .npy depth for frame 1, and per-frame focal length for frame 2.
     let mask = image::GrayImage::from_fn(48, 48, |x, _| image::Luma([if x < 24 { 255 } else { 0 }]));
     mask.save(d.path().join("mask0.png")).expect("mask");
@@ -78,7 +78,7 @@ fn per_frame_intrinsics_mask_files_and_npy_depth_load() {
 
 fn broken(edit: impl FnOnce(&Path)) -> String {
     let d = tempfile::tempdir().expect("tmp");
-    small_scene("plastic_box.ron", d.path(), 2, 32);
+    small_scene("plastic_box.ron", d.path(), 2, 32).expect("synthetic scene");
     edit(d.path());
     load(d.path(), &LoadOptions::default()).expect_err("must fail").to_string()
 }
@@ -118,7 +118,7 @@ fn abo_layout_scenes_get_their_ground_truth_mass() {
     let d = tempfile::tempdir().expect("tmp");
     let scene_dir = d.path().join("scenes/B0TEST_US");
     std::fs::create_dir_all(&scene_dir).expect("mkdir");
-    small_scene("plastic_box.ron", &scene_dir, 2, 32);
+    small_scene("plastic_box.ron", &scene_dir, 2, 32).expect("synthetic scene");
     std::fs::remove_file(scene_dir.join("ground_truth.json")).expect("rm");
     std::fs::write(d.path().join("filtered_product_weights.json"), r#"{"B0TEST": 3.25}"#).expect("w");
     std::fs::write(scene_dir.join("metadata.json"), r#"{"item_name": "Storage box, red, 30 l"}"#).expect("w");
@@ -132,7 +132,7 @@ fn abo_layout_scenes_get_their_ground_truth_mass() {
 #[test]
 fn simple_pinhole_and_opencv_intrinsics_are_read_as_their_models() {
     let d = tempfile::tempdir().expect("tmp");
-    small_scene("plastic_box.ron", d.path(), 2, 32);
+    small_scene("plastic_box.ron", d.path(), 2, 32).expect("synthetic scene");
     edit_transforms(d.path(), |v| {
         v["camera_model"] = "SIMPLE_PINHOLE".into();
         v["fl_y"] = 999.0.into();
@@ -155,7 +155,7 @@ fn simple_pinhole_and_opencv_intrinsics_are_read_as_their_models() {
 #[test]
 fn a_non_metric_capture_is_scaled_to_metres() {
     let d = tempfile::tempdir().expect("tmp");
-    small_scene("mug.ron", d.path(), 3, 32);
+    small_scene("mug.ron", d.path(), 3, 32).expect("synthetic scene");
     let metric = load(d.path(), &LoadOptions::default()).expect("loads");
     edit_transforms(d.path(), |v| {
         let f = v["depth_unit_scale_factor"].as_f64().expect("factor");

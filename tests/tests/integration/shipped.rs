@@ -144,7 +144,10 @@ fn the_nerf_path_trains_renders_depth_extracts_points_and_renders_images() {
     ];
     let r = d.cmd_with(&shipped(), &args).ok();
     let s = r.summary();
-    assert!(s["notes"][0][1].as_str().expect("note").contains("trained on the cpu backend: 40 steps"), "{}", r.dump());
+    let notes = s["notes"].to_string();
+    assert!(notes.contains("trained on the cpu backend: 40 steps"), "{}", r.dump());
+    // This machine's only adapter (if any) is a software one: `auto` says why it used the CPU.
+    assert!(notes.contains("backend auto: training on the CPU, as no GPU is usable"), "{notes}");
     assert!(
         r.events()
             .iter()
@@ -197,4 +200,47 @@ fn the_nerf_path_runs_on_the_wgpu_backend_too() {
     let r = d.cmd_with(&shipped(), &args).env("XDG_RUNTIME_DIR", "/tmp").ok();
     let note = r.summary()["notes"][0][1].as_str().expect("note").to_string();
     assert!(note.contains("trained on the gpu (") && note.contains("6 steps"), "{note}");
+}
+
+/// No silent fallbacks: with every adapter hidden, `backend: auto` trains on the CPU and the run
+/// says why; `backend: gpu` fails with the reason.
+#[test]
+fn without_a_usable_gpu_auto_says_why_it_trained_on_the_cpu_and_gpu_fails() {
+    let d = dir("nogpu");
+    let desc = repo().join("graphs/scenes/plastic_box.ron").to_string_lossy().into_owned();
+    d.cmd_with(&shipped(), &["scene", "synth", &desc, "--out", "box", "--views", "4", "--size", "24"]).ok();
+    let graph = repo().join("graphs/nerf-points.ron").to_string_lossy().into_owned();
+    let scene = format!("scene={}", d.root.join("box").display());
+    let run = |backend: &str| {
+        let b = format!("backend={backend}");
+        let args = [
+            "graph",
+            "run",
+            &graph,
+            "--json",
+            "--set",
+            &scene,
+            "--set",
+            &b,
+            "--set",
+            "steps=3",
+            "--set",
+            "rays=64",
+            "--set",
+            "levels=4",
+            "--set",
+            "log2_table=10",
+            "--set",
+            "max_res=64",
+            "--set",
+            "hidden=16",
+        ];
+        d.cmd_with(&shipped(), &args).env("N2P_NO_GPU", "1")
+    };
+    let auto = run("auto").ok();
+    let notes = auto.summary()["notes"].to_string();
+    assert!(notes.contains("backend auto: training on the CPU, as no GPU is usable") && notes.contains("N2P_NO_GPU=1"), "{}", auto.dump());
+    assert!(notes.contains("trained on the cpu backend"), "{notes}");
+    let gpu = run("gpu").expect_code(3);
+    assert!(format!("{}{}", gpu.stdout, gpu.stderr).contains("every adapter is hidden by N2P_NO_GPU=1"), "{}", gpu.dump());
 }
