@@ -169,7 +169,7 @@ def crate_roots(workspace):
     roots = []
     for manifest in sorted(workspace.rglob("Cargo.toml")):
         parts = manifest.relative_to(workspace).parts
-        if any(p in ("target", "plugins") or p.startswith(".") for p in parts[:-1]):
+        if any(p == "target" or p.startswith(".") for p in parts[:-1]):
             continue
         text = manifest.read_text()
         if "[package]" not in text:
