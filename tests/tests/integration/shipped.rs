@@ -115,33 +115,25 @@ fn a_synthetic_scene_runs_through_the_rgbd_graph_and_exports_ply() {
     r.assert_stderr_has("frame 3 (images/frame_00003.png)");
 }
 
+/// The plastic box synthesised into `box` at `views` views of `size` px, and the arguments that
+/// run graphs/nerf-points.ron on it with `--json` and each of `sets` as a `--set`.
+fn nerf_points_on_a_box(d: &Dir, views: &str, size: &str, sets: &[&str]) -> Vec<String> {
+    let desc = repo().join("graphs/scenes/plastic_box.ron").to_string_lossy().into_owned();
+    d.cmd_with(&shipped(), &["scene", "synth", &desc, "--out", "box", "--views", views, "--size", size]).ok();
+    let graph = repo().join("graphs/nerf-points.ron").to_string_lossy().into_owned();
+    let mut args =
+        vec!["graph".to_string(), "run".into(), graph, "--json".into(), "--set".into(), format!("scene={}", d.root.join("box").display())];
+    for s in sets {
+        args.extend(["--set".to_string(), s.to_string()]);
+    }
+    args
+}
+
 #[test]
 fn the_nerf_path_trains_renders_depth_extracts_points_and_renders_images() {
     let d = dir("nerf");
-    let desc = repo().join("graphs/scenes/plastic_box.ron").to_string_lossy().into_owned();
-    d.cmd_with(&shipped(), &["scene", "synth", &desc, "--out", "box", "--views", "8", "--size", "32"]).ok();
-    let graph = repo().join("graphs/nerf-points.ron").to_string_lossy().into_owned();
-    let scene = format!("scene={}", d.root.join("box").display());
-    let args = [
-        "graph",
-        "run",
-        &graph,
-        "--json",
-        "--set",
-        &scene,
-        "--set",
-        "steps=40",
-        "--set",
-        "rays=512",
-        "--set",
-        "levels=6",
-        "--set",
-        "log2_table=12",
-        "--set",
-        "max_res=128",
-        "--set",
-        "hidden=16",
-    ];
+    let args = nerf_points_on_a_box(&d, "8", "32", &["steps=40", "rays=512", "levels=6", "log2_table=12", "max_res=128", "hidden=16"]);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
     let r = d.cmd_with(&shipped(), &args).ok();
     let s = r.summary();
     let notes = s["notes"].to_string();
@@ -171,32 +163,13 @@ fn the_nerf_path_trains_renders_depth_extracts_points_and_renders_images() {
 #[test]
 fn the_nerf_path_runs_on_the_wgpu_backend_too() {
     let d = dir("nerfgpu");
-    let desc = repo().join("graphs/scenes/plastic_box.ron").to_string_lossy().into_owned();
-    d.cmd_with(&shipped(), &["scene", "synth", &desc, "--out", "box", "--views", "6", "--size", "24"]).ok();
-    let graph = repo().join("graphs/nerf-points.ron").to_string_lossy().into_owned();
-    let scene = format!("scene={}", d.root.join("box").display());
-    let args = [
-        "graph",
-        "run",
-        &graph,
-        "--json",
-        "--set",
-        &scene,
-        "--set",
-        "backend=gpu",
-        "--set",
-        "steps=6",
-        "--set",
-        "rays=128",
-        "--set",
-        "levels=4",
-        "--set",
-        "log2_table=10",
-        "--set",
-        "max_res=64",
-        "--set",
-        "hidden=16",
-    ];
+    let args = nerf_points_on_a_box(
+        &d,
+        "6",
+        "24",
+        &["backend=gpu", "steps=6", "rays=128", "levels=4", "log2_table=10", "max_res=64", "hidden=16"],
+    );
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
     let r = d.cmd_with(&shipped(), &args).env("XDG_RUNTIME_DIR", "/tmp").ok();
     let note = r.summary()["notes"][0][1].as_str().expect("note").to_string();
     assert!(note.contains("trained on the gpu (") && note.contains("6 steps"), "{note}");
@@ -207,34 +180,12 @@ fn the_nerf_path_runs_on_the_wgpu_backend_too() {
 #[test]
 fn without_a_usable_gpu_auto_says_why_it_trained_on_the_cpu_and_gpu_fails() {
     let d = dir("nogpu");
-    let desc = repo().join("graphs/scenes/plastic_box.ron").to_string_lossy().into_owned();
-    d.cmd_with(&shipped(), &["scene", "synth", &desc, "--out", "box", "--views", "4", "--size", "24"]).ok();
-    let graph = repo().join("graphs/nerf-points.ron").to_string_lossy().into_owned();
-    let scene = format!("scene={}", d.root.join("box").display());
+    let small = ["steps=3", "rays=64", "levels=4", "log2_table=10", "max_res=64", "hidden=16"];
+    let base = nerf_points_on_a_box(&d, "4", "24", &small);
     let run = |backend: &str| {
+        let mut args: Vec<&str> = base.iter().map(String::as_str).collect();
         let b = format!("backend={backend}");
-        let args = [
-            "graph",
-            "run",
-            &graph,
-            "--json",
-            "--set",
-            &scene,
-            "--set",
-            &b,
-            "--set",
-            "steps=3",
-            "--set",
-            "rays=64",
-            "--set",
-            "levels=4",
-            "--set",
-            "log2_table=10",
-            "--set",
-            "max_res=64",
-            "--set",
-            "hidden=16",
-        ];
+        args.extend(["--set", &b]);
         d.cmd_with(&shipped(), &args).env("N2P_NO_GPU", "1")
     };
     let auto = run("auto").ok();
