@@ -137,6 +137,8 @@ pub fn execute(
         (Resource::Network, opts.network_slots.max(1)),
     ]);
     let mut running: BTreeMap<Resource, usize> = BTreeMap::new();
+    // The class each running node was admitted under (asked of its kind once, at dispatch).
+    let mut resource_of: Vec<Option<Resource>> = vec![None; graph.nodes.len()];
     let (result_tx, result_rx) = unbounded::<JobResult>();
     let progress = Forward(events);
 
@@ -225,7 +227,7 @@ pub fn execute(
                         continue;
                     }
                 }
-                let res = schema.resource;
+                let res = kind.resource(&node.params);
                 if running.get(&res).copied().unwrap_or(0) >= limits[&res] {
                     deferred.push((pos, i));
                     continue;
@@ -243,6 +245,7 @@ pub fn execute(
                 keys[i] = Some((key, components.clone()));
                 state[i] = State::Running;
                 *running.entry(res).or_default() += 1;
+                resource_of[i] = Some(res);
                 let recheck = schema.determinism != Determinism::Volatile && !is_forced;
                 if pools[&res].send(Job { node: i, key, components, recheck, inputs }).is_err() {
                     break;
@@ -272,8 +275,8 @@ pub fn execute(
             };
             let i = node_of(&result);
             let node = &graph.nodes[i];
-            if let Some(kind) = registry.get(&node.kind) {
-                *running.entry(kind.schema().resource).or_default() -= 1;
+            if let Some(res) = resource_of[i].take() {
+                *running.entry(res).or_default() -= 1;
             }
             match result {
                 JobResult::Done { outputs, duration_ms, from_cache, notes: node_notes, .. } => {

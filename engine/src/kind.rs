@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::Digest;
-use crate::schema::{ArtifactType, NodeSchema};
+use crate::schema::{ArtifactType, NodeSchema, Resource};
 use crate::value::Value;
 
 /// An artifact handed to a running node.
@@ -131,5 +131,13 @@ pub trait NodeKind: Send + Sync {
     /// that send it. Planning calls it: it must be a pure function of the parameters.
     fn derived_key_inputs(&self, _params: &BTreeMap<String, Value>) -> BTreeMap<String, String> {
         BTreeMap::new()
+    }
+
+    /// The resource class a node of this kind runs in, given its parameters: by default the
+    /// schema's; a kind whose `backend` parameter picks a device answers `Gpu` when it will use
+    /// one, so `--gpu-slots` gates it. The scheduler asks only when the node is about to run (never
+    /// while planning, never for a cached node), so an answer may probe the hardware.
+    fn resource(&self, _params: &BTreeMap<String, Value>) -> Resource {
+        self.schema().resource
     }
 }

@@ -13,6 +13,8 @@ type RunFn = dyn Fn(&NodeContext<'_>) -> Result<Outputs, NodeError> + Send + Syn
 struct Kind {
     schema: NodeSchema,
     run: Box<RunFn>,
+    /// The parameter naming the resource class (`cpu`/`gpu`), for kinds whose class follows one.
+    resource_param: Option<&'static str>,
 }
 
 impl NodeKind for Kind {
@@ -22,10 +24,17 @@ impl NodeKind for Kind {
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         (self.run)(ctx)
     }
+    fn resource(&self, params: &std::collections::BTreeMap<String, Value>) -> Resource {
+        match self.resource_param.and_then(|p| params.get(p)).and_then(Value::as_str) {
+            Some("gpu") => Resource::Gpu,
+            Some("cpu") => Resource::Cpu,
+            _ => self.schema.resource,
+        }
+    }
 }
 
 fn kind(schema: NodeSchema, run: impl Fn(&NodeContext<'_>) -> Result<Outputs, NodeError> + Send + Sync + 'static) -> Arc<dyn NodeKind> {
-    Arc::new(Kind { schema, run: Box::new(run) })
+    Arc::new(Kind { schema, run: Box::new(run), resource_param: None })
 }
 
 fn text_out(s: impl Into<String>) -> Outputs {
@@ -154,6 +163,19 @@ pub fn registry() -> Result<Registry, RegistryError> {
             .resource(Resource::Network),
         |ctx| Ok(text_out(format!("{} #{}", ctx.str_param("prompt")?, now_ns()))),
     ))?;
+    // Like `nerf_train`: the resource class follows the `device` parameter.
+    r.register(Arc::new(Kind {
+        schema: NodeSchema::new("stamp_device", 1, "Sleeps and outputs its start and end times; runs on the device its parameter names.")
+            .param("device", ParamType::Choice { options: vec!["cpu".into(), "gpu".into()] }, Some(Value::Str("cpu".into())), "resource class")
+            .param("tag", ParamType::Str, Some(Value::Str(String::new())), "makes keys distinct")
+            .output("text", text.clone(), "`start end`"),
+        run: Box::new(|ctx| {
+            let start = now_ns();
+            sleep_steps(ctx, 200)?;
+            Ok(text_out(format!("{start} {}", now_ns())))
+        }),
+        resource_param: Some("device"),
+    }))?;
     for (name, res) in [("stamp_cpu", Resource::Cpu), ("stamp_gpu", Resource::Gpu)] {
         r.register(kind(
             NodeSchema::new(name, 1, "Sleeps and outputs its start and end times in ns, to observe parallelism.")

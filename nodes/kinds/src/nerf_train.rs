@@ -6,7 +6,8 @@ use rayon::prelude::*;
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
 use n2p_engine::{NodeContext, Outputs};
-use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
+use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Resource, Value};
+use std::collections::BTreeMap;
 
 use crate::artifacts::radiance_field;
 use crate::params::{float, int};
@@ -50,7 +51,7 @@ impl NerfTrain {
     pub fn new() -> Self {
         let d = FieldConfig::default();
         let t = TrainConfig::default();
-        let schema = NodeSchema::new("nerf_train", 1, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds, Adam) on a scene's views.")
+        let schema = NodeSchema::new("nerf_train", 2, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds, Adam) on a scene's views.")
             .param("backend", ParamType::Choice { options: vec!["auto".into(), "cpu".into(), "gpu".into()] }, Some(Value::Str("auto".into())), "`auto`: wgpu on a hardware GPU adapter if there is one, else the CPU backend; `gpu`: wgpu on any adapter, software ones (lavapipe) included; `cpu`: the CPU backend")
             .param("steps", ParamType::int_at_least(1), int(t.steps as i64), "training iterations (the reference: 20 000)")
             .param("rays_per_step", ParamType::int_at_least(1), int(t.rays_per_step as i64), "rays per iteration")
@@ -85,6 +86,18 @@ impl Default for NerfTrain {
 impl NodeKind for NerfTrain {
     fn schema(&self) -> &NodeSchema {
         &self.schema
+    }
+
+    /// `gpu` for `backend: gpu`, and for `auto` where a hardware adapter is found; so
+    /// `--gpu-slots` decides how many fields train at once on the GPU, and CPU training takes a
+    /// CPU slot.
+    fn resource(&self, params: &BTreeMap<String, Value>) -> Resource {
+        match params.get("backend").and_then(Value::as_str) {
+            Some("gpu") => Resource::Gpu,
+            Some("cpu") => Resource::Cpu,
+            _ if n2p_nerf_gpu::hardware_adapter().is_ok() => Resource::Gpu,
+            _ => Resource::Cpu,
+        }
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
@@ -166,5 +179,22 @@ impl NodeKind for NerfTrain {
         ctx.note(format!("trained on the {backend} backend: {} steps, final training PSNR {last:.2} dB", history.len()));
         let bytes = radiance_field::to_bytes(&field, &backend, history.len(), last, scene.cameras())?;
         Ok(Outputs::from([("field".to_string(), bytes)]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The resource class follows the backend, so `--gpu-slots` gates GPU training.
+    #[test]
+    fn the_resource_class_follows_the_backend() {
+        let kind = NerfTrain::new();
+        let with = |b: &str| BTreeMap::from([("backend".to_string(), Value::Str(b.into()))]);
+        assert_eq!(kind.resource(&with("gpu")), Resource::Gpu);
+        assert_eq!(kind.resource(&with("cpu")), Resource::Cpu);
+        let auto = kind.resource(&with("auto"));
+        let want = if n2p_nerf_gpu::hardware_adapter().is_ok() { Resource::Gpu } else { Resource::Cpu };
+        assert_eq!(auto, want);
     }
 }

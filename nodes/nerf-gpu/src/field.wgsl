@@ -328,7 +328,9 @@ fn adam(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) g
     if (i >= cfg.total) { return; }
     let g = bitcast<f32>(atomicLoad(&grads[i]));
     atomicStore(&grads[i], 0u);
-    if (g == 0.0 && adam_m[i] == 0.0) { return; }
+    // The hash tables update sparsely (cells without a gradient keep value and moments, as the
+    // CPU backend and Instant-NGP); the dense layers fully.
+    if (g == 0.0 && (i < cfg.levels * cfg.table * cfg.features || adam_m[i] == 0.0)) { return; }
     let b1 = 0.9;
     let b2 = 0.99;
     let m = b1 * adam_m[i] + (1.0 - b1) * g;

@@ -29,6 +29,14 @@ pub enum GpuError {
 /// paths and their messages can be exercised on machines with a GPU.
 pub const HIDE_ADAPTERS: &str = "N2P_NO_GPU";
 
+/// Whether this process has a usable hardware adapter: its name, or why not (the same errors as
+/// [`Gpu::new`] without software adapters). Probed once per process and remembered, so the
+/// scheduler can ask it of every node that may run on a GPU at no further cost.
+pub fn hardware_adapter() -> &'static Result<String, GpuError> {
+    static PROBED: std::sync::OnceLock<Result<String, GpuError>> = std::sync::OnceLock::new();
+    PROBED.get_or_init(|| Gpu::new(false).map(|g| g.info.name))
+}
+
 /// The network's shape and where each block sits in the flat parameter vector (the same layout
 /// as the CPU backend's `Layout`).
 #[derive(Debug, Clone, PartialEq)]

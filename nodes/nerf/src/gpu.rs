@@ -6,8 +6,8 @@ use glam::DVec2;
 use n2p_nerf_gpu::{Batch, Gpu, GpuError, GpuField};
 
 use super::net::{FieldConfig, Layout};
-use super::render::{Occupancy, march};
-use super::train::{Field, StepStats, TrainConfig, View, field_ray, make_batch, target};
+use super::render::march;
+use super::train::{Field, StepStats, TrainConfig, View, field_ray, initial_occupancy, make_batch, target};
 use n2p_scene::FieldTransform;
 
 /// Marches the batch's rays and flattens their samples for the device.
@@ -64,20 +64,27 @@ pub fn train_gpu(
     let params = layout.init(cfg.seed);
     let mut dev = GpuField::new(gpu, layout.gpu_desc(), &params)?;
     let mut field =
-        Field { config: field_cfg.clone(), params, layout, occupancy: Occupancy::full(cfg.occupancy_res), transform, march: cfg.march() };
+        Field { config: field_cfg.clone(), params, layout, occupancy: initial_occupancy(cfg.occupancy_res, views, &transform), transform, march: cfg.march() };
+    let hull = field.occupancy.occupied.clone();
     let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
     let total: usize = pixels.iter().sum();
     let mut history = Vec::new();
     for step in 0..cfg.steps {
+        let started = std::time::Instant::now();
         let batch = make_batch(step, cfg, &pixels, total);
         let flat = flatten(&field, views, &batch);
+        let on_device = std::time::Instant::now();
         let loss = dev.train_step(&flat.as_batch(), cfg.lr)?;
+        let mut device_seconds = on_device.elapsed().as_secs_f32();
         if step + 1 >= cfg.occupancy_warmup && (step + 1) % cfg.occupancy_every == 0 {
             let pts: Vec<[f32; 4]> =
                 field.occupancy.sample_points(cfg.seed ^ step as u64).into_iter().map(|p| [p[0], p[1], p[2], 0.0]).collect();
+            let on_device = std::time::Instant::now();
             let fresh = dev.density(&pts)?;
+            device_seconds += on_device.elapsed().as_secs_f32();
             let step_len = field.march.step;
             field.occupancy.apply(&fresh, step_len, 0.95, 0.01);
+            field.occupancy.keep_within(&hull);
         }
         let stats = StepStats {
             step,
@@ -85,6 +92,8 @@ pub fn train_gpu(
             psnr: -10.0 * loss.max(1e-10).log10(),
             samples: flat.pos_dt.len(),
             occupied: field.occupancy.fraction_occupied(),
+            host_seconds: started.elapsed().as_secs_f32() - device_seconds,
+            device_seconds,
         };
         history.push(stats);
         if !on_step(&stats) {

@@ -3,8 +3,8 @@
 
 use super::gpu::{flatten, train_gpu};
 use super::net::{FieldConfig, Layout, Rng, SampleCache, Scratch};
-use super::render::{Occupancy, composite, composite_backward};
-use super::train::tests::synthetic_views;
+use super::render::Occupancy;
+use super::train::tests::{assert_first_adam_step, reference_gradients, synthetic_views};
 use super::train::{Field, TrainConfig, make_batch};
 use n2p_nerf_gpu::{Gpu, GpuField};
 use n2p_scene::FieldTransform;
@@ -157,61 +157,13 @@ fn one_training_step_on_the_gpu_matches_the_cpu_step() {
     let batch = make_batch(0, &cfg, &pixels, total);
     let flat = flatten(&field, &views, &batch);
     // CPU: composite, loss, backward, one Adam step (the first step moves by lr * sign(g)).
-    let mut grads = vec![0.0f32; layout.total];
-    let mut cache = SampleCache::new(&layout);
-    let mut scratch = Scratch::new(&layout);
-    let mut loss = 0.0f32;
-    for (r, span) in flat.spans.iter().enumerate() {
-        let (a, n) = (span[0] as usize, span[1] as usize);
-        let mut sig = Vec::new();
-        let mut col = Vec::new();
-        let mut del = Vec::new();
-        let mut caches = Vec::new();
-        for i in a..a + n {
-            let (s, c) = layout.forward(
-                &field.params,
-                [flat.pos_dt[i][0], flat.pos_dt[i][1], flat.pos_dt[i][2]],
-                [flat.dirs[i][0], flat.dirs[i][1], flat.dirs[i][2]],
-                &mut cache,
-            );
-            sig.push(s);
-            col.push(c);
-            del.push(flat.pos_dt[i][3]);
-            caches.push(cache.clone());
-        }
-        let bg = flat.backgrounds[r];
-        let comp = composite(&sig, &col, &del, [bg[0], bg[1], bg[2]]);
-        let tg = flat.targets[r];
-        let scale = 2.0 / (3.0 * flat.spans.len() as f32);
-        let mut dc = [0.0f32; 3];
-        for k in 0..3 {
-            let e = comp.color[k] - tg[k];
-            loss += e * e / 3.0;
-            dc[k] = scale * e;
-        }
-        let (mut ds, mut dcol) = (Vec::new(), Vec::new());
-        composite_backward(&comp, &col, &del, dc, &mut ds, &mut dcol);
-        for (k, cc) in caches.iter().enumerate() {
-            layout.backward(&field.params, cc, ds[k], dcol[k], &mut grads, &mut scratch);
-        }
-    }
-    loss /= flat.spans.len() as f32;
+    let (loss, grads) = reference_gradients(&field, &flat);
     let mut dev = GpuField::new(&g, layout.gpu_desc(), &field.params).expect("field");
     let gpu_loss = dev.train_step(&flat.as_batch(), cfg.lr).expect("step");
     assert!((gpu_loss - loss).abs() < 1e-5 * loss.max(1.0), "loss gpu {gpu_loss} cpu {loss}");
     let after = dev.params().expect("params");
-    let scale = grads.iter().fold(0.0f32, |a, b| a.max(b.abs()));
-    let mut compared = 0;
-    for i in 0..layout.total {
-        // Where the gradient is clearly non-zero, both moved by lr against its sign.
-        if grads[i].abs() > 1e-3 * scale {
-            let want = field.params[i] - cfg.lr * grads[i].signum();
-            assert!((after[i] - want).abs() < 1e-5, "param {i}: gpu {} want {want}", after[i]);
-            compared += 1;
-        } else if grads[i] == 0.0 {
-            assert_eq!(after[i], field.params[i], "param {i} untouched");
-        }
-    }
+    // Where the gradient is clearly non-zero, both moved by lr against its sign.
+    let compared = assert_first_adam_step(&field.params, &after, &grads, cfg.lr);
     assert!(compared > 100, "{compared} parameters compared");
 }
 

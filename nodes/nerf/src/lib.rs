@@ -1,11 +1,15 @@
-//! Radiance fields: the network ([`net`]), ray marching and volume rendering with an occupancy
-//! grid ([`render`]), and training with Adam ([`train`]). This is the CPU backend: the reference
-//! a GPU backend is tested against, and what runs where no GPU exists.
+//! Radiance fields: the network ([`net`], one sample at a time: the reference), the same network
+//! over batches on SIMD kernels ([`batch`], [`simd`]: what the CPU backend trains with), ray
+//! marching and volume rendering with an occupancy grid ([`render`]), and training with Adam
+//! ([`train`], and [`gpu`] for the wgpu loop). The CPU backend is the reference a GPU backend is
+//! tested against, and what runs where no GPU exists.
 
+pub mod batch;
 pub mod eval;
 pub mod gpu;
 pub mod net;
 pub mod render;
+pub mod simd;
 pub mod train;
 
 #[cfg(test)]

@@ -3,7 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::net::{Layout, Rng, SampleCache};
+use super::batch::{BatchNet, Tape};
+use super::net::{Layout, Rng};
+use super::simd::Isa;
 
 /// Which cells of the box may hold density; updated during training.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -50,8 +52,12 @@ impl Occupancy {
     pub fn update(&mut self, layout: &Layout, params: &[f32], rng_seed: u64, step: f32, decay: f32, threshold: f32) {
         use rayon::prelude::*;
         let points = self.sample_points(rng_seed);
-        let fresh: Vec<f32> =
-            points.par_iter().map_init(|| SampleCache::new(layout), |cache, u| layout.density(params, *u, cache)).collect();
+        let net = BatchNet::new(layout, params, Isa::detect());
+        let fresh: Vec<f32> = points
+            .par_chunks(4096)
+            .map_init(Tape::default, |tape, chunk| net.density(params, chunk, tape))
+            .flatten_iter()
+            .collect();
         self.apply(&fresh, step, decay, threshold);
     }
 
@@ -61,6 +67,14 @@ impl Occupancy {
             let old = if self.density[i] == f32::MAX { 0.0 } else { self.density[i] * decay };
             self.density[i] = old.max(f);
             self.occupied[i] = 1.0 - (-self.density[i] * step).exp() > threshold;
+        }
+    }
+
+    /// Empties every cell outside `hull` (one flag per cell): cells the masks showed empty stay
+    /// empty whatever an update measures there (an untrained network has density everywhere).
+    pub fn keep_within(&mut self, hull: &[bool]) {
+        for (o, inside) in self.occupied.iter_mut().zip(hull) {
+            *o &= inside;
         }
     }
 

@@ -1,14 +1,18 @@
 //! Training a field on posed RGBA views: random rays from every view, random background colours
 //! (so masks are learnt: the target is the image composited over the same background), MSE,
 //! backward through rendering and the network, Adam, and periodic occupancy updates.
-//! Deterministic for a seed: rays split into a fixed number of chunks whose gradients are
-//! summed in order, whatever the thread count.
+//! Every step runs on all the thread pool's cores: rays split into blocks of a fixed size
+//! ([`RAYS_PER_BLOCK`]), each block's samples go through the network at once ([`crate::batch`]),
+//! and the blocks' gradients are summed in block order, so a seed gives the same field whatever
+//! the thread count (on one instruction set: FMA rounds differently from a multiply and an add).
 
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::net::{FieldConfig, Layout, Rng, SampleCache, Scratch};
+use super::batch::{AdamStep, BackScratch, BatchNet, GridGradient, Tape};
+use super::net::{FieldConfig, Layout, Rng, SampleCache};
+use super::simd::Isa;
 use super::render::{MarchConfig, Occupancy, composite, composite_backward, march, median_depth};
 use n2p_scene::{Camera, FieldTransform};
 
@@ -77,6 +81,68 @@ pub struct Field {
     pub march: MarchConfig,
 }
 
+/// Alpha above which a pixel counts as the object when carving the starting occupancy grid: low,
+/// so only clear background removes a cell.
+const CARVE_ALPHA: f32 = 0.05;
+
+/// The occupancy grid training starts from: every cell, less those some view's mask shows to be
+/// empty (the cell's whole projection lies in that view's background). Views without masks
+/// (alpha 1 everywhere) carve nothing. Without this, training marches every cell of the box
+/// until the first occupancy update, hundreds of samples a ray.
+pub fn initial_occupancy(res: usize, views: &[View], transform: &FieldTransform) -> Occupancy {
+    let mut occ = Occupancy::full(res);
+    let verts = res + 1;
+    let vertex = |i: usize| {
+        let (x, y, z) = (i % verts, (i / verts) % verts, i / (verts * verts));
+        let f = |c: usize| -1.0 + 2.0 * c as f64 / res as f64;
+        transform.field_to_world(DVec3::new(f(x), f(y), f(z)))
+    };
+    for view in views {
+        let (w, h) = (view.camera.intrinsics.width as usize, view.camera.intrinsics.height as usize);
+        if view.rgba.len() != w * h || view.rgba.iter().all(|p| p[3] > CARVE_ALPHA) {
+            continue;
+        }
+        // Foreground pixels in the rectangle [0, x) x [0, y), for O(1) box counts.
+        let mut integral = vec![0u32; (w + 1) * (h + 1)];
+        for y in 0..h {
+            let mut row = 0u32;
+            for x in 0..w {
+                row += u32::from(view.rgba[y * w + x][3] > CARVE_ALPHA);
+                integral[(y + 1) * (w + 1) + x + 1] = integral[y * (w + 1) + x + 1] + row;
+            }
+        }
+        let projected: Vec<Option<DVec2>> = (0..verts * verts * verts).into_par_iter().map(|i| view.camera.project(vertex(i))).collect();
+        occ.occupied.par_iter_mut().zip(occ.density.par_iter_mut()).enumerate().for_each(|(i, (occupied, density))| {
+            if !*occupied {
+                return;
+            }
+            let (x, y, z) = (i % res, (i / res) % res, i / (res * res));
+            let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+            for c in 0..8 {
+                let v = (x + (c & 1)) + verts * ((y + ((c >> 1) & 1)) + verts * (z + ((c >> 2) & 1)));
+                // A corner behind the camera: this view cannot bound the cell.
+                let Some(p) = projected[v] else { return };
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+            // One pixel of margin for rounding and lens distortion; a box leaving the image
+            // may hold object outside it, so only boxes inside the image decide.
+            let (x0, y0) = ((lo.x - 1.0).floor(), (lo.y - 1.0).floor());
+            let (x1, y1) = ((hi.x + 1.0).ceil(), (hi.y + 1.0).ceil());
+            if x0 < 0.0 || y0 < 0.0 || x1 > w as f64 || y1 > h as f64 {
+                return;
+            }
+            let (x0, y0, x1, y1) = (x0 as usize, y0 as usize, x1 as usize, y1 as usize);
+            let at = |x: usize, y: usize| integral[y * (w + 1) + x];
+            if at(x1, y1) + at(x0, y0) == at(x0, y1) + at(x1, y0) {
+                *occupied = false;
+                *density = 0.0;
+            }
+        });
+    }
+    occ
+}
+
 /// A unit-direction ray in field space.
 pub fn field_ray(t: &FieldTransform, cam: &Camera, uv: DVec2) -> ([f32; 3], [f32; 3]) {
     let (o, d) = cam.ray(uv);
@@ -130,9 +196,17 @@ pub struct StepStats {
     pub psnr: f32,
     pub samples: usize,
     pub occupied: f32,
+    /// Wall time of the step spent computing on the host (all of it, on the CPU backend).
+    #[serde(default)]
+    pub host_seconds: f32,
+    /// Wall time of the step spent submitting to and waiting for a device (GPU backends).
+    #[serde(default)]
+    pub device_seconds: f32,
 }
 
-const CHUNKS: usize = 4;
+/// Rays per unit of parallel work. Fixed, so the gradient sums (and so the field) do not depend
+/// on the thread count; small enough that a block's forward state stays a few megabytes.
+pub const RAYS_PER_BLOCK: usize = 64;
 
 /// A step's rays: (view, pixel, background colour), from the step's own generator, so every
 /// backend trains on the same rays.
@@ -170,113 +244,54 @@ pub fn train(
         config: field_cfg.clone(),
         params: layout.init(cfg.seed),
         layout,
-        occupancy: Occupancy::full(cfg.occupancy_res),
+        occupancy: initial_occupancy(cfg.occupancy_res, views, &transform),
         transform,
         march: cfg.march(),
     };
+    let hull = field.occupancy.occupied.clone();
+    let isa = Isa::detect();
     let n = field.layout.total;
     let (mut m, mut v) = (vec![0.0f32; n], vec![0.0f32; n]);
-    let mut chunk_grads: Vec<Vec<f32>> = (0..CHUNKS).map(|_| vec![0.0f32; n]).collect();
-    let mut grad = vec![0.0f32; n];
+    let mut grid = GridGradient::new(&field.layout);
+    let grid_len = grid.values.len();
     let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
     let total_pixels: usize = pixels.iter().sum();
     let mut history = Vec::new();
-    let (b1, b2, eps) = (0.9f32, 0.99f32, 1e-15f32);
     for step in 0..cfg.steps {
+        let started = std::time::Instant::now();
         let batch = make_batch(step, cfg, &pixels, total_pixels);
-        let per = batch.len().div_ceil(CHUNKS);
+        let net = BatchNet::new(&field.layout, &field.params, isa);
         let f = &field;
-        let results: Vec<(f64, usize)> = chunk_grads
-            .par_iter_mut()
-            .enumerate()
-            .map(|(ci, g)| {
-                g.iter_mut().for_each(|x| *x = 0.0);
-                let mut loss = 0.0f64;
-                let mut nsamples = 0;
-                let mut caches: Vec<SampleCache> = Vec::new();
-                let mut scratch = Scratch::new(&f.layout);
-                let mut samples = Vec::new();
-                let (mut sig, mut col, mut del) = (Vec::new(), Vec::new(), Vec::new());
-                let (mut ds, mut dc) = (Vec::new(), Vec::new());
-                for &(vi, k, bg) in batch.iter().skip(ci * per).take(per) {
-                    let view = &views[vi];
-                    let w = view.camera.intrinsics.width as usize;
-                    let uv = DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
-                    let (o, d) = field_ray(&f.transform, &view.camera, uv);
-                    march(o, d, &f.march, &f.occupancy, &mut samples);
-                    if caches.len() < samples.len() {
-                        caches.resize_with(samples.len(), || SampleCache::new(&f.layout));
-                    }
-                    sig.clear();
-                    col.clear();
-                    del.clear();
-                    for (si, &(t, dt)) in samples.iter().enumerate() {
-                        let p = [o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t];
-                        let u = [(p[0] + 1.0) * 0.5, (p[1] + 1.0) * 0.5, (p[2] + 1.0) * 0.5];
-                        let (s, c) = f.layout.forward(&f.params, u, d, &mut caches[si]);
-                        sig.push(s);
-                        col.push(c);
-                        del.push(dt);
-                    }
-                    nsamples += samples.len();
-                    let comp = composite(&sig, &col, &del, bg);
-                    let px = view.rgba[k];
-                    let target = [
-                        px[0] * px[3] + bg[0] * (1.0 - px[3]),
-                        px[1] * px[3] + bg[1] * (1.0 - px[3]),
-                        px[2] * px[3] + bg[2] * (1.0 - px[3]),
-                    ];
-                    let scale = 2.0 / (3.0 * batch.len() as f32);
-                    let mut d_color = [0.0f32; 3];
-                    for c in 0..3 {
-                        let e = comp.color[c] - target[c];
-                        loss += (e * e) as f64 / 3.0;
-                        d_color[c] = scale * e;
-                    }
-                    composite_backward(&comp, &col, &del, d_color, &mut ds, &mut dc);
-                    for si in 0..sig.len() {
-                        f.layout.backward(&f.params, &caches[si], ds[si], dc[si], g, &mut scratch);
-                    }
-                }
-                (loss, nsamples)
-            })
+        let blocks: Vec<Block> = batch
+            .par_chunks(RAYS_PER_BLOCK)
+            .map_init(Workspace::default, |ws, rays| train_block(f, views, &net, rays, batch.len(), ws))
             .collect();
-        let loss = (results.iter().map(|r| r.0).sum::<f64>() / batch.len() as f64) as f32;
-        let nsamples = results.iter().map(|r| r.1).sum();
-        // Sum the chunks in a fixed order, then Adam.
-        let step_t = (step + 1) as i32;
-        let (c1, c2) = (1.0 - b1.powi(step_t), 1.0 - b2.powi(step_t));
-        let lr = cfg.lr;
-        let cg = &chunk_grads;
-        grad.par_chunks_mut(1 << 14).enumerate().for_each(|(bi, gch)| {
-            let base = bi << 14;
-            for (j, gv) in gch.iter_mut().enumerate() {
-                let mut s = 0.0;
-                for c in cg {
-                    s += c[base + j];
-                }
-                *gv = s;
+        // Sums in block order, whatever thread computed each block.
+        let loss = (blocks.iter().map(|b| b.loss).sum::<f64>() / batch.len() as f64) as f32;
+        let nsamples = blocks.iter().map(|b| b.samples).sum();
+        let mut dense = vec![0.0f32; net.grad_len()];
+        for b in &blocks {
+            dense.iter_mut().zip(&b.grads).for_each(|(a, g)| *a += g);
+        }
+        let mut layer_grad = vec![0.0f32; n - grid_len];
+        net.add_to_flat(&dense, &mut layer_grad, grid_len);
+        let parts: Vec<(&[[f32; 3]], &[f32])> = blocks.iter().map(|b| (&b.positions[..], &b.d_enc[..])).collect();
+        grid.scatter(&net, &parts);
+        let adam = AdamStep::new(step, cfg.lr);
+        let (tables, layers) = field.params.split_at_mut(grid_len);
+        let (m_tables, m_layers) = m.split_at_mut(grid_len);
+        let (v_tables, v_layers) = v.split_at_mut(grid_len);
+        grid.adam(tables, m_tables, v_tables, &adam);
+        for (i, &g) in layer_grad.iter().enumerate() {
+            if g == 0.0 && m_layers[i] == 0.0 {
+                continue;
             }
-        });
-        field
-            .params
-            .par_chunks_mut(1 << 14)
-            .zip(m.par_chunks_mut(1 << 14))
-            .zip(v.par_chunks_mut(1 << 14))
-            .zip(grad.par_chunks(1 << 14))
-            .for_each(|(((p, m), v), g)| {
-                for i in 0..p.len() {
-                    if g[i] == 0.0 && m[i] == 0.0 {
-                        continue;
-                    }
-                    m[i] = b1 * m[i] + (1.0 - b1) * g[i];
-                    v[i] = b2 * v[i] + (1.0 - b2) * g[i] * g[i];
-                    p[i] -= lr * (m[i] / c1) / ((v[i] / c2).sqrt() + eps);
-                }
-            });
+            adam.apply(&mut layers[i], &mut m_layers[i], &mut v_layers[i], g);
+        }
         if step + 1 >= cfg.occupancy_warmup && (step + 1) % cfg.occupancy_every == 0 {
             let march = field.march;
             field.occupancy.update(&field.layout, &field.params, cfg.seed ^ step as u64, march.step, 0.95, 0.01);
+            field.occupancy.keep_within(&hull);
         }
         let stats = StepStats {
             step,
@@ -284,6 +299,8 @@ pub fn train(
             psnr: -10.0 * loss.max(1e-10).log10(),
             samples: nsamples,
             occupied: field.occupancy.fraction_occupied(),
+            host_seconds: started.elapsed().as_secs_f32(),
+            device_seconds: 0.0,
         };
         history.push(stats);
         if !on_step(&stats) {
@@ -298,6 +315,97 @@ pub fn train(
         }
     }
     (field, history)
+}
+
+/// What one block of rays contributes to a step.
+struct Block {
+    loss: f64,
+    samples: usize,
+    /// The dense layers' gradient ([`BatchNet::grad_len`] values).
+    grads: Vec<f32>,
+    /// Every sample's position in [0, 1]^3 and its encoding gradient, for the table scatter.
+    positions: Vec<[f32; 3]>,
+    d_enc: Vec<f32>,
+}
+
+/// Samples the network sees at once: whole rays, up to about this many, so a tile's forward
+/// state (~1.2 KB a sample) stays in a core's L2 cache between the forward and backward pass.
+pub const TILE_SAMPLES: usize = 768;
+
+/// A thread's buffers, reused from tile to tile.
+#[derive(Default)]
+struct Workspace {
+    tape: Tape,
+    back: BackScratch,
+    marched: Vec<(f32, f32)>,
+    /// The tile: its rays (view, pixel, background, first sample, sample count) and samples.
+    rays: Vec<(usize, usize, [f32; 3], usize, usize)>,
+    positions: Vec<[f32; 3]>,
+    dirs: Vec<[f32; 3]>,
+    deltas: Vec<f32>,
+    d_sigma: Vec<f32>,
+    d_rgb: Vec<[f32; 3]>,
+    d_enc: Vec<f32>,
+    ds: Vec<f32>,
+    dc: Vec<[f32; 3]>,
+}
+
+/// Marches a block's rays and trains on them tile by tile: the network over a tile's samples
+/// at once, each ray composited, the loss (MSE over the whole batch of `batch_len` rays)
+/// back-propagated into the block's gradient.
+fn train_block(field: &Field, views: &[View], net: &BatchNet, rays: &[(usize, usize, [f32; 3])], batch_len: usize, ws: &mut Workspace) -> Block {
+    let mut block = Block { loss: 0.0, samples: 0, grads: vec![0.0; net.grad_len()], positions: Vec::new(), d_enc: Vec::new() };
+    for &(vi, k, bg) in rays {
+        let view = &views[vi];
+        let w = view.camera.intrinsics.width as usize;
+        let uv = DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+        let (o, d) = field_ray(&field.transform, &view.camera, uv);
+        march(o, d, &field.march, &field.occupancy, &mut ws.marched);
+        if !ws.rays.is_empty() && ws.positions.len() + ws.marched.len() > TILE_SAMPLES {
+            train_tile(field, views, net, batch_len, ws, &mut block);
+        }
+        ws.rays.push((vi, k, bg, ws.positions.len(), ws.marched.len()));
+        for &(t, dt) in &ws.marched {
+            let p = [o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t];
+            ws.positions.push([(p[0] + 1.0) * 0.5, (p[1] + 1.0) * 0.5, (p[2] + 1.0) * 0.5]);
+            ws.dirs.push(d);
+            ws.deltas.push(dt);
+        }
+    }
+    if !ws.rays.is_empty() {
+        train_tile(field, views, net, batch_len, ws, &mut block);
+    }
+    block
+}
+
+fn train_tile(field: &Field, views: &[View], net: &BatchNet, batch_len: usize, ws: &mut Workspace, block: &mut Block) {
+    let n = ws.positions.len();
+    net.forward(&field.params, &ws.positions, &ws.dirs, &mut ws.tape);
+    ws.d_sigma.resize(n, 0.0);
+    ws.d_rgb.resize(n, [0.0; 3]);
+    let scale = 2.0 / (3.0 * batch_len as f32);
+    for &(vi, k, bg, a, len) in &ws.rays {
+        let (sig, col, del) = (&ws.tape.sigma[a..a + len], &ws.tape.rgb[a..a + len], &ws.deltas[a..a + len]);
+        let comp = composite(sig, col, del, bg);
+        let target = target(views[vi].rgba[k], bg);
+        let mut d_color = [0.0f32; 3];
+        for c in 0..3 {
+            let e = comp.color[c] - target[c];
+            block.loss += (e * e) as f64 / 3.0;
+            d_color[c] = scale * e;
+        }
+        composite_backward(&comp, col, del, d_color, &mut ws.ds, &mut ws.dc);
+        ws.d_sigma[a..a + len].copy_from_slice(&ws.ds);
+        ws.d_rgb[a..a + len].copy_from_slice(&ws.dc);
+    }
+    net.backward(&ws.tape, &ws.d_sigma[..n], &ws.d_rgb[..n], &mut block.grads, &mut ws.d_enc, &mut ws.back);
+    block.samples += n;
+    block.positions.extend_from_slice(&ws.positions);
+    block.d_enc.extend_from_slice(&ws.d_enc);
+    ws.rays.clear();
+    ws.positions.clear();
+    ws.dirs.clear();
+    ws.deltas.clear();
 }
 
 /// Renders a full view: colour over a background, opacity, and median depth (world distance
@@ -360,6 +468,157 @@ pub(crate) mod tests {
             depths.push(r.depth_z);
         }
         (views, depths, obj)
+    }
+
+    /// One step's loss and gradient, one sample at a time through the reference network, for
+    /// a batch flattened as the GPU backend receives it.
+    pub(crate) fn reference_gradients(field: &Field, flat: &crate::gpu::FlatBatch) -> (f32, Vec<f32>) {
+        use crate::net::Scratch;
+        use crate::render::{composite, composite_backward};
+        let layout = &field.layout;
+        let mut grads = vec![0.0f32; layout.total];
+        let mut cache = SampleCache::new(layout);
+        let mut scratch = Scratch::new(layout);
+        let mut loss = 0.0f32;
+        for (r, span) in flat.spans.iter().enumerate() {
+            let (a, n) = (span[0] as usize, span[1] as usize);
+            let (mut sig, mut col, mut del, mut caches) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            for i in a..a + n {
+                let (s, c) = layout.forward(
+                    &field.params,
+                    [flat.pos_dt[i][0], flat.pos_dt[i][1], flat.pos_dt[i][2]],
+                    [flat.dirs[i][0], flat.dirs[i][1], flat.dirs[i][2]],
+                    &mut cache,
+                );
+                sig.push(s);
+                col.push(c);
+                del.push(flat.pos_dt[i][3]);
+                caches.push(cache.clone());
+            }
+            let bg = flat.backgrounds[r];
+            let comp = composite(&sig, &col, &del, [bg[0], bg[1], bg[2]]);
+            let tg = flat.targets[r];
+            let scale = 2.0 / (3.0 * flat.spans.len() as f32);
+            let mut dc = [0.0f32; 3];
+            for k in 0..3 {
+                let e = comp.color[k] - tg[k];
+                loss += e * e / 3.0;
+                dc[k] = scale * e;
+            }
+            let (mut ds, mut dcol) = (Vec::new(), Vec::new());
+            composite_backward(&comp, &col, &del, dc, &mut ds, &mut dcol);
+            for (k, cc) in caches.iter().enumerate() {
+                layout.backward(&field.params, cc, ds[k], dcol[k], &mut grads, &mut scratch);
+            }
+        }
+        (loss / flat.spans.len() as f32, grads)
+    }
+
+    /// Checks that a first Adam step moved every parameter with a clear gradient by lr against
+    /// its sign and left those without one alone; returns how many moved.
+    pub(crate) fn assert_first_adam_step(before: &[f32], after: &[f32], grads: &[f32], lr: f32) -> usize {
+        let scale = grads.iter().fold(0.0f32, |a, b| a.max(b.abs()));
+        let mut compared = 0;
+        for i in 0..grads.len() {
+            if grads[i].abs() > 1e-3 * scale {
+                let want = before[i] - lr * grads[i].signum();
+                assert!((after[i] - want).abs() < 1e-5, "param {i}: {} want {want}", after[i]);
+                compared += 1;
+            } else if grads[i] == 0.0 {
+                assert_eq!(after[i], before[i], "param {i} untouched");
+            }
+        }
+        compared
+    }
+
+    fn box_views() -> (Vec<View>, FieldTransform) {
+        let (views, _, _) = synthetic_views("plastic_box.ron", 3, 12);
+        let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+        (views, t)
+    }
+
+    /// The batched, multi-threaded step computes the reference's loss and gradient.
+    #[test]
+    fn one_training_step_matches_the_per_sample_reference() {
+        let (views, t) = box_views();
+        let fc = FieldConfig { levels: 4, features: 2, log2_table: 10, base_res: 4, max_res: 64, hidden: 16, geo_features: 5 };
+        // Three blocks of rays, the last one short.
+        let cfg = TrainConfig { steps: 1, rays_per_step: 2 * RAYS_PER_BLOCK + 9, samples_per_diagonal: 48, max_samples: 48, occupancy_res: 8, ..Default::default() };
+        let layout = Layout::new(&fc);
+        let before = Field { config: fc.clone(), params: layout.init(cfg.seed), layout, occupancy: Occupancy::full(8), transform: t, march: cfg.march() };
+        let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
+        let flat = crate::gpu::flatten(&before, &views, &make_batch(0, &cfg, &pixels, pixels.iter().sum()));
+        let (loss, grads) = reference_gradients(&before, &flat);
+        let (after, history) = train(&views, t, &fc, &cfg, |_| true);
+        assert!((history[0].loss - loss).abs() < 1e-5 * loss.max(1.0), "loss {} vs reference {loss}", history[0].loss);
+        assert_eq!(history[0].samples, flat.pos_dt.len());
+        let moved = assert_first_adam_step(&before.params, &after.params, &grads, cfg.lr);
+        assert!(moved > 100, "{moved} parameters compared");
+    }
+
+    /// The masks carve the starting grid: every cell holding a point of the true surface stays,
+    /// most of the box goes; views without masks carve nothing.
+    #[test]
+    fn the_starting_occupancy_keeps_the_object_and_drops_what_the_masks_show_empty() {
+        let (views, depths, _) = synthetic_views("mug.ron", 12, 40);
+        let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+        let occ = initial_occupancy(32, &views, &t);
+        // Rays of the training views meet far fewer cells (cells near the cameras, which few
+        // views see whole, mostly stay: no ray of a view that sees them marches them).
+        let march_cfg = TrainConfig::default().march();
+        let (mut full, mut carved, mut samples) = (0, 0, Vec::new());
+        for v in &views {
+            for k in (0..v.rgba.len()).step_by(7) {
+                let w = v.camera.intrinsics.width as usize;
+                let (o, d) = field_ray(&t, &v.camera, DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5));
+                march(o, d, &march_cfg, &Occupancy::full(32), &mut samples);
+                full += samples.len();
+                march(o, d, &march_cfg, &occ, &mut samples);
+                carved += samples.len();
+            }
+        }
+        assert!(carved * 3 < full, "{carved} samples on the carved grid, {full} on the full one");
+        let mut surface = 0;
+        for (v, z) in views.iter().zip(&depths) {
+            let w = v.camera.intrinsics.width as usize;
+            for (k, &zk) in z.iter().enumerate() {
+                if zk <= 0.0 {
+                    continue;
+                }
+                let uv = DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+                let (o, d) = v.camera.ray(uv);
+                let p = t.world_to_field(o + d * (zk as f64 * v.camera.intrinsics.unproject_cv(uv).length()));
+                let u = [((p.x + 1.0) * 0.5) as f32, ((p.y + 1.0) * 0.5) as f32, ((p.z + 1.0) * 0.5) as f32];
+                assert!(occ.is_occupied(u), "a surface point of view {k} lies in a carved cell");
+                surface += 1;
+            }
+        }
+        assert!(surface > 1000);
+        let opaque: Vec<View> = views.iter().map(|v| View { camera: v.camera, rgba: v.rgba.iter().map(|p| [p[0], p[1], p[2], 1.0]).collect() }).collect();
+        assert_eq!(initial_occupancy(32, &opaque, &t).fraction_occupied(), 1.0);
+    }
+
+    /// Blocks of a fixed size summed in order: one thread or three give the same bytes.
+    #[test]
+    fn the_field_does_not_depend_on_the_thread_count() {
+        let (views, t) = box_views();
+        let cfg = TrainConfig {
+            steps: 5,
+            rays_per_step: 300,
+            occupancy_warmup: 2,
+            occupancy_every: 2,
+            occupancy_res: 16,
+            samples_per_diagonal: 64,
+            max_samples: 64,
+            ..Default::default()
+        };
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("pool");
+            pool.install(|| train(&views, t, &tiny_field(), &cfg, |_| true).0)
+        };
+        let (one, three) = (run(1), run(3));
+        assert_eq!(one.params, three.params);
+        assert_eq!(one.occupancy, three.occupancy);
     }
 
     /// Training on the CPU backend reaches a stated quality on held-out views of a synthetic

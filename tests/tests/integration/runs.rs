@@ -259,6 +259,33 @@ fn gpu_nodes_run_one_at_a_time_and_cpu_nodes_in_parallel() {
     assert!(c1.0 < c2.1 && c2.0 < c1.1, "cpu nodes with -j 2 did not overlap: {c1:?} {c2:?}");
 }
 
+/// A kind's resource class can follow its parameters (as `nerf_train`'s follows `backend`):
+/// the same kind is gated by `--gpu-slots` on the GPU and runs in parallel on the CPU.
+#[test]
+fn a_resource_class_chosen_by_a_parameter_is_what_the_scheduler_gates() {
+    let d = dir("resource-param");
+    d.create(
+        "g.ron",
+        r#"Graph(name: "g", nodes: [
+        Node(id: "g1", kind: "stamp_device", params: { "device": "gpu", "tag": "1" }),
+        Node(id: "g2", kind: "stamp_device", params: { "device": "gpu", "tag": "2" }),
+        Node(id: "c1", kind: "stamp_device", params: { "device": "cpu", "tag": "1" }),
+        Node(id: "c2", kind: "stamp_device", params: { "device": "cpu", "tag": "2" }),
+    ])"#,
+    );
+    let r = d.cmd(&["graph", "run", "g.ron", "--json", "-j", "2", "--gpu-slots", "1"]).ok();
+    let (g1, g2) = (interval(&d, &r, "g1"), interval(&d, &r, "g2"));
+    assert!(g1.1 <= g2.0 || g2.1 <= g1.0, "gpu nodes overlapped: {g1:?} {g2:?}");
+    let (c1, c2) = (interval(&d, &r, "c1"), interval(&d, &r, "c2"));
+    assert!(c1.0 < c2.1 && c2.0 < c1.1, "cpu nodes with -j 2 did not overlap: {c1:?} {c2:?}");
+    // Two GPU slots: the GPU nodes overlap too.
+    let d2 = dir("resource-param-2");
+    d2.create("g.ron", &std::fs::read_to_string(d.root.join("g.ron")).expect("graph"));
+    let r = d2.cmd(&["graph", "run", "g.ron", "--json", "-j", "2", "--gpu-slots", "2"]).ok();
+    let (g1, g2) = (interval(&d2, &r, "g1"), interval(&d2, &r, "g2"));
+    assert!(g1.0 < g2.1 && g2.0 < g1.1, "gpu nodes with --gpu-slots 2 did not overlap: {g1:?} {g2:?}");
+}
+
 #[test]
 fn json_events_report_progress_and_a_summary() {
     let d = dir("json");

@@ -15,7 +15,7 @@ fn shipped_binary_has_no_test_kinds() {
     let d = dir("shipped");
     let r = d.cmd_with(&shipped(), &["nodes", "list"]).ok();
     r.assert_stdout_has("evaluate").assert_stdout_has("measured");
-    for test_kind in ["slow", "oracle", "panic", "stamp_gpu", "read_file"] {
+    for test_kind in ["slow", "oracle", "panic", "stamp_gpu", "stamp_device", "read_file"] {
         assert!(
             !r.stdout.lines().any(|l| l.starts_with(&format!("{test_kind} "))),
             "shipped binary lists test kind {test_kind}{}",
