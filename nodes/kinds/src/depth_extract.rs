@@ -11,8 +11,10 @@ use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 use crate::artifacts::radiance_field;
 use crate::artifacts::{Space, point_cloud_to_bytes};
 use crate::params::{float, int};
-use n2p_nerf::net::{Rng, SampleCache};
-use n2p_nerf::train::{Field, field_ray};
+use n2p_nerf::gpu::render_rays_gpu;
+use n2p_nerf::net::Rng;
+use n2p_nerf_gpu::GpuField;
+use n2p_nerf::train::{Field, field_ray, render_rays};
 use n2p_scene::geometry::{PointCloud, statistical_outlier_removal, voxel_downsample};
 use n2p_scene::{Camera, Scene};
 
@@ -22,7 +24,7 @@ pub struct DepthExtract {
 
 impl DepthExtract {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("depth_extract", 1, "The source point cloud: N rays from the training views, kept where opacity > 0.5, at their median depth; cropped, outliers removed, voxel down-sampled.")
+        let schema = crate::nerf_device::backend_param(NodeSchema::new("depth_extract", 2, "The source point cloud: N rays from the training views, kept where opacity > 0.5, at their median depth; cropped, outliers removed, voxel down-sampled."))
             .param("rays", ParamType::int_at_least(1), int(100_000), "rays sampled from the training views (the reference: 100 000)")
             .param("seed", ParamType::int_at_least(0), int(0), "which rays")
             .param("opacity", ParamType::Float { min: Some(0.0), max: Some(1.0) }, float(0.5), "keep rays whose accumulated opacity exceeds this")
@@ -33,7 +35,9 @@ impl DepthExtract {
             .param("voxel_ns", ParamType::Float { min: Some(0.0), max: None }, float(0.01), "voxel down-sampling cell, field units")
             .input("field", types::RADIANCE_FIELD, "a trained field")
             .input("scene", types::SCENE, "the training views")
-            .output("points", types::POINT_CLOUD, "source points with rendered colours (world space)");
+            .output("points", types::POINT_CLOUD, "source points with rendered colours (world space)")
+            // A GPU's sums differ from the CPU's in the last bits: the first result is kept.
+            .determinism(n2p_engine::Determinism::Recorded);
         Self { schema }
     }
 }
@@ -63,6 +67,10 @@ impl NodeKind for DepthExtract {
         &self.schema
     }
 
+    fn resource(&self, params: &std::collections::BTreeMap<String, Value>) -> n2p_engine::Resource {
+        crate::nerf_device::resource(params)
+    }
+
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         let (field, _) = radiance_field::from_artifact(ctx.input("field")?)?;
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
@@ -84,20 +92,34 @@ impl NodeKind for DepthExtract {
             .collect();
         let threshold = ctx.f64_param("opacity")? as f32;
         ctx.progress(0, 3, "rendering rays");
-        let hits: Vec<Option<([f32; 3], [u8; 3])>> = picks
+        let rays: Vec<([f32; 3], [f32; 3])> = picks
             .par_iter()
-            .map_init(
-                || (SampleCache::new(&field.layout), Vec::new()),
-                |(cache, samples), &(v, k)| {
-                    let c = &cams[v];
-                    let w = c.intrinsics.width as usize;
-                    let (o, d) = field_ray(&field.transform, c, DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5));
-                    let r = field.render_ray(o, d, [1.0; 3], cache, samples);
-                    let t = r.median.filter(|_| r.opacity > threshold)?;
-                    let col = [r.color[0], r.color[1], r.color[2]].map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8);
-                    Some(([o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t], col))
-                },
-            )
+            .map(|&(v, k)| {
+                let c = &cams[v];
+                let w = c.intrinsics.width as usize;
+                field_ray(&field.transform, c, DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5))
+            })
+            .collect();
+        let gpu = crate::nerf_device::choose(ctx, "rendering")?;
+        let mut rendered = None;
+        if let Some(g) = &gpu {
+            match GpuField::new(g, field.layout.gpu_desc(), &field.params) {
+                Ok(d) => rendered = Some(render_rays_gpu(&d, &field, &rays, [1.0; 3]).map_err(|e| NodeError::failed(format!("rendering on the GPU: {e}")))?),
+                Err(e) => crate::nerf_device::unsupported(ctx, "rendering", g, e)?,
+            }
+        }
+        let results = match rendered {
+            Some(r) => r,
+            None => render_rays(&field, &rays, [1.0; 3]),
+        };
+        let hits: Vec<Option<([f32; 3], [u8; 3])>> = results
+            .iter()
+            .zip(&rays)
+            .map(|(r, (o, d))| {
+                let t = r.median.filter(|_| r.opacity > threshold)?;
+                let col = [r.color[0], r.color[1], r.color[2]].map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8);
+                Some(([o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t], col))
+            })
             .collect();
         ctx.check_cancelled()?;
         let crop = ctx.f64_param("crop_ns")?;

@@ -10,6 +10,7 @@ pub mod html;
 pub mod language;
 pub mod metrics;
 pub mod model_files;
+pub mod nerf_device;
 mod params;
 pub mod plugin_adapters;
 pub mod ply_export;

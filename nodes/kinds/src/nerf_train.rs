@@ -51,8 +51,7 @@ impl NerfTrain {
     pub fn new() -> Self {
         let d = FieldConfig::default();
         let t = TrainConfig::default();
-        let schema = NodeSchema::new("nerf_train", 2, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds, Adam) on a scene's views.")
-            .param("backend", ParamType::Choice { options: vec!["auto".into(), "cpu".into(), "gpu".into()] }, Some(Value::Str("auto".into())), "`auto`: wgpu on a hardware GPU adapter if there is one, else the CPU backend; `gpu`: wgpu on any adapter, software ones (lavapipe) included; `cpu`: the CPU backend")
+        let schema = crate::nerf_device::backend_param(NodeSchema::new("nerf_train", 2, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds, Adam) on a scene's views."))
             .param("steps", ParamType::int_at_least(1), int(t.steps as i64), "training iterations (the reference: 20 000)")
             .param("rays_per_step", ParamType::int_at_least(1), int(t.rays_per_step as i64), "rays per iteration")
             .param("lr", ParamType::Float { min: Some(0.0), max: None }, float(t.lr as f64), "Adam learning rate")
@@ -92,12 +91,7 @@ impl NodeKind for NerfTrain {
     /// `--gpu-slots` decides how many fields train at once on the GPU, and CPU training takes a
     /// CPU slot.
     fn resource(&self, params: &BTreeMap<String, Value>) -> Resource {
-        match params.get("backend").and_then(Value::as_str) {
-            Some("gpu") => Resource::Gpu,
-            Some("cpu") => Resource::Cpu,
-            _ if n2p_nerf_gpu::hardware_adapter().is_ok() => Resource::Gpu,
-            _ => Resource::Cpu,
-        }
+        crate::nerf_device::resource(params)
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
@@ -140,29 +134,12 @@ impl NodeKind for NerfTrain {
             ctx.progress(s.step as u64 + 1, steps, &format!("loss {:.5} PSNR {:.2} dB", s.loss, s.psnr));
             true
         };
-        let choice = ctx.str_param("backend")?;
-        let gpu = match choice {
-            "cpu" => None,
-            "gpu" => {
-                Some(n2p_nerf_gpu::Gpu::new(true).map_err(|e| NodeError::failed_with_help(e.to_string(), "use backend `cpu` or `auto`"))?)
-            }
-            // `auto` never falls back in silence: the note says why the CPU trained.
-            _ => match n2p_nerf_gpu::Gpu::new(false) {
-                Ok(g) => Some(g),
-                Err(e) => {
-                    ctx.note(format!("backend auto: training on the CPU, as no GPU is usable: {e}"));
-                    None
-                }
-            },
-        };
+        let gpu = crate::nerf_device::choose(ctx, "training")?;
         let mut on_gpu = None;
         if let Some(g) = &gpu {
             match n2p_nerf::gpu::train_gpu(g, &views, scene.header.transform, &field_cfg, &cfg, &mut on_step) {
                 Ok((f, h)) => on_gpu = Some((f, h, format!("gpu ({})", g.info.name))),
-                Err(e @ n2p_nerf_gpu::GpuError::Unsupported(_)) if choice == "auto" => {
-                    ctx.note(format!("backend auto: training on the CPU, as `{}` cannot train this field: {e}", g.info.name));
-                }
-                Err(e) => return Err(NodeError::failed(format!("GPU training on `{}`: {e}", g.info.name))),
+                Err(e) => crate::nerf_device::unsupported(ctx, "training", g, e)?,
             }
         }
         let (field, history, backend) = match on_gpu {

@@ -3,11 +3,14 @@
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
 use n2p_engine::{NodeContext, Outputs};
-use n2p_engine::{NodeError, NodeKind, NodeSchema};
+use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, Resource, Value};
+use n2p_nerf::gpu::render_rays_gpu;
+use n2p_nerf_gpu::GpuField;
+use std::collections::BTreeMap;
 
 use crate::artifacts::DepthMaps;
 use crate::artifacts::radiance_field;
-use n2p_nerf::train::render_view;
+use n2p_nerf::train::{render_rays, view_images, view_rays};
 use n2p_scene::Scene;
 
 pub struct RenderDepth {
@@ -16,10 +19,12 @@ pub struct RenderDepth {
 
 impl RenderDepth {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("render_depth", 1, "Per-view median depth (first sample where the cumulative weight reaches 0.5; Euclidean distance from the camera centre, world units) and accumulated opacity.")
+        let schema = crate::nerf_device::backend_param(NodeSchema::new("render_depth", 2, "Per-view median depth (first sample where the cumulative weight reaches 0.5; Euclidean distance from the camera centre, world units) and accumulated opacity."))
             .input("field", types::RADIANCE_FIELD, "a trained field")
             .input("scene", types::SCENE, "the views to render")
-            .output("depths", types::DEPTH_MAPS, "distance (0 where opacity < 0.5) and opacity per view");
+            .output("depths", types::DEPTH_MAPS, "distance (0 where opacity < 0.5) and opacity per view")
+            // A GPU's sums differ from the CPU's in the last bits: the first result is kept.
+            .determinism(Determinism::Recorded);
         Self { schema }
     }
 }
@@ -35,14 +40,31 @@ impl NodeKind for RenderDepth {
         &self.schema
     }
 
+    fn resource(&self, params: &BTreeMap<String, Value>) -> Resource {
+        crate::nerf_device::resource(params)
+    }
+
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         let (field, _) = radiance_field::from_artifact(ctx.input("field")?)?;
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
+        let gpu = crate::nerf_device::choose(ctx, "rendering")?;
+        let mut device = None;
+        if let Some(g) = &gpu {
+            match GpuField::new(g, field.layout.gpu_desc(), &field.params) {
+                Ok(d) => device = Some(d),
+                Err(e) => crate::nerf_device::unsupported(ctx, "rendering", g, e)?,
+            }
+        }
         let mut maps = DepthMaps { sizes: Vec::new(), distance: Vec::new(), opacity: Some(Vec::new()) };
         for (i, v) in scene.header.views.iter().enumerate() {
             ctx.check_cancelled()?;
             ctx.progress(i as u64, scene.len() as u64, "rendering depth");
-            let (_, opacity, depth) = render_view(&field, &v.camera, [1.0; 3]);
+            let rays = view_rays(&field, &v.camera);
+            let results = match &device {
+                Some(d) => render_rays_gpu(d, &field, &rays, [1.0; 3]).map_err(|e| NodeError::failed(format!("rendering on the GPU: {e}")))?,
+                None => render_rays(&field, &rays, [1.0; 3]),
+            };
+            let (_, opacity, depth) = view_images(&field, &results);
             maps.sizes.push((v.camera.intrinsics.width, v.camera.intrinsics.height));
             maps.distance.push(depth);
             if let Some(o) = maps.opacity.as_mut() {

@@ -1,6 +1,7 @@
 // The radiance field's kernels: the same network as the CPU backend (nodes/nerf/src/net.rs),
 // one thread per sample or ray. Gradients accumulate with a compare-exchange loop on the f32 bit
-// pattern, which every adapter supports (float atomics are an optional feature).
+// pattern, which every adapter supports (float atomics are an optional feature): the dense
+// layers' once per workgroup of 32 samples (summed in shared memory first), the tables' per sample.
 
 struct Cfg {
     levels: u32,
@@ -38,6 +39,9 @@ struct Cfg {
 @group(0) @binding(10) var<storage, read> ray_bg: array<vec4<f32>>;
 @group(0) @binding(11) var<storage, read> ray_target: array<vec4<f32>>;
 @group(0) @binding(12) var<storage, read_write> ray_loss: array<f32>;
+// [0]: how many samples the sample kernels cover (written by the host, or on the device by the
+// resident loop's compaction, so the step needs no readback).
+@group(0) @binding(13) var<storage, read_write> sample_meta: array<u32>;
 
 const P1: u32 = 2654435761u;
 const P2: u32 = 805459861u;
@@ -181,7 +185,7 @@ fn linear(id: vec3<u32>, groups: vec3<u32>, size: u32) -> u32 {
 @compute @workgroup_size(64)
 fn sample_forward(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear(id, groups, 64u);
-    if (i >= cfg.count) { return; }
+    if (i >= sample_meta[0]) { return; }
     let s = forward(pos_dt[i].xyz, dirs[i].xyz, true);
     out_s[i] = vec4<f32>(s.sigma, s.rgb);
 }
@@ -189,85 +193,104 @@ fn sample_forward(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_wor
 @compute @workgroup_size(64)
 fn density_only(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = linear(id, groups, 64u);
-    if (i >= cfg.count) { return; }
+    if (i >= sample_meta[0]) { return; }
     let s = forward(pos_dt[i].xyz, vec3<f32>(0.0, 0.0, 1.0), false);
     out_s[i] = vec4<f32>(s.sigma, 0.0, 0.0, 0.0);
 }
 
-// Recomputes the forward pass, then back-propagates dL/dsigma and dL/drgb into the gradients.
-@compute @workgroup_size(64)
-fn sample_backward(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = linear(id, groups, 64u);
-    if (i >= cfg.count) { return; }
-    let x = pos_dt[i].xyz;
-    let s = forward(x, dirs[i].xyz, true);
-    let g = grad_s[i];
+// Shared by a backward workgroup: every sample's output gradient and input of one layer.
+const BACK_WG: u32 = 32u;
+var<workgroup> red_d: array<f32, 2048>;
+var<workgroup> red_x: array<f32, 2048>;
+
+// Adds the workgroup's sum over its samples of d[o] * x[k] to weight (o, k) of the layer whose
+// weights start at `w0` (rows of `nx`) and of d[o] to its biases at `b0`: one atomic per weight
+// per workgroup, not per sample. Every invocation calls it (it holds barriers); those without a
+// sample pass zeros.
+fn reduce_layer(lid: u32, d: ptr<function, array<f32, 64>>, nd_: u32, x: ptr<function, array<f32, 64>>, nx: u32, w0: u32, b0: u32) {
+    for (var o = 0u; o < nd_; o++) { red_d[lid * 64u + o] = (*d)[o]; }
+    for (var k = 0u; k < nx; k++) { red_x[lid * 64u + k] = (*x)[k]; }
+    workgroupBarrier();
+    let pairs = nd_ * nx;
+    for (var p = lid; p < pairs; p += BACK_WG) {
+        let o = p / nx;
+        let k = p % nx;
+        var acc = 0.0;
+        for (var s = 0u; s < BACK_WG; s++) { acc += red_d[s * 64u + o] * red_x[s * 64u + k]; }
+        if (acc != 0.0) { atomic_add_grad(w0 + o * nx + k, acc); }
+    }
+    for (var o = lid; o < nd_; o += BACK_WG) {
+        var acc = 0.0;
+        for (var s = 0u; s < BACK_WG; s++) { acc += red_d[s * 64u + o]; }
+        if (acc != 0.0) { atomic_add_grad(b0 + o, acc); }
+    }
+    workgroupBarrier();
+}
+
+// dL/dx of a layer: dx[k] = sum_o d[o] W[o][k].
+fn layer_dx(d: ptr<function, array<f32, 64>>, nd_: u32, nx: u32, w0: u32) -> array<f32, 64> {
+    var dx: array<f32, 64>;
+    for (var k = 0u; k < 64u; k++) { dx[k] = 0.0; }
+    for (var o = 0u; o < nd_; o++) {
+        let dv = (*d)[o];
+        if (dv == 0.0) { continue; }
+        for (var k = 0u; k < nx; k++) { dx[k] += dv * params[w0 + o * nx + k]; }
+    }
+    return dx;
+}
+
+// Recomputes the forward pass, then back-propagates dL/dsigma and dL/drgb: the dense layers'
+// gradients summed over the workgroup first (`reduce_layer`), the hash tables' per sample.
+@compute @workgroup_size(32)
+fn sample_backward(@builtin(global_invocation_id) id: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let i = linear(id, groups, BACK_WG);
+    let valid = i < sample_meta[0];
+    var s: Fwd;
+    var g = vec4<f32>(0.0);
+    var x = vec3<f32>(0.0);
+    if (valid) {
+        x = pos_dt[i].xyz;
+        s = forward(x, dirs[i].xyz, true);
+        g = grad_s[i];
+    }
     let h = cfg.hidden;
     let nd = 1u + cfg.geo;
     let nin = 16u + cfg.geo;
-    var d_o: vec3<f32>;
-    for (var o = 0u; o < 3u; o++) { d_o[o] = g[o + 1u] * s.rgb[o] * (1.0 - s.rgb[o]); }
-    var d_a2: array<f32, 64>;
-    for (var i2 = 0u; i2 < h; i2++) { d_a2[i2] = 0.0; }
-    for (var o = 0u; o < 3u; o++) {
-        if (d_o[o] == 0.0) { continue; }
-        for (var k = 0u; k < h; k++) {
-            atomic_add_grad(cfg.c3 + o * h + k, d_o[o] * s.a2[k]);
-            d_a2[k] += d_o[o] * params[cfg.c3 + o * h + k];
-        }
-        atomic_add_grad(cfg.c3 + h * 3u + o, d_o[o]);
+    // Every input and output gradient in 64-wide arrays, zeros past their sizes.
+    var d_o: array<f32, 64>;
+    var a2: array<f32, 64>;
+    var a1: array<f32, 64>;
+    var cin: array<f32, 64>;
+    var h1: array<f32, 64>;
+    var enc: array<f32, 64>;
+    for (var k = 0u; k < 64u; k++) { d_o[k] = 0.0; cin[k] = 0.0; enc[k] = 0.0; a2[k] = 0.0; a1[k] = 0.0; h1[k] = 0.0; }
+    if (valid) {
+        for (var o = 0u; o < 3u; o++) { d_o[o] = g[o + 1u] * s.rgb[o] * (1.0 - s.rgb[o]); }
+        for (var k = 0u; k < h; k++) { a2[k] = s.a2[k]; a1[k] = s.a1[k]; h1[k] = s.h1[k]; }
+        for (var k = 0u; k < nin; k++) { cin[k] = s.cin[k]; }
+        for (var k = 0u; k < cfg.enc_dim; k++) { enc[k] = s.enc[k]; }
     }
-    for (var k = 0u; k < h; k++) { if (s.a2[k] <= 0.0) { d_a2[k] = 0.0; } }
-    var d_a1: array<f32, 64>;
-    for (var k = 0u; k < h; k++) { d_a1[k] = 0.0; }
-    for (var o = 0u; o < h; o++) {
-        let d = d_a2[o];
-        if (d == 0.0) { continue; }
-        for (var k = 0u; k < h; k++) {
-            atomic_add_grad(cfg.c2 + o * h + k, d * s.a1[k]);
-            d_a1[k] += d * params[cfg.c2 + o * h + k];
-        }
-        atomic_add_grad(cfg.c2 + h * h + o, d);
+    reduce_layer(lid, &d_o, 3u, &a2, h, cfg.c3, cfg.c3 + h * 3u);
+    var d_a2 = layer_dx(&d_o, 3u, h, cfg.c3);
+    for (var k = 0u; k < h; k++) { if (a2[k] <= 0.0) { d_a2[k] = 0.0; } }
+    reduce_layer(lid, &d_a2, h, &a1, h, cfg.c2, cfg.c2 + h * h);
+    var d_a1 = layer_dx(&d_a2, h, h, cfg.c2);
+    for (var k = 0u; k < h; k++) { if (a1[k] <= 0.0) { d_a1[k] = 0.0; } }
+    reduce_layer(lid, &d_a1, h, &cin, nin, cfg.c1, cfg.c1 + nin * h);
+    let d_cin = layer_dx(&d_a1, h, nin, cfg.c1);
+    var d_dens: array<f32, 64>;
+    for (var k = 0u; k < 64u; k++) { d_dens[k] = 0.0; }
+    if (valid) {
+        let x0 = s.dens[0];
+        if (x0 >= -15.0 && x0 <= 15.0) { d_dens[0] = g.x * s.sigma; }
+        for (var k = 0u; k < cfg.geo; k++) { d_dens[1u + k] = d_cin[16u + k]; }
     }
-    for (var k = 0u; k < h; k++) { if (s.a1[k] <= 0.0) { d_a1[k] = 0.0; } }
-    var d_cin: array<f32, 31>;
-    for (var k = 0u; k < nin; k++) { d_cin[k] = 0.0; }
-    for (var o = 0u; o < h; o++) {
-        let d = d_a1[o];
-        if (d == 0.0) { continue; }
-        for (var k = 0u; k < nin; k++) {
-            atomic_add_grad(cfg.c1 + o * nin + k, d * s.cin[k]);
-            d_cin[k] += d * params[cfg.c1 + o * nin + k];
-        }
-        atomic_add_grad(cfg.c1 + nin * h + o, d);
-    }
-    var d_dens: array<f32, 16>;
-    let x0 = s.dens[0];
-    if (x0 >= -15.0 && x0 <= 15.0) { d_dens[0] = g.x * s.sigma; } else { d_dens[0] = 0.0; }
-    for (var k = 0u; k < cfg.geo; k++) { d_dens[1u + k] = d_cin[16u + k]; }
-    var d_h1: array<f32, 64>;
-    for (var k = 0u; k < h; k++) { d_h1[k] = 0.0; }
-    for (var o = 0u; o < nd; o++) {
-        let d = d_dens[o];
-        if (d == 0.0) { continue; }
-        for (var k = 0u; k < h; k++) {
-            atomic_add_grad(cfg.d2 + o * h + k, d * s.h1[k]);
-            d_h1[k] += d * params[cfg.d2 + o * h + k];
-        }
-        atomic_add_grad(cfg.d2 + h * nd + o, d);
-    }
-    for (var k = 0u; k < h; k++) { if (s.h1[k] <= 0.0) { d_h1[k] = 0.0; } }
-    var d_enc: array<f32, 32>;
-    for (var k = 0u; k < cfg.enc_dim; k++) { d_enc[k] = 0.0; }
-    for (var o = 0u; o < h; o++) {
-        let d = d_h1[o];
-        if (d == 0.0) { continue; }
-        for (var k = 0u; k < cfg.enc_dim; k++) {
-            atomic_add_grad(cfg.d1 + o * cfg.enc_dim + k, d * s.enc[k]);
-            d_enc[k] += d * params[cfg.d1 + o * cfg.enc_dim + k];
-        }
-        atomic_add_grad(cfg.d1 + cfg.enc_dim * h + o, d);
-    }
+    reduce_layer(lid, &d_dens, nd, &h1, h, cfg.d2, cfg.d2 + h * nd);
+    var d_h1 = layer_dx(&d_dens, nd, h, cfg.d2);
+    for (var k = 0u; k < h; k++) { if (h1[k] <= 0.0) { d_h1[k] = 0.0; } }
+    reduce_layer(lid, &d_h1, h, &enc, cfg.enc_dim, cfg.d1, cfg.d1 + cfg.enc_dim * h);
+    if (!valid) { return; }
+    let d_enc = layer_dx(&d_h1, h, cfg.enc_dim, cfg.d1);
     let nf = cfg.features;
     for (var l = 0u; l < cfg.levels; l++) {
         let p = x * f32(level_res(l));

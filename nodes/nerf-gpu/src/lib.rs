@@ -7,6 +7,9 @@ use std::borrow::Cow;
 
 use wgpu::util::DeviceExt;
 
+mod resident;
+pub use resident::{MarchParams, RenderMarch, RenderedRay, Resident, ResidentViews, StartingOccupancy, StepRecord};
+
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
     #[error("no wgpu adapter: {0} (install a Vulkan driver; Debian's mesa-vulkan-drivers gives a software one)")]
@@ -89,6 +92,22 @@ pub struct Gpu {
     backward: wgpu::ComputePipeline,
     composite: wgpu::ComputePipeline,
     adam: wgpu::ComputePipeline,
+    resident: ResidentKernels,
+}
+
+/// The resident loop's and the renderer's kernels and bind-group layouts (group 1: marching,
+/// group 2: statistics and occupancy, group 3: rendering).
+struct ResidentKernels {
+    count: wgpu::ComputePipeline,
+    scan: wgpu::ComputePipeline,
+    emit: wgpu::ComputePipeline,
+    loss: wgpu::ComputePipeline,
+    occupancy: wgpu::ComputePipeline,
+    render: wgpu::ComputePipeline,
+    march_layout: wgpu::BindGroupLayout,
+    state_layout: wgpu::BindGroupLayout,
+    render_layout: wgpu::BindGroupLayout,
+    empty_layout: wgpu::BindGroupLayout,
 }
 
 impl Gpu {
@@ -113,9 +132,13 @@ impl Gpu {
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| GpuError::Device { adapter: info.name.clone(), message: e.to_string() })?;
+        // A kernel the driver refuses is an error of this call, not a panic in wgpu's handler.
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        // One module: the network's kernels and the resident loop's, which share its functions.
+        let source = format!("{}\n{}", include_str!("field.wgsl"), include_str!("resident.wgsl"));
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("field.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(include_str!("field.wgsl"))),
+            label: Some("field.wgsl + resident.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(Cow::Owned(source)),
         });
         let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
             binding,
@@ -146,10 +169,26 @@ impl Gpu {
             (10, true),
             (11, true),
             (12, false),
+            (13, false),
         ] {
             entries.push(storage(b, ro));
         }
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("field"), entries: &entries });
+        let uniform0 = wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
+            count: None,
+        };
+        let group = |label: &str, read_only: &[bool]| {
+            let mut e = vec![uniform0];
+            e.extend(read_only.iter().enumerate().map(|(i, ro)| storage(i as u32 + 1, *ro)));
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries: &e })
+        };
+        let march_layout = group("march", &[true, true, true, true, true, false, false, false, false, false, false, false, false]);
+        let state_layout = group("state", &[false, false, false, true]);
+        let render_layout = group("render", &[false]);
+        let empty_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("empty"), entries: &[] });
         let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("field"),
             bind_group_layouts: &[Some(&layout)],
@@ -172,7 +211,34 @@ impl Gpu {
             pipeline("ray_composite"),
             pipeline("adam"),
         );
-        Ok(Self { device, queue, info, layout, forward, density, backward, composite, adam })
+        let with_layout = |entry: &str, groups: &[&wgpu::BindGroupLayout]| {
+            let groups: Vec<Option<&wgpu::BindGroupLayout>> = groups.iter().map(|g| Some(*g)).collect();
+            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(entry), bind_group_layouts: &groups, immediate_size: 0 });
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&pl),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let resident = ResidentKernels {
+            count: with_layout("rays_count", &[&empty_layout, &march_layout]),
+            scan: with_layout("rays_scan", &[&empty_layout, &march_layout]),
+            emit: with_layout("rays_emit", &[&empty_layout, &march_layout]),
+            loss: with_layout("loss_reduce", &[&layout, &empty_layout, &state_layout]),
+            occupancy: with_layout("occupancy_update", &[&layout, &empty_layout, &state_layout]),
+            render: with_layout("render_composite", &[&layout, &empty_layout, &empty_layout, &render_layout]),
+            march_layout,
+            state_layout,
+            render_layout,
+            empty_layout,
+        };
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device { adapter: info.name.clone(), message: format!("compiling the kernels: {e}") });
+        }
+        Ok(Self { device, queue, info, layout, forward, density, backward, composite, adam, resident })
     }
 
     pub fn is_software(&self) -> bool {
@@ -189,6 +255,8 @@ pub struct GpuField<'g> {
     m: wgpu::Buffer,
     v: wgpu::Buffer,
     cfg: wgpu::Buffer,
+    /// [0]: the sample count the sample kernels cover.
+    meta: wgpu::Buffer,
     step: u32,
 }
 
@@ -225,7 +293,8 @@ impl<'g> GpuField<'g> {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        Ok(Self { gpu, desc, params, grads, m, v, cfg, step: 0 })
+        let meta = d.create_buffer(&wgpu::BufferDescriptor { label: Some("meta"), size: 16, usage, mapped_at_creation: false });
+        Ok(Self { gpu, desc, params, grads, m, v, cfg, meta, step: 0 })
     }
 
     fn write_cfg(&self, count: u32, n_rays: u32, lr: f32, step: f32) {
@@ -256,6 +325,12 @@ impl<'g> GpuField<'g> {
         self.gpu.queue.write_buffer(&self.cfg, 0, bytemuck::bytes_of(&c));
     }
 
+    /// The uniform and the sample count, for calls whose samples the host provides.
+    fn write_cfg_and_count(&self, count: u32, n_rays: u32, lr: f32, step: f32) {
+        self.write_cfg(count, n_rays, lr, step);
+        self.gpu.queue.write_buffer(&self.meta, 0, bytemuck::bytes_of(&[count, n_rays, 0, 0]));
+    }
+
     fn buffer<T: bytemuck::Pod>(&self, label: &str, data: &[T], min_elems: usize, elem: usize) -> wgpu::Buffer {
         let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
         if data.is_empty() {
@@ -283,6 +358,7 @@ impl<'g> GpuField<'g> {
         let resolved: Vec<&wgpu::Buffer> = per_call.iter().zip(&dummies).map(|(b, d)| b.unwrap_or(d)).collect();
         let mut bufs = vec![&self.cfg, &self.params, &self.grads, &self.m, &self.v];
         bufs.extend(resolved);
+        bufs.push(&self.meta);
         let entries: Vec<wgpu::BindGroupEntry<'_>> =
             bufs.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
         let bind = g.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("field"), layout: &g.layout, entries: &entries });
@@ -329,7 +405,7 @@ impl<'g> GpuField<'g> {
     /// Density and colour of samples: `(sigma, r, g, b)` each.
     pub fn forward(&self, pos: &[[f32; 4]], dirs: &[[f32; 4]]) -> Result<Vec<[f32; 4]>, GpuError> {
         let n = pos.len();
-        self.write_cfg(n as u32, 0, 0.0, 0.0);
+        self.write_cfg_and_count(n as u32, 0, 0.0, 0.0);
         let (p, d) = (self.buffer("pos", pos, 1, 16), self.buffer("dirs", dirs, 1, 16));
         let out = self.buffer::<[f32; 4]>("out", &[], n, 16);
         self.run(&[(&self.gpu.forward, n as u32, 64)], [Some(&p), Some(&d), Some(&out), None, None, None, None, None]);
@@ -339,7 +415,7 @@ impl<'g> GpuField<'g> {
     /// Densities only (occupancy updates).
     pub fn density(&self, pos: &[[f32; 4]]) -> Result<Vec<f32>, GpuError> {
         let n = pos.len();
-        self.write_cfg(n as u32, 0, 0.0, 0.0);
+        self.write_cfg_and_count(n as u32, 0, 0.0, 0.0);
         let p = self.buffer("pos", pos, 1, 16);
         let out = self.buffer::<[f32; 4]>("out", &[], n, 16);
         self.run(&[(&self.gpu.density, n as u32, 64)], [Some(&p), None, Some(&out), None, None, None, None, None]);
@@ -350,9 +426,9 @@ impl<'g> GpuField<'g> {
     /// gradient buffer zeroed.
     pub fn gradients(&self, pos: &[[f32; 4]], dirs: &[[f32; 4]], d_out: &[[f32; 4]]) -> Result<Vec<f32>, GpuError> {
         let n = pos.len();
-        self.write_cfg(n as u32, 0, 0.0, 0.0);
+        self.write_cfg_and_count(n as u32, 0, 0.0, 0.0);
         let (p, d, gs) = (self.buffer("pos", pos, 1, 16), self.buffer("dirs", dirs, 1, 16), self.buffer("grad_s", d_out, 1, 16));
-        self.run(&[(&self.gpu.backward, n as u32, 64)], [Some(&p), Some(&d), None, Some(&gs), None, None, None, None]);
+        self.run(&[(&self.gpu.backward, n as u32, 32)], [Some(&p), Some(&d), None, Some(&gs), None, None, None, None]);
         let bits: Vec<u32> = self.read(&self.grads, self.desc.total as usize)?;
         self.clear_gradients();
         Ok(bits.into_iter().map(f32::from_bits).collect())
@@ -364,7 +440,7 @@ impl<'g> GpuField<'g> {
     /// returns the mean loss over the batch's rays.
     fn batch_passes(&self, batch: &Batch<'_>, lr: Option<f32>) -> Result<f32, GpuError> {
         let (n, r) = (batch.pos_dt.len(), batch.spans.len());
-        self.write_cfg(n as u32, r as u32, lr.unwrap_or(0.0), self.step.max(1) as f32);
+        self.write_cfg_and_count(n as u32, r as u32, lr.unwrap_or(0.0), self.step.max(1) as f32);
         let p = self.buffer("pos", batch.pos_dt, 1, 16);
         let d = self.buffer("dirs", batch.dirs, 1, 16);
         let out = self.buffer::<[f32; 4]>("out", &[], n, 16);
@@ -374,7 +450,7 @@ impl<'g> GpuField<'g> {
         let target = self.buffer("target", batch.targets, 1, 16);
         let loss = self.buffer::<f32>("loss", &[], r, 4);
         let gpu = self.gpu;
-        let mut passes = vec![(&gpu.forward, n as u32, 64), (&gpu.composite, r as u32, 64), (&gpu.backward, n as u32, 64)];
+        let mut passes = vec![(&gpu.forward, n as u32, 64), (&gpu.composite, r as u32, 64), (&gpu.backward, n as u32, 32)];
         if lr.is_some() {
             passes.push((&gpu.adam, self.desc.total, 256));
         }

@@ -1,13 +1,15 @@
-//! The wgpu backend's training loop: the same rays (`make_batch`), the same marching and
-//! occupancy grid as the CPU backend, with the network, compositing and Adam on the device.
-//! Gradient sums use atomics, so results are not bit-reproducible: the kind is `recorded`.
+//! The wgpu backend's training loop, resident on the device ([`n2p_nerf_gpu::Resident`]): the
+//! same rays (`make_batch`), the same marching and starting occupancy grid as the CPU backend;
+//! marching, compaction, the network, compositing, Adam and the occupancy updates run on the
+//! device. Gradient sums use atomics, so results are not bit-reproducible: the kind is `recorded`.
+//! [`flatten`] marches a batch on the host, for the tests that compare single kernels.
 
 use glam::DVec2;
-use n2p_nerf_gpu::{Batch, Gpu, GpuError, GpuField};
+use n2p_nerf_gpu::{Batch, Gpu, GpuError, GpuField, MarchParams, RenderMarch, Resident, ResidentViews, StartingOccupancy};
 
 use super::net::{FieldConfig, Layout};
-use super::render::march;
-use super::train::{Field, StepStats, TrainConfig, View, field_ray, initial_occupancy, make_batch, target};
+use super::render::{Occupancy, march};
+use super::train::{Field, RayResult, StepStats, TrainConfig, View, field_ray, initial_occupancy, make_batch, target};
 use n2p_scene::FieldTransform;
 
 /// Marches the batch's rays and flattens their samples for the device.
@@ -52,6 +54,47 @@ pub fn flatten(field: &Field, views: &[View], batch: &[(usize, usize, [f32; 3])]
     fb
 }
 
+/// Every training pixel's colour and field-space ray, as the resident loop uploads them once.
+pub struct ViewUpload {
+    pub rgba: Vec<[f32; 4]>,
+    pub dirs: Vec<[f32; 3]>,
+    pub pixel_view: Vec<u32>,
+    pub origins: Vec<[f32; 3]>,
+    /// Each view's first pixel in the arrays above.
+    pub first_pixel: Vec<u32>,
+}
+
+impl ViewUpload {
+    pub fn new(transform: &FieldTransform, views: &[View]) -> Self {
+        let total = views.iter().map(|v| v.rgba.len()).sum();
+        let mut up = Self { rgba: Vec::with_capacity(total), dirs: Vec::with_capacity(total), pixel_view: Vec::with_capacity(total), origins: Vec::new(), first_pixel: Vec::new() };
+        for (vi, view) in views.iter().enumerate() {
+            up.first_pixel.push(up.rgba.len() as u32);
+            let w = view.camera.intrinsics.width as usize;
+            let mut origin = [0.0f32; 3];
+            for (k, px) in view.rgba.iter().enumerate() {
+                let (o, d) = field_ray(transform, &view.camera, DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5));
+                origin = o;
+                up.rgba.push(*px);
+                up.dirs.push(d);
+                up.pixel_view.push(vi as u32);
+            }
+            up.origins.push(origin);
+        }
+        up
+    }
+
+    pub fn views(&self) -> ResidentViews<'_> {
+        ResidentViews { rgba: &self.rgba, dirs: &self.dirs, pixel_view: &self.pixel_view, origins: &self.origins }
+    }
+}
+
+/// Steps queued on the device between two reads of their losses: the progress bar and the
+/// target-PSNR check see the losses this many steps late at most.
+pub const READ_EVERY: u32 = 8;
+
+/// Trains on the device: the views go up once, each step sends only its rays (the same rays as
+/// the CPU backend: `make_batch`), and the losses come back every [`READ_EVERY`] steps.
 pub fn train_gpu(
     gpu: &Gpu,
     views: &[View],
@@ -63,50 +106,100 @@ pub fn train_gpu(
     let layout = Layout::new(field_cfg);
     let params = layout.init(cfg.seed);
     let mut dev = GpuField::new(gpu, layout.gpu_desc(), &params)?;
-    let mut field =
-        Field { config: field_cfg.clone(), params, layout, occupancy: initial_occupancy(cfg.occupancy_res, views, &transform), transform, march: cfg.march() };
-    let hull = field.occupancy.occupied.clone();
+    let occupancy = initial_occupancy(cfg.occupancy_res, views, &transform);
+    let march = cfg.march();
     let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
     let total: usize = pixels.iter().sum();
-    let mut history = Vec::new();
+    let upload = ViewUpload::new(&transform, views);
+    let rv = upload.views();
+    let mp = MarchParams {
+        near: march.near,
+        far: march.far,
+        step_len: march.step,
+        max_samples: march.max_samples as u32,
+        rays_per_step: cfg.rays_per_step as u32,
+        decay: 0.95,
+        threshold: 0.01,
+    };
+    let start = StartingOccupancy { res: cfg.occupancy_res as u32, density: &occupancy.density, occupied: &occupancy.occupied, hull: &occupancy.occupied };
+    let mut run = Resident::new(&mut dev, &rv, mp, &start, READ_EVERY)?;
+    let mut history: Vec<StepStats> = Vec::new();
+    let mut queued: Vec<(usize, f32)> = Vec::new();
+    let mut stop = false;
     for step in 0..cfg.steps {
         let started = std::time::Instant::now();
-        let batch = make_batch(step, cfg, &pixels, total);
-        let flat = flatten(&field, views, &batch);
-        let on_device = std::time::Instant::now();
-        let loss = dev.train_step(&flat.as_batch(), cfg.lr)?;
-        let mut device_seconds = on_device.elapsed().as_secs_f32();
-        if step + 1 >= cfg.occupancy_warmup && (step + 1) % cfg.occupancy_every == 0 {
-            let pts: Vec<[f32; 4]> =
-                field.occupancy.sample_points(cfg.seed ^ step as u64).into_iter().map(|p| [p[0], p[1], p[2], 0.0]).collect();
-            let on_device = std::time::Instant::now();
-            let fresh = dev.density(&pts)?;
-            device_seconds += on_device.elapsed().as_secs_f32();
-            let step_len = field.march.step;
-            field.occupancy.apply(&fresh, step_len, 0.95, 0.01);
-            field.occupancy.keep_within(&hull);
-        }
-        let stats = StepStats {
-            step,
-            loss,
-            psnr: -10.0 * loss.max(1e-10).log10(),
-            samples: flat.pos_dt.len(),
-            occupied: field.occupancy.fraction_occupied(),
-            host_seconds: started.elapsed().as_secs_f32() - device_seconds,
-            device_seconds,
-        };
-        history.push(stats);
-        if !on_step(&stats) {
-            break;
-        }
-        if let Some(t) = cfg.target_psnr {
-            let recent = &history[history.len().saturating_sub(10)..];
-            let mean = recent.iter().map(|s| s.loss).sum::<f32>() / recent.len() as f32;
-            if recent.len() == 10 && -10.0 * mean.log10() >= t {
+        let rays: Vec<(u32, [f32; 3])> =
+            make_batch(step, cfg, &pixels, total).into_iter().map(|(vi, k, bg)| (upload.first_pixel[vi] + k as u32, bg)).collect();
+        let update = step + 1 >= cfg.occupancy_warmup && (step + 1) % cfg.occupancy_every == 0;
+        run.step(&rays, cfg.lr, update.then_some((cfg.seed ^ step as u64) as u32));
+        queued.push((step, started.elapsed().as_secs_f32()));
+        if queued.len() as u32 == run.slots() || step + 1 == cfg.steps {
+            let waited = std::time::Instant::now();
+            let (records, occupied) = run.finish_steps()?;
+            let device = waited.elapsed().as_secs_f32() / queued.len() as f32;
+            for ((step, host), rec) in queued.drain(..).zip(records) {
+                let stats = StepStats {
+                    step,
+                    loss: rec.loss,
+                    psnr: -10.0 * rec.loss.max(1e-10).log10(),
+                    samples: rec.samples as usize,
+                    occupied,
+                    host_seconds: host,
+                    device_seconds: device,
+                };
+                history.push(stats);
+                if stop {
+                    continue;
+                }
+                if !on_step(&stats) {
+                    stop = true;
+                }
+                if let Some(t) = cfg.target_psnr {
+                    let recent = &history[history.len().saturating_sub(10)..];
+                    let mean = recent.iter().map(|s| s.loss).sum::<f32>() / recent.len() as f32;
+                    if recent.len() == 10 && -10.0 * mean.log10() >= t {
+                        stop = true;
+                    }
+                }
+            }
+            if stop {
                 break;
             }
         }
     }
-    field.params = dev.params()?;
+    let (density, occupied) = run.occupancy()?;
+    let params = run.params()?;
+    let field = Field {
+        config: field_cfg.clone(),
+        params,
+        layout,
+        occupancy: Occupancy { res: cfg.occupancy_res, density, occupied },
+        transform,
+        march,
+    };
     Ok((field, history))
+}
+
+/// Renders rays on the device, as [`crate::train::render_rays`] does on the CPU: `dev` holds the
+/// field's parameters (`GpuField::new` with `field.params`).
+pub fn render_rays_gpu(dev: &GpuField, field: &Field, rays: &[([f32; 3], [f32; 3])], bg: [f32; 3]) -> Result<Vec<RayResult>, GpuError> {
+    let occ = &field.occupancy;
+    let mut bits = vec![0u32; occ.occupied.len().div_ceil(32)];
+    for (i, o) in occ.occupied.iter().enumerate() {
+        if *o {
+            bits[i / 32] |= 1 << (i % 32);
+        }
+    }
+    let march = RenderMarch {
+        near: field.march.near,
+        far: field.march.far,
+        step_len: field.march.step,
+        max_samples: field.march.max_samples as u32,
+        occ_res: occ.res as u32,
+    };
+    Ok(dev
+        .render(rays, &bits, &march, bg)?
+        .into_iter()
+        .map(|r| RayResult { color: r.color, opacity: r.opacity, median: r.median, samples: r.samples })
+        .collect())
 }

@@ -167,27 +167,6 @@ fn one_training_step_on_the_gpu_matches_the_cpu_step() {
     assert!(compared > 100, "{compared} parameters compared");
 }
 
-#[test]
-fn a_short_gpu_training_run_lowers_the_loss() {
-    let g = gpu();
-    let (views, _, _) = synthetic_views("plastic_box.ron", 4, 16);
-    let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
-    let cfg = TrainConfig {
-        steps: 12,
-        rays_per_step: 128,
-        samples_per_diagonal: 48,
-        max_samples: 48,
-        occupancy_res: 8,
-        occupancy_warmup: 4,
-        occupancy_every: 4,
-        ..Default::default()
-    };
-    let (_, history) = train_gpu(&g, &views, t, &small(), &cfg, |_| true).expect("trains");
-    let first = history[0].loss;
-    let last = history.last().map_or(first, |s| s.loss);
-    assert!(last < first, "loss {first} -> {last}");
-}
-
 /// Finite differences of the GPU's batch loss (network, compositing, MSE) against its backward
 /// kernels: checks the volume-rendering backward pass on the device end to end.
 #[test]
@@ -234,4 +213,131 @@ fn gpu_rendering_backward_matches_finite_differences_of_the_loss() {
         checked += 1;
     }
     assert_eq!(checked, 12);
+}
+
+fn march_params(cfg: &TrainConfig) -> n2p_nerf_gpu::MarchParams {
+    let m = cfg.march();
+    n2p_nerf_gpu::MarchParams {
+        near: m.near,
+        far: m.far,
+        step_len: m.step,
+        max_samples: m.max_samples as u32,
+        rays_per_step: cfg.rays_per_step as u32,
+        decay: 0.95,
+        threshold: 0.01,
+    }
+}
+
+/// One step of the device-resident loop (marching, compaction, network, compositing, Adam, all
+/// on the device) against the CPU reference on the same rays; `fc` and the sizes set the batch.
+fn resident_step_matches_the_cpu(fc: FieldConfig, cfg: TrainConfig, views: &[crate::train::View], t: FieldTransform) -> usize {
+    let g = gpu();
+    let layout = Layout::new(&fc);
+    let field = Field { config: fc.clone(), params: layout.init(cfg.seed), layout: layout.clone(), occupancy: Occupancy::full(8), transform: t, march: cfg.march() };
+    let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
+    let batch = make_batch(0, &cfg, &pixels, pixels.iter().sum());
+    let flat = flatten(&field, views, &batch);
+    let (loss, grads) = reference_gradients(&field, &flat);
+    let upload = super::gpu::ViewUpload::new(&field.transform, views);
+    let mut dev = GpuField::new(&g, layout.gpu_desc(), &field.params).expect("field");
+    let occ = &field.occupancy;
+    let start = n2p_nerf_gpu::StartingOccupancy { res: 8, density: &occ.density, occupied: &occ.occupied, hull: &occ.occupied };
+    let mut run = n2p_nerf_gpu::Resident::new(&mut dev, &upload.views(), march_params(&cfg), &start, 4).expect("resident");
+    let rays: Vec<(u32, [f32; 3])> = batch.iter().map(|&(vi, k, bg)| (upload.first_pixel[vi] + k as u32, bg)).collect();
+    run.step(&rays, cfg.lr, None);
+    let (records, _) = run.finish_steps().expect("history");
+    assert_eq!(records.len(), 1);
+    assert_eq!(records[0].samples as usize, flat.pos_dt.len(), "the device marched as many samples as the host");
+    assert!((records[0].loss - loss).abs() < 1e-4 * loss.max(1.0), "loss gpu {} cpu {loss}", records[0].loss);
+    let after = run.params().expect("params");
+    let compared = assert_first_adam_step(&field.params, &after, &grads, cfg.lr);
+    assert!(compared > 20, "{compared} parameters compared");
+    flat.pos_dt.len()
+}
+
+#[test]
+fn a_resident_training_step_matches_the_cpu_step() {
+    let (views, _, _) = synthetic_views("plastic_box.ron", 3, 12);
+    let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+    let cfg = TrainConfig { steps: 1, rays_per_step: 200, samples_per_diagonal: 48, max_samples: 48, occupancy_res: 8, ..Default::default() };
+    resident_step_matches_the_cpu(small(), cfg, &views, t);
+}
+
+/// Past 4,194,240 samples the sample passes' indirect dispatch continues in a second row of
+/// workgroups: the whole batch is still computed once (a tiny network keeps lavapipe quick).
+#[test]
+fn a_resident_step_beyond_one_row_of_workgroups_matches_the_cpu_step() {
+    let (views, _, _) = synthetic_views("plastic_box.ron", 4, 48);
+    let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+    let fc = FieldConfig { levels: 1, features: 2, log2_table: 8, base_res: 4, max_res: 4, hidden: 4, geo_features: 1 };
+    let cfg = TrainConfig { steps: 1, rays_per_step: 10_500, samples_per_diagonal: 1024, max_samples: 1024, occupancy_res: 8, ..Default::default() };
+    let samples = resident_step_matches_the_cpu(fc, cfg, &views, t);
+    assert!(samples > 4_194_240, "{samples} samples");
+}
+
+/// A short resident run lowers the loss and keeps the occupancy grid within the carved hull.
+#[test]
+fn a_resident_run_lowers_the_loss_and_updates_the_occupancy_on_the_device() {
+    let g = gpu();
+    let (views, _, _) = synthetic_views("plastic_box.ron", 4, 16);
+    let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+    let cfg = TrainConfig {
+        steps: 20,
+        rays_per_step: 128,
+        samples_per_diagonal: 48,
+        max_samples: 48,
+        occupancy_res: 8,
+        occupancy_warmup: 4,
+        occupancy_every: 4,
+        ..Default::default()
+    };
+    let mut seen = 0;
+    let (field, history) = train_gpu(&g, &views, t, &small(), &cfg, |_| {
+        seen += 1;
+        true
+    })
+    .expect("trains");
+    assert_eq!((history.len(), seen), (20, 20), "every step reported once");
+    let early = history[..4].iter().map(|s| s.loss).sum::<f32>();
+    let late = history[16..].iter().map(|s| s.loss).sum::<f32>();
+    assert!(late < early, "loss {early} -> {late}");
+    let hull = crate::train::initial_occupancy(8, &views, &t);
+    for (i, o) in field.occupancy.occupied.iter().enumerate() {
+        assert!(!*o || hull.occupied[i], "cell {i} occupied outside the carved hull");
+    }
+    assert!(field.occupancy.density.iter().any(|d| *d != f32::MAX && *d > 0.0), "the device measured densities");
+}
+
+/// Rendering on the device (marching, the network, early termination, median depth) matches the
+/// CPU renderer on a trained field.
+#[test]
+fn gpu_rendering_matches_the_cpu_renderer() {
+    let g = gpu();
+    let (views, _, _) = synthetic_views("mug.ron", 6, 24);
+    let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+    let cfg = TrainConfig { steps: 40, rays_per_step: 512, occupancy_warmup: 16, occupancy_every: 8, ..Default::default() };
+    let fc = FieldConfig { levels: 4, features: 2, log2_table: 10, base_res: 16, max_res: 64, hidden: 16, geo_features: 15 };
+    let (field, _) = crate::train::train(&views, t, &fc, &cfg, |_| true);
+    let dev = GpuField::new(&g, field.layout.gpu_desc(), &field.params).expect("field");
+    let rays = crate::train::view_rays(&field, &views[2].camera);
+    let cpu = crate::train::render_rays(&field, &rays, [1.0; 3]);
+    let gpu = super::gpu::render_rays_gpu(&dev, &field, &rays, [1.0; 3]).expect("renders");
+    assert_eq!(cpu.len(), gpu.len());
+    let (mut depth_pixels, mut depth_off) = (0, 0);
+    for (i, (c, d)) in cpu.iter().zip(&gpu).enumerate() {
+        for k in 0..3 {
+            assert!((c.color[k] - d.color[k]).abs() < 2e-3, "ray {i} colour {k}: cpu {c:?} gpu {d:?}");
+        }
+        assert!((c.opacity - d.opacity).abs() < 2e-3, "ray {i} opacity: cpu {} gpu {}", c.opacity, d.opacity);
+        if let (Some(a), Some(b)) = (c.median, d.median) {
+            depth_pixels += 1;
+            // A weight sum that crosses one half within rounding may pick the next sample.
+            if (a - b).abs() > 1e-4 {
+                depth_off += 1;
+                assert!((a - b).abs() <= field.march.step * 1.01, "ray {i} median: cpu {a} gpu {b}");
+            }
+        }
+    }
+    assert!(depth_pixels > 50, "{depth_pixels} rays with a depth");
+    assert!(depth_off * 100 <= depth_pixels, "{depth_off} of {depth_pixels} medians a sample apart");
 }

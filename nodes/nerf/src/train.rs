@@ -408,37 +408,36 @@ fn train_tile(field: &Field, views: &[View], net: &BatchNet, batch_len: usize, w
     ws.deltas.clear();
 }
 
-/// Renders a full view: colour over a background, opacity, and median depth (world distance
-/// from the camera centre, 0 where the opacity stays below one half).
-pub fn render_view(field: &Field, camera: &Camera, bg: [f32; 3]) -> (Vec<[f32; 3]>, Vec<f32>, Vec<f32>) {
+/// Every pixel's field-space ray of a view, row by row.
+pub fn view_rays(field: &Field, camera: &Camera) -> Vec<([f32; 3], [f32; 3])> {
     let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
-    let rows: Vec<Vec<(RayResult, f32)>> = (0..h)
-        .into_par_iter()
+    (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| field_ray(&field.transform, camera, DVec2::new(x as f64 + 0.5, y as f64 + 0.5))).collect()
+}
+
+/// Renders rays on the CPU backend.
+pub fn render_rays(field: &Field, rays: &[([f32; 3], [f32; 3])], bg: [f32; 3]) -> Vec<RayResult> {
+    rays.par_chunks(256)
         .map_init(
             || (SampleCache::new(&field.layout), Vec::new()),
-            |(cache, samples), y| {
-                (0..w)
-                    .map(|x| {
-                        let (o, d) = field_ray(&field.transform, camera, DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
-                        let r = field.render_ray(o, d, bg, cache, samples);
-                        let depth = r.median.map_or(0.0, |t| field.transform.length_to_world(t as f64) as f32);
-                        (r, depth)
-                    })
-                    .collect()
-            },
+            |(cache, samples), chunk| chunk.iter().map(|(o, d)| field.render_ray(*o, *d, bg, cache, samples)).collect::<Vec<_>>(),
         )
-        .collect();
-    let mut color = Vec::with_capacity((w * h) as usize);
-    let mut opacity = Vec::with_capacity((w * h) as usize);
-    let mut depth = Vec::with_capacity((w * h) as usize);
-    for row in rows {
-        for (r, d) in row {
-            color.push(r.color);
-            opacity.push(r.opacity);
-            depth.push(d);
-        }
-    }
+        .flatten_iter()
+        .collect()
+}
+
+/// A view's colour, opacity and median depth (world distance from the camera centre, 0 where
+/// the opacity stays below one half) from its rendered rays.
+pub fn view_images(field: &Field, results: &[RayResult]) -> (Vec<[f32; 3]>, Vec<f32>, Vec<f32>) {
+    let color = results.iter().map(|r| r.color).collect();
+    let opacity = results.iter().map(|r| r.opacity).collect();
+    let depth = results.iter().map(|r| r.median.map_or(0.0, |t| field.transform.length_to_world(t as f64) as f32)).collect();
     (color, opacity, depth)
+}
+
+/// Renders a full view on the CPU backend: colour over a background, opacity, and median depth
+/// (world distance from the camera centre, 0 where the opacity stays below one half).
+pub fn render_view(field: &Field, camera: &Camera, bg: [f32; 3]) -> (Vec<[f32; 3]>, Vec<f32>, Vec<f32>) {
+    view_images(field, &render_rays(field, &view_rays(field, camera), bg))
 }
 
 #[cfg(test)]

@@ -173,6 +173,9 @@ fn the_nerf_path_runs_on_the_wgpu_backend_too() {
     let r = d.cmd_with(&shipped(), &args).env("XDG_RUNTIME_DIR", "/tmp").ok();
     let note = r.summary()["notes"][0][1].as_str().expect("note").to_string();
     assert!(note.contains("trained on the gpu (") && note.contains("6 steps"), "{note}");
+    // Depth and points rendered on the device too: nothing fell back to the CPU.
+    assert!(!r.summary()["notes"].to_string().contains("on the CPU"), "{}", r.dump());
+    assert!(r.summary()["outputs"]["points"][0].is_string(), "{}", r.dump());
 }
 
 /// No silent fallbacks: with every adapter hidden, `backend: auto` trains on the CPU and the run
@@ -192,6 +195,8 @@ fn without_a_usable_gpu_auto_says_why_it_trained_on_the_cpu_and_gpu_fails() {
     let notes = auto.summary()["notes"].to_string();
     assert!(notes.contains("backend auto: training on the CPU, as no GPU is usable") && notes.contains("N2P_NO_GPU=1"), "{}", auto.dump());
     assert!(notes.contains("trained on the cpu backend"), "{notes}");
+    // The depth kinds follow the same backend and say the same.
+    assert!(notes.contains("backend auto: rendering on the CPU, as no GPU is usable"), "{notes}");
     let gpu = run("gpu").expect_code(3);
     assert!(format!("{}{}", gpu.stdout, gpu.stderr).contains("every adapter is hidden by N2P_NO_GPU=1"), "{}", gpu.dump());
 }
