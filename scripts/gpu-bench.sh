@@ -6,6 +6,8 @@
 #
 #   bash scripts/gpu-bench.sh [OUT_DIR]          # default target/gpu-bench; OUT_DIR/figures.json
 #
+# CLIP runs on ONNX Runtime's CPU provider unless N2P_BENCH_CLIP_PROVIDER=cuda (which needs a
+# CUDA build of ONNX Runtime; `provider: cuda` refuses to run without one).
 # Set up once with network (`bash scripts/setup.sh`, which this script sources; it installs
 # nothing that is already there); after that it needs none. Every stage has a time limit, so
 # the whole script ends within 5 minutes of the build; a stage that runs out is recorded as such.
@@ -43,7 +45,7 @@ start=$(date +%s.%N)
 mass_rc=0
 timeout 150 "$n2p" graph run graphs/mass.ron --cache "$out/cache" \
   --set scene="$out/scene" --set backend=gpu --set target_psnr=25 --set clip_model="$clip" \
-  --set clip_provider=cuda --set provider=offline \
+  --set clip_provider="${N2P_BENCH_CLIP_PROVIDER:-cpu}" --set provider=offline \
   --set report_dir="$out/report" --set export_dir="$out/export" >"$out/mass.txt" 2>&1 || mass_rc=$?
 end=$(date +%s.%N)
 cat "$out/mass.txt" >&2
