@@ -1,4 +1,4 @@
-//! The CPU backend's SIMD kernels: one matrix-multiply micro-kernel (a block of up to 6 rows by
+//! The CPU backend's SIMD kernels: one matrix-multiply micro-kernel (a block of up to 8 rows by
 //! 32 columns of fused multiply-adds held in registers) and the peak-rate probe the benchmark
 //! divides by. Each is compiled for AVX-512, for AVX2 with FMA and for a portable fallback, and the
 //! instruction set is chosen at run time ([`Isa::detect`]), so one binary runs on any x86-64 and
@@ -489,8 +489,9 @@ mod x86 {
     /// AVX-512F must be available and `args` valid.
     #[target_feature(enable = "avx512f")]
     pub unsafe fn gemm_avx512(args: &Args<'_>) {
-        // 6 rows x 2 registers, or 12 rows x 1: 12 accumulators of 32 registers.
-        unsafe { drive::<Avx512, 6, 12>(args) }
+        // 8 rows x 2 registers, or 16 rows x 1: 16 accumulators of 32 registers (measured
+        // best of 6, 8 and 10 rows on the build machine).
+        unsafe { drive::<Avx512, 8, 16>(args) }
     }
 
     /// # Safety

@@ -232,11 +232,17 @@ fn main() {
     let mut peaks = serde_json::Map::new();
     let mut mlp = serde_json::Map::new();
     for candidate in Isa::available().into_iter().filter(|i| *i != Isa::Portable) {
-        // The machine's clock moves under load: the peak is the best of three probes around the
-        // measurement and the rate the best of three, so the share is not flattered by a slow probe.
-        let before = peak_gflops(candidate).max(peak_gflops(candidate));
-        let rate = (0..3).map(|_| mlp_rate(candidate, &layout, &params)).fold(0.0, f64::max);
-        let peak = before.max(peak_gflops(candidate));
+        // The machine's clock moves under load, from second to second: each of five rounds
+        // probes the peak right before measuring the rate, and the share is the median of the
+        // rounds' shares (the peak and rate printed are that round's).
+        let mut rounds: Vec<(f64, f64)> = (0..5)
+            .map(|_| {
+                let peak = peak_gflops(candidate);
+                (peak, mlp_rate(candidate, &layout, &params))
+            })
+            .collect();
+        rounds.sort_by(|a, b| (a.1 / a.0).total_cmp(&(b.1 / b.0)));
+        let (peak, rate) = rounds[2];
         println!(
             "{}: measured peak {peak:.1} GFLOP/s; dense layers forward + backward {rate:.1} GFLOP/s = {:.0}% of that peak",
             candidate.name(),
