@@ -166,7 +166,12 @@ pub fn registry() -> Result<Registry, RegistryError> {
     // Like `nerf_train`: the resource class follows the `device` parameter.
     r.register(Arc::new(Kind {
         schema: NodeSchema::new("stamp_device", 1, "Sleeps and outputs its start and end times; runs on the device its parameter names.")
-            .param("device", ParamType::Choice { options: vec!["cpu".into(), "gpu".into()] }, Some(Value::Str("cpu".into())), "resource class")
+            .param(
+                "device",
+                ParamType::Choice { options: vec!["cpu".into(), "gpu".into()] },
+                Some(Value::Str("cpu".into())),
+                "resource class",
+            )
             .param("tag", ParamType::Str, Some(Value::Str(String::new())), "makes keys distinct")
             .output("text", text.clone(), "`start end`"),
         run: Box::new(|ctx| {

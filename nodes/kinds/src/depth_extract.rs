@@ -13,8 +13,8 @@ use crate::artifacts::{Space, point_cloud_to_bytes};
 use crate::params::{float, int};
 use n2p_nerf::gpu::render_rays_gpu;
 use n2p_nerf::net::Rng;
-use n2p_nerf_gpu::GpuField;
 use n2p_nerf::train::{Field, field_ray, render_rays};
+use n2p_nerf_gpu::GpuField;
 use n2p_scene::geometry::{PointCloud, statistical_outlier_removal, voxel_downsample};
 use n2p_scene::{Camera, Scene};
 
@@ -104,7 +104,12 @@ impl NodeKind for DepthExtract {
         let mut rendered = None;
         if let Some(g) = &gpu {
             match GpuField::new(g, field.layout.gpu_desc(), &field.params) {
-                Ok(d) => rendered = Some(render_rays_gpu(&d, &field, &rays, [1.0; 3]).map_err(|e| NodeError::failed(format!("rendering on the GPU: {e}")))?),
+                Ok(d) => {
+                    rendered = Some(
+                        render_rays_gpu(&d, &field, &rays, [1.0; 3])
+                            .map_err(|e| NodeError::failed(format!("rendering on the GPU: {e}")))?,
+                    )
+                }
                 Err(e) => crate::nerf_device::unsupported(ctx, "rendering", g, e)?,
             }
         }

@@ -2,8 +2,8 @@
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
-use n2p_engine::{NodeContext, Outputs};
 use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, Resource, Value};
+use n2p_engine::{NodeContext, Outputs};
 use n2p_nerf::gpu::render_rays_gpu;
 use n2p_nerf_gpu::GpuField;
 use std::collections::BTreeMap;
@@ -61,7 +61,9 @@ impl NodeKind for RenderDepth {
             ctx.progress(i as u64, scene.len() as u64, "rendering depth");
             let rays = view_rays(&field, &v.camera);
             let results = match &device {
-                Some(d) => render_rays_gpu(d, &field, &rays, [1.0; 3]).map_err(|e| NodeError::failed(format!("rendering on the GPU: {e}")))?,
+                Some(d) => {
+                    render_rays_gpu(d, &field, &rays, [1.0; 3]).map_err(|e| NodeError::failed(format!("rendering on the GPU: {e}")))?
+                }
                 None => render_rays(&field, &rays, [1.0; 3]),
             };
             let (_, opacity, depth) = view_images(&field, &results);

@@ -181,20 +181,53 @@ impl<'f, 'g> Resident<'f, 'g> {
         let march = init("march", bytemuck::bytes_of(&march), uniform);
         let state = sized("state", std::mem::size_of::<StateUniform>() as u64, uniform);
         let bind = |label: &str, layout: &wgpu::BindGroupLayout, buffers: &[&wgpu::Buffer]| {
-            let entries: Vec<wgpu::BindGroupEntry<'_>> =
-                buffers.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
+            let entries: Vec<wgpu::BindGroupEntry<'_>> = buffers
+                .iter()
+                .enumerate()
+                .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
+                .collect();
             d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
         };
         let k = &gpu.resident;
         let group0 = bind(
             "resident field",
             &gpu.layout,
-            &[&field.cfg, &field.params, &field.grads, &field.m, &field.v, &pos_dt, &sample_dirs, &out, &grad_s, &spans, &bg, &target, &loss, &field.meta],
+            &[
+                &field.cfg,
+                &field.params,
+                &field.grads,
+                &field.m,
+                &field.v,
+                &pos_dt,
+                &sample_dirs,
+                &out,
+                &grad_s,
+                &spans,
+                &bg,
+                &target,
+                &loss,
+                &field.meta,
+            ],
         );
         let group1 = bind(
             "resident march",
             &k.march_layout,
-            &[&march, &pixel_rgba, &pixel_dir, &view_origin, &batch, &bits, &ray_counts, &pos_dt, &sample_dirs, &spans, &bg, &target, &field.meta, &indirect],
+            &[
+                &march,
+                &pixel_rgba,
+                &pixel_dir,
+                &view_origin,
+                &batch,
+                &bits,
+                &ray_counts,
+                &pos_dt,
+                &sample_dirs,
+                &spans,
+                &bg,
+                &target,
+                &field.meta,
+                &indirect,
+            ],
         );
         let group2 = bind("resident state", &k.state_layout, &[&state, &history, &cell_density, &bits, &hull]);
         let empty = d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("empty"), layout: &k.empty_layout, entries: &[] });
@@ -396,7 +429,13 @@ impl GpuField<'_> {
     /// (`bits`: one per cell of `march.occ_res`^3, x fastest, 32 to a word) over a background:
     /// the training loop's marching and compaction, the per-sample forward pass, then one
     /// invocation per ray composites. Colour, opacity, median depth (field units), samples used.
-    pub fn render(&self, rays: &[([f32; 3], [f32; 3])], bits: &[u32], march: &RenderMarch, bg: [f32; 3]) -> Result<Vec<RenderedRay>, GpuError> {
+    pub fn render(
+        &self,
+        rays: &[([f32; 3], [f32; 3])],
+        bits: &[u32],
+        march: &RenderMarch,
+        bg: [f32; 3],
+    ) -> Result<Vec<RenderedRay>, GpuError> {
         let g = self.gpu;
         let d = &g.device;
         let max_samples = march.max_samples.max(1) as u64;
@@ -406,13 +445,18 @@ impl GpuField<'_> {
             let contents = if contents.is_empty() { &[0u8; 16][..] } else { contents };
             d.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
         };
-        let sized = |label: &str, bytes: u64| d.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes.max(16), usage: storage, mapped_at_creation: false });
+        let sized = |label: &str, bytes: u64| {
+            d.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes.max(16), usage: storage, mapped_at_creation: false })
+        };
         let bits = init("render bits", bytemuck::cast_slice(bits), storage);
         let k = &g.resident;
         let empty = d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("empty"), layout: &k.empty_layout, entries: &[] });
         let bind = |label: &str, layout: &wgpu::BindGroupLayout, buffers: &[&wgpu::Buffer]| {
-            let entries: Vec<wgpu::BindGroupEntry<'_>> =
-                buffers.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
+            let entries: Vec<wgpu::BindGroupEntry<'_>> = buffers
+                .iter()
+                .enumerate()
+                .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
+                .collect();
             d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
         };
         self.write_cfg(0, 0, 0.0, 0.0);
@@ -459,12 +503,42 @@ impl GpuField<'_> {
             let group1 = bind(
                 "render march",
                 &k.march_layout,
-                &[&march_buf, &rgba, &pixel_dir, &view_origin, &batch, &bits, &counts, &pos_dt, &sample_dirs, &spans, &ray_bg, &target, &self.meta, &indirect],
+                &[
+                    &march_buf,
+                    &rgba,
+                    &pixel_dir,
+                    &view_origin,
+                    &batch,
+                    &bits,
+                    &counts,
+                    &pos_dt,
+                    &sample_dirs,
+                    &spans,
+                    &ray_bg,
+                    &target,
+                    &self.meta,
+                    &indirect,
+                ],
             );
             let group0 = bind(
                 "render field",
                 &g.layout,
-                &[&self.cfg, &self.params, &self.grads, &self.m, &self.v, &pos_dt, &sample_dirs, &sample_out, &grad_s, &spans, &ray_bg, &target, &loss, &self.meta],
+                &[
+                    &self.cfg,
+                    &self.params,
+                    &self.grads,
+                    &self.m,
+                    &self.v,
+                    &pos_dt,
+                    &sample_dirs,
+                    &sample_out,
+                    &grad_s,
+                    &spans,
+                    &ray_bg,
+                    &target,
+                    &loss,
+                    &self.meta,
+                ],
             );
             let group3 = bind("render", &k.render_layout, &[&render_u, &results]);
             let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
@@ -481,7 +555,8 @@ impl GpuField<'_> {
                 pass.dispatch_workgroups(x, y, 1);
             }
             {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("render network"), timestamp_writes: None });
+                let mut pass =
+                    enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("render network"), timestamp_writes: None });
                 pass.set_bind_group(0, &group0, &[]);
                 pass.set_bind_group(1, &empty, &[]);
                 pass.set_bind_group(2, &empty, &[]);

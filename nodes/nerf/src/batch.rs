@@ -49,7 +49,17 @@ impl PaddedLayer {
     #[inline(always)]
     fn forward(&self, isa: Isa, x: &[f32], y: &mut [f32], n: usize, relu: bool) {
         let then = if relu { Then::Relu } else { Then::Store };
-        gemm(isa, Left { data: x, row_stride: self.in_p, depth_stride: 1 }, &self.wt, y, n, self.dense.inputs, self.out_p, Init::Bias(&self.b), then);
+        gemm(
+            isa,
+            Left { data: x, row_stride: self.in_p, depth_stride: 1 },
+            &self.wt,
+            y,
+            n,
+            self.dense.inputs,
+            self.out_p,
+            Init::Bias(&self.b),
+            then,
+        );
     }
 
     /// Accumulates this layer's weight and bias gradients from inputs `x` and output gradients
@@ -60,7 +70,17 @@ impl PaddedLayer {
     fn backward(&self, isa: Isa, x: &[f32], dy: &[f32], n: usize, grads: &mut [f32], dx: Option<&mut [f32]>, x_relu: bool) {
         let (gw, gb) = grads[self.grad_offset..self.grad_offset + self.grad_len()].split_at_mut(self.in_p * self.out_p);
         // dW^T[i][o] += Σ_s x[s][i] dy[s][o]: the transpose of x is read in place.
-        gemm(isa, Left { data: x, row_stride: 1, depth_stride: self.in_p }, dy, gw, self.dense.inputs, n, self.out_p, Init::Accumulate, Then::Store);
+        gemm(
+            isa,
+            Left { data: x, row_stride: 1, depth_stride: self.in_p },
+            dy,
+            gw,
+            self.dense.inputs,
+            n,
+            self.out_p,
+            Init::Accumulate,
+            Then::Store,
+        );
         for row in dy[..n * self.out_p].chunks_exact(self.out_p) {
             for (g, d) in gb.iter_mut().zip(row) {
                 *g += d;
@@ -68,7 +88,17 @@ impl PaddedLayer {
         }
         if let Some(dx) = dx {
             let then = if x_relu { Then::KeepWherePositive(x) } else { Then::Store };
-            gemm(isa, Left { data: dy, row_stride: self.out_p, depth_stride: 1 }, &self.w, dx, n, self.dense.outputs, self.in_p, Init::Zero, then);
+            gemm(
+                isa,
+                Left { data: dy, row_stride: self.out_p, depth_stride: 1 },
+                &self.w,
+                dx,
+                n,
+                self.dense.outputs,
+                self.in_p,
+                Init::Zero,
+                then,
+            );
         }
     }
 }
@@ -110,7 +140,12 @@ impl BatchNet {
             .level_res
             .iter()
             .enumerate()
-            .map(|(l, &res)| Level { res, dense: ((res as usize) + 1).pow(3) <= layout.table, table: layout.table, offset: l * layout.table * f })
+            .map(|(l, &res)| Level {
+                res,
+                dense: ((res as usize) + 1).pow(3) <= layout.table,
+                table: layout.table,
+                offset: l * layout.table * f,
+            })
             .collect();
         Self { isa, layers, levels, features: f, geo: layout.cfg.geo_features, enc_p: padded(layout.enc_dim), grad_len: offset }
     }
@@ -225,7 +260,15 @@ impl BatchNet {
     }
 
     #[inline(always)]
-    fn backward_body(&self, tape: &Tape, d_sigma: &[f32], d_rgb: &[[f32; 3]], grads: &mut [f32], d_enc: &mut Vec<f32>, s: &mut BackScratch) {
+    fn backward_body(
+        &self,
+        tape: &Tape,
+        d_sigma: &[f32],
+        d_rgb: &[[f32; 3]],
+        grads: &mut [f32],
+        d_enc: &mut Vec<f32>,
+        s: &mut BackScratch,
+    ) {
         let n = tape.len;
         let isa = self.isa;
         let [d1, d2, c1, c2, c3] = &self.layers;
@@ -291,7 +334,8 @@ impl BatchNet {
                 (g[0].clamp(0, r - 1) + r * (g[1].clamp(0, r - 1) + r * g[2].clamp(0, r - 1))) as u32
             } else {
                 // The table is a power of two, so the reference's `% table` is this mask.
-                ((g[0] as u32).wrapping_mul(PRIMES[0]) ^ (g[1] as u32).wrapping_mul(PRIMES[1]) ^ (g[2] as u32).wrapping_mul(PRIMES[2])) & mask
+                ((g[0] as u32).wrapping_mul(PRIMES[0]) ^ (g[1] as u32).wrapping_mul(PRIMES[1]) ^ (g[2] as u32).wrapping_mul(PRIMES[2]))
+                    & mask
             };
         }
         (cells, weights)
@@ -357,7 +401,15 @@ unsafe fn forward_dense_avx2(net: &BatchNet, dirs: &[[f32; 3]], tape: &mut Tape)
 /// AVX-512F must be available.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn backward_avx512(net: &BatchNet, tape: &Tape, d_sigma: &[f32], d_rgb: &[[f32; 3]], grads: &mut [f32], d_enc: &mut Vec<f32>, s: &mut BackScratch) {
+unsafe fn backward_avx512(
+    net: &BatchNet,
+    tape: &Tape,
+    d_sigma: &[f32],
+    d_rgb: &[[f32; 3]],
+    grads: &mut [f32],
+    d_enc: &mut Vec<f32>,
+    s: &mut BackScratch,
+) {
     net.backward_body(tape, d_sigma, d_rgb, grads, d_enc, s)
 }
 
@@ -365,7 +417,15 @@ unsafe fn backward_avx512(net: &BatchNet, tape: &Tape, d_sigma: &[f32], d_rgb: &
 /// AVX2 and FMA must be available.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn backward_avx2(net: &BatchNet, tape: &Tape, d_sigma: &[f32], d_rgb: &[[f32; 3]], grads: &mut [f32], d_enc: &mut Vec<f32>, s: &mut BackScratch) {
+unsafe fn backward_avx2(
+    net: &BatchNet,
+    tape: &Tape,
+    d_sigma: &[f32],
+    d_rgb: &[[f32; 3]],
+    grads: &mut [f32],
+    d_enc: &mut Vec<f32>,
+    s: &mut BackScratch,
+) {
     net.backward_body(tape, d_sigma, d_rgb, grads, d_enc, s)
 }
 

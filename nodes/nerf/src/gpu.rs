@@ -67,7 +67,13 @@ pub struct ViewUpload {
 impl ViewUpload {
     pub fn new(transform: &FieldTransform, views: &[View]) -> Self {
         let total = views.iter().map(|v| v.rgba.len()).sum();
-        let mut up = Self { rgba: Vec::with_capacity(total), dirs: Vec::with_capacity(total), pixel_view: Vec::with_capacity(total), origins: Vec::new(), first_pixel: Vec::new() };
+        let mut up = Self {
+            rgba: Vec::with_capacity(total),
+            dirs: Vec::with_capacity(total),
+            pixel_view: Vec::with_capacity(total),
+            origins: Vec::new(),
+            first_pixel: Vec::new(),
+        };
         for (vi, view) in views.iter().enumerate() {
             up.first_pixel.push(up.rgba.len() as u32);
             let w = view.camera.intrinsics.width as usize;
@@ -121,7 +127,12 @@ pub fn train_gpu(
         decay: 0.95,
         threshold: 0.01,
     };
-    let start = StartingOccupancy { res: cfg.occupancy_res as u32, density: &occupancy.density, occupied: &occupancy.occupied, hull: &occupancy.occupied };
+    let start = StartingOccupancy {
+        res: cfg.occupancy_res as u32,
+        density: &occupancy.density,
+        occupied: &occupancy.occupied,
+        hull: &occupancy.occupied,
+    };
     let mut run = Resident::new(&mut dev, &rv, mp, &start, READ_EVERY)?;
     let mut history: Vec<StepStats> = Vec::new();
     let mut queued: Vec<(usize, f32)> = Vec::new();

@@ -233,7 +233,14 @@ fn march_params(cfg: &TrainConfig) -> n2p_nerf_gpu::MarchParams {
 fn resident_step_matches_the_cpu(fc: FieldConfig, cfg: TrainConfig, views: &[crate::train::View], t: FieldTransform) -> usize {
     let g = gpu();
     let layout = Layout::new(&fc);
-    let field = Field { config: fc.clone(), params: layout.init(cfg.seed), layout: layout.clone(), occupancy: Occupancy::full(8), transform: t, march: cfg.march() };
+    let field = Field {
+        config: fc.clone(),
+        params: layout.init(cfg.seed),
+        layout: layout.clone(),
+        occupancy: Occupancy::full(8),
+        transform: t,
+        march: cfg.march(),
+    };
     let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
     let batch = make_batch(0, &cfg, &pixels, pixels.iter().sum());
     let flat = flatten(&field, views, &batch);
@@ -259,7 +266,8 @@ fn resident_step_matches_the_cpu(fc: FieldConfig, cfg: TrainConfig, views: &[cra
 fn a_resident_training_step_matches_the_cpu_step() {
     let (views, _, _) = synthetic_views("plastic_box.ron", 3, 12);
     let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
-    let cfg = TrainConfig { steps: 1, rays_per_step: 200, samples_per_diagonal: 48, max_samples: 48, occupancy_res: 8, ..Default::default() };
+    let cfg =
+        TrainConfig { steps: 1, rays_per_step: 200, samples_per_diagonal: 48, max_samples: 48, occupancy_res: 8, ..Default::default() };
     resident_step_matches_the_cpu(small(), cfg, &views, t);
 }
 
@@ -270,7 +278,14 @@ fn a_resident_step_beyond_one_row_of_workgroups_matches_the_cpu_step() {
     let (views, _, _) = synthetic_views("plastic_box.ron", 4, 48);
     let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
     let fc = FieldConfig { levels: 1, features: 2, log2_table: 8, base_res: 4, max_res: 4, hidden: 4, geo_features: 1 };
-    let cfg = TrainConfig { steps: 1, rays_per_step: 10_500, samples_per_diagonal: 1024, max_samples: 1024, occupancy_res: 8, ..Default::default() };
+    let cfg = TrainConfig {
+        steps: 1,
+        rays_per_step: 10_500,
+        samples_per_diagonal: 1024,
+        max_samples: 1024,
+        occupancy_res: 8,
+        ..Default::default()
+    };
     let samples = resident_step_matches_the_cpu(fc, cfg, &views, t);
     assert!(samples > 4_194_240, "{samples} samples");
 }

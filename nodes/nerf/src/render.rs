@@ -53,11 +53,8 @@ impl Occupancy {
         use rayon::prelude::*;
         let points = self.sample_points(rng_seed);
         let net = BatchNet::new(layout, params, Isa::detect());
-        let fresh: Vec<f32> = points
-            .par_chunks(4096)
-            .map_init(Tape::default, |tape, chunk| net.density(params, chunk, tape))
-            .flatten_iter()
-            .collect();
+        let fresh: Vec<f32> =
+            points.par_chunks(4096).map_init(Tape::default, |tape, chunk| net.density(params, chunk, tape)).flatten_iter().collect();
         self.apply(&fresh, step, decay, threshold);
     }
 

@@ -567,9 +567,18 @@ mod tests {
                                 let y = match then {
                                     Then::Store => *y,
                                     Then::Relu => y.max(0.0),
-                                    Then::KeepWherePositive(h) => if h[i] > 0.0 { *y } else { 0.0 },
+                                    Then::KeepWherePositive(h) => {
+                                        if h[i] > 0.0 {
+                                            *y
+                                        } else {
+                                            0.0
+                                        }
+                                    }
                                 };
-                                assert!((x - y).abs() < 1e-4 * (depth as f32).max(1.0), "{isa:?} {rows}x{depth}x{cols} t={transposed} {then:?} [{i}]: {x} vs {y}");
+                                assert!(
+                                    (x - y).abs() < 1e-4 * (depth as f32).max(1.0),
+                                    "{isa:?} {rows}x{depth}x{cols} t={transposed} {then:?} [{i}]: {x} vs {y}"
+                                );
                             }
                         }
                     }

@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use super::batch::{AdamStep, BackScratch, BatchNet, GridGradient, Tape};
 use super::net::{FieldConfig, Layout, Rng, SampleCache};
-use super::simd::Isa;
 use super::render::{MarchConfig, Occupancy, composite, composite_backward, march, median_depth};
+use super::simd::Isa;
 use n2p_scene::{Camera, FieldTransform};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -353,7 +353,14 @@ struct Workspace {
 /// Marches a block's rays and trains on them tile by tile: the network over a tile's samples
 /// at once, each ray composited, the loss (MSE over the whole batch of `batch_len` rays)
 /// back-propagated into the block's gradient.
-fn train_block(field: &Field, views: &[View], net: &BatchNet, rays: &[(usize, usize, [f32; 3])], batch_len: usize, ws: &mut Workspace) -> Block {
+fn train_block(
+    field: &Field,
+    views: &[View],
+    net: &BatchNet,
+    rays: &[(usize, usize, [f32; 3])],
+    batch_len: usize,
+    ws: &mut Workspace,
+) -> Block {
     let mut block = Block { loss: 0.0, samples: 0, grads: vec![0.0; net.grad_len()], positions: Vec::new(), d_enc: Vec::new() };
     for &(vi, k, bg) in rays {
         let view = &views[vi];
@@ -411,7 +418,10 @@ fn train_tile(field: &Field, views: &[View], net: &BatchNet, batch_len: usize, w
 /// Every pixel's field-space ray of a view, row by row.
 pub fn view_rays(field: &Field, camera: &Camera) -> Vec<([f32; 3], [f32; 3])> {
     let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
-    (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| field_ray(&field.transform, camera, DVec2::new(x as f64 + 0.5, y as f64 + 0.5))).collect()
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| field_ray(&field.transform, camera, DVec2::new(x as f64 + 0.5, y as f64 + 0.5)))
+        .collect()
 }
 
 /// Renders rays on the CPU backend.
@@ -542,9 +552,23 @@ pub(crate) mod tests {
         let (views, t) = box_views();
         let fc = FieldConfig { levels: 4, features: 2, log2_table: 10, base_res: 4, max_res: 64, hidden: 16, geo_features: 5 };
         // Three blocks of rays, the last one short.
-        let cfg = TrainConfig { steps: 1, rays_per_step: 2 * RAYS_PER_BLOCK + 9, samples_per_diagonal: 48, max_samples: 48, occupancy_res: 8, ..Default::default() };
+        let cfg = TrainConfig {
+            steps: 1,
+            rays_per_step: 2 * RAYS_PER_BLOCK + 9,
+            samples_per_diagonal: 48,
+            max_samples: 48,
+            occupancy_res: 8,
+            ..Default::default()
+        };
         let layout = Layout::new(&fc);
-        let before = Field { config: fc.clone(), params: layout.init(cfg.seed), layout, occupancy: Occupancy::full(8), transform: t, march: cfg.march() };
+        let before = Field {
+            config: fc.clone(),
+            params: layout.init(cfg.seed),
+            layout,
+            occupancy: Occupancy::full(8),
+            transform: t,
+            march: cfg.march(),
+        };
         let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
         let flat = crate::gpu::flatten(&before, &views, &make_batch(0, &cfg, &pixels, pixels.iter().sum()));
         let (loss, grads) = reference_gradients(&before, &flat);
@@ -593,7 +617,8 @@ pub(crate) mod tests {
             }
         }
         assert!(surface > 1000);
-        let opaque: Vec<View> = views.iter().map(|v| View { camera: v.camera, rgba: v.rgba.iter().map(|p| [p[0], p[1], p[2], 1.0]).collect() }).collect();
+        let opaque: Vec<View> =
+            views.iter().map(|v| View { camera: v.camera, rgba: v.rgba.iter().map(|p| [p[0], p[1], p[2], 1.0]).collect() }).collect();
         assert_eq!(initial_occupancy(32, &opaque, &t).fraction_occupied(), 1.0);
     }
 

@@ -107,8 +107,13 @@ pub fn train(
                 *gv = s;
             }
         });
-        field.params.par_chunks_mut(1 << 14).zip(m.par_chunks_mut(1 << 14)).zip(v.par_chunks_mut(1 << 14)).zip(grad.par_chunks(1 << 14)).for_each(
-            |(((p, m), v), g)| {
+        field
+            .params
+            .par_chunks_mut(1 << 14)
+            .zip(m.par_chunks_mut(1 << 14))
+            .zip(v.par_chunks_mut(1 << 14))
+            .zip(grad.par_chunks(1 << 14))
+            .for_each(|(((p, m), v), g)| {
                 for i in 0..p.len() {
                     if g[i] == 0.0 && m[i] == 0.0 {
                         continue;
@@ -117,8 +122,7 @@ pub fn train(
                     v[i] = b2 * v[i] + (1.0 - b2) * g[i] * g[i];
                     p[i] -= lr * (m[i] / c1) / ((v[i] / c2).sqrt() + eps);
                 }
-            },
-        );
+            });
         if step + 1 >= cfg.occupancy_warmup && (step + 1) % cfg.occupancy_every == 0 {
             let points = field.occupancy.sample_points(cfg.seed ^ step as u64);
             let (layout, params) = (&field.layout, &field.params);

@@ -123,11 +123,17 @@ impl Run {
 }
 
 /// Trains with `run` until the target or the budget, timing from the first step.
-fn to_target(name: &str, budget: f64, rays_per_step: usize, run: impl FnOnce(&mut dyn FnMut(&StepStats) -> bool) -> Option<(Field, Vec<StepStats>)>) -> Option<Run> {
+fn to_target(
+    name: &str,
+    budget: f64,
+    rays_per_step: usize,
+    run: impl FnOnce(&mut dyn FnMut(&StepStats) -> bool) -> Option<(Field, Vec<StepStats>)>,
+) -> Option<Run> {
     let started = Instant::now();
     let mut last_print = Instant::now();
     let mut recent: Vec<f32> = Vec::new();
-    let mut out = Run { name: name.into(), steps: 0, seconds: 0.0, reached: None, rays: 0, samples: 0, host: 0.0, device: 0.0, field: None };
+    let mut out =
+        Run { name: name.into(), steps: 0, seconds: 0.0, reached: None, rays: 0, samples: 0, host: 0.0, device: 0.0, field: None };
     let mut on_step = |s: &StepStats| {
         out.steps += 1;
         out.rays += rays_per_step;
@@ -264,7 +270,8 @@ fn main() {
     );
     // The same work on both CPU backends: views without masks (so nothing is carved and every
     // ray marches the whole box) for a few steps: samples/s of the kernels, not of the sampling.
-    let opaque: Vec<View> = views.iter().map(|v| View { camera: v.camera, rgba: v.rgba.iter().map(|p| [p[0], p[1], p[2], 1.0]).collect() }).collect();
+    let opaque: Vec<View> =
+        views.iter().map(|v| View { camera: v.camera, rgba: v.rgba.iter().map(|p| [p[0], p[1], p[2], 1.0]).collect() }).collect();
     let fixed = TrainConfig { steps: 4, target_psnr: None, ..cfg.clone() };
     let mut same_work = serde_json::Map::new();
     if std::env::var("N2P_NERF_SKIP_BASELINE").is_err() {
@@ -273,7 +280,12 @@ fn main() {
             let h = f();
             let secs = started.elapsed().as_secs_f64();
             let samples: usize = h.iter().map(|s| s.samples).sum();
-            println!("  same work ({} steps, {:.0} samples/ray): {name} {:.0} samples/s", h.len(), samples as f64 / (h.len() * fixed.rays_per_step) as f64, samples as f64 / secs);
+            println!(
+                "  same work ({} steps, {:.0} samples/ray): {name} {:.0} samples/s",
+                h.len(),
+                samples as f64 / (h.len() * fixed.rays_per_step) as f64,
+                samples as f64 / secs
+            );
             same_work.insert(name.into(), json!(samples as f64 / secs));
         };
         rate("cpu", &|| train(&opaque, transform, &field_cfg, &fixed, |_| true).1);
@@ -293,11 +305,13 @@ fn main() {
         Ok(g) => {
             println!("  (wgpu adapter: {} ({:?}))", g.info.name, g.info.device_type);
             let name = format!("gpu ({})", g.info.name);
-            let r = to_target(&name, budget, cfg.rays_per_step, |f| match n2p_nerf::gpu::train_gpu(&g, &views, transform, &field_cfg, &cfg, f) {
-                Ok(x) => Some(x),
-                Err(e) => {
-                    println!("  gpu: training failed: {e}");
-                    None
+            let r = to_target(&name, budget, cfg.rays_per_step, |f| {
+                match n2p_nerf::gpu::train_gpu(&g, &views, transform, &field_cfg, &cfg, f) {
+                    Ok(x) => Some(x),
+                    Err(e) => {
+                        println!("  gpu: training failed: {e}");
+                        None
+                    }
                 }
             });
             runs.extend(r);
@@ -316,7 +330,12 @@ fn main() {
                 json!({"ratio": b.0 / a.0, "lower_bound": false})
             }
             (Some(a), None) => {
-                println!("time to {TARGET_DB} dB: {:.2} s; before, not within {:.0} s: at least {:.1}x shorter", a.0, old.seconds, old.seconds / a.0);
+                println!(
+                    "time to {TARGET_DB} dB: {:.2} s; before, not within {:.0} s: at least {:.1}x shorter",
+                    a.0,
+                    old.seconds,
+                    old.seconds / a.0
+                );
                 json!({"ratio": old.seconds / a.0, "lower_bound": true})
             }
             _ => json!(null),
