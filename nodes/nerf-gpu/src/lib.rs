@@ -150,12 +150,13 @@ impl Gpu {
             },
             count: None,
         };
-        let mut entries = vec![wgpu::BindGroupLayoutEntry {
+        let uniform0 = wgpu::BindGroupLayoutEntry {
             binding: 0,
             visibility: wgpu::ShaderStages::COMPUTE,
             ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
             count: None,
-        }];
+        };
+        let mut entries = vec![uniform0];
         for (b, ro) in [
             (1, false),
             (2, false),
@@ -174,12 +175,6 @@ impl Gpu {
             entries.push(storage(b, ro));
         }
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("field"), entries: &entries });
-        let uniform0 = wgpu::BindGroupLayoutEntry {
-            binding: 0,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
-            count: None,
-        };
         let group = |label: &str, read_only: &[bool]| {
             let mut e = vec![uniform0];
             e.extend(read_only.iter().enumerate().map(|(i, ro)| storage(i as u32 + 1, *ro)));
@@ -380,18 +375,27 @@ impl<'g> GpuField<'g> {
     }
 
     fn read<T: bytemuck::Pod>(&self, src: &wgpu::Buffer, elems: usize) -> Result<Vec<T>, GpuError> {
-        let g = self.gpu;
         let size = (elems * std::mem::size_of::<T>()) as u64;
-        let staging = g.device.create_buffer(&wgpu::BufferDescriptor {
+        let staging = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        self.read_via(src, &staging, size)
+    }
+
+    /// Copies the first `bytes` of `src` into `staging` (MAP_READ, reused by the resident loop)
+    /// and reads them.
+    fn read_via<T: bytemuck::Pod>(&self, src: &wgpu::Buffer, staging: &wgpu::Buffer, bytes: u64) -> Result<Vec<T>, GpuError> {
+        let g = self.gpu;
+        if bytes == 0 {
+            return Ok(Vec::new());
+        }
         let mut enc = g.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
-        enc.copy_buffer_to_buffer(src, 0, &staging, 0, size);
+        enc.copy_buffer_to_buffer(src, 0, staging, 0, bytes);
         g.queue.submit([enc.finish()]);
-        let slice = staging.slice(..);
+        let slice = staging.slice(..bytes);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);

@@ -102,6 +102,38 @@ pub struct Resident<'f, 'g> {
     slots: u32,
 }
 
+/// A storage or uniform buffer holding `contents` (16 zero bytes when empty: a binding may not be).
+fn init_buffer(d: &wgpu::Device, label: &str, contents: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
+    let contents = if contents.is_empty() { &[0u8; 16][..] } else { contents };
+    d.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+}
+
+/// An uninitialised buffer of at least `bytes` (and at least 16).
+fn sized_buffer(d: &wgpu::Device, label: &str, bytes: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+    d.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes.max(16), usage, mapped_at_creation: false })
+}
+
+/// A bind group of whole buffers at bindings 0, 1, 2, ... in order.
+fn bind_buffers(d: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry<'_>> =
+        buffers.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
+    d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
+}
+
+/// The marching pass over `n_rays` rays (count, scan, emit) with `march` as group 1.
+fn encode_march(k: &crate::ResidentKernels, enc: &mut wgpu::CommandEncoder, empty: &wgpu::BindGroup, march: &wgpu::BindGroup, n_rays: u32) {
+    let (x, y) = split(n_rays.div_ceil(64));
+    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("march"), timestamp_writes: None });
+    pass.set_bind_group(0, empty, &[]);
+    pass.set_bind_group(1, march, &[]);
+    pass.set_pipeline(&k.count);
+    pass.dispatch_workgroups(x, y, 1);
+    pass.set_pipeline(&k.scan);
+    pass.dispatch_workgroups(1, 1, 1);
+    pass.set_pipeline(&k.emit);
+    pass.dispatch_workgroups(x, y, 1);
+}
+
 /// A dispatch of `groups` workgroups as rows of at most 65,535 (the kernels fold y into x).
 fn split(groups: u32) -> (u32, u32) {
     (groups.clamp(1, 65535), groups.div_ceil(65535).max(1))
@@ -130,14 +162,8 @@ impl<'f, 'g> Resident<'f, 'g> {
         let gpu = field.gpu;
         let d = &gpu.device;
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
-        let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
-            // A binding may not be empty.
-            let contents = if contents.is_empty() { &[0u8; 16][..] } else { contents };
-            d.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
-        };
-        let sized = |label: &str, bytes: u64, usage: wgpu::BufferUsages| {
-            d.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes.max(16), usage, mapped_at_creation: false })
-        };
+        let init = |label: &str, contents: &[u8], usage| init_buffer(d, label, contents, usage);
+        let sized = |label: &str, bytes: u64, usage| sized_buffer(d, label, bytes, usage);
         let n_rays = params.rays_per_step.max(1);
         // Room for every ray's every sample, or as much as the device binds: a step that marches
         // more keeps its first samples in ray order and says so (`finish_steps` warns).
@@ -180,14 +206,7 @@ impl<'f, 'g> Resident<'f, 'g> {
         };
         let march = init("march", bytemuck::bytes_of(&march), uniform);
         let state = sized("state", std::mem::size_of::<StateUniform>() as u64, uniform);
-        let bind = |label: &str, layout: &wgpu::BindGroupLayout, buffers: &[&wgpu::Buffer]| {
-            let entries: Vec<wgpu::BindGroupEntry<'_>> = buffers
-                .iter()
-                .enumerate()
-                .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
-                .collect();
-            d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
-        };
+        let bind = |label: &str, layout, buffers: &[&wgpu::Buffer]| bind_buffers(d, label, layout, buffers);
         let k = &gpu.resident;
         let group0 = bind(
             "resident field",
@@ -321,18 +340,7 @@ impl<'f, 'g> Resident<'f, 'g> {
     }
 
     fn encode_march(&self, enc: &mut wgpu::CommandEncoder) {
-        let g = self.field.gpu;
-        let k = &g.resident;
-        let (x, y) = split(self.params.rays_per_step.div_ceil(64));
-        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("march"), timestamp_writes: None });
-        pass.set_bind_group(0, &self.empty, &[]);
-        pass.set_bind_group(1, &self.group1, &[]);
-        pass.set_pipeline(&k.count);
-        pass.dispatch_workgroups(x, y, 1);
-        pass.set_pipeline(&k.scan);
-        pass.dispatch_workgroups(1, 1, 1);
-        pass.set_pipeline(&k.emit);
-        pass.dispatch_workgroups(x, y, 1);
+        encode_march(&self.field.gpu.resident, enc, &self.empty, &self.group1, self.params.rays_per_step);
     }
 
     /// Waits for the queued steps and returns what each recorded, oldest first, with the share
@@ -340,8 +348,8 @@ impl<'f, 'g> Resident<'f, 'g> {
     pub fn finish_steps(&mut self) -> Result<(Vec<StepRecord>, f32), GpuError> {
         let n = self.queued;
         self.queued = 0;
-        let history: Vec<f32> = self.read(&self.history, &self.history_staging, n as u64 * 16)?;
-        let bits: Vec<u32> = self.read(&self.bits, &self.bits_staging, self.bits.size())?;
+        let history: Vec<f32> = self.field.read_via(&self.history, &self.history_staging, n as u64 * 16)?;
+        let bits: Vec<u32> = self.field.read_via(&self.bits, &self.bits_staging, self.bits.size())?;
         let cells = self.occ_res.pow(3) as usize;
         let occupied = bits.iter().map(|w| w.count_ones() as usize).sum::<usize>() as f32 / cells.max(1) as f32;
         let records = history
@@ -360,7 +368,7 @@ impl<'f, 'g> Resident<'f, 'g> {
     /// The occupancy grid now: per cell, the decayed maximum density and whether it is occupied.
     pub fn occupancy(&self) -> Result<(Vec<f32>, Vec<bool>), GpuError> {
         let cells = self.occ_res.pow(3) as usize;
-        let bits: Vec<u32> = self.read(&self.bits, &self.bits_staging, self.bits.size())?;
+        let bits: Vec<u32> = self.field.read_via(&self.bits, &self.bits_staging, self.bits.size())?;
         let density: Vec<f32> = self.field.read(&self.cell_density, cells)?;
         let occupied = (0..cells).map(|i| bits[i / 32] & (1 << (i % 32)) != 0).collect();
         Ok((density, occupied))
@@ -369,30 +377,6 @@ impl<'f, 'g> Resident<'f, 'g> {
     /// The current parameters.
     pub fn params(&self) -> Result<Vec<f32>, GpuError> {
         self.field.params()
-    }
-
-    /// Copies `bytes` of `src` into its (reused) staging buffer and reads them.
-    fn read<T: bytemuck::Pod>(&self, src: &wgpu::Buffer, staging: &wgpu::Buffer, bytes: u64) -> Result<Vec<T>, GpuError> {
-        let g = self.field.gpu;
-        if bytes == 0 {
-            return Ok(Vec::new());
-        }
-        let mut enc = g.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("resident read") });
-        enc.copy_buffer_to_buffer(src, 0, staging, 0, bytes);
-        g.queue.submit([enc.finish()]);
-        let slice = staging.slice(..bytes);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        g.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuError::Readback(e.to_string()))?;
-        rx.recv().map_err(|e| GpuError::Readback(e.to_string()))?.map_err(|e| GpuError::Readback(e.to_string()))?;
-        let data = {
-            let view = slice.get_mapped_range().map_err(|e| GpuError::Readback(e.to_string()))?;
-            bytemuck::cast_slice::<u8, T>(&view).to_vec()
-        };
-        staging.unmap();
-        Ok(data)
     }
 }
 
@@ -441,24 +425,12 @@ impl GpuField<'_> {
         let max_samples = march.max_samples.max(1) as u64;
         let per_chunk = ((d.limits().max_storage_buffer_binding_size / 16 / max_samples) as usize).clamp(1, 1 << 16);
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
-        let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
-            let contents = if contents.is_empty() { &[0u8; 16][..] } else { contents };
-            d.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
-        };
-        let sized = |label: &str, bytes: u64| {
-            d.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes.max(16), usage: storage, mapped_at_creation: false })
-        };
+        let init = |label: &str, contents: &[u8], usage| init_buffer(d, label, contents, usage);
+        let sized = |label: &str, bytes: u64| sized_buffer(d, label, bytes, storage);
         let bits = init("render bits", bytemuck::cast_slice(bits), storage);
         let k = &g.resident;
         let empty = d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("empty"), layout: &k.empty_layout, entries: &[] });
-        let bind = |label: &str, layout: &wgpu::BindGroupLayout, buffers: &[&wgpu::Buffer]| {
-            let entries: Vec<wgpu::BindGroupEntry<'_>> = buffers
-                .iter()
-                .enumerate()
-                .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
-                .collect();
-            d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
-        };
+        let bind = |label: &str, layout, buffers: &[&wgpu::Buffer]| bind_buffers(d, label, layout, buffers);
         self.write_cfg(0, 0, 0.0, 0.0);
         let mut out = Vec::with_capacity(rays.len());
         for chunk in rays.chunks(per_chunk) {
@@ -543,17 +515,7 @@ impl GpuField<'_> {
             let group3 = bind("render", &k.render_layout, &[&render_u, &results]);
             let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
             let (x, y) = split(n.div_ceil(64));
-            {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("render march"), timestamp_writes: None });
-                pass.set_bind_group(0, &empty, &[]);
-                pass.set_bind_group(1, &group1, &[]);
-                pass.set_pipeline(&k.count);
-                pass.dispatch_workgroups(x, y, 1);
-                pass.set_pipeline(&k.scan);
-                pass.dispatch_workgroups(1, 1, 1);
-                pass.set_pipeline(&k.emit);
-                pass.dispatch_workgroups(x, y, 1);
-            }
+            encode_march(k, &mut enc, &empty, &group1, n);
             {
                 let mut pass =
                     enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("render network"), timestamp_writes: None });

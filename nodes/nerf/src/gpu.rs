@@ -8,8 +8,8 @@ use glam::DVec2;
 use n2p_nerf_gpu::{Batch, Gpu, GpuError, GpuField, MarchParams, RenderMarch, Resident, ResidentViews, StartingOccupancy};
 
 use super::net::{FieldConfig, Layout};
-use super::render::{Occupancy, march};
-use super::train::{Field, RayResult, StepStats, TrainConfig, View, field_ray, initial_occupancy, make_batch, target};
+use super::render::{OCCUPANCY_DECAY, OCCUPANCY_THRESHOLD, Occupancy, march};
+use super::train::{Field, RayResult, StepStats, TrainConfig, View, field_ray, initial_occupancy, make_batch, reached_target, target};
 use n2p_scene::FieldTransform;
 
 /// Marches the batch's rays and flattens their samples for the device.
@@ -95,6 +95,21 @@ impl ViewUpload {
     }
 }
 
+/// The resident loop's marching and occupancy constants for a training configuration (the
+/// CPU backend's march and update constants).
+pub fn march_params(cfg: &TrainConfig) -> MarchParams {
+    let m = cfg.march();
+    MarchParams {
+        near: m.near,
+        far: m.far,
+        step_len: m.step,
+        max_samples: m.max_samples as u32,
+        rays_per_step: cfg.rays_per_step as u32,
+        decay: OCCUPANCY_DECAY,
+        threshold: OCCUPANCY_THRESHOLD,
+    }
+}
+
 /// Steps queued on the device between two reads of their losses: the progress bar and the
 /// target-PSNR check see the losses this many steps late at most.
 pub const READ_EVERY: u32 = 8;
@@ -118,15 +133,7 @@ pub fn train_gpu(
     let total: usize = pixels.iter().sum();
     let upload = ViewUpload::new(&transform, views);
     let rv = upload.views();
-    let mp = MarchParams {
-        near: march.near,
-        far: march.far,
-        step_len: march.step,
-        max_samples: march.max_samples as u32,
-        rays_per_step: cfg.rays_per_step as u32,
-        decay: 0.95,
-        threshold: 0.01,
-    };
+    let mp = march_params(cfg);
     let start = StartingOccupancy {
         res: cfg.occupancy_res as u32,
         density: &occupancy.density,
@@ -165,12 +172,8 @@ pub fn train_gpu(
                 if !on_step(&stats) {
                     stop = true;
                 }
-                if let Some(t) = cfg.target_psnr {
-                    let recent = &history[history.len().saturating_sub(10)..];
-                    let mean = recent.iter().map(|s| s.loss).sum::<f32>() / recent.len() as f32;
-                    if recent.len() == 10 && -10.0 * mean.log10() >= t {
-                        stop = true;
-                    }
+                if reached_target(&history, cfg.target_psnr) {
+                    stop = true;
                 }
             }
             if stop {

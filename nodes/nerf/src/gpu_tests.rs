@@ -215,19 +215,6 @@ fn gpu_rendering_backward_matches_finite_differences_of_the_loss() {
     assert_eq!(checked, 12);
 }
 
-fn march_params(cfg: &TrainConfig) -> n2p_nerf_gpu::MarchParams {
-    let m = cfg.march();
-    n2p_nerf_gpu::MarchParams {
-        near: m.near,
-        far: m.far,
-        step_len: m.step,
-        max_samples: m.max_samples as u32,
-        rays_per_step: cfg.rays_per_step as u32,
-        decay: 0.95,
-        threshold: 0.01,
-    }
-}
-
 /// One step of the device-resident loop (marching, compaction, network, compositing, Adam, all
 /// on the device) against the CPU reference on the same rays; `fc` and the sizes set the batch.
 fn resident_step_matches_the_cpu(fc: FieldConfig, cfg: TrainConfig, views: &[crate::train::View], t: FieldTransform) -> usize {
@@ -249,7 +236,7 @@ fn resident_step_matches_the_cpu(fc: FieldConfig, cfg: TrainConfig, views: &[cra
     let mut dev = GpuField::new(&g, layout.gpu_desc(), &field.params).expect("field");
     let occ = &field.occupancy;
     let start = n2p_nerf_gpu::StartingOccupancy { res: 8, density: &occ.density, occupied: &occ.occupied, hull: &occ.occupied };
-    let mut run = n2p_nerf_gpu::Resident::new(&mut dev, &upload.views(), march_params(&cfg), &start, 4).expect("resident");
+    let mut run = n2p_nerf_gpu::Resident::new(&mut dev, &upload.views(), super::gpu::march_params(&cfg), &start, 4).expect("resident");
     let rays: Vec<(u32, [f32; 3])> = batch.iter().map(|&(vi, k, bg)| (upload.first_pixel[vi] + k as u32, bg)).collect();
     run.step(&rays, cfg.lr, None);
     let (records, _) = run.finish_steps().expect("history");

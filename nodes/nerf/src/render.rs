@@ -7,6 +7,11 @@ use super::batch::{BatchNet, Tape};
 use super::net::{Layout, Rng};
 use super::simd::Isa;
 
+/// The occupancy update's decay of each cell's maximum density, and the opacity over one
+/// marching step above which a cell counts as occupied (Instant-NGP's).
+pub const OCCUPANCY_DECAY: f32 = 0.95;
+pub const OCCUPANCY_THRESHOLD: f32 = 0.01;
+
 /// Which cells of the box may hold density; updated during training.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Occupancy {

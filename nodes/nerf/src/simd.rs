@@ -594,10 +594,29 @@ mod tests {
         gemm(Isa::Portable, Left { data: &a, row_stride: 1, depth_stride: 1 }, &a, &mut [0.0; 8], 1, 1, 8, Init::Zero, Then::Store);
     }
 
+    /// The probe does the multiply-adds it counts: every lane of every chain runs the whole
+    /// recurrence (a sum that skipped lanes or iterations would differ).
     #[test]
-    fn the_peak_probe_gives_a_positive_rate() {
-        for isa in Isa::available() {
-            assert!(peak_gflops(isa) > 0.0);
+    fn the_peak_probe_runs_every_lane_of_every_chain() {
+        let (iterations, seed) = (1000usize, 1.5f32);
+        let mut one = seed;
+        for _ in 0..iterations {
+            one += 0.999_999 * 1e-7;
         }
+        let check = |(lanes, sum): (usize, f32), chains: usize| {
+            let want = one * (lanes * chains) as f32;
+            assert!((sum - want).abs() < 1e-4 * want, "{lanes} lanes x {chains} chains: {sum} vs {want}");
+        };
+        check(chains::<portable::Lanes8, { CHAINS / 2 }>(iterations, seed), CHAINS / 2);
+        #[cfg(target_arch = "x86_64")]
+        for isa in Isa::available() {
+            // SAFETY: `available` detected the instruction set.
+            match isa {
+                Isa::Avx512 => check(unsafe { x86::chains_avx512(iterations, seed) }, CHAINS),
+                Isa::Avx2 => check(unsafe { x86::chains_avx2(iterations, seed) }, CHAINS),
+                Isa::Portable => {}
+            }
+        }
+        assert!(peak_gflops(Isa::Portable) > 0.0);
     }
 }

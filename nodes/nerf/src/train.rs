@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::batch::{AdamStep, BackScratch, BatchNet, GridGradient, Tape};
 use super::net::{FieldConfig, Layout, Rng, SampleCache};
-use super::render::{MarchConfig, Occupancy, composite, composite_backward, march, median_depth};
+use super::render::{MarchConfig, OCCUPANCY_DECAY, OCCUPANCY_THRESHOLD, Occupancy, composite, composite_backward, march, median_depth};
 use super::simd::Isa;
 use n2p_scene::{Camera, FieldTransform};
 
@@ -204,6 +204,14 @@ pub struct StepStats {
     pub device_seconds: f32,
 }
 
+/// Whether training has reached `target` PSNR: the mean MSE of the last 10 steps.
+pub fn reached_target(history: &[StepStats], target: Option<f32>) -> bool {
+    let Some(target) = target else { return false };
+    let recent = &history[history.len().saturating_sub(10)..];
+    let mean_mse = recent.iter().map(|s| s.loss).sum::<f32>() / recent.len().max(1) as f32;
+    recent.len() == 10 && -10.0 * mean_mse.log10() >= target
+}
+
 /// Rays per unit of parallel work. Fixed, so the gradient sums (and so the field) do not depend
 /// on the thread count; small enough that a block's forward state stays a few megabytes.
 pub const RAYS_PER_BLOCK: usize = 64;
@@ -290,7 +298,7 @@ pub fn train(
         }
         if step + 1 >= cfg.occupancy_warmup && (step + 1) % cfg.occupancy_every == 0 {
             let march = field.march;
-            field.occupancy.update(&field.layout, &field.params, cfg.seed ^ step as u64, march.step, 0.95, 0.01);
+            field.occupancy.update(&field.layout, &field.params, cfg.seed ^ step as u64, march.step, OCCUPANCY_DECAY, OCCUPANCY_THRESHOLD);
             field.occupancy.keep_within(&hull);
         }
         let stats = StepStats {
@@ -306,12 +314,8 @@ pub fn train(
         if !on_step(&stats) {
             break;
         }
-        if let Some(target) = cfg.target_psnr {
-            let recent = &history[history.len().saturating_sub(10)..];
-            let mean_mse = recent.iter().map(|s| s.loss).sum::<f32>() / recent.len() as f32;
-            if recent.len() == 10 && -10.0 * mean_mse.log10() >= target {
-                break;
-            }
+        if reached_target(&history, cfg.target_psnr) {
+            break;
         }
     }
     (field, history)
