@@ -2,9 +2,10 @@
 # Installs what n2p needs to build and test, idempotently: a Rust toolchain (checked), a Vulkan
 # driver for the wgpu backend's tests (Mesa's software lavapipe where no GPU driver is installed),
 # OpenCLIP's BPE vocabulary (exported as N2P_CLIP_VOCAB), ONNX Runtime from the PyPI wheel
-# (ORT_DYLIB_PATH), and a random-weight test CLIP (N2P_TEST_CLIP). Scripts source it to keep the
-# variables; it also writes target/n2p-assets/env.sh, which an interactive shell can source safely
-# (this script sets -euo pipefail).
+# (ORT_DYLIB_PATH), moto's S3 server for the shared-cache tests, and a random-weight test CLIP
+# (N2P_TEST_CLIP). Scripts source it to keep the variables; it also writes
+# target/n2p-assets/env.sh, which an interactive shell can source safely (this script sets
+# -euo pipefail).
 set -euo pipefail
 if ! command -v cargo >/dev/null 2>&1; then
   echo "n2p needs a Rust toolchain (rustup, https://rustup.rs) with cargo on PATH" >&2
@@ -54,6 +55,13 @@ if [ "$(cat "$venv/.n2p-pins" 2>/dev/null)" != "$pins" ]; then
   fi
   "$venv/bin/python" -c "import onnx, numpy, onnxruntime, PIL"
   echo "$pins" > "$venv/.n2p-pins"
+fi
+# moto, a real S3 wire-protocol server, for the shared-cache tests (they start it on 127.0.0.1).
+moto_pin="moto[server]==5.2.7"
+if [ "$(cat "$venv/.n2p-moto" 2>/dev/null)" != "$moto_pin" ]; then
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check "$moto_pin" >/dev/null
+  "$venv/bin/python" -c "import moto, boto3"
+  echo "$moto_pin" > "$venv/.n2p-moto"
 fi
 ORT_DYLIB_PATH="$(ls "$venv"/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.1.* | head -n 1)"
 export ORT_DYLIB_PATH

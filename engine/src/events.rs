@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use crate::Digest;
+use crate::store::Tier;
 
 /// Version of the NDJSON event schema written by `--json`.
 pub const EVENT_SCHEMA_VERSION: u32 = 1;
@@ -13,7 +14,7 @@ pub const EVENT_SCHEMA_VERSION: u32 = 1;
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
     RunStarted { graph: String, nodes: usize },
-    NodeCached { node: String, kind: String, key: Digest },
+    NodeCached { node: String, kind: String, key: Digest, tier: Tier },
     NodeStarted { node: String, kind: String, key: Digest, reason: String },
     NodeProgress { node: String, done: u64, total: u64, message: String },
     NodeFinished { node: String, kind: String, duration_ms: u64, outputs: BTreeMap<String, Digest> },
@@ -31,6 +32,10 @@ pub struct Summary {
     /// Of `ran`: volatile nodes that re-read their data and produced the same output as before.
     pub ran_unchanged: usize,
     pub cached: usize,
+    /// Of `cached`: found in the shared backend rather than on this machine.
+    pub cached_remote: usize,
+    /// Nodes of other shards' foreach items (`--shard`); counted nowhere else.
+    pub left_out: usize,
     pub failed: usize,
     pub skipped: usize,
     pub cancelled: bool,

@@ -18,7 +18,8 @@ use crate::key::{self, Change, KeyComponents, describe_changes};
 use crate::kind::{Artifact, NodeContext, NodeError, ProgressSink};
 use crate::registry::Registry;
 use crate::schema::{Determinism, Resource};
-use crate::store::{ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, Store, StoreError};
+use crate::shard::ShardSelection;
+use crate::store::{ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, Store, StoreError, Tier};
 
 #[derive(Debug, Clone)]
 pub struct ExecOptions {
@@ -32,6 +33,8 @@ pub struct ExecOptions {
     pub keep_going: bool,
     /// Node indices to run even if cached.
     pub refresh: HashSet<usize>,
+    /// Run only this shard's nodes (`--shard I/N`).
+    pub shard: Option<ShardSelection>,
 }
 
 impl Default for ExecOptions {
@@ -42,6 +45,7 @@ impl Default for ExecOptions {
             network_slots: 4,
             keep_going: false,
             refresh: HashSet::new(),
+            shard: None,
         }
     }
 }
@@ -76,6 +80,8 @@ enum JobResult {
         duration_ms: u64,
         from_cache: bool,
         notes: Vec<String>,
+        /// Another worker's record was already standing (a recorded reply); its outputs won.
+        adopted: bool,
     },
     Failed {
         node: usize,
@@ -123,9 +129,23 @@ pub fn execute(
     let mut halted: HashMap<Option<String>, String> = HashMap::new();
     let mut failures = Vec::new();
     let mut notes: Vec<(String, String)> = Vec::new();
+    let mut cached_remote = 0;
     let mut ready: BTreeSet<(usize, usize)> = BTreeSet::new();
+    let mut left_out = 0;
+    if let Some(shard) = &opts.shard {
+        let gathered = format!("gathers every foreach item: runs when the graph runs without --shard (this is shard {}/{})", shard.index, shard.count);
+        for &i in &shard.gathered {
+            skip(&mut state, i, &gathered, events, &graph.nodes[i].id);
+        }
+        for i in 0..n {
+            if !shard.runs[i] && state[i] == State::Waiting {
+                state[i] = State::Skipped(format!("belongs to another shard than {}/{}", shard.index, shard.count));
+                left_out += 1;
+            }
+        }
+    }
     for i in 0..n {
-        if graph.nodes[i].inputs.values().all(Vec::is_empty) {
+        if state[i] == State::Waiting && graph.nodes[i].inputs.values().all(Vec::is_empty) {
             state[i] = State::Ready;
             ready.insert((position[i], i));
         }
@@ -207,7 +227,7 @@ pub fn execute(
                 let is_forced = forced.contains(&i);
                 if schema.determinism != Determinism::Volatile
                     && !is_forced
-                    && let Some(rec) = store.get_action(&key)?
+                    && let Some((rec, tier)) = store.lookup_action(&key)?
                 {
                     let complete = schema.outputs.iter().all(|o| rec.outputs.contains_key(&o.name));
                     let mut present = true;
@@ -215,12 +235,16 @@ pub fn execute(
                         present &= store.has_blob(&o.digest)?;
                     }
                     if complete && present {
-                        events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key });
+                        events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key, tier });
                         for n in &rec.notes {
                             events.event(&Event::NodeNote { node: node.id.clone(), message: n.clone() });
                             notes.push((node.id.clone(), n.clone()));
                         }
-                        reasons[i] = ("key unchanged".into(), Vec::new());
+                        if tier == Tier::Remote {
+                            cached_remote += 1;
+                        }
+                        let reason = if tier == Tier::Remote { "key unchanged; cached (remote)" } else { "key unchanged" };
+                        reasons[i] = (reason.into(), Vec::new());
                         keys[i] = Some((key, components));
                         state[i] = State::Done { outputs: rec.outputs, ran: false };
                         release(&mut state, &mut ready, &position, graph, &dependents[i]);
@@ -279,7 +303,12 @@ pub fn execute(
                 *running.entry(res).or_default() -= 1;
             }
             match result {
-                JobResult::Done { outputs, duration_ms, from_cache, notes: node_notes, .. } => {
+                JobResult::Done { outputs, duration_ms, from_cache, notes: node_notes, adopted, .. } => {
+                    if adopted {
+                        let n = "another n2p process recorded this node's result first; its result is kept, so every worker agrees".to_string();
+                        events.event(&Event::NodeNote { node: node.id.clone(), message: n.clone() });
+                        notes.push((node.id.clone(), n));
+                    }
                     for n in node_notes {
                         events.event(&Event::NodeNote { node: node.id.clone(), message: n.clone() });
                         notes.push((node.id.clone(), n));
@@ -287,7 +316,7 @@ pub fn execute(
                     let digests = outputs.iter().map(|(k, o)| (k.clone(), o.digest)).collect();
                     if from_cache {
                         let key = keys[i].as_ref().map(|k| k.0).unwrap_or(Digest([0; 32]));
-                        events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key });
+                        events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key, tier: Tier::Local });
                         reasons[i] = ("computed meanwhile by another n2p process sharing the cache".into(), Vec::new());
                     } else {
                         events.event(&Event::NodeFinished {
@@ -325,7 +354,11 @@ pub fn execute(
                     fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
                 }
                 JobResult::Store { error, .. } => {
-                    let error = NodeError::failed(format!("cache error: {error}"));
+                    let error = if error.retryable() {
+                        NodeError::retryable(format!("cache error: {error}"))
+                    } else {
+                        NodeError::failed(format!("cache error: {error}"))
+                    };
                     fail(i, error, graph, &mut state, &dependents, &mut halted, &mut failures, opts.keep_going, events);
                 }
             }
@@ -347,7 +380,7 @@ pub fn execute(
         }
     }
 
-    let mut summary = Summary { graph: graph.name.clone(), cancelled, failures, notes, ..Default::default() };
+    let mut summary = Summary { graph: graph.name.clone(), cancelled, failures, notes, cached_remote, left_out, ..Default::default() };
     let mut records = Vec::with_capacity(n);
     for i in 0..n {
         let node = &graph.nodes[i];
@@ -371,7 +404,10 @@ pub fn execute(
                 (NodeStatus::Failed, BTreeMap::new(), reasons[i].0.clone())
             }
             State::Skipped(why) => {
-                summary.skipped += 1;
+                let other_shard = opts.shard.as_ref().is_some_and(|s| !s.runs[i] && !s.gathered.contains(&i));
+                if !other_shard {
+                    summary.skipped += 1;
+                }
                 (NodeStatus::Skipped, BTreeMap::new(), why.clone())
             }
             State::Waiting | State::Ready | State::Running => (NodeStatus::Skipped, BTreeMap::new(), "not reached".into()),
@@ -527,7 +563,7 @@ fn run_job(
     if job.recheck {
         match store.get_action(&job.key) {
             Ok(Some(rec)) if rec.outputs.values().all(|o| store.has_blob(&o.digest).unwrap_or(false)) => {
-                return JobResult::Done { node: i, outputs: rec.outputs, duration_ms: 0, from_cache: true, notes: rec.notes };
+                return JobResult::Done { node: i, outputs: rec.outputs, duration_ms: 0, from_cache: true, notes: rec.notes, adopted: false };
             }
             Ok(_) => {}
             Err(error) => return JobResult::Store { node: i, error },
@@ -602,8 +638,12 @@ fn run_job(
         duration_ms,
         notes: notes.clone(),
     };
-    if let Err(error) = store.put_action(&record) {
-        return JobResult::Store { node: i, error };
+    // A forced run (--refresh, or a lost output) replaces a recorded reply; otherwise the first stands.
+    match store.put_action(&record, !job.recheck) {
+        Ok(standing) if standing.outputs != record.outputs => {
+            JobResult::Done { node: i, outputs: standing.outputs, duration_ms, from_cache: false, notes: standing.notes, adopted: true }
+        }
+        Ok(_) => JobResult::Done { node: i, outputs, duration_ms, from_cache: false, notes, adopted: false },
+        Err(error) => JobResult::Store { node: i, error },
     }
-    JobResult::Done { node: i, outputs, duration_ms, from_cache: false, notes }
 }

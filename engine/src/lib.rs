@@ -3,7 +3,7 @@
 //!
 //! Layers, each knowing nothing of those above it: [`diag`] and [`value`] → [`dsl`] (syntax) →
 //! [`schema`], [`kind`] and [`registry`] (what kinds declare and how they run) → [`graph`]
-//! (meaning) → [`key`] + [`store`] (caching) → [`plan`] (salsa) and [`exec`] (running).
+//! (meaning) → [`shard`] (splitting a batch) → [`key`] + [`store`] (caching) → [`plan`] (salsa) and [`exec`] (running).
 
 pub mod diag;
 mod digest;
@@ -16,6 +16,7 @@ pub mod kind;
 pub mod plan;
 pub mod registry;
 pub mod schema;
+pub mod shard;
 pub mod store;
 pub mod value;
 

@@ -18,7 +18,7 @@ use crate::graph::{ResolvedGraph, required_files, resolve};
 use crate::key::{self, KeyComponents, describe_changes};
 use crate::registry::Registry;
 use crate::schema::Determinism;
-use crate::store::{NodeStatus, RunRecord, Store, StoreError};
+use crate::store::{NodeStatus, RunRecord, Store, StoreError, Tier};
 
 #[salsa::db]
 pub trait Db: salsa::Database {
@@ -42,8 +42,8 @@ impl Db for PlanDb {
     }
 }
 
-/// Output digests of a cached action, as the planner needs them.
-pub type KnownOutputs = Option<BTreeMap<String, Digest>>;
+/// Output digests of a cached action and the tier it was found in, as the planner needs them.
+pub type KnownOutputs = Option<(BTreeMap<String, Digest>, Tier)>;
 
 #[salsa::input]
 pub struct Session {
@@ -86,7 +86,7 @@ pub fn resolved(db: &dyn Db, s: Session) -> Result<ResolvedGraph, Vec<Diagnostic
 #[derive(Debug, Clone, PartialEq)]
 pub enum PlanState {
     /// Its key is known and the action cache has it.
-    Cached { key: Digest, outputs: BTreeMap<String, Digest> },
+    Cached { key: Digest, outputs: BTreeMap<String, Digest>, tier: Tier },
     /// It will run. `key` is known when every input is cached.
     Run { key: Option<(Digest, KeyComponents)>, reason: PlanReason },
 }
@@ -155,7 +155,7 @@ pub fn plan(db: &dyn Db, s: Session) -> Result<Plan, Vec<Diagnostic>> {
                 PlanState::Run { key: Some((key, comps)), reason: PlanReason::Volatile }
             } else {
                 match known.get(&key) {
-                    Some(Some(outputs)) => PlanState::Cached { key, outputs: outputs.clone() },
+                    Some(Some((outputs, tier))) => PlanState::Cached { key, outputs: outputs.clone(), tier: *tier },
                     Some(None) => PlanState::Run { key: Some((key, comps)), reason: PlanReason::NotCached },
                     None => {
                         unknown.push(key);
@@ -240,13 +240,13 @@ impl Planner {
             };
             let mut known = self.session.known(&self.db).clone();
             for key in unknown {
-                let outputs = match store.get_action(&key)? {
-                    Some(rec) => {
+                let outputs = match store.lookup_action(&key)? {
+                    Some((rec, tier)) => {
                         let mut present = true;
                         for o in rec.outputs.values() {
                             present &= store.has_blob(&o.digest)?;
                         }
-                        present.then(|| rec.outputs.into_iter().map(|(k, o)| (k, o.digest)).collect())
+                        present.then(|| (rec.outputs.into_iter().map(|(k, o)| (k, o.digest)).collect(), tier))
                     }
                     None => None,
                 };
@@ -262,7 +262,8 @@ pub fn explain(graph: &ResolvedGraph, plan: &Plan, i: usize, previous: Option<&R
     let node = &graph.nodes[i];
     let prev = previous.and_then(|p| p.node(&node.id));
     match &plan.states[i] {
-        PlanState::Cached { key, .. } => format!("cached (key {})", key.short()),
+        PlanState::Cached { key, tier: Tier::Local, .. } => format!("cached (key {})", key.short()),
+        PlanState::Cached { key, tier: Tier::Remote, .. } => format!("cached (remote) (key {})", key.short()),
         PlanState::Run { reason: PlanReason::Refresh, .. } => "will run: forced by --refresh".into(),
         PlanState::Run { reason: PlanReason::Volatile, .. } => {
             "will run: volatile, runs every time (its dependents stay cached if its output is unchanged)".into()

@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use n2p_engine::store::{LockMode, Store};
+use n2p_engine::store::LockMode;
 
-use super::{exit, human_bytes, load_blob, open_store, parse_size};
+use super::{CacheSpec, exit, human_bytes, load_blob, open_store, parse_size};
 use crate::output;
 use n2p_kinds::ply_export::{PlyColourError, coloured_ply};
 
@@ -36,7 +36,7 @@ pub(crate) enum CacheCommand {
     },
 }
 
-pub(crate) fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result<u8> {
+pub(crate) fn cache_command(cmd: CacheCommand, cache: CacheSpec) -> Result<u8> {
     match cmd {
         CacheCommand::Stats { json } => {
             let store = open_store(cache, LockMode::Shared)?;
@@ -45,6 +45,9 @@ pub(crate) fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result
                 println!("{}", serde_json::to_string_pretty(&s)?);
             } else {
                 println!("cache:    {}", s.location);
+                if let Some(remote) = &s.remote {
+                    println!("shared:   {remote} (the counts below are of the local copy)");
+                }
                 println!("blobs:    {} ({})", s.blobs, human_bytes(s.blob_bytes));
                 println!("actions:  {} ({} recorded)", s.actions, s.recorded_actions);
                 println!("runs:     {}", s.runs);
@@ -71,6 +74,9 @@ pub(crate) fn cache_command(cmd: CacheCommand, cache: Option<PathBuf>) -> Result
                 human_bytes(r.bytes_after),
                 human_bytes(r.protected_bytes)
             );
+            if let Some(remote) = store.stats()?.remote {
+                println!("note: only the local copy was trimmed; {remote} is shared, so expire it with the bucket's own rules");
+            }
             if r.bytes_after > max {
                 println!("note: the latest runs need more than {}; nothing they need was removed", human_bytes(max));
             }

@@ -4,10 +4,10 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use super::{exit, load_blob};
+use super::{CacheSpec, exit, load_blob};
 use crate::output;
 
-pub(crate) fn eval_command(cache: Option<PathBuf>, digest: &str, csv: Option<PathBuf>, json: Option<PathBuf>) -> Result<u8> {
+pub(crate) fn eval_command(cache: CacheSpec, digest: &str, csv: Option<PathBuf>, json: Option<PathBuf>) -> Result<u8> {
     let (d, bytes) = match load_blob(cache, digest)? {
         Ok(b) => b,
         Err(code) => return Ok(code),

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use super::{exit, load_blob};
+use super::{CacheSpec, exit, load_blob};
 use crate::output;
 
 #[derive(clap::Subcommand)]
@@ -28,7 +28,7 @@ pub(crate) enum FieldCommand {
     },
 }
 
-pub(crate) fn field_command(cmd: FieldCommand, cache: Option<PathBuf>) -> Result<u8> {
+pub(crate) fn field_command(cmd: FieldCommand, cache: CacheSpec) -> Result<u8> {
     let FieldCommand::Render { digest, view, orbit, size, out } = cmd;
     let (d, bytes) = match load_blob(cache, &digest)? {
         Ok(b) => b,

@@ -13,11 +13,11 @@ use n2p_engine::events::EventSink;
 use n2p_engine::exec::{ExecOptions, execute};
 use n2p_engine::graph::ResolvedGraph;
 use n2p_engine::plan::{PlanState, Planner, explain};
-use n2p_engine::store::{LocalStore, LockMode, RunRecord, Store};
+use n2p_engine::store::{LockMode, RunRecord, Store};
 use n2p_engine::{Digest, Registry};
 
 use super::results::print_summary;
-use super::{CANCEL, exit, install_ctrlc, open_store};
+use super::{CacheSpec, CANCEL, exit, install_ctrlc, open_store};
 use crate::{output, render};
 
 #[derive(clap::Args, Clone)]
@@ -54,6 +54,11 @@ pub(crate) struct RunArgs {
     /// Also list cached nodes.
     #[arg(long, short = 'v')]
     verbose: bool,
+    /// Run one shard of the foreach items, for a batch split over machines sharing a bucket
+    /// cache: I/N (0 <= I < N), or `auto` (Slurm array or Kubernetes Indexed Job variables).
+    /// Nodes that gather every item run later, without --shard.
+    #[arg(long, value_name = "I/N|auto")]
+    shard: Option<String>,
 }
 
 #[derive(clap::Subcommand)]
@@ -131,7 +136,7 @@ fn refresh_indices(graph: &ResolvedGraph, patterns: &[String]) -> Result<HashSet
     Ok(out)
 }
 
-pub(crate) fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry: Arc<Registry>) -> Result<u8> {
+pub(crate) fn graph_command(cmd: GraphCommand, cache: CacheSpec, registry: Arc<Registry>) -> Result<u8> {
     match cmd {
         GraphCommand::Check(args) => {
             let mut l = match load(&args, registry, Vec::new())? {
@@ -162,7 +167,7 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry:
             }
             let store = open_store(cache, LockMode::Shared)?;
             let previous = store.get_run(&g.name)?;
-            let plan = match l.planner.plan(&store)? {
+            let plan = match l.planner.plan(&*store)? {
                 Ok(p) => p,
                 Err(diags) => return Ok(report_diags(&l, &diags)),
             };
@@ -189,7 +194,7 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry:
                 Err(code) => return Ok(code),
             };
             let store = open_store(cache, LockMode::Shared)?;
-            run_once(&mut l, &args, &registry, &store)
+            run_once(&mut l, &args, &registry, &*store)
         }
         GraphCommand::Explain { graph, node } => {
             let mut l = match load(&graph, registry, Vec::new())? {
@@ -202,7 +207,7 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry:
             };
             let store = open_store(cache, LockMode::Shared)?;
             let previous = store.get_run(&g.name)?;
-            let plan = match l.planner.plan(&store)? {
+            let plan = match l.planner.plan(&*store)? {
                 Ok(p) => p,
                 Err(diags) => return Ok(report_diags(&l, &diags)),
             };
@@ -240,7 +245,7 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: Option<PathBuf>, registry:
             let store = open_store(cache, LockMode::Shared)?;
             let mut last_seen = file_stamp(&args.graph.file);
             loop {
-                let _ = run_once(&mut l, &args, &registry, &store)?;
+                let _ = run_once(&mut l, &args, &registry, &*store)?;
                 // --refresh applies to the first run only.
                 l.planner.set_refresh(Vec::new());
                 output::eprint_line(&format!("watching {} for changes (Ctrl-C to stop)", args.graph.file.display()));
@@ -273,7 +278,7 @@ fn file_stamp(path: &Path) -> Option<(SystemTime, u64, Digest)> {
     Some((meta.modified().ok()?, meta.len(), Digest::of(&bytes)))
 }
 
-fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &LocalStore) -> Result<u8> {
+fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &dyn Store) -> Result<u8> {
     let g = match l.planner.resolved() {
         Ok(g) => g,
         Err(diags) => return Ok(report_diags(l, &diags)),
@@ -285,8 +290,32 @@ fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &LocalSt
             return Ok(exit::GRAPH_ERROR);
         }
     };
+    let shard = match &args.shard {
+        None => None,
+        Some(value) => {
+            let selection = super::shard::parse_shard(value, &|k| std::env::var(k).ok().filter(|v| !v.is_empty()))
+                .and_then(|(i, n)| g.shard(i, n).ok_or_else(|| format!("--shard: graph `{}` has no foreach items to split", g.name)));
+            match selection {
+                Ok(s) => {
+                    output::eprint_line(&format!(
+                        "shard {}/{}: {} foreach item{} of this graph",
+                        s.index,
+                        s.count,
+                        s.items.len(),
+                        if s.items.len() == 1 { "" } else { "s" }
+                    ));
+                    Some(s)
+                }
+                Err(msg) => {
+                    output::eprint_line(&format!("error: {msg}"));
+                    return Ok(exit::GRAPH_ERROR);
+                }
+            }
+        }
+    };
     let previous: Option<RunRecord> = store.get_run(&g.name)?;
     let opts = ExecOptions {
+        shard,
         jobs: args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())),
         gpu_slots: args.gpu_slots,
         network_slots: args.network_slots,

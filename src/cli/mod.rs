@@ -11,6 +11,7 @@ mod plugin;
 mod report;
 mod results;
 mod scene;
+mod shard;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -19,7 +20,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use n2p_engine::store::{LocalStore, LockMode, Store};
+use n2p_engine::store::{LockMode, Store, StoreError};
+use n2p_object_store::CacheLocation;
 use n2p_engine::{Digest, Registry};
 
 use crate::output;
@@ -37,9 +39,15 @@ pub mod exit {
 #[derive(Parser)]
 #[command(name = "n2p", version, about = "Physical properties of real objects from posed photos, as an incremental dataflow graph")]
 struct Cli {
-    /// Cache directory (default: $N2P_CACHE, else the XDG cache directory).
+    /// The cache: a directory, or a bucket shared by several machines (s3://BUCKET/PREFIX,
+    /// gs://..., az://...; credentials from the environment). Default: $N2P_CACHE, else the XDG
+    /// cache directory.
+    #[arg(long, global = true, value_name = "DIR|URL")]
+    cache: Option<String>,
+    /// The local directory in front of a bucket cache (default: $N2P_LOCAL_CACHE, else a folder
+    /// per bucket URL under the XDG cache directory).
     #[arg(long, global = true, value_name = "DIR")]
-    cache: Option<PathBuf>,
+    local_cache: Option<PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -106,7 +114,10 @@ pub fn main_with(registry: Registry) -> ExitCode {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
             output::eprint_line(&format!("error: {e:#}"));
-            ExitCode::from(exit::ERROR)
+            // An unreachable or slow cache endpoint may work on the next try; a batch system
+            // retries exactly this code.
+            let retryable = e.chain().any(|c| c.downcast_ref::<StoreError>().is_some_and(StoreError::retryable));
+            ExitCode::from(if retryable { exit::RETRYABLE } else { exit::ERROR })
         }
     }
 }
@@ -134,41 +145,60 @@ pub(crate) fn install_ctrlc() {
     });
 }
 
-fn cache_dir(flag: Option<PathBuf>) -> Result<PathBuf> {
-    if let Some(d) = flag {
-        return Ok(d);
-    }
-    if let Some(d) = std::env::var_os("N2P_CACHE").filter(|d| !d.is_empty()) {
-        return Ok(PathBuf::from(d));
-    }
+/// Where the cache is: the global `--cache` and `--local-cache` flags.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct CacheSpec {
+    cache: Option<String>,
+    local: Option<PathBuf>,
+}
+
+fn xdg_cache() -> Result<PathBuf> {
     match dirs::cache_dir() {
         Some(d) => Ok(d.join("n2p")),
         None => bail!("no cache directory: pass --cache DIR or set N2P_CACHE"),
     }
 }
 
-/// The cache named by `--cache`, `$N2P_CACHE` or the XDG cache directory.
-pub(crate) fn open_store(dir: Option<PathBuf>, mode: LockMode) -> Result<LocalStore> {
-    let dir = cache_dir(dir)?;
-    LocalStore::open(&dir, mode).with_context(|| format!("opening the cache at {}", dir.display()))
+fn env_value(name: &str) -> Option<String> {
+    std::env::var(name).ok().filter(|v| !v.is_empty())
+}
+
+/// The cache named by `--cache`, `$N2P_CACHE` or the XDG cache directory; a bucket gets a local
+/// directory in front of it.
+pub(crate) fn open_store(spec: CacheSpec, mode: LockMode) -> Result<Box<dyn Store>> {
+    let location = match spec.cache.or_else(|| env_value("N2P_CACHE")) {
+        Some(value) => CacheLocation::parse(&value)?,
+        None => CacheLocation::Local(xdg_cache()?),
+    };
+    let front = match (&location, spec.local.or_else(|| env_value("N2P_LOCAL_CACHE").map(PathBuf::from))) {
+        (_, Some(dir)) => dir,
+        (CacheLocation::Remote(url), None) => xdg_cache()?.join("remote").join(&Digest::of(url.as_bytes()).hex()[..16]),
+        (CacheLocation::Local(dir), None) => dir.clone(),
+    };
+    let shown = match &location {
+        CacheLocation::Local(dir) => dir.display().to_string(),
+        CacheLocation::Remote(url) => url.clone(),
+    };
+    n2p_object_store::open(&location, &front, mode).with_context(|| format!("opening the cache at {shown}"))
 }
 
 fn dispatch(cli: Cli, registry: Arc<Registry>) -> Result<u8> {
+    let cache = CacheSpec { cache: cli.cache, local: cli.local_cache };
     match cli.command {
-        Command::Graph(cmd) => graph::graph_command(cmd, cli.cache, registry),
+        Command::Graph(cmd) => graph::graph_command(cmd, cache, registry),
         Command::Nodes(cmd) => nodes::nodes_command(cmd, &registry),
-        Command::Cache(cmd) => cache::cache_command(cmd, cli.cache),
+        Command::Cache(cmd) => cache::cache_command(cmd, cache),
         Command::Scene(cmd) => scene::scene_command(cmd),
-        Command::Field(cmd) => field::field_command(cmd, cli.cache),
+        Command::Field(cmd) => field::field_command(cmd, cache),
         Command::Models(cmd) => models::models_command(cmd),
         Command::Plugin(cmd) => plugin::plugin_command(cmd),
-        Command::Eval { digest, csv, json } => eval::eval_command(cli.cache, &digest, csv, json),
-        Command::Report { graph, out } => report::report_command(cli.cache, &graph, out, &registry),
+        Command::Eval { digest, csv, json } => eval::eval_command(cache, &digest, csv, json),
+        Command::Report { graph, out } => report::report_command(cache, &graph, out, &registry),
     }
 }
 
 /// An artifact's bytes by digest, or the exit code after saying why there are none.
-pub(crate) fn load_blob(cache: Option<PathBuf>, digest: &str) -> Result<Result<(Digest, Vec<u8>), u8>> {
+pub(crate) fn load_blob(cache: CacheSpec, digest: &str) -> Result<Result<(Digest, Vec<u8>), u8>> {
     let d: Digest = match digest.parse() {
         Ok(d) => d,
         Err(e) => {

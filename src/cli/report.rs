@@ -5,10 +5,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use n2p_engine::diag::SourceFile;
-use n2p_engine::store::{LockMode, NodeRunRecord, Store};
+use n2p_engine::store::{LockMode, NodeRunRecord};
 use n2p_engine::{Digest, Registry};
 
-use super::{exit, open_store};
+use super::{CacheSpec, exit, open_store};
 use crate::{output, render};
 use n2p_kinds::provenance;
 
@@ -16,7 +16,7 @@ use n2p_kinds::provenance;
 /// report node, whatever its kind is called.
 const REPORT_TYPE: n2p_engine::ArtifactType = n2p_kinds::artifacts::types::REPORT;
 
-pub(crate) fn report_command(cache: Option<PathBuf>, graph: &str, out: Option<PathBuf>, registry: &Registry) -> Result<u8> {
+pub(crate) fn report_command(cache: CacheSpec, graph: &str, out: Option<PathBuf>, registry: &Registry) -> Result<u8> {
     let name = if graph.ends_with(".ron") && Path::new(graph).is_file() {
         match graph_name(graph)? {
             Ok(n) => n,

@@ -5,9 +5,9 @@ use n2p_engine::Digest;
 use n2p_engine::events::Summary;
 
 use crate::output;
-use n2p_engine::store::{LocalStore, Store};
+use n2p_engine::store::Store;
 
-pub(crate) fn print_summary(s: &Summary, total: usize, store: &LocalStore) {
+pub(crate) fn print_summary(s: &Summary, total: usize, store: &dyn Store) {
     let secs = output::human_ms(s.duration_ms);
     if s.ran == 0 && s.failed == 0 && s.skipped == 0 {
         eprintln!("nothing to do: all {total} nodes cached ({secs})");
@@ -18,7 +18,24 @@ pub(crate) fn print_summary(s: &Summary, total: usize, store: &LocalStore) {
             if n == 1 { "" } else { "s" }
         );
     } else {
-        eprintln!("ran {}, cached {}, failed {}, skipped {} of {total} nodes in {secs}", s.ran, s.cached, s.failed, s.skipped);
+        let remote = if s.cached_remote > 0 { format!(" ({} remote)", s.cached_remote) } else { String::new() };
+        eprintln!("ran {}, cached {}{remote}, failed {}, skipped {} of {total} nodes in {secs}", s.ran, s.cached, s.failed, s.skipped);
+    }
+    if s.left_out > 0 {
+        eprintln!("left out {} nodes of other shards' foreach items", s.left_out);
+    }
+    if let Some(t) = store.transfer() {
+        let mean = if t.requests > 0 { t.request_micros as f64 / t.requests as f64 / 1000.0 } else { 0.0 };
+        eprintln!(
+            "remote cache {}: downloaded {} objects ({}), uploaded {} objects ({}), {} lookups, {} requests, mean {mean:.1} ms",
+            t.location,
+            t.downloaded_objects,
+            super::human_bytes(t.downloaded_bytes),
+            t.uploaded_objects,
+            super::human_bytes(t.uploaded_bytes),
+            t.lookups,
+            t.requests
+        );
     }
     if s.cancelled {
         eprintln!("interrupted: finished nodes are cached; run again to continue");
@@ -44,7 +61,7 @@ pub(crate) fn print_summary(s: &Summary, total: usize, store: &LocalStore) {
 
 /// The values a user ran the graph for: scalar ranges (a mass with its range, a ground truth) and
 /// metrics, read back from the graph's outputs.
-fn print_results(s: &Summary, store: &LocalStore) {
+fn print_results(s: &Summary, store: &dyn Store) {
     let mut lines = Vec::new();
     for (name, digests) in &s.outputs {
         for d in digests {

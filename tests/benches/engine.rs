@@ -141,7 +141,7 @@ fn bench_cache_hits(dir: &Path) {
         duration_ms: 0,
         notes: Vec::new(),
     };
-    store.put_action(&rec).expect("put action");
+    store.put_action(&rec, false).expect("put action");
     let n = 2000;
     let t = Instant::now();
     for _ in 0..n {

@@ -158,10 +158,14 @@ pub fn registry() -> Result<Registry, RegistryError> {
     r.register(kind(
         NodeSchema::new("oracle", 1, "Answers with a fresh nonce each time it runs, like an LLM: recorded.")
             .param("prompt", ParamType::Str, None, "the question")
+            .param("millis", ParamType::int_at_least(0), Some(Value::Int(0)), "how long it thinks")
             .output("text", text.clone(), "prompt and nonce")
             .determinism(Determinism::Recorded)
             .resource(Resource::Network),
-        |ctx| Ok(text_out(format!("{} #{}", ctx.str_param("prompt")?, now_ns()))),
+        |ctx| {
+            sleep_steps(ctx, ctx.i64_param("millis")?)?;
+            Ok(text_out(format!("{} #{}", ctx.str_param("prompt")?, now_ns())))
+        },
     ))?;
     // Like `nerf_train`: the resource class follows the `device` parameter.
     r.register(Arc::new(Kind {

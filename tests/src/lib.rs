@@ -3,3 +3,4 @@
 pub mod fake_llm;
 pub mod harness;
 pub mod kinds;
+pub mod s3;

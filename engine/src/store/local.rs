@@ -22,7 +22,7 @@ use std::time::{Duration, SystemTime};
 
 use tracing::warn;
 
-use super::{ActionRecord, GcReport, KeyLock, RunRecord, Store, StoreError, StoreStats};
+use super::{ActionRecord, GcReport, KeyLock, RunRecord, SharedStore, Store, StoreError, StoreStats};
 use crate::Digest;
 use crate::schema::Determinism;
 
@@ -163,7 +163,7 @@ fn digest_of_name(path: &Path) -> Option<Digest> {
     path.file_name()?.to_str()?.trim_end_matches(".json").parse().ok()
 }
 
-impl Store for LocalStore {
+impl SharedStore for LocalStore {
     fn location(&self) -> String {
         self.root.display().to_string()
     }
@@ -227,11 +227,16 @@ impl Store for LocalStore {
         }
     }
 
-    fn put_action(&self, record: &ActionRecord) -> Result<(), StoreError> {
+    fn put_action(&self, record: &ActionRecord, _replace: bool) -> Result<ActionRecord, StoreError> {
+        // The scheduler holds the key's lock (`lock_key`) while it computes and writes, so two
+        // processes on this machine never race here.
         let bytes = serde_json::to_vec_pretty(record).map_err(|e| io_err(&self.root)(e.into()))?;
-        self.write(&self.action_path(&record.key), &bytes)
+        self.write(&self.action_path(&record.key), &bytes)?;
+        Ok(record.clone())
     }
+}
 
+impl Store for LocalStore {
     fn get_run(&self, graph: &str) -> Result<Option<RunRecord>, StoreError> {
         let path = self.run_path(graph);
         let Some(bytes) = read_if_exists(&path)? else {
@@ -418,7 +423,7 @@ mod tests {
             duration_ms: 0,
             notes: Vec::new(),
         };
-        store.put_action(&rec).expect("put action");
+        store.put_action(&rec, false).expect("put action");
         rec
     }
 

@@ -1,15 +1,22 @@
 //! The artifact cache: content-addressed blobs, an action cache from node keys to output
-//! digests, and the latest run record of each graph. [`Store`] knows nothing of nodes or graphs
-//! beyond these records; the local directory backend keeps every file-system assumption
-//! (renames, locks, mtimes) to itself.
+//! digests, and the latest run record of each graph. It knows nothing of nodes or graphs beyond
+//! these records.
+//!
+//! Two interfaces: [`SharedStore`] is what machines can share (blobs and action records, both
+//! named by digests, so a remote backend needs no locks and no listing); [`Store`] adds what
+//! stays on one machine (per-key locks, run records, stats, GC). The local directory backend
+//! implements both and keeps every file-system assumption (renames, locks, mtimes) to itself;
+//! [`TieredStore`] puts a local directory in front of any shared backend.
 
 mod local;
+mod tiered;
 
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
 pub use local::{LocalStore, LockMode};
+pub use tiered::TieredStore;
 
 use crate::Digest;
 use crate::key::{Change, KeyComponents};
@@ -78,6 +85,8 @@ impl RunRecord {
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct StoreStats {
     pub location: String,
+    /// The shared backend behind this local cache, if any (its contents are not counted).
+    pub remote: Option<String>,
     pub blobs: u64,
     pub blob_bytes: u64,
     pub actions: u64,
@@ -110,21 +119,81 @@ pub enum StoreError {
     NotExclusive { path: String },
     #[error("cache at {path} was written by an incompatible n2p ({found}); use another --cache directory or remove it")]
     Incompatible { path: String, found: String },
+    #[error("cache at {location}: cannot reach the storage endpoint ({detail}); check the endpoint (AWS_ENDPOINT) and the network, then run again")]
+    Unreachable { location: String, detail: String },
+    #[error("cache at {location}: the storage service did not answer within {seconds} s ({detail}); run again when it is reachable (N2P_CACHE_TIMEOUT sets the limit)")]
+    Timeout { location: String, seconds: u64, detail: String },
+    #[error("cache at {location}: the bucket `{bucket}` does not exist; create it (n2p does not create buckets) or fix the URL")]
+    MissingBucket { location: String, bucket: String },
+    #[error("cache at {location}: access denied ({detail}); check the credentials in the environment (AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, AWS_SESSION_TOKEN, or the web-identity, container or instance role)")]
+    Denied { location: String, detail: String },
+    #[error("cache at {location}: {detail}")]
+    Remote { location: String, detail: String },
+    #[error("cache URL `{url}`: {why}")]
+    BadUrl { url: String, why: String },
+}
+
+impl StoreError {
+    /// Whether running again later may succeed without changing anything (the endpoint was
+    /// unreachable or slow); the CLI exits with its retryable code for these.
+    pub fn retryable(&self) -> bool {
+        matches!(self, Self::Unreachable { .. } | Self::Timeout { .. })
+    }
+}
+
+/// Which tier a cache hit came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Tier {
+    Local,
+    Remote,
+}
+
+/// Bytes and objects moved to and from a remote backend, and how long its reads took.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct TransferStats {
+    pub location: String,
+    pub uploaded_bytes: u64,
+    pub uploaded_objects: u64,
+    pub downloaded_bytes: u64,
+    pub downloaded_objects: u64,
+    /// Existence checks and reads that found nothing.
+    pub lookups: u64,
+    /// Total time spent in requests, in microseconds (for the mean latency).
+    pub request_micros: u64,
+    pub requests: u64,
 }
 
 /// A held per-key execution lock; dropping it releases the lock.
 pub type KeyLock = Box<dyn std::any::Any + Send>;
 
-/// The cache interface. Reads verify content and treat any mismatch as a miss.
-pub trait Store: Send + Sync {
+/// What several machines can share: blobs and action records, both named by digests. Reads
+/// verify content and treat any mismatch as a miss. A location never contains credentials.
+pub trait SharedStore: Send + Sync {
     /// A human-readable location, for messages.
     fn location(&self) -> String;
     /// The blob's bytes if present and intact. A corrupt blob is reported, removed, and a miss.
     fn get_blob(&self, digest: &Digest) -> Result<Option<Vec<u8>>, StoreError>;
     fn has_blob(&self, digest: &Digest) -> Result<bool, StoreError>;
+    /// Idempotent: the same bytes always go to the same name.
     fn put_blob(&self, bytes: &[u8]) -> Result<Digest, StoreError>;
     fn get_action(&self, key: &Digest) -> Result<Option<ActionRecord>, StoreError>;
-    fn put_action(&self, record: &ActionRecord) -> Result<(), StoreError>;
+    /// Stores the record and returns the one that stands. For a `recorded` kind the first writer
+    /// wins (where the backend can tell), so every reader sees one reply, unless `replace` (a
+    /// `--refresh` asked for a new one); a pure kind's record is the same whoever writes it.
+    fn put_action(&self, record: &ActionRecord, replace: bool) -> Result<ActionRecord, StoreError>;
+    /// What this backend moved over the network, if it is remote.
+    fn transfer(&self) -> Option<TransferStats> {
+        None
+    }
+}
+
+/// The cache a run uses: the shared part plus what stays on one machine.
+pub trait Store: SharedStore {
+    /// The action record and the tier it came from.
+    fn lookup_action(&self, key: &Digest) -> Result<Option<(ActionRecord, Tier)>, StoreError> {
+        Ok(self.get_action(key)?.map(|r| (r, Tier::Local)))
+    }
     fn get_run(&self, graph: &str) -> Result<Option<RunRecord>, StoreError>;
     fn put_run(&self, record: &RunRecord) -> Result<(), StoreError>;
     /// Serialises execution of one key across processes, so two runs do not compute it twice.

@@ -5,6 +5,7 @@ mod diagnostics;
 mod llm;
 mod pipelines;
 mod plugins;
+mod remote;
 mod robustness;
 mod runs;
 mod shipped;

@@ -1,0 +1,223 @@
+//! A cache shared through a real S3 wire-protocol server (moto on 127.0.0.1), and batches split
+//! with `--shard`: round trips, a second machine, shards then a gather, an outage, corruption,
+//! first-writer-wins replies and a planted secret.
+
+use std::path::Path;
+use std::time::Duration;
+
+use n2p_tests::harness::{Dir, Ran, TestCommand, finish};
+use n2p_tests::s3::{S3Server, SECRET_KEY};
+
+use crate::{dir, output_digest};
+
+const SCENES: &str = r#"Graph(
+    name: "scenes",
+    params: { "dataset": Path(default: "data") },
+    foreach: [
+        ForEach(
+            id: "each",
+            over: Split(dataset: Param("dataset"), split: "test"),
+            var: "scene",
+            nodes: [
+                Node(id: "load", kind: "read_file", params: { "path": Fmt("{dataset}/scenes/{scene}.txt") }),
+                Node(id: "shout", kind: "upper", inputs: { "text": "load.text" }),
+            ],
+        ),
+    ],
+    nodes: [ Node(id: "all", kind: "concat", params: { "sep": "|" }, inputs: { "parts": "each.shout.text" }) ],
+    outputs: { "all": "all.text" },
+)"#;
+
+const SCENE_NAMES: [&str; 6] = ["a", "b", "c", "d", "e", "f"];
+
+fn scenes(name: &str) -> Dir {
+    let d = dir(name);
+    d.create("g.ron", SCENES);
+    let list: Vec<String> = SCENE_NAMES.iter().map(|s| format!("\"{s}\"")).collect();
+    d.create("data/splits.json", &format!(r#"{{"test": [{}]}}"#, list.join(", ")));
+    for s in SCENE_NAMES {
+        d.create(&format!("data/scenes/{s}.txt"), &format!("scene {s}"));
+    }
+    d
+}
+
+/// A command against the bucket with its own local directory (one per simulated machine).
+fn on(s3: &S3Server, d: &Dir, machine: &str, args: &[&str]) -> TestCommand {
+    let url = s3.url("cache");
+    let local = d.root.join("machines").join(machine).display().to_string();
+    let mut full = vec!["--cache", &url, "--local-cache", &local];
+    full.extend(args);
+    s3.apply(d.cmd(&full))
+}
+
+fn started_except_loaders(r: &Ran) -> Vec<String> {
+    r.nodes_with("node_started").into_iter().filter(|n| !n.ends_with("/load")).collect()
+}
+
+fn contains_bytes(path: &Path, needle: &[u8]) -> bool {
+    let mut found = false;
+    for e in std::fs::read_dir(path).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            found |= contains_bytes(&p, needle);
+        } else if let Ok(bytes) = std::fs::read(&p) {
+            found |= bytes.windows(needle.len()).any(|w| w == needle);
+        }
+    }
+    found
+}
+
+#[test]
+fn a_bucket_cache_round_trips_and_a_second_machine_gets_every_hit_without_the_secret_anywhere() {
+    let s3 = S3Server::start("n2p-roundtrip");
+    let d = scenes("s3-roundtrip");
+    let first = on(&s3, &d, "one", &["graph", "run", "g.ron", "--json"]).ok();
+    assert_eq!(first.nodes_with("node_finished").len(), 13, "{}", first.dump());
+    let keys = s3.keys();
+    assert!(keys.iter().any(|k| k == "cache/VERSION"), "{keys:?}");
+    assert!(keys.iter().filter(|k| k.starts_with("cache/actions/")).count() >= 7, "pure nodes' records are shared: {keys:?}");
+    let all = output_digest(&first, "all");
+    assert!(keys.contains(&format!("cache/blobs/{}/{all}", &all[..2])), "{keys:?}");
+
+    // The same machine again: everything local.
+    let again = on(&s3, &d, "one", &["graph", "run", "g.ron", "--json"]).ok();
+    assert_eq!(started_except_loaders(&again), Vec::<String>::new());
+    assert_eq!(again.summary()["cached_remote"], 0, "{}", again.dump());
+
+    // A second machine, an empty local directory: every pure node is a remote hit.
+    let second = on(&s3, &d, "two", &["graph", "run", "g.ron", "--json"]).ok();
+    assert_eq!(started_except_loaders(&second), Vec::<String>::new(), "{}", second.dump());
+    assert_eq!(second.summary()["cached_remote"], 7, "{}", second.dump());
+    assert_eq!(output_digest(&second, "all"), all);
+    let cat = on(&s3, &d, "three", &["cache", "cat", &all]).ok();
+    assert_eq!(cat.stdout, "SCENE A|SCENE B|SCENE C|SCENE D|SCENE E|SCENE F");
+    let human = on(&s3, &d, "four", &["graph", "run", "g.ron"]).ok();
+    human.assert_stderr_has("(7 remote)").assert_stderr_has("remote cache s3://n2p-roundtrip/cache: downloaded");
+
+    // The planted secret is nowhere: not in any output, local file, or object in the bucket.
+    for r in [&first, &again, &second, &cat, &human] {
+        assert!(!r.stdout.contains(SECRET_KEY) && !r.stderr.contains(SECRET_KEY), "the secret leaked{}", r.dump());
+    }
+    assert!(!contains_bytes(&d.root.join("machines"), SECRET_KEY.as_bytes()), "the secret is in a local cache file");
+    for k in s3.keys() {
+        let bytes = s3.get(&k);
+        assert!(!bytes.windows(SECRET_KEY.len()).any(|w| w == SECRET_KEY.as_bytes()), "the secret is in {k}");
+    }
+}
+
+#[test]
+fn three_shards_then_a_gather_compute_every_item_once() {
+    let s3 = S3Server::start("n2p-shards");
+    let d = scenes("s3-shards");
+    let mut shouts = Vec::new();
+    let children: Vec<_> = (0..3).map(|i| on(&s3, &d, &format!("shard{i}"), &["graph", "run", "g.ron", "--json", "--shard", &format!("{i}/3")]).spawn()).collect();
+    for (child, description) in children {
+        let r = finish(child, description);
+        assert_eq!(r.code, Some(0), "{}", r.dump());
+        assert_eq!(r.nodes_with("node_skipped"), ["all"], "the gathered node is listed as skipped{}", r.dump());
+        let mine = started_except_loaders(&r).len() as u64;
+        assert_eq!(r.summary()["left_out"], 2 * (6 - mine), "other shards' loaders and shouts are left out{}", r.dump());
+        shouts.extend(started_except_loaders(&r));
+    }
+    shouts.sort();
+    let expected: Vec<String> = SCENE_NAMES.iter().map(|s| format!("each/{s}/shout")).collect();
+    assert_eq!(shouts, expected, "every item ran in exactly one shard");
+    // The gather, on yet another machine: only the gathered node computes.
+    let gather = on(&s3, &d, "gather", &["graph", "run", "g.ron", "--json"]).ok();
+    assert_eq!(started_except_loaders(&gather), ["all"], "{}", gather.dump());
+    assert_eq!(gather.summary()["cached_remote"], 6);
+    // A graph without foreach items cannot be split.
+    d.create("flat.ron", r#"Graph(name: "flat", nodes: [Node(id: "x", kind: "slow", params: { "millis": 0 })])"#);
+    on(&s3, &d, "gather", &["graph", "run", "flat.ron", "--shard", "0/2"]).expect_code(2).assert_stderr_has("has no foreach items");
+}
+
+#[test]
+fn a_paused_server_gives_the_retryable_code_and_the_rerun_after_it_resumes_finishes() {
+    let s3 = S3Server::start("n2p-outage");
+    let d = dir("s3-outage");
+    d.create(
+        "g.ron",
+        r#"Graph(name: "g", nodes: [
+            Node(id: "slowpoke", kind: "slow", params: { "millis": 1500 }),
+            Node(id: "next", kind: "upper", inputs: { "text": "slowpoke.text" }),
+        ], outputs: { "out": "next.text" })"#,
+    );
+    let (child, description) = on(&s3, &d, "one", &["graph", "run", "g.ron"]).env("N2P_CACHE_TIMEOUT", "2").spawn();
+    std::thread::sleep(Duration::from_millis(700));
+    s3.pause();
+    let r = finish(child, description);
+    s3.resume();
+    assert_eq!(r.code, Some(4), "an outage is retryable{}", r.dump());
+    r.assert_stderr_has("did not answer within 2 s");
+    let rerun = on(&s3, &d, "one", &["graph", "run", "g.ron", "--json"]).ok();
+    assert_eq!(rerun.summary()["failed"], 0, "{}", rerun.dump());
+    assert!(rerun.nodes_with("node_finished").contains(&"next".to_string()), "{}", rerun.dump());
+}
+
+#[test]
+fn unreachable_endpoints_and_missing_buckets_have_their_own_messages_and_codes() {
+    let s3 = S3Server::start("n2p-errors");
+    let d = dir("s3-errors");
+    d.create("g.ron", r#"Graph(name: "g", nodes: [Node(id: "x", kind: "slow", params: { "millis": 0 })])"#);
+    let closed = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("port").port();
+    on(&s3, &d, "one", &["graph", "run", "g.ron"])
+        .env("AWS_ENDPOINT", format!("http://127.0.0.1:{closed}"))
+        .env("N2P_CACHE_TIMEOUT", "2")
+        .expect_code(4)
+        .assert_stderr_has("cannot reach the storage endpoint");
+    s3.apply(d.cmd(&["--cache", "s3://no-such-bucket/p", "graph", "run", "g.ron"]))
+        .expect_code(1)
+        .assert_stderr_has("the bucket `no-such-bucket` does not exist");
+    d.cmd(&["--cache", "s3://KEY:hunter2@bucket/p", "graph", "run", "g.ron"])
+        .expect_code(1)
+        .assert_stderr_has("credentials do not belong in the cache URL")
+        .assert_stderr_lacks("hunter2");
+}
+
+#[test]
+fn a_corrupted_object_in_the_bucket_is_detected_recomputed_and_overwritten() {
+    let s3 = S3Server::start("n2p-corrupt");
+    let d = scenes("s3-corrupt");
+    let first = on(&s3, &d, "one", &["graph", "run", "g.ron", "--json"]).ok();
+    let shout = first
+        .events()
+        .into_iter()
+        .find(|e| e["event"] == "node_finished" && e["node"] == "each/a/shout")
+        .and_then(|e| e["outputs"]["text"].as_str().map(String::from))
+        .unwrap_or_else(|| panic!("no shout output{}", first.dump()));
+    let key = format!("cache/blobs/{}/{shout}", &shout[..2]);
+    let good = s3.get(&key);
+    s3.put(&key, b"SCENE Z");
+    // A machine without a local copy has to read it from the bucket.
+    let r = on(&s3, &d, "two", &["graph", "run", "g.ron", "--json", "--refresh", "all"]).ok();
+    r.assert_stderr_has("corrupt blob");
+    assert!(r.nodes_with("node_started").contains(&"each/a/shout".to_string()), "the lost output is recomputed{}", r.dump());
+    assert_eq!(s3.get(&key), good, "and written back");
+    assert_eq!(output_digest(&r, "all"), output_digest(&first, "all"));
+}
+
+#[test]
+fn two_machines_asking_at_once_keep_one_recorded_reply() {
+    let s3 = S3Server::start("n2p-recorded");
+    let d = dir("s3-recorded");
+    d.create(
+        "g.ron",
+        r#"Graph(name: "g", nodes: [Node(id: "llm", kind: "oracle", params: { "prompt": "q", "millis": 1500 })], outputs: { "answer": "llm.text" })"#,
+    );
+    let a = on(&s3, &d, "a", &["graph", "run", "g.ron", "--json"]).spawn();
+    let b = on(&s3, &d, "b", &["graph", "run", "g.ron", "--json"]).spawn();
+    let (a, b) = (finish(a.0, a.1), finish(b.0, b.1));
+    assert_eq!((a.code, b.code), (Some(0), Some(0)), "{}{}", a.dump(), b.dump());
+    assert_eq!(a.nodes_with("node_started"), ["llm"], "both asked{}", a.dump());
+    assert_eq!(b.nodes_with("node_started"), ["llm"], "both asked{}", b.dump());
+    assert_eq!(output_digest(&a, "answer"), output_digest(&b, "answer"), "one reply stands{}{}", a.dump(), b.dump());
+    let noted = [&a, &b].iter().filter(|r| r.stdout.contains("recorded this node's result first")).count();
+    assert_eq!(noted, 1, "the later writer says it adopted the first reply{}{}", a.dump(), b.dump());
+    // --refresh asks for a new reply and replaces the shared one.
+    let fresh = on(&s3, &d, "c", &["graph", "run", "g.ron", "--json", "--refresh", "llm"]).ok();
+    assert_ne!(output_digest(&fresh, "answer"), output_digest(&a, "answer"));
+    on(&s3, &d, "d", &["graph", "explain", "g.ron"]).ok().assert_stdout_has("next run: cached (remote)");
+    let after = on(&s3, &d, "d", &["graph", "run", "g.ron", "--json"]).ok();
+    assert_eq!(output_digest(&after, "answer"), output_digest(&fresh, "answer"));
+    assert_eq!(after.summary()["cached_remote"], 1, "{}", after.dump());
+}
