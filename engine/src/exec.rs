@@ -130,16 +130,18 @@ pub fn execute(
     let mut failures = Vec::new();
     let mut notes: Vec<(String, String)> = Vec::new();
     let mut cached_remote = 0;
+    let mut known_miss: HashMap<usize, Digest> = HashMap::new();
     let mut ready: BTreeSet<(usize, usize)> = BTreeSet::new();
     let mut left_out = 0;
     if let Some(shard) = &opts.shard {
-        let gathered = format!("gathers every foreach item: runs when the graph runs without --shard (this is shard {}/{})", shard.index, shard.count);
+        let gathered =
+            format!("gathers every foreach item: runs when the graph runs without --shard (this is shard {}/{})", shard.index, shard.count);
         for &i in &shard.gathered {
             skip(&mut state, i, &gathered, events, &graph.nodes[i].id);
         }
-        for i in 0..n {
-            if !shard.runs[i] && state[i] == State::Waiting {
-                state[i] = State::Skipped(format!("belongs to another shard than {}/{}", shard.index, shard.count));
+        for (st, runs) in state.iter_mut().zip(&shard.runs) {
+            if !runs && *st == State::Waiting {
+                *st = State::Skipped(format!("belongs to another shard than {}/{}", shard.index, shard.count));
                 left_out += 1;
             }
         }
@@ -225,8 +227,12 @@ pub fn execute(
                 let components = key::for_node(kind.as_ref(), &node.params, input_digests);
                 let key = components.key();
                 let is_forced = forced.contains(&i);
+                // A node deferred for want of a slot was looked up already: once is enough (the
+                // worker looks again under the key's lock), and a remote lookup is a round trip.
+                let looked_up = known_miss.get(&i) == Some(&key);
                 if schema.determinism != Determinism::Volatile
                     && !is_forced
+                    && !looked_up
                     && let Some((rec, tier)) = store.lookup_action(&key)?
                 {
                     let complete = schema.outputs.iter().all(|o| rec.outputs.contains_key(&o.name));
@@ -253,6 +259,7 @@ pub fn execute(
                 }
                 let res = kind.resource(&node.params);
                 if running.get(&res).copied().unwrap_or(0) >= limits[&res] {
+                    known_miss.insert(i, key);
                     deferred.push((pos, i));
                     continue;
                 }
@@ -305,7 +312,8 @@ pub fn execute(
             match result {
                 JobResult::Done { outputs, duration_ms, from_cache, notes: node_notes, adopted, .. } => {
                     if adopted {
-                        let n = "another n2p process recorded this node's result first; its result is kept, so every worker agrees".to_string();
+                        let n =
+                            "another n2p process recorded this node's result first; its result is kept, so every worker agrees".to_string();
                         events.event(&Event::NodeNote { node: node.id.clone(), message: n.clone() });
                         notes.push((node.id.clone(), n));
                     }
@@ -563,7 +571,14 @@ fn run_job(
     if job.recheck {
         match store.get_action(&job.key) {
             Ok(Some(rec)) if rec.outputs.values().all(|o| store.has_blob(&o.digest).unwrap_or(false)) => {
-                return JobResult::Done { node: i, outputs: rec.outputs, duration_ms: 0, from_cache: true, notes: rec.notes, adopted: false };
+                return JobResult::Done {
+                    node: i,
+                    outputs: rec.outputs,
+                    duration_ms: 0,
+                    from_cache: true,
+                    notes: rec.notes,
+                    adopted: false,
+                };
             }
             Ok(_) => {}
             Err(error) => return JobResult::Store { node: i, error },

@@ -17,7 +17,7 @@ use n2p_engine::store::{LockMode, RunRecord, Store};
 use n2p_engine::{Digest, Registry};
 
 use super::results::print_summary;
-use super::{CacheSpec, CANCEL, exit, install_ctrlc, open_store};
+use super::{CANCEL, CacheSpec, exit, install_ctrlc, open_store};
 use crate::{output, render};
 
 #[derive(clap::Args, Clone)]

@@ -21,8 +21,8 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use n2p_engine::store::{LockMode, Store, StoreError};
-use n2p_object_store::CacheLocation;
 use n2p_engine::{Digest, Registry};
+use n2p_object_store::CacheLocation;
 
 use crate::output;
 

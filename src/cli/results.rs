@@ -9,8 +9,9 @@ use n2p_engine::store::Store;
 
 pub(crate) fn print_summary(s: &Summary, total: usize, store: &dyn Store) {
     let secs = output::human_ms(s.duration_ms);
+    let remote = if s.cached_remote > 0 { format!(" ({} remote)", s.cached_remote) } else { String::new() };
     if s.ran == 0 && s.failed == 0 && s.skipped == 0 {
-        eprintln!("nothing to do: all {total} nodes cached ({secs})");
+        eprintln!("nothing to do: all {total} nodes cached{remote} ({secs})");
     } else if s.ran == s.ran_unchanged && s.failed == 0 && s.skipped == 0 {
         let n = s.ran_unchanged;
         eprintln!(
@@ -18,24 +19,10 @@ pub(crate) fn print_summary(s: &Summary, total: usize, store: &dyn Store) {
             if n == 1 { "" } else { "s" }
         );
     } else {
-        let remote = if s.cached_remote > 0 { format!(" ({} remote)", s.cached_remote) } else { String::new() };
         eprintln!("ran {}, cached {}{remote}, failed {}, skipped {} of {total} nodes in {secs}", s.ran, s.cached, s.failed, s.skipped);
     }
     if s.left_out > 0 {
         eprintln!("left out {} nodes of other shards' foreach items", s.left_out);
-    }
-    if let Some(t) = store.transfer() {
-        let mean = if t.requests > 0 { t.request_micros as f64 / t.requests as f64 / 1000.0 } else { 0.0 };
-        eprintln!(
-            "remote cache {}: downloaded {} objects ({}), uploaded {} objects ({}), {} lookups, {} requests, mean {mean:.1} ms",
-            t.location,
-            t.downloaded_objects,
-            super::human_bytes(t.downloaded_bytes),
-            t.uploaded_objects,
-            super::human_bytes(t.uploaded_bytes),
-            t.lookups,
-            t.requests
-        );
     }
     if s.cancelled {
         eprintln!("interrupted: finished nodes are cached; run again to continue");
@@ -56,6 +43,19 @@ pub(crate) fn print_summary(s: &Summary, total: usize, store: &dyn Store) {
             let shown: Vec<String> = digests.iter().map(Digest::hex).collect();
             println!("  {name}: {}", if shown.is_empty() { "(not produced)".to_string() } else { shown.join(" ") });
         }
+    }
+    if let Some(t) = store.transfer() {
+        let mean = if t.requests > 0 { t.request_micros as f64 / t.requests as f64 / 1000.0 } else { 0.0 };
+        eprintln!(
+            "remote cache {}: downloaded {} objects ({}), uploaded {} objects ({}), {} lookups, {} requests, mean {mean:.1} ms",
+            t.location,
+            t.downloaded_objects,
+            super::human_bytes(t.downloaded_bytes),
+            t.uploaded_objects,
+            super::human_bytes(t.uploaded_bytes),
+            t.lookups,
+            t.requests
+        );
     }
 }
 

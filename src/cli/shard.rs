@@ -71,9 +71,19 @@ mod tests {
     #[test]
     fn slurm_arrays_with_an_offset_and_a_step_map_to_indices_from_zero() {
         // --array=10-18:4 runs tasks 10, 14, 18.
-        let env = env_of(&[("SLURM_ARRAY_TASK_ID", "14"), ("SLURM_ARRAY_TASK_MIN", "10"), ("SLURM_ARRAY_TASK_STEP", "4"), ("SLURM_ARRAY_TASK_COUNT", "3")]);
+        let env = env_of(&[
+            ("SLURM_ARRAY_TASK_ID", "14"),
+            ("SLURM_ARRAY_TASK_MIN", "10"),
+            ("SLURM_ARRAY_TASK_STEP", "4"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ]);
         assert_eq!(parse_shard("auto", &env), Ok((1, 3)));
-        let off = env_of(&[("SLURM_ARRAY_TASK_ID", "13"), ("SLURM_ARRAY_TASK_MIN", "10"), ("SLURM_ARRAY_TASK_STEP", "4"), ("SLURM_ARRAY_TASK_COUNT", "3")]);
+        let off = env_of(&[
+            ("SLURM_ARRAY_TASK_ID", "13"),
+            ("SLURM_ARRAY_TASK_MIN", "10"),
+            ("SLURM_ARRAY_TASK_STEP", "4"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ]);
         assert!(parse_shard("auto", &off).is_err());
     }
 

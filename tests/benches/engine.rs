@@ -15,7 +15,7 @@ use n2p_engine::diag::SourceFile;
 use n2p_engine::events::NoEvents;
 use n2p_engine::exec::{ExecOptions, execute};
 use n2p_engine::key::KeyComponents;
-use n2p_engine::store::{ActionRecord, LocalStore, LockMode, OutputRecord, Store};
+use n2p_engine::store::{ActionRecord, LocalStore, LockMode, OutputRecord, SharedStore};
 use n2p_engine::{ArtifactType, Determinism, Digest, NodeSchema};
 
 fn chain_graph(n: usize, width: usize) -> String {

@@ -32,11 +32,27 @@ fn python() -> PathBuf {
 impl S3Server {
     /// Starts moto and creates the bucket `bucket` (object_store does not create buckets).
     pub fn start(bucket: &str) -> Self {
+        Self::launch(bucket, false)
+    }
+
+    /// As [`S3Server::start`], but every request after the bucket's creation must be signed
+    /// with credentials moto knows, which the test keys are not: access is denied.
+    pub fn start_denying(bucket: &str) -> Self {
+        Self::launch(bucket, true)
+    }
+
+    fn launch(bucket: &str, deny: bool) -> Self {
         let python = python();
         let moto = python.with_file_name("moto_server");
         assert!(moto.is_file(), "{} is missing: run scripts/setup.sh (it installs moto[server])", moto.display());
         let port = TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("a free port").port();
-        let child = Command::new(&moto)
+        let mut cmd = Command::new(&moto);
+        if deny {
+            // moto lets this many requests through unchecked (the bucket's creation), then
+            // enforces IAM.
+            cmd.env("INITIAL_NO_AUTH_ACTION_COUNT", "1");
+        }
+        let child = cmd
             .args(["-H", "127.0.0.1", "-p", &port.to_string()])
             .stdin(Stdio::null())
             .stdout(Stdio::null())

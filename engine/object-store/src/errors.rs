@@ -18,17 +18,15 @@ pub fn classify(location: &str, bucket: &str, timeout_s: u64, e: &object_store::
     // The request error type that holds the status is private to object_store; its message
     // ("... status code: 404 Not Found: <body>") is what it offers.
     let body = e.to_string();
-    let status = body
-        .split_once("status code: ")
-        .and_then(|(_, rest)| rest.get(..3))
-        .and_then(|code| code.parse::<u16>().ok());
+    let status = body.split_once("status code: ").and_then(|(_, rest)| rest.get(..3)).and_then(|code| code.parse::<u16>().ok());
     let detail = short_detail(e, status, &body);
     if body.contains("NoSuchBucket") {
         return StoreError::MissingBucket { location, bucket: bucket.to_string() };
     }
     match (e, status, http_kind) {
-        (object_store::Error::PermissionDenied { .. } | object_store::Error::Unauthenticated { .. }, _, _)
-        | (_, Some(401 | 403), _) => StoreError::Denied { location, detail },
+        (object_store::Error::PermissionDenied { .. } | object_store::Error::Unauthenticated { .. }, _, _) | (_, Some(401 | 403), _) => {
+            StoreError::Denied { location, detail }
+        }
         (_, _, Some(HttpErrorKind::Timeout)) => StoreError::Timeout { location, seconds: timeout_s, detail },
         (_, None, Some(HttpErrorKind::Connect | HttpErrorKind::Request | HttpErrorKind::Interrupted)) => {
             StoreError::Unreachable { location, detail }

@@ -16,7 +16,7 @@
 mod errors;
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use n2p_engine::Digest;
@@ -112,6 +112,8 @@ pub struct ObjectStoreBackend {
     timeout_s: u64,
     runtime: tokio::runtime::Runtime,
     counters: Counters,
+    /// Set once the backend refused a conditional create.
+    no_conditional_put: AtomicBool,
 }
 
 impl ObjectStoreBackend {
@@ -166,7 +168,16 @@ impl ObjectStoreBackend {
             .enable_all()
             .build()
             .map_err(|e| StoreError::Remote { location: url.to_string(), detail: format!("starting the I/O runtime: {e}") })?;
-        let backend = Self { store, prefix, location: url.to_string(), bucket, timeout_s, runtime, counters: Counters::default() };
+        let backend = Self {
+            store,
+            prefix,
+            location: url.to_string(),
+            bucket,
+            timeout_s,
+            runtime,
+            counters: Counters::default(),
+            no_conditional_put: AtomicBool::new(false),
+        };
         backend.check_format()?;
         Ok(backend)
     }
@@ -228,17 +239,45 @@ impl ObjectStoreBackend {
 
     /// Writes `bytes`; with `create_only`, leaves an existing object alone and says so.
     fn put(&self, path: &ObjectPath, bytes: Vec<u8>, create_only: bool) -> Result<bool, StoreError> {
-        let len = bytes.len() as u64;
-        let opts = PutOptions { mode: if create_only { PutMode::Create } else { PutMode::Overwrite }, ..Default::default() };
-        match self.request(self.store.put_opts(path, PutPayload::from(bytes), opts)) {
+        self.put_payload(path, PutPayload::from(bytes), create_only)
+    }
+
+    fn put_payload(&self, path: &ObjectPath, payload: PutPayload, create_only: bool) -> Result<bool, StoreError> {
+        if create_only && self.no_conditional_put.load(Ordering::Relaxed) {
+            return self.put_if_absent(path, payload);
+        }
+        let len = payload.content_length() as u64;
+        let create = create_only;
+        let opts = PutOptions { mode: if create { PutMode::Create } else { PutMode::Overwrite }, ..Default::default() };
+        match self.request(self.store.put_opts(path, payload.clone(), opts)) {
             Ok(_) => {
                 self.counters.uploaded_bytes.fetch_add(len, Ordering::Relaxed);
                 self.counters.uploaded_objects.fetch_add(1, Ordering::Relaxed);
                 Ok(true)
             }
-            Err(object_store::Error::AlreadyExists { .. } | object_store::Error::Precondition { .. }) if create_only => Ok(false),
+            Err(object_store::Error::AlreadyExists { .. } | object_store::Error::Precondition { .. }) if create => Ok(false),
+            Err(object_store::Error::NotImplemented { .. } | object_store::Error::NotSupported { .. }) if create => {
+                // The backend cannot create conditionally (for example AWS_CONDITIONAL_PUT=disabled):
+                // look, then write. Two writers within one round trip may then both write; the
+                // last one stands in the bucket, and each keeps its own reply for its run.
+                if !self.no_conditional_put.swap(true, Ordering::Relaxed) {
+                    warn!(
+                        "{} cannot create objects conditionally; recorded replies are first-writer-wins only between runs",
+                        self.location
+                    );
+                }
+                self.put_payload(path, payload, true)
+            }
             Err(e) => Err(self.error(e)),
         }
+    }
+
+    /// `create_only` without a conditional put: look, then write.
+    fn put_if_absent(&self, path: &ObjectPath, payload: PutPayload) -> Result<bool, StoreError> {
+        if self.exists(path)? {
+            return Ok(false);
+        }
+        self.put_payload(path, payload, false)
     }
 
     fn delete(&self, path: &ObjectPath) {

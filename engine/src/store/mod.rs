@@ -119,13 +119,19 @@ pub enum StoreError {
     NotExclusive { path: String },
     #[error("cache at {path} was written by an incompatible n2p ({found}); use another --cache directory or remove it")]
     Incompatible { path: String, found: String },
-    #[error("cache at {location}: cannot reach the storage endpoint ({detail}); check the endpoint (AWS_ENDPOINT) and the network, then run again")]
+    #[error(
+        "cache at {location}: cannot reach the storage endpoint ({detail}); check the endpoint (AWS_ENDPOINT) and the network, then run again"
+    )]
     Unreachable { location: String, detail: String },
-    #[error("cache at {location}: the storage service did not answer within {seconds} s ({detail}); run again when it is reachable (N2P_CACHE_TIMEOUT sets the limit)")]
+    #[error(
+        "cache at {location}: the storage service did not answer within {seconds} s ({detail}); run again when it is reachable (N2P_CACHE_TIMEOUT sets the limit)"
+    )]
     Timeout { location: String, seconds: u64, detail: String },
     #[error("cache at {location}: the bucket `{bucket}` does not exist; create it (n2p does not create buckets) or fix the URL")]
     MissingBucket { location: String, bucket: String },
-    #[error("cache at {location}: access denied ({detail}); check the credentials in the environment (AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, AWS_SESSION_TOKEN, or the web-identity, container or instance role)")]
+    #[error(
+        "cache at {location}: access denied ({detail}); check the credentials in the environment (AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, AWS_SESSION_TOKEN, or the web-identity, container or instance role)"
+    )]
     Denied { location: String, detail: String },
     #[error("cache at {location}: {detail}")]
     Remote { location: String, detail: String },

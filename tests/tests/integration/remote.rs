@@ -110,7 +110,9 @@ fn three_shards_then_a_gather_compute_every_item_once() {
     let s3 = S3Server::start("n2p-shards");
     let d = scenes("s3-shards");
     let mut shouts = Vec::new();
-    let children: Vec<_> = (0..3).map(|i| on(&s3, &d, &format!("shard{i}"), &["graph", "run", "g.ron", "--json", "--shard", &format!("{i}/3")]).spawn()).collect();
+    let children: Vec<_> = (0..3)
+        .map(|i| on(&s3, &d, &format!("shard{i}"), &["graph", "run", "g.ron", "--json", "--shard", &format!("{i}/3")]).spawn())
+        .collect();
     for (child, description) in children {
         let r = finish(child, description);
         assert_eq!(r.code, Some(0), "{}", r.dump());
@@ -155,7 +157,7 @@ fn a_paused_server_gives_the_retryable_code_and_the_rerun_after_it_resumes_finis
 }
 
 #[test]
-fn unreachable_endpoints_and_missing_buckets_have_their_own_messages_and_codes() {
+fn unreachable_endpoints_missing_buckets_and_denied_access_have_their_own_messages_and_codes() {
     let s3 = S3Server::start("n2p-errors");
     let d = dir("s3-errors");
     d.create("g.ron", r#"Graph(name: "g", nodes: [Node(id: "x", kind: "slow", params: { "millis": 0 })])"#);
@@ -168,6 +170,12 @@ fn unreachable_endpoints_and_missing_buckets_have_their_own_messages_and_codes()
     s3.apply(d.cmd(&["--cache", "s3://no-such-bucket/p", "graph", "run", "g.ron"]))
         .expect_code(1)
         .assert_stderr_has("the bucket `no-such-bucket` does not exist");
+    let strict = S3Server::start_denying("n2p-denied");
+    strict
+        .apply(d.cmd(&["--cache", "s3://n2p-denied/p", "graph", "run", "g.ron"]))
+        .expect_code(1)
+        .assert_stderr_has("access denied (HTTP 403")
+        .assert_stderr_lacks(SECRET_KEY);
     d.cmd(&["--cache", "s3://KEY:hunter2@bucket/p", "graph", "run", "g.ron"])
         .expect_code(1)
         .assert_stderr_has("credentials do not belong in the cache URL")
@@ -202,7 +210,7 @@ fn two_machines_asking_at_once_keep_one_recorded_reply() {
     let d = dir("s3-recorded");
     d.create(
         "g.ron",
-        r#"Graph(name: "g", nodes: [Node(id: "llm", kind: "oracle", params: { "prompt": "q", "millis": 1500 })], outputs: { "answer": "llm.text" })"#,
+        r#"Graph(name: "g", params: { "prompt": Str(default: "q") }, nodes: [Node(id: "llm", kind: "oracle", params: { "prompt": Param("prompt"), "millis": 1500 })], outputs: { "answer": "llm.text" })"#,
     );
     let a = on(&s3, &d, "a", &["graph", "run", "g.ron", "--json"]).spawn();
     let b = on(&s3, &d, "b", &["graph", "run", "g.ron", "--json"]).spawn();
@@ -220,4 +228,26 @@ fn two_machines_asking_at_once_keep_one_recorded_reply() {
     let after = on(&s3, &d, "d", &["graph", "run", "g.ron", "--json"]).ok();
     assert_eq!(output_digest(&after, "answer"), output_digest(&fresh, "answer"));
     assert_eq!(after.summary()["cached_remote"], 1, "{}", after.dump());
+    // A backend without conditional puts still works: look, then write, with a warning.
+    let plain = on(&s3, &d, "e", &["graph", "run", "g.ron", "--set", "prompt=other"]);
+    let plain = plain.env("AWS_CONDITIONAL_PUT", "disabled").ok();
+    plain.assert_stderr_has("cannot create objects conditionally");
+    let seen = on(&s3, &d, "f", &["graph", "run", "g.ron", "--json", "--set", "prompt=other"]).ok();
+    assert_eq!(seen.summary()["cached_remote"], 1, "{}", seen.dump());
+}
+
+/// Regression: a node waiting for a worker slot was looked up again on every scheduler tick,
+/// one round trip each against a bucket.
+#[test]
+fn a_node_waiting_for_a_slot_is_looked_up_once() {
+    let s3 = S3Server::start("n2p-lookups");
+    let d = dir("s3-lookups");
+    let nodes: Vec<String> =
+        (0..4).map(|i| format!(r#"Node(id: "n{i}", kind: "slow", params: {{ "millis": 300, "text": "t{i}" }})"#)).collect();
+    d.create("g.ron", &format!(r#"Graph(name: "g", nodes: [{}])"#, nodes.join(", ")));
+    let r = on(&s3, &d, "one", &["graph", "run", "g.ron", "-j", "1"]).ok();
+    let line = r.stderr.lines().find(|l| l.starts_with("remote cache ")).unwrap_or_else(|| panic!("no transfer line{}", r.dump()));
+    let lookups: u64 = line.split(", ").find_map(|p| p.strip_suffix(" lookups")).and_then(|n| n.parse().ok()).expect("lookups");
+    // Per node: the scheduler's lookup, the worker's under the lock, the blob's existence check.
+    assert!(lookups <= 4 * 3 + 1, "{lookups} lookups for 4 nodes{}", r.dump());
 }
