@@ -144,9 +144,10 @@ impl EventSink for Human {
     fn event(&self, event: &Event) {
         match event {
             Event::RunStarted { .. } | Event::RunFinished { .. } => {}
-            Event::NodeCached { node, .. } => {
+            Event::NodeCached { node, tier, .. } => {
                 if self.verbose_cached {
-                    self.line(&format!("  cached   {node}"));
+                    let from = if *tier == n2p_engine::store::Tier::Remote { " (remote)" } else { "" };
+                    self.line(&format!("  cached   {node}{from}"));
                 }
                 self.settle(node);
             }

@@ -91,7 +91,8 @@ fn a_bucket_cache_round_trips_and_a_second_machine_gets_every_hit_without_the_se
     assert_eq!(output_digest(&second, "all"), all);
     let cat = on(&s3, &d, "three", &["cache", "cat", &all]).ok();
     assert_eq!(cat.stdout, "SCENE A|SCENE B|SCENE C|SCENE D|SCENE E|SCENE F");
-    let human = on(&s3, &d, "four", &["graph", "run", "g.ron"]).ok();
+    // With every log line on, too (the HTTP stack's included).
+    let human = on(&s3, &d, "four", &["graph", "run", "g.ron"]).env("RUST_LOG", "trace").ok();
     human.assert_stderr_has("(7 remote)").assert_stderr_has("remote cache s3://n2p-roundtrip/cache: downloaded");
 
     // The planted secret is nowhere: not in any output, local file, or object in the bucket.
