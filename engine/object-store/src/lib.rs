@@ -132,34 +132,25 @@ impl ObjectStoreBackend {
         // run with the retryable exit code instead of hanging it.
         let retry = RetryConfig { max_retries: 3, retry_timeout: Duration::from_secs(timeout_s), ..Default::default() };
         use object_store::ClientConfigKey as C;
+        // The three builders share a shape but no trait: credentials and settings from the
+        // environment, the URL, then n2p's retry and timeouts.
+        macro_rules! build {
+            ($builder:ty, $key:ident) => {{
+                let b = <$builder>::from_env()
+                    .with_url(url)
+                    .with_retry(retry)
+                    .with_config($key::Client(C::Timeout), &timeout)
+                    .with_config($key::Client(C::ConnectTimeout), &timeout);
+                Box::new(b.build().map_err(|e| bad(e.to_string()))?)
+            }};
+        }
+        use object_store::aws::{AmazonS3Builder, AmazonS3ConfigKey};
+        use object_store::azure::{AzureConfigKey, MicrosoftAzureBuilder};
+        use object_store::gcp::{GoogleCloudStorageBuilder, GoogleConfigKey};
         let store: Box<dyn ObjectStore> = match scheme {
-            ObjectStoreScheme::AmazonS3 => {
-                use object_store::aws::{AmazonS3Builder, AmazonS3ConfigKey as K};
-                let b = AmazonS3Builder::from_env()
-                    .with_url(url)
-                    .with_retry(retry)
-                    .with_config(K::Client(C::Timeout), &timeout)
-                    .with_config(K::Client(C::ConnectTimeout), &timeout);
-                Box::new(b.build().map_err(|e| bad(e.to_string()))?)
-            }
-            ObjectStoreScheme::GoogleCloudStorage => {
-                use object_store::gcp::{GoogleCloudStorageBuilder, GoogleConfigKey as K};
-                let b = GoogleCloudStorageBuilder::from_env()
-                    .with_url(url)
-                    .with_retry(retry)
-                    .with_config(K::Client(C::Timeout), &timeout)
-                    .with_config(K::Client(C::ConnectTimeout), &timeout);
-                Box::new(b.build().map_err(|e| bad(e.to_string()))?)
-            }
-            ObjectStoreScheme::MicrosoftAzure => {
-                use object_store::azure::{AzureConfigKey as K, MicrosoftAzureBuilder};
-                let b = MicrosoftAzureBuilder::from_env()
-                    .with_url(url)
-                    .with_retry(retry)
-                    .with_config(K::Client(C::Timeout), &timeout)
-                    .with_config(K::Client(C::ConnectTimeout), &timeout);
-                Box::new(b.build().map_err(|e| bad(e.to_string()))?)
-            }
+            ObjectStoreScheme::AmazonS3 => build!(AmazonS3Builder, AmazonS3ConfigKey),
+            ObjectStoreScheme::GoogleCloudStorage => build!(GoogleCloudStorageBuilder, GoogleConfigKey),
+            ObjectStoreScheme::MicrosoftAzure => build!(MicrosoftAzureBuilder, AzureConfigKey),
             other => return Err(bad(format!("{other:?} is not an object store n2p can share a cache in"))),
         };
         let runtime = tokio::runtime::Builder::new_multi_thread()

@@ -8,29 +8,14 @@ use std::path::{Path, PathBuf};
 use n2p_tests::harness::{Dir, Ran, TestCommand};
 use n2p_tests::s3::S3Server;
 
-use crate::{dir, repo};
-
-const GRAPH: &str = r#"Graph(
-    name: "batch",
-    params: { "dataset": Path(default: "data") },
-    foreach: [ForEach(id: "each", over: Split(dataset: Param("dataset"), split: "test"), var: "scene", nodes: [
-        Node(id: "load", kind: "read_file", params: { "path": Fmt("{dataset}/scenes/{scene}.txt") }),
-        Node(id: "shout", kind: "upper", inputs: { "text": "load.text" }),
-    ])],
-    nodes: [ Node(id: "all", kind: "concat", params: { "sep": "|" }, inputs: { "parts": "each.shout.text" }) ],
-    outputs: { "all": "all.text" },
-)"#;
+use crate::{dir, repo, write_scenes};
 
 const ITEMS: usize = 12;
 
 fn batch_dir(name: &str) -> Dir {
     let d = dir(name);
-    d.create("g.ron", GRAPH);
-    let names: Vec<String> = (0..ITEMS).map(|i| format!("\"obj{i}\"")).collect();
-    d.create("data/splits.json", &format!(r#"{{"test": [{}]}}"#, names.join(", ")));
-    for i in 0..ITEMS {
-        d.create(&format!("data/scenes/obj{i}.txt"), &format!("object {i}"));
-    }
+    let names: Vec<String> = (0..ITEMS).map(|i| format!("obj{i}")).collect();
+    write_scenes(&d, &names.iter().map(String::as_str).collect::<Vec<_>>());
     // The scripts call `n2p`: the binary under test, by that name, first on PATH.
     let bin = d.root.join("bin");
     std::fs::create_dir_all(&bin).expect("bin dir");

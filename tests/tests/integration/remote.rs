@@ -8,36 +8,13 @@ use std::time::Duration;
 use n2p_tests::harness::{Dir, Ran, TestCommand, finish};
 use n2p_tests::s3::{S3Server, SECRET_KEY};
 
-use crate::{dir, output_digest};
-
-const SCENES: &str = r#"Graph(
-    name: "scenes",
-    params: { "dataset": Path(default: "data") },
-    foreach: [
-        ForEach(
-            id: "each",
-            over: Split(dataset: Param("dataset"), split: "test"),
-            var: "scene",
-            nodes: [
-                Node(id: "load", kind: "read_file", params: { "path": Fmt("{dataset}/scenes/{scene}.txt") }),
-                Node(id: "shout", kind: "upper", inputs: { "text": "load.text" }),
-            ],
-        ),
-    ],
-    nodes: [ Node(id: "all", kind: "concat", params: { "sep": "|" }, inputs: { "parts": "each.shout.text" }) ],
-    outputs: { "all": "all.text" },
-)"#;
+use crate::{dir, output_digest, write_scenes};
 
 const SCENE_NAMES: [&str; 6] = ["a", "b", "c", "d", "e", "f"];
 
 fn scenes(name: &str) -> Dir {
     let d = dir(name);
-    d.create("g.ron", SCENES);
-    let list: Vec<String> = SCENE_NAMES.iter().map(|s| format!("\"{s}\"")).collect();
-    d.create("data/splits.json", &format!(r#"{{"test": [{}]}}"#, list.join(", ")));
-    for s in SCENE_NAMES {
-        d.create(&format!("data/scenes/{s}.txt"), &format!("scene {s}"));
-    }
+    write_scenes(&d, &SCENE_NAMES);
     d
 }
 

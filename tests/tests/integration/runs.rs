@@ -1,7 +1,7 @@
 //! Running graphs: caching, re-runs after edits, early cutoff, --refresh, explain, foreach,
 //! failures, exit codes, determinism classes and resource classes.
 
-use crate::{dir, output_digest};
+use crate::{SCENES, dir, output_digest, write_scenes};
 
 const CHAIN: &str = r#"Graph(
     name: "chain",
@@ -111,31 +111,9 @@ fn float_spelling_and_key_order_do_not_change_keys() {
     d.cmd(&["graph", "run", "g.ron"]).ok().assert_stderr_has("nothing to do");
 }
 
-const SCENES: &str = r#"Graph(
-    name: "scenes",
-    params: { "dataset": Path(default: "data") },
-    foreach: [
-        ForEach(
-            id: "each",
-            over: Split(dataset: Param("dataset"), split: "test"),
-            var: "scene",
-            nodes: [
-                Node(id: "load", kind: "read_file", params: { "path": Fmt("{dataset}/scenes/{scene}.txt") }),
-                Node(id: "shout", kind: "upper", inputs: { "text": "load.text" }),
-            ],
-        ),
-    ],
-    nodes: [ Node(id: "all", kind: "concat", params: { "sep": "|" }, inputs: { "parts": "each.shout.text" }) ],
-    outputs: { "all": "all.text" },
-)"#;
-
 fn scenes_dir(name: &str) -> n2p_tests::harness::Dir {
     let d = dir(name);
-    d.create("g.ron", SCENES);
-    d.create("data/splits.json", r#"{"train": ["x"], "test": ["a", "b", "c"]}"#);
-    for s in ["a", "b", "c"] {
-        d.create(&format!("data/scenes/{s}.txt"), &format!("scene {s}"));
-    }
+    write_scenes(&d, &["a", "b", "c"]);
     d
 }
 
