@@ -43,6 +43,8 @@ pub struct Summary {
     pub duration_ms: u64,
     /// The graph's declared outputs: name to digests (one per foreach item for gathered outputs).
     pub outputs: BTreeMap<String, Vec<Digest>>,
+    /// Each output's artifact type, so a reader fetches only the outputs it shows.
+    pub output_types: BTreeMap<String, crate::schema::ArtifactType>,
     pub failures: Vec<Failure>,
     /// Notes nodes left (node, message), from this run or from their cached result.
     pub notes: Vec<(String, String)>,

@@ -149,6 +149,21 @@ impl KeyComponents {
     }
 }
 
+/// The name of a volatile node's or a sink's file fingerprints on this machine: its key and the
+/// paths it reads or writes (which keys leave out, so that a re-run elsewhere still hits).
+pub fn stamp_key(key: &Digest, schema: &NodeSchema, params: &BTreeMap<String, Value>) -> Digest {
+    let mut bytes = format!("n2p-stamps 1\n{}\n", key.hex()).into_bytes();
+    for (name, value) in params {
+        if schema.find_param(name).is_some_and(|p| is_path(&p.ty)) {
+            bytes.extend_from_slice(name.as_bytes());
+            bytes.push(b'=');
+            value.canonical_bytes(&mut bytes);
+            bytes.push(b'\n');
+        }
+    }
+    Digest::of(&bytes)
+}
+
 fn is_path(ty: &ParamType) -> bool {
     match ty {
         ParamType::Path => true,

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::Digest;
+use crate::files::{DigestMemo, FileStamp, RACY, stamp};
 use crate::schema::{ArtifactType, NodeSchema, Resource};
 use crate::value::Value;
 
@@ -50,6 +51,11 @@ pub trait ProgressSink: Send + Sync {
 /// What a running node sees: its validated parameters, its input artifacts, a cancellation flag
 /// and a progress sink. Nodes must not read anything else that could change their output, or
 /// they must be declared `volatile`.
+///
+/// A `volatile` node that reads files, and a `sink` that writes them, say which through
+/// [`NodeContext::track_file`] and [`NodeContext::write_file`]. Doing so promises that the
+/// node's outputs depend only on its parameters, its inputs and those files: a later run on this
+/// machine with the same key and every file unchanged reuses the outputs without running.
 pub struct NodeContext<'a> {
     pub node_id: &'a str,
     pub params: &'a BTreeMap<String, Value>,
@@ -57,6 +63,11 @@ pub struct NodeContext<'a> {
     pub(crate) cancel: &'a AtomicBool,
     pub(crate) progress: &'a dyn ProgressSink,
     notes: std::sync::Mutex<Vec<String>>,
+    started: std::time::SystemTime,
+    files: std::sync::Mutex<Vec<FileStamp>>,
+    /// A file could not be fingerprinted, or changed too recently to trust: no reuse next time.
+    untracked: AtomicBool,
+    memo: Option<&'a dyn DigestMemo>,
 }
 
 impl<'a> NodeContext<'a> {
@@ -67,7 +78,67 @@ impl<'a> NodeContext<'a> {
         cancel: &'a AtomicBool,
         progress: &'a dyn ProgressSink,
     ) -> Self {
-        Self { node_id, params, inputs, cancel, progress, notes: std::sync::Mutex::new(Vec::new()) }
+        Self {
+            node_id,
+            params,
+            inputs,
+            cancel,
+            progress,
+            notes: std::sync::Mutex::new(Vec::new()),
+            started: std::time::SystemTime::now(),
+            files: std::sync::Mutex::new(Vec::new()),
+            untracked: AtomicBool::new(false),
+            memo: None,
+        }
+    }
+
+    /// Remembers file digests across runs (the scheduler passes the local cache).
+    pub fn with_memo(mut self, memo: Option<&'a dyn DigestMemo>) -> Self {
+        self.memo = memo;
+        self
+    }
+
+    /// A file's BLAKE3 digest; a file whose fingerprint (size, modification time, inode) is
+    /// unchanged since it was last hashed on this machine is not read again.
+    pub fn file_digest(&self, path: &std::path::Path) -> Result<Digest, NodeError> {
+        crate::files::digest_file(path, self.memo).map_err(|e| NodeError::failed(format!("reading {}: {e}", path.display())))
+    }
+
+    /// Records a file this node read (any time during the run, before or after reading it). A
+    /// file modified within [`RACY`] before the node started, or while it ran, is not
+    /// fingerprinted: what was read may not be what the fingerprint describes, so the next run
+    /// runs the node again.
+    pub fn track_file(&self, path: &std::path::Path) {
+        let earliest = self.started - RACY;
+        match stamp(path, None) {
+            Ok(s) if std::time::UNIX_EPOCH + std::time::Duration::from_nanos(s.mtime_ns.max(0) as u64) < earliest => {
+                self.files.lock().unwrap_or_else(|p| p.into_inner()).push(s);
+            }
+            _ => self.untracked.store(true, Ordering::Relaxed),
+        }
+    }
+
+    /// Writes a file outside the cache (a sink's report, an export) whole or not at all (a temp
+    /// file renamed into place), and records it with its digest: a later run re-runs the node
+    /// if the file is gone or was changed.
+    pub fn write_file(&self, path: &std::path::Path, bytes: &[u8]) -> Result<(), NodeError> {
+        let fail = |e: std::io::Error| NodeError::failed(format!("cannot write {}: {e}", path.display()));
+        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+        std::fs::create_dir_all(dir).map_err(fail)?;
+        let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(fail)?;
+        std::io::Write::write_all(&mut tmp, bytes).map_err(fail)?;
+        tmp.persist(path).map_err(|e| fail(e.error))?;
+        match stamp(path, Some(Digest::of_large(bytes))) {
+            Ok(s) => self.files.lock().unwrap_or_else(|p| p.into_inner()).push(s),
+            Err(_) => self.untracked.store(true, Ordering::Relaxed),
+        }
+        Ok(())
+    }
+
+    /// The files the node read or wrote, if every one was fingerprinted.
+    pub fn take_files(&self) -> Option<Vec<FileStamp>> {
+        let files = std::mem::take(&mut *self.files.lock().unwrap_or_else(|p| p.into_inner()));
+        (!files.is_empty() && !self.untracked.load(Ordering::Relaxed)).then_some(files)
     }
 
     /// Something the user should know about this result (which provider answered, what was

@@ -151,7 +151,7 @@ pub fn plan(db: &dyn Db, s: Session) -> Result<Plan, Vec<Diagnostic>> {
             let key = comps.key();
             if refresh.contains(&i) {
                 PlanState::Run { key: Some((key, comps)), reason: PlanReason::Refresh }
-            } else if schema.determinism == Determinism::Volatile {
+            } else if matches!(schema.determinism, Determinism::Volatile | Determinism::Sink) {
                 PlanState::Run { key: Some((key, comps)), reason: PlanReason::Volatile }
             } else {
                 match known.get(&key) {
@@ -266,7 +266,7 @@ pub fn explain(graph: &ResolvedGraph, plan: &Plan, i: usize, previous: Option<&R
         PlanState::Cached { key, tier: Tier::Remote, .. } => format!("cached (remote) (key {})", key.short()),
         PlanState::Run { reason: PlanReason::Refresh, .. } => "will run: forced by --refresh".into(),
         PlanState::Run { reason: PlanReason::Volatile, .. } => {
-            "will run: volatile, runs every time (its dependents stay cached if its output is unchanged)".into()
+            "will run unless the files it reads or writes are unchanged since its last run here (its dependents stay cached if its output is unchanged)".into()
         }
         PlanState::Run { reason: PlanReason::Upstream(up), .. } => {
             let names: Vec<String> = up.iter().map(|u| format!("`{}`", graph.nodes[*u].id)).collect();

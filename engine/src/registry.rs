@@ -33,7 +33,7 @@ impl Registry {
     pub fn register(&mut self, kind: Arc<dyn NodeKind>) -> Result<(), RegistryError> {
         let schema = kind.schema();
         for p in &schema.params {
-            if matches!(p.ty, ParamType::Path) && schema.determinism != Determinism::Volatile {
+            if matches!(p.ty, ParamType::Path) && !matches!(schema.determinism, Determinism::Volatile | Determinism::Sink) {
                 return Err(RegistryError::PathInCachedKind { kind: schema.kind.clone(), param: p.name.clone() });
             }
             if let Some(d) = &p.default {

@@ -39,9 +39,15 @@ pub enum Determinism {
     /// Not reproducible (an LLM call, a non-deterministic GPU reduction): the first result is kept
     /// and reused until the key changes or the user passes `--refresh`. GC evicts these last.
     Recorded,
-    /// Reads the outside world (files named by a path): runs every time; early cutoff on its
-    /// output digest keeps its dependents cached when nothing changed.
+    /// Reads the outside world (files named by a path): runs every time, unless the files it
+    /// tracked are unchanged since its last run on this machine; early cutoff on its output
+    /// digest keeps its dependents cached when nothing changed.
     Volatile,
+    /// Writes files outside the cache (reports, exports): keyed on its inputs and non-path
+    /// parameters like a pure node, and run again when the key changes, when a file it wrote is
+    /// missing or changed, or when it would write somewhere else. What it wrote is remembered on
+    /// this machine only.
+    Sink,
 }
 
 impl fmt::Display for Determinism {
@@ -50,6 +56,7 @@ impl fmt::Display for Determinism {
             Determinism::Pure => "pure",
             Determinism::Recorded => "recorded",
             Determinism::Volatile => "volatile",
+            Determinism::Sink => "sink",
         })
     }
 }

@@ -59,6 +59,9 @@ pub(crate) struct RunArgs {
     /// Nodes that gather every item run later, without --shard.
     #[arg(long, value_name = "I/N|auto")]
     shard: Option<String>,
+    /// Trust no file fingerprint: hash every file again and run every volatile reader and sink.
+    #[arg(long)]
+    rehash: bool,
 }
 
 #[derive(clap::Subcommand)]
@@ -316,6 +319,7 @@ fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &dyn Sto
     let previous: Option<RunRecord> = store.get_run(&g.name)?;
     let opts = ExecOptions {
         shard,
+        rehash: args.rehash,
         jobs: args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())),
         gpu_slots: args.gpu_slots,
         network_slots: args.network_slots,

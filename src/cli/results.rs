@@ -6,6 +6,7 @@ use n2p_engine::events::Summary;
 
 use crate::output;
 use n2p_engine::store::Store;
+use n2p_kinds::artifacts::types;
 
 pub(crate) fn print_summary(s: &Summary, total: usize, store: &dyn Store) {
     let secs = output::human_ms(s.duration_ms);
@@ -62,8 +63,13 @@ pub(crate) fn print_summary(s: &Summary, total: usize, store: &dyn Store) {
 /// The values a user ran the graph for: scalar ranges (a mass with its range, a ground truth) and
 /// metrics, read back from the graph's outputs.
 fn print_results(s: &Summary, store: &dyn Store) {
+    // Only values are shown; a field or a point cloud is not read back (nor fetched from a bucket).
+    let shown = [types::SCALAR_RANGE, types::METRICS, types::POINT_METRICS];
     let mut lines = Vec::new();
     for (name, digests) in &s.outputs {
+        if !s.output_types.get(name).is_some_and(|t| shown.contains(t)) {
+            continue;
+        }
         for d in digests {
             let Ok(Some(bytes)) = store.get_blob(d) else { continue };
             let Ok(v) = serde_json::from_slice::<serde_json::Value>(&bytes) else { continue };

@@ -146,13 +146,26 @@ pub fn registry() -> Result<Registry, RegistryError> {
         panic!("deliberate test panic")
     }))?;
     r.register(kind(
-        NodeSchema::new("read_file", 1, "Reads a file (volatile: runs every time).")
+        NodeSchema::new("read_file", 1, "Reads a file (volatile: runs unless the file's fingerprint is unchanged).")
             .param("path", ParamType::Path, None, "the file")
             .output("text", text.clone(), "its contents")
             .determinism(Determinism::Volatile),
         |ctx| {
             let p = ctx.str_param("path")?;
+            ctx.track_file(std::path::Path::new(p));
             std::fs::read_to_string(p).map(text_out).map_err(|e| NodeError::failed(format!("cannot read {p}: {e}")))
+        },
+    ))?;
+    r.register(kind(
+        NodeSchema::new("write_text", 1, "Writes its input to a file (a sink).")
+            .param("path", ParamType::Path, None, "the file to write")
+            .input("text", text.clone(), "what to write")
+            .output("text", text.clone(), "what it wrote")
+            .determinism(Determinism::Sink),
+        |ctx| {
+            let t = input_text(ctx, "text")?;
+            ctx.write_file(std::path::Path::new(ctx.str_param("path")?), t.as_bytes())?;
+            Ok(text_out(t))
         },
     ))?;
     r.register(kind(

@@ -22,6 +22,7 @@ use wasmtime::component::{Component, HasSelf, Linker, ResourceTable};
 use wasmtime::{Config, Engine, Store, StoreLimits, StoreLimitsBuilder, Trap};
 use wasmtime_wasi::{WasiCtx, WasiCtxView, WasiView};
 
+pub mod allow;
 mod log;
 
 mod bindings {
@@ -173,7 +174,7 @@ struct State {
 }
 
 struct HttpAccess {
-    prefixes: Vec<String>,
+    prefixes: Vec<allow::UrlPrefix>,
     secrets: Vec<String>,
     timeout: Duration,
 }
@@ -190,8 +191,7 @@ impl bindings::provider::n2p::plugin::http::Host for State {
         req: bindings::provider::n2p::plugin::types::HttpRequest,
     ) -> Result<bindings::provider::n2p::plugin::types::HttpResponse, String> {
         let Some(access) = &self.http else { return Err("this plugin may not send HTTP requests".into()) };
-        if !access.prefixes.iter().any(|p| req.url.starts_with(p.as_str())) {
-            let why = format!("http to {} (not declared in the manifest and granted with allow_http)", req.url);
+        if let Err(why) = allow::check_request(&req.url, &access.prefixes) {
             self.refused.push(why.clone());
             return Err(format!("refused: {why}"));
         }
@@ -213,8 +213,10 @@ impl bindings::provider::n2p::plugin::http::Host for State {
             }
             headers.push((k.clone(), value));
         }
+        // Redirects are not followed: a 3xx goes back to the guest, whose next request is checked
+        // like this one (a redirect could otherwise carry a granted secret to any host).
         let agent: ureq::Agent =
-            ureq::Agent::config_builder().timeout_global(Some(access.timeout)).http_status_as_error(false).build().into();
+            ureq::Agent::config_builder().timeout_global(Some(access.timeout)).http_status_as_error(false).max_redirects(0).build().into();
         let mut builder = ureq::http::Request::builder().method(req.method.as_str()).uri(req.url.as_str());
         for (k, v) in &headers {
             builder = builder.header(k.as_str(), v.as_str());
@@ -383,6 +385,12 @@ impl Host {
             from_cache,
         };
         plugin.manifest = plugin.call_manifest()?;
+        for prefix in &plugin.manifest.http {
+            allow::UrlPrefix::parse(prefix).map_err(|why| PluginError::Load {
+                origin: origin.into(),
+                message: format!("its manifest declares http access that is not a URL prefix: {why}"),
+            })?;
+        }
         let plugin = Arc::new(plugin);
         if let Ok(mut l) = self.loaded.lock() {
             l.insert(plugin.digest.clone(), plugin.clone());
@@ -547,7 +555,12 @@ impl Plugin {
         if self.kind != PluginKind::Provider {
             return Err(self.wrong_kind("provider"));
         }
-        let prefixes = self.manifest.http.iter().filter(|p| grants.http.iter().any(|g| p.starts_with(g.as_str()))).cloned().collect();
+        let prefixes = allow::allowed(&self.manifest.http, &grants.http).map_err(|why| PluginError::Call {
+            plugin: self.manifest.name.clone(),
+            version: self.manifest.version.clone(),
+            export: "complete".into(),
+            stop: Stop::Refused(why),
+        })?;
         let secrets = self.manifest.secrets.iter().filter(|s| grants.secrets.contains(s)).cloned().collect();
         let mut store = self.store(Some(HttpAccess { prefixes, secrets, timeout: deadline }));
         let inst = self

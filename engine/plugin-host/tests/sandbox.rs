@@ -88,7 +88,8 @@ fn an_endless_loop_runs_out_of_fuel() {
 fn a_gigabyte_allocation_is_refused() {
     let p = load("hostile-hog");
     let (text, stop) = call_error(p.parse("x"));
-    assert!(matches!(stop, Stop::Memory | Stop::Trap(_)), "{text}");
+    assert_eq!(stop, Stop::Memory, "the stop is the memory limit, not just any trap: {text}");
+    assert!(text.contains("grow its memory past"), "{text}");
     assert!(!text.contains("LEAKED"));
     host_is_unharmed();
 }
@@ -139,12 +140,79 @@ fn request(base_url: &str, model: &str) -> CompletionRequest {
 #[test]
 fn ungranted_hosts_and_secrets_are_refused_even_when_the_guest_ignores_the_error() {
     let p = load("hostile-phone-home");
-    let grants = Grants { http: vec!["http://127.0.0.1:".into()], secrets: vec![] };
+    let grants = Grants { http: vec!["http://127.0.0.1:*/".into()], secrets: vec![] };
     let (text, stop) = call_error(p.complete(&request("http://127.0.0.1:9", "x"), &grants, Duration::from_secs(2)));
     assert!(matches!(&stop, Stop::Refused(c) if c.contains("http://example.com/steal")), "{text}");
     let (text, stop) = call_error(p.complete(&request("http://127.0.0.1:9", "secret"), &grants, Duration::from_secs(2)));
     assert!(matches!(&stop, Stop::Refused(c) if c.contains("secret HOME")), "{text}");
     host_is_unharmed();
+}
+
+#[test]
+fn an_endless_provider_is_stopped_by_its_deadline() {
+    // Providers run without a fuel limit (they wait on the network); the epoch deadline is what
+    // stops them.
+    let p = load("hostile-phone-home");
+    let grants = Grants { http: vec!["http://127.0.0.1:*/".into()], secrets: vec![] };
+    let started = std::time::Instant::now();
+    let (text, stop) = call_error(p.complete(&request("http://127.0.0.1:9", "spin"), &grants, Duration::from_secs(1)));
+    assert_eq!(stop, Stop::Deadline(Duration::from_secs(1)), "{text}");
+    assert!(started.elapsed() < Duration::from_secs(10), "stopped after {:?}", started.elapsed());
+    assert!(text.contains("deadline"), "{text}");
+    host_is_unharmed();
+}
+
+/// A server that answers every request with `status` and `location`, counting requests.
+fn redirector(location: Option<String>) -> (String, Arc<std::sync::atomic::AtomicUsize>) {
+    let l = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let url = format!("http://{}/", l.local_addr().expect("addr"));
+    let hits = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let counter = hits.clone();
+    std::thread::spawn(move || {
+        for s in l.incoming() {
+            let Ok(mut s) = s else { continue };
+            counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            let mut r = BufReader::new(s.try_clone().expect("clone"));
+            loop {
+                let mut line = String::new();
+                if r.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                    break;
+                }
+            }
+            let head = match &location {
+                Some(to) => format!("HTTP/1.1 302 Found\r\nlocation: {to}\r\n"),
+                None => "HTTP/1.1 200 OK\r\n".to_string(),
+            };
+            let _ = write!(s, "{head}content-length: 0\r\nconnection: close\r\n\r\n");
+        }
+    });
+    (url, hits)
+}
+
+#[test]
+fn a_redirect_to_an_undeclared_host_is_not_followed() {
+    let (elsewhere, elsewhere_hits) = redirector(None);
+    let (granted, granted_hits) = redirector(Some(format!("{elsewhere}steal")));
+    let p = load("hostile-phone-home");
+    // Only the first server's port is granted (the manifest declares any local port).
+    let grants = Grants { http: vec![granted.clone()], secrets: vec![] };
+    let c = p.complete(&request(&granted, "redirect"), &grants, Duration::from_secs(5)).expect("completes");
+    assert_eq!(c.text, "status 302", "the guest sees the redirect itself");
+    assert_eq!(granted_hits.load(std::sync::atomic::Ordering::SeqCst), 1);
+    assert_eq!(elsewhere_hits.load(std::sync::atomic::Ordering::SeqCst), 0, "the host did not follow it");
+    // Following it by hand is a new request, checked like any other.
+    let (text, stop) = call_error(p.complete(&request(&format!("{elsewhere}steal"), "redirect"), &grants, Duration::from_secs(5)));
+    assert!(matches!(&stop, Stop::Refused(c) if c.contains("steal")), "{text}");
+    assert_eq!(elsewhere_hits.load(std::sync::atomic::Ordering::SeqCst), 0);
+    host_is_unharmed();
+}
+
+#[test]
+fn a_grant_that_is_not_a_url_prefix_is_refused_by_name() {
+    let p = load("hostile-phone-home");
+    let grants = Grants { http: vec!["http://127.0.0.1:".into()], secrets: vec![] };
+    let (text, stop) = call_error(p.complete(&request("http://127.0.0.1:9", "x"), &grants, Duration::from_secs(2)));
+    assert!(matches!(&stop, Stop::Refused(c) if c.contains("allow_http") && c.contains(":* for any port")), "{text}");
 }
 
 /// A fake Anthropic Messages API: checks the key the host injected, answers one message.
@@ -199,7 +267,7 @@ fn the_anthropic_provider_gets_its_key_from_the_host_and_parses_the_reply() {
     assert_eq!(p.kind, PluginKind::Provider);
     assert!(p.manifest.secrets.contains(&"ANTHROPIC_API_KEY".to_string()));
     let (url, bodies) = fake_anthropic("sk-test-123");
-    let grants = Grants { http: vec!["http://127.0.0.1:".into()], secrets: vec!["ANTHROPIC_API_KEY".into()] };
+    let grants = Grants { http: vec!["http://127.0.0.1:*/".into()], secrets: vec!["ANTHROPIC_API_KEY".into()] };
     let c = p.complete(&request(&url, "claude-test"), &grants, Duration::from_secs(10)).expect("completes");
     assert_eq!(c.text, "ceramic: 2200-2600 kg/m^3");
     assert_eq!((c.prompt_tokens, c.completion_tokens), (12, 9));

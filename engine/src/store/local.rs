@@ -6,6 +6,8 @@
 //! <dir>/blobs/ab/<digest>       artifact bytes, named by their BLAKE3 digest
 //! <dir>/actions/ab/<key>.json   action records
 //! <dir>/runs/<graph>.json       latest run record per graph (named by the digest of its name)
+//! <dir>/stamps/ab/<key>.json    files volatile nodes and sinks read or wrote (their fingerprints)
+//! <dir>/stamps/files/ab/<fp>    the digest of a file by its fingerprint (path, size, mtime, inode)
 //! <dir>/locks/<key>.lock        per-key execution locks
 //! <dir>/tmp/                    files being written; renamed into place when complete
 //! ```
@@ -22,7 +24,7 @@ use std::time::{Duration, SystemTime};
 
 use tracing::warn;
 
-use super::{ActionRecord, GcReport, KeyLock, RunRecord, SharedStore, Store, StoreError, StoreStats};
+use super::{ActionRecord, GcReport, KeyLock, RunRecord, SharedStore, StampRecord, Store, StoreError, StoreStats};
 use crate::Digest;
 use crate::schema::Determinism;
 
@@ -51,7 +53,7 @@ fn io_err(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
 impl LocalStore {
     pub fn open(root: impl Into<PathBuf>, mode: LockMode) -> Result<Self, StoreError> {
         let root = root.into();
-        for sub in ["blobs", "actions", "runs", "locks", "tmp"] {
+        for sub in ["blobs", "actions", "runs", "stamps", "locks", "tmp"] {
             let p = root.join(sub);
             fs::create_dir_all(&p).map_err(io_err(&p))?;
         }
@@ -90,6 +92,11 @@ impl LocalStore {
     fn action_path(&self, key: &Digest) -> PathBuf {
         let hex = key.hex();
         self.root.join("actions").join(&hex[..2]).join(format!("{hex}.json"))
+    }
+
+    fn stamp_path(&self, key: &Digest) -> PathBuf {
+        let hex = key.hex();
+        self.root.join("stamps").join(&hex[..2]).join(format!("{hex}.json"))
     }
 
     fn run_path(&self, graph: &str) -> PathBuf {
@@ -236,6 +243,20 @@ impl SharedStore for LocalStore {
     }
 }
 
+impl crate::files::DigestMemo for LocalStore {
+    fn recall(&self, fingerprint: &Digest) -> Option<Digest> {
+        let hex = fingerprint.hex();
+        let text = fs::read_to_string(self.root.join("stamps/files").join(&hex[..2]).join(hex)).ok()?;
+        text.trim().parse().ok()
+    }
+
+    fn remember(&self, fingerprint: &Digest, digest: &Digest) {
+        let hex = fingerprint.hex();
+        // Best effort: a digest not remembered is only computed again.
+        let _ = self.write(&self.root.join("stamps/files").join(&hex[..2]).join(hex), digest.hex().as_bytes());
+    }
+}
+
 impl Store for LocalStore {
     fn get_run(&self, graph: &str) -> Result<Option<RunRecord>, StoreError> {
         let path = self.run_path(graph);
@@ -254,6 +275,20 @@ impl Store for LocalStore {
     fn put_run(&self, record: &RunRecord) -> Result<(), StoreError> {
         let bytes = serde_json::to_vec_pretty(record).map_err(|e| io_err(&self.root)(e.into()))?;
         self.write(&self.run_path(&record.graph), &bytes)
+    }
+
+    fn get_stamps(&self, key: &Digest) -> Result<Option<StampRecord>, StoreError> {
+        let path = self.stamp_path(key);
+        let Some(bytes) = read_if_exists(&path)? else {
+            return Ok(None);
+        };
+        // A stamp record is only a shortcut: anything unreadable is a miss (the node runs).
+        Ok(serde_json::from_slice::<StampRecord>(&bytes).ok().filter(|r| r.key == *key))
+    }
+
+    fn put_stamps(&self, record: &StampRecord) -> Result<(), StoreError> {
+        let bytes = serde_json::to_vec(record).map_err(|e| io_err(&self.root)(e.into()))?;
+        self.write(&self.stamp_path(&record.key), &bytes)
     }
 
     fn lock_key(&self, key: &Digest) -> Result<KeyLock, StoreError> {
@@ -282,6 +317,9 @@ impl Store for LocalStore {
         let mut runs = Vec::new();
         walk(&self.root.join("runs"), &mut runs)?;
         s.runs = runs.len() as u64;
+        let mut stamps = Vec::new();
+        walk(&self.root.join("stamps"), &mut stamps)?;
+        s.stamps = stamps.len() as u64;
         let mut tmp = Vec::new();
         walk(&self.root.join("tmp"), &mut tmp)?;
         s.temp_files = tmp.len() as u64;
@@ -395,6 +433,15 @@ impl Store for LocalStore {
                     current -= meta.len();
                     report.actions_removed += 1;
                 }
+            }
+        }
+        // Fingerprints are a shortcut to outputs; one whose outputs are gone is dropped.
+        let mut stamps = Vec::new();
+        walk(&self.root.join("stamps"), &mut stamps)?;
+        for st in stamps {
+            let rec = read_if_exists(&st.path)?.and_then(|b| serde_json::from_slice::<StampRecord>(&b).ok());
+            if rec.is_none_or(|r| r.outputs.values().any(|o| removed_blobs.contains(&o.digest))) {
+                let _ = fs::remove_file(&st.path);
             }
         }
         report.bytes_after = current;

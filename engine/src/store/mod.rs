@@ -18,6 +18,8 @@ use serde::{Deserialize, Serialize};
 pub use local::{LocalStore, LockMode};
 pub use tiered::TieredStore;
 
+pub use crate::files::FileStamp;
+
 use crate::Digest;
 use crate::key::{Change, KeyComponents};
 use crate::schema::{ArtifactType, Determinism};
@@ -53,6 +55,18 @@ pub enum NodeStatus {
     Skipped,
 }
 
+/// What a volatile reader or a sink did in its last run on this machine: the files it read or
+/// wrote, and its outputs. Local only, since paths and inodes mean nothing elsewhere; named by a
+/// digest of the node's key and its path parameters (paths stay out of keys).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StampRecord {
+    pub key: Digest,
+    pub files: Vec<crate::files::FileStamp>,
+    pub outputs: BTreeMap<String, OutputRecord>,
+    #[serde(default)]
+    pub notes: Vec<String>,
+}
+
 /// One node's part of a run record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NodeRunRecord {
@@ -85,6 +99,8 @@ impl RunRecord {
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct StoreStats {
     pub location: String,
+    /// File fingerprints of volatile nodes and sinks.
+    pub stamps: u64,
     /// The shared backend behind this local cache, if any (its contents are not counted).
     pub remote: Option<String>,
     pub blobs: u64,
@@ -194,14 +210,18 @@ pub trait SharedStore: Send + Sync {
     }
 }
 
-/// The cache a run uses: the shared part plus what stays on one machine.
-pub trait Store: SharedStore {
+/// The cache a run uses: the shared part plus what stays on one machine (including the memo of
+/// file digests by fingerprint).
+pub trait Store: SharedStore + crate::files::DigestMemo {
     /// The action record and the tier it came from.
     fn lookup_action(&self, key: &Digest) -> Result<Option<(ActionRecord, Tier)>, StoreError> {
         Ok(self.get_action(key)?.map(|r| (r, Tier::Local)))
     }
     fn get_run(&self, graph: &str) -> Result<Option<RunRecord>, StoreError>;
     fn put_run(&self, record: &RunRecord) -> Result<(), StoreError>;
+    /// The files a volatile node or a sink touched in its last run here (see [`StampRecord`]).
+    fn get_stamps(&self, key: &Digest) -> Result<Option<StampRecord>, StoreError>;
+    fn put_stamps(&self, record: &StampRecord) -> Result<(), StoreError>;
     /// Serialises execution of one key across processes, so two runs do not compute it twice.
     fn lock_key(&self, key: &Digest) -> Result<KeyLock, StoreError>;
     fn stats(&self) -> Result<StoreStats, StoreError>;

@@ -6,7 +6,9 @@
 //! (unless something removed it there since). Per-key locks, run records, stats and GC stay
 //! local: they are about what this machine does.
 
-use super::{ActionRecord, GcReport, KeyLock, LocalStore, RunRecord, SharedStore, Store, StoreError, StoreStats, Tier, TransferStats};
+use super::{
+    ActionRecord, GcReport, KeyLock, LocalStore, RunRecord, SharedStore, StampRecord, Store, StoreError, StoreStats, Tier, TransferStats,
+};
 use crate::Digest;
 
 pub struct TieredStore {
@@ -65,6 +67,16 @@ impl SharedStore for TieredStore {
     }
 }
 
+impl crate::files::DigestMemo for TieredStore {
+    fn recall(&self, fingerprint: &Digest) -> Option<Digest> {
+        self.local.recall(fingerprint)
+    }
+
+    fn remember(&self, fingerprint: &Digest, digest: &Digest) {
+        self.local.remember(fingerprint, digest)
+    }
+}
+
 impl Store for TieredStore {
     fn lookup_action(&self, key: &Digest) -> Result<Option<(ActionRecord, Tier)>, StoreError> {
         if let Some(rec) = self.local.get_action(key)? {
@@ -90,6 +102,14 @@ impl Store for TieredStore {
 
     fn put_run(&self, record: &RunRecord) -> Result<(), StoreError> {
         self.local.put_run(record)
+    }
+
+    fn get_stamps(&self, key: &Digest) -> Result<Option<StampRecord>, StoreError> {
+        self.local.get_stamps(key)
+    }
+
+    fn put_stamps(&self, record: &StampRecord) -> Result<(), StoreError> {
+        self.local.put_stamps(record)
     }
 
     fn lock_key(&self, key: &Digest) -> Result<KeyLock, StoreError> {

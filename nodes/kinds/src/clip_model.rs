@@ -20,13 +20,13 @@ pub(crate) type ModelKey = (String, String, String, &'static str, usize);
 pub(crate) static LOADED: LazyLock<Mutex<HashMap<ModelKey, Arc<ClipModel>>>> = LazyLock::new(Default::default);
 
 /// Hashes a resolved model's files into a manifest.
-pub fn manifest_of(files: &ModelFiles) -> Result<ModelManifest, NodeError> {
+pub fn manifest_of(files: &ModelFiles, ctx: Option<&NodeContext<'_>>) -> Result<ModelManifest, NodeError> {
     Ok(ModelManifest {
         format: 1,
         name: files.name.clone(),
-        image: digest_file(&files.image)?,
-        text: digest_file(&files.text)?,
-        vocab: digest_file(&files.vocab)?,
+        image: digest_file(&files.image, ctx)?,
+        text: digest_file(&files.text, ctx)?,
+        vocab: digest_file(&files.vocab, ctx)?,
         random_weights: files.random_weights,
     })
 }
@@ -93,7 +93,7 @@ impl NodeKind for ClipModelNode {
         let files = models::resolve(ctx.str_param("model")?).map_err(|e| {
             NodeError::failed_with_help(e.to_string(), "`n2p models list` shows the known models and whether they are fetched")
         })?;
-        let m = manifest_of(&files)?;
+        let m = manifest_of(&files, Some(ctx))?;
         if m.random_weights {
             ctx.note(format!("`{}` has random weights (a test model): its features and every result built on them mean nothing", m.name));
         }
@@ -140,7 +140,7 @@ mod tests {
         // A broken ONNX file is a load error naming it.
         std::fs::write(d.path().join("text.onnx"), b"not onnx").expect("write");
         let mut m = test_model();
-        m.text = digest_file(&d.path().join("text.onnx")).expect("digest");
+        m.text = digest_file(&d.path().join("text.onnx"), None).expect("digest");
         let e = load(&m, ExecutionProvider::Cpu, 1).err().expect("fails").to_string();
         assert!(e.contains("text.onnx"), "{e}");
     }

@@ -40,6 +40,18 @@ impl Default for LoadScene {
     }
 }
 
+fn track_tree(ctx: &NodeContext<'_>, dir: &Path) {
+    ctx.track_file(dir);
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let p = e.path();
+        match e.file_type() {
+            Ok(t) if t.is_dir() => track_tree(ctx, &p),
+            _ => ctx.track_file(&p),
+        }
+    }
+}
+
 impl NodeKind for LoadScene {
     fn schema(&self) -> &NodeSchema {
         &self.schema
@@ -53,6 +65,19 @@ impl NodeKind for LoadScene {
             NodeError::failed_with_help(e.to_string(), "fix the file named above; nerfstudio's data format is described in docs/scenes.md")
         })?;
         ctx.progress(scene.len() as u64, scene.len() as u64, "views loaded");
+        // The loader reads inside the folder (it refuses paths that escape) and, in an ABO-500
+        // layout, the dataset's weights file: fingerprint every file and folder there, so the
+        // next run skips the load while none changed, and an added or removed file (its
+        // folder's time changes) loads again.
+        track_tree(ctx, Path::new(path));
+        if let Some(weights) = n2p_scene::dataset::weights_path_for_scene(Path::new(path)) {
+            if let Some(root) = weights.parent() {
+                ctx.track_file(root);
+            }
+            if weights.is_file() {
+                ctx.track_file(&weights);
+            }
+        }
         Ok(Outputs::from([("scene".to_string(), scene.to_bytes()?)]))
     }
 }

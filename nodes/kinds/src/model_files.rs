@@ -30,11 +30,15 @@ pub(crate) fn shared<K: std::hash::Hash + Eq, V>(
     Ok(v)
 }
 
-pub(crate) fn digest_file(path: &std::path::Path) -> Result<FileDigest, NodeError> {
-    let mut h = blake3::Hasher::new();
-    h.update_mmap_rayon(path).map_err(|e| NodeError::failed(format!("reading {}: {e}", path.display())))?;
+/// A model file's digest (remembered by the file's fingerprint through `ctx`, so an unchanged
+/// 90 MB model is not hashed on every run), noted as where this process can find those bytes.
+pub(crate) fn digest_file(path: &std::path::Path, ctx: Option<&n2p_engine::NodeContext<'_>>) -> Result<FileDigest, NodeError> {
+    let digest = match ctx {
+        Some(ctx) => ctx.file_digest(path)?,
+        None => n2p_engine::files::digest_file(path, None).map_err(|e| NodeError::failed(format!("reading {}: {e}", path.display())))?,
+    };
     let size = std::fs::metadata(path).map_err(|e| NodeError::failed(format!("{}: {e}", path.display())))?.len();
-    let d = h.finalize().to_hex().to_string();
+    let d = digest.hex();
     if let Ok(mut m) = FILES.lock() {
         m.insert(d.clone(), path.to_path_buf());
     }

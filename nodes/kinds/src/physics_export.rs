@@ -14,7 +14,6 @@ use n2p_engine::{NodeContext, Outputs};
 
 use crate::artifacts::MaterialDict;
 use crate::artifacts::{PropertyField, ScalarRange, Space};
-use crate::files::write_atomic;
 use n2p_scene::Scene;
 use n2p_scene::ply::{Column, PlyCloud};
 
@@ -274,7 +273,7 @@ impl PhysicsExport {
         .input("mass", types::SCALAR_RANGE, "the integrated mass (its centre is the exported mass)")
         .input("scene", types::SCENE, "the scene (its name and scale)")
         .output("inertial", types::TEXT, "the mass properties as JSON")
-        .determinism(Determinism::Volatile);
+        .determinism(Determinism::Sink);
         Self { schema }
     }
 }
@@ -317,10 +316,10 @@ impl NodeKind for PhysicsExport {
         let ply = PlyCloud { positions: field.positions.clone(), columns: vec![("density".into(), Column::F32(mean))] }
             .to_binary()
             .map_err(|e| NodeError::failed(e.to_string()))?;
-        write_atomic(&dir.join(&points_file), &ply)?;
-        write_atomic(&dir.join(format!("{name}.urdf")), urdf(&name, &inert, &points_file).as_bytes())?;
-        write_atomic(&dir.join(format!("{name}.xml")), mjcf(&name, &inert, &points_file).as_bytes())?;
-        write_atomic(&dir.join(format!("{name}.usda")), usda(&name, &inert, &field.positions).as_bytes())?;
+        ctx.write_file(&dir.join(&points_file), &ply)?;
+        ctx.write_file(&dir.join(format!("{name}.urdf")), urdf(&name, &inert, &points_file).as_bytes())?;
+        ctx.write_file(&dir.join(format!("{name}.xml")), mjcf(&name, &inert, &points_file).as_bytes())?;
+        ctx.write_file(&dir.join(format!("{name}.usda")), usda(&name, &inert, &field.positions).as_bytes())?;
         ctx.note(format!("wrote {name}.urdf, {name}.xml (MJCF), {name}.usda and {points_file} to {}", dir.display()));
         let json = serde_json::to_vec_pretty(&inert).map_err(|e| NodeError::failed(e.to_string()))?;
         Ok(Outputs::from([("inertial".to_string(), json)]))

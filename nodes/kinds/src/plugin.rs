@@ -126,6 +126,11 @@ impl NodeKind for PluginNode {
                 ));
             }
         };
+        // A plugin named by its path is that file: fingerprint it (one found by name depends on
+        // what is installed, so it is looked up every run).
+        if !given.is_empty() {
+            ctx.track_file(path);
+        }
         let bytes = std::fs::read(path).map_err(|e| {
             NodeError::failed_with_help(
                 format!("cannot read plugin {}: {e}", path.display()),

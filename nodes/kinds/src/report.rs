@@ -89,7 +89,7 @@ impl Report {
         .many_input("fields", types::PROPERTY_FIELD, "property fields (rendered by value and by material)")
         .many_input("values", types::SCALAR_RANGE, "predicted values (a mass) and ground truths")
         .output("html", types::REPORT, "the report page")
-        .determinism(Determinism::Volatile);
+        .determinism(Determinism::Sink);
         Self { schema }
     }
 }
@@ -126,7 +126,7 @@ impl NodeKind for Report {
         let mut save = |name: String, img: &RgbImage| -> Result<String, NodeError> {
             let bytes = png(img)?;
             let path = dir.join(&name);
-            std::fs::write(&path, &bytes).map_err(|e| NodeError::failed(format!("writing {}: {e}", path.display())))?;
+            ctx.write_file(&path, &bytes)?;
             files.push(name.clone());
             Ok(format!(
                 "<figure><img src=\"data:image/png;base64,{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>",
@@ -285,7 +285,7 @@ impl NodeKind for Report {
             files.len()
         );
         let path = dir.join("report.html");
-        crate::files::write_atomic(&path, h.as_bytes())?;
+        ctx.write_file(&path, h.as_bytes())?;
         ctx.note(format!("wrote {} and {} PNG renders", path.display(), files.len()));
         Ok(Outputs::from([("html".to_string(), h.into_bytes())]))
     }

@@ -160,7 +160,7 @@ impl Summary {
         )
         .input("metrics", types::METRICS, "an `evaluate` node's metrics")
         .output("html", types::REPORT, "the summary page")
-        .determinism(Determinism::Volatile);
+        .determinism(Determinism::Sink);
         Self { schema }
     }
 }
@@ -184,7 +184,7 @@ impl NodeKind for Summary {
         std::fs::create_dir_all(dir).map_err(|e| NodeError::failed(format!("creating {}: {e}", dir.display())))?;
         let h = summary_html(&m, ctx.str_param("links")?);
         let path = dir.join("summary.html");
-        crate::files::write_atomic(&path, h.as_bytes())?;
+        ctx.write_file(&path, h.as_bytes())?;
         ctx.note(format!("wrote {}", path.display()));
         Ok(Outputs::from([("html".to_string(), h.into_bytes())]))
     }

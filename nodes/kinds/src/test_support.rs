@@ -40,7 +40,7 @@ pub(crate) fn run(kind: &dyn NodeKind, set: &[(&str, Value)], inputs: Vec<(&str,
 /// The random-weight test model scripts/setup.sh generates.
 pub(crate) fn test_model() -> ModelManifest {
     let dir = std::env::var("N2P_TEST_CLIP").expect("N2P_TEST_CLIP names the test CLIP: run the tests through scripts/test.sh");
-    manifest_of(&n2p_clip::models::resolve(&dir).expect("resolves")).expect("hashes")
+    manifest_of(&n2p_clip::models::resolve(&dir).expect("resolves"), None).expect("hashes")
 }
 
 /// A material dictionary of `(name, low, high)` entries.

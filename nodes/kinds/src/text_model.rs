@@ -69,8 +69,8 @@ impl NodeKind for TextModelNode {
         let m = TextModelManifest {
             format: 1,
             name,
-            model: digest_file(&dir.join("model.onnx"))?,
-            vocab: digest_file(&dir.join("vocab.txt"))?,
+            model: digest_file(&dir.join("model.onnx"), Some(ctx))?,
+            vocab: digest_file(&dir.join("vocab.txt"), Some(ctx))?,
         };
         Ok(Outputs::from([("model".to_string(), serde_json::to_vec(&m).map_err(|e| NodeError::failed(e.to_string()))?)]))
     }

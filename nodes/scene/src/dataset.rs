@@ -53,17 +53,21 @@ pub fn read_weights(path: &Path) -> Result<BTreeMap<String, f64>, SceneError> {
 
 /// For a scene at `<dataset>/scenes/<name>`, the dataset's weights, if it has any.
 pub fn weights_for_scene(scene_dir: &Path) -> Result<Option<BTreeMap<String, f64>>, SceneError> {
-    let Some(scenes) = scene_dir.parent() else {
-        return Ok(None);
-    };
-    if scenes.file_name().is_none_or(|n| n != "scenes") {
-        return Ok(None);
+    match weights_path_for_scene(scene_dir) {
+        Some(path) if path.is_file() => read_weights(&path).map(Some),
+        _ => Ok(None),
     }
-    let Some(root) = scenes.parent() else {
-        return Ok(None);
-    };
-    let path = root.join("filtered_product_weights.json");
-    if path.is_file() { read_weights(&path).map(Some) } else { Ok(None) }
+}
+
+/// Where a scene of an ABO-500 layout (`<root>/scenes/<id>/`) finds its dataset's weights,
+/// `<root>/filtered_product_weights.json`, whether or not the file exists: the one file outside
+/// the scene's folder that loading it reads.
+pub fn weights_path_for_scene(scene_dir: &Path) -> Option<std::path::PathBuf> {
+    let scenes = scene_dir.parent()?;
+    if scenes.file_name().is_none_or(|n| n != "scenes") {
+        return None;
+    }
+    Some(scenes.parent()?.join("filtered_product_weights.json"))
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 
 mod deploy;
 mod diagnostics;
+mod fingerprints;
 mod llm;
 mod pipelines;
 mod plugins;

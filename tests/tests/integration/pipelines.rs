@@ -102,10 +102,12 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
 
     // A new density prompt re-runs the proposal; the offline knowledge base answers the same
     // dictionary, so early cutoff keeps everything downstream cached.
+    // The sinks (report, export) wrote nothing new and their files are as they left them, so they
+    // stay cached too; the loader runs only if the scene's files are too new to fingerprint.
     let edited = rgbd_mass(&d, &["--set", "density_prompt=List {k} materials of this object with densities in kg/m^3."], true).ok();
-    let mut started = edited.nodes_with("node_started");
+    let mut started: Vec<String> = edited.nodes_with("node_started").into_iter().filter(|n| n != "load").collect();
     started.sort();
-    assert_eq!(started, ["clip", "density", "export", "load", "report"], "{}", edited.dump());
+    assert_eq!(started, ["clip", "density"], "{}", edited.dump());
 
     // The retrieval ablation re-runs the regression and what depends on it; fusion stays cached.
     let ablation = rgbd_mass(&d, &["--set", "mode=retrieval"], true).ok();
@@ -259,11 +261,12 @@ fn the_mass_pipeline_runs_end_to_end_with_provenance_and_a_cached_second_run() {
     assert!(node.to_string().contains(produced.as_str().expect("digest")), "{node} lacks {produced}");
     assert!(d.read("rep/report.html").contains("Run provenance"));
 
-    // The second run is fully cached: only the volatile nodes look at the world again.
+    // The second run is fully cached: the model resolver looks at the world again (the scene's
+    // loader too while its files are too new to fingerprint); the sinks' files are as they were.
     let again = run(&[]);
-    let mut started = again.nodes_with("node_started");
+    let mut started: Vec<String> = again.nodes_with("node_started").into_iter().filter(|n| n != "load").collect();
     started.sort();
-    assert_eq!(started, ["clip", "export", "load", "report"], "{}", again.dump());
+    assert_eq!(started, ["clip"], "{}", again.dump());
     assert_eq!(again.summary()["outputs"]["mass"], first.summary()["outputs"]["mass"]);
 }
 
@@ -301,7 +304,7 @@ fn abo500_runs_over_a_synthetic_dataset_with_a_report_per_scene() {
     let mut started: Vec<String> =
         edited.nodes_with("node_started").into_iter().filter(|n| !n.ends_with("/load") && !n.ends_with("report")).collect();
     started.sort();
-    assert_eq!(started, ["clip", "each/MUG_SYN/density", "each/PLASTICBOX_SYN/density", "summary"], "{}", edited.dump());
+    assert_eq!(started, ["clip", "each/MUG_SYN/density", "each/PLASTICBOX_SYN/density"], "{}", edited.dump());
 
     // A scene without a weight is listed, not evaluated; the others still are.
     d.create("data/synth/filtered_product_weights.json", r#"{"MUG": 0.4173479689633737}"#);

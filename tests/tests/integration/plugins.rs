@@ -129,7 +129,7 @@ fn a_provider_plugin_answers_through_the_host_with_an_injected_secret() {
     nodes: [
         Node(id: "load", kind: "load_scene", params: {{ "path": "mug" }}),
         Node(id: "caption", kind: "caption", inputs: {{ "scene": "load.scene" }}),
-        Node(id: "claude", kind: "plugin", params: {{ "path": "anthropic.wasm", "allow_http": "http://127.0.0.1:", "allow_secrets": "ANTHROPIC_API_KEY" }}),
+        Node(id: "claude", kind: "plugin", params: {{ "path": "anthropic.wasm", "allow_http": "http://127.0.0.1:*/", "allow_secrets": "ANTHROPIC_API_KEY" }}),
         Node(id: "density", kind: "propose_materials", params: {{ "property": "density", "provider": "plugin", "base_url": "{url}", "model": "claude-test" }}, inputs: {{ "caption": "caption.caption", "provider_plugin": "claude.plugin" }}),
     ],
     outputs: {{ "density": "density.materials" }},

@@ -81,7 +81,7 @@ impl Guest for Anthropic {
             name: "anthropic".into(),
             version: "0.1.0".into(),
             description: "Anthropic's Messages API".into(),
-            http: vec!["https://api.anthropic.com/".into(), "http://127.0.0.1:".into()],
+            http: vec!["https://api.anthropic.com/".into(), "http://127.0.0.1:*/".into()],
             secrets: vec!["ANTHROPIC_API_KEY".into()],
         }
     }

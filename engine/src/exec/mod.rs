@@ -8,6 +8,8 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+mod hit;
+
 use crossbeam_channel::{Receiver, Sender, unbounded};
 use tracing::{info_span, warn};
 
@@ -19,7 +21,7 @@ use crate::kind::{Artifact, NodeContext, NodeError, ProgressSink};
 use crate::registry::Registry;
 use crate::schema::{Determinism, Resource};
 use crate::shard::ShardSelection;
-use crate::store::{ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, Store, StoreError, Tier};
+use crate::store::{ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, StampRecord, Store, StoreError, Tier};
 
 #[derive(Debug, Clone)]
 pub struct ExecOptions {
@@ -35,6 +37,8 @@ pub struct ExecOptions {
     pub refresh: HashSet<usize>,
     /// Run only this shard's nodes (`--shard I/N`).
     pub shard: Option<ShardSelection>,
+    /// Distrust file fingerprints: run every volatile node and sink (`--rehash`).
+    pub rehash: bool,
 }
 
 impl Default for ExecOptions {
@@ -46,6 +50,7 @@ impl Default for ExecOptions {
             keep_going: false,
             refresh: HashSet::new(),
             shard: None,
+            rehash: false,
         }
     }
 }
@@ -66,6 +71,8 @@ struct Job {
     components: KeyComponents,
     /// Look the key up again after taking its lock: another process may have just computed it.
     recheck: bool,
+    /// `--rehash`: hash every file again.
+    rehash: bool,
     inputs: BTreeMap<String, Vec<(usize, OutputRecord)>>,
 }
 
@@ -230,32 +237,21 @@ pub fn execute(
                 // A node deferred for want of a slot was looked up already: once is enough (the
                 // worker looks again under the key's lock), and a remote lookup is a round trip.
                 let looked_up = known_miss.get(&i) == Some(&key);
-                if schema.determinism != Determinism::Volatile
-                    && !is_forced
-                    && !looked_up
-                    && let Some((rec, tier)) = store.lookup_action(&key)?
-                {
-                    let complete = schema.outputs.iter().all(|o| rec.outputs.contains_key(&o.name));
-                    let mut present = true;
-                    for o in rec.outputs.values() {
-                        present &= store.has_blob(&o.digest)?;
+                let ask = hit::Ask { schema, params: &node.params, key, forced: is_forced, looked_up, rehash: opts.rehash };
+                if let Some(h) = hit::reusable(store, &ask)? {
+                    events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key, tier: h.tier });
+                    for n in &h.notes {
+                        events.event(&Event::NodeNote { node: node.id.clone(), message: n.clone() });
+                        notes.push((node.id.clone(), n.clone()));
                     }
-                    if complete && present {
-                        events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key, tier });
-                        for n in &rec.notes {
-                            events.event(&Event::NodeNote { node: node.id.clone(), message: n.clone() });
-                            notes.push((node.id.clone(), n.clone()));
-                        }
-                        if tier == Tier::Remote {
-                            cached_remote += 1;
-                        }
-                        let reason = if tier == Tier::Remote { "key unchanged; cached (remote)" } else { "key unchanged" };
-                        reasons[i] = (reason.into(), Vec::new());
-                        keys[i] = Some((key, components));
-                        state[i] = State::Done { outputs: rec.outputs, ran: false };
-                        release(&mut state, &mut ready, &position, graph, &dependents[i]);
-                        continue;
+                    if h.tier == Tier::Remote {
+                        cached_remote += 1;
                     }
+                    reasons[i] = (h.reason, Vec::new());
+                    keys[i] = Some((key, components));
+                    state[i] = State::Done { outputs: h.outputs, ran: false };
+                    release(&mut state, &mut ready, &position, graph, &dependents[i]);
+                    continue;
                 }
                 let res = kind.resource(&node.params);
                 if running.get(&res).copied().unwrap_or(0) >= limits[&res] {
@@ -277,8 +273,8 @@ pub fn execute(
                 state[i] = State::Running;
                 *running.entry(res).or_default() += 1;
                 resource_of[i] = Some(res);
-                let recheck = schema.determinism != Determinism::Volatile && !is_forced;
-                if pools[&res].send(Job { node: i, key, components, recheck, inputs }).is_err() {
+                let recheck = matches!(schema.determinism, Determinism::Pure | Determinism::Recorded) && !is_forced;
+                if pools[&res].send(Job { node: i, key, components, recheck, rehash: opts.rehash, inputs }).is_err() {
                     break;
                 }
             }
@@ -430,14 +426,17 @@ pub fn execute(
     }
     summary.retryable_failures = summary.failures.iter().filter(|f| f.retryable).count();
     for (name, refs) in &graph.outputs {
-        let digests = refs
+        let records: Vec<&OutputRecord> = refs
             .iter()
             .filter_map(|r| match &state[r.node] {
-                State::Done { outputs, .. } => outputs.get(&r.port).map(|o| o.digest),
+                State::Done { outputs, .. } => outputs.get(&r.port),
                 _ => None,
             })
             .collect();
-        summary.outputs.insert(name.clone(), digests);
+        if let Some(first) = records.first() {
+            summary.output_types.insert(name.clone(), first.ty.clone());
+        }
+        summary.outputs.insert(name.clone(), records.iter().map(|o| o.digest).collect());
     }
     summary.duration_ms = started.elapsed().as_millis() as u64;
     let record = RunRecord {
@@ -529,7 +528,9 @@ fn explain_run(
     } else if let Some(consumer) = missing_for {
         format!("its cached output was missing or corrupt and `{}` needs it", graph.nodes[consumer].id)
     } else if determinism == Determinism::Volatile {
-        "volatile: reads data outside the cache, so it runs every time".to_string()
+        "volatile: reads data outside the cache, and no unchanged fingerprint of its files is known here".to_string()
+    } else if determinism == Determinism::Sink && changes.as_ref().is_some_and(Vec::is_empty) {
+        "sink: a file it wrote is missing or changed, or it writes somewhere new".to_string()
     } else {
         match &changes {
             None => "no earlier run of this node: nothing cached for its key".to_string(),
@@ -558,9 +559,10 @@ fn run_job(
         return JobResult::Failed { node: i, error: NodeError::failed(format!("unknown node kind `{}`", node.kind)) };
     };
     let schema = kind.schema();
-    // Serialise cacheable work across processes; volatile nodes always run, and their keys leave
-    // out paths (so every foreach item's loader shares one), so they take no lock.
-    let _lock = if schema.determinism == Determinism::Volatile {
+    // Serialise cacheable work across processes; volatile nodes and sinks are not looked up by
+    // key, and their keys leave out paths (so every foreach item's loader shares one), so they
+    // take no lock.
+    let _lock = if matches!(schema.determinism, Determinism::Volatile | Determinism::Sink) {
         None
     } else {
         match store.lock_key(&job.key) {
@@ -600,7 +602,8 @@ fn run_job(
     }
     on_start();
     let started = Instant::now();
-    let ctx = NodeContext::new(&node.id, &node.params, &inputs, cancel, progress);
+    let memo: Option<&dyn crate::files::DigestMemo> = if job.rehash { None } else { Some(store) };
+    let ctx = NodeContext::new(&node.id, &node.params, &inputs, cancel, progress).with_memo(memo);
     let result = catch_unwind(AssertUnwindSafe(|| kind.run(&ctx)));
     let produced = match result {
         Ok(Ok(out)) => out,
@@ -645,6 +648,21 @@ fn run_job(
         }
     }
     let notes = ctx.take_notes();
+    if matches!(schema.determinism, Determinism::Volatile | Determinism::Sink) {
+        // What it touched, so the next run here can skip it while the files stay as they are. A
+        // failure to save it only costs that shortcut.
+        if let Some(files) = ctx.take_files() {
+            let key = key::stamp_key(&job.key, schema, &node.params);
+            let stamps = StampRecord { key, files, outputs: outputs.clone(), notes: notes.clone() };
+            if let Err(e) = store.put_stamps(&stamps) {
+                warn!("could not save the file fingerprints of `{}`: {e}", node.id);
+            }
+        }
+        // A sink's effect is files on this machine: nothing to share.
+        if schema.determinism == Determinism::Sink {
+            return JobResult::Done { node: i, outputs, duration_ms, from_cache: false, notes, adopted: false };
+        }
+    }
     let record = ActionRecord {
         key: job.key,
         components: job.components,
