@@ -7,7 +7,8 @@ The architecture is OpenCLIP's ViT: patch convolution, class token, positional e
 transformer blocks (GELU MLP), post-LN on the class token, projection; the text tower is a causal
 transformer read out at the end-of-text token (the highest id, as OpenCLIP's argmax does). The
 weights are random, so the embeddings mean nothing; tests use them to exercise loading, batching
-and shapes, and the full-size `vit-b-16` config has the compute of the real ViT-B/16 for speed
+and shapes, `tiny-512` gives ViT-B's 512-d embeddings at the tiny config's cost (real-size feature
+artifacts), and the full-size `vit-b-16` config has the compute of the real ViT-B/16 for speed
 measurements.
 
     python3 scripts/make_clip_onnx.py --config tiny --out target/n2p-assets/models/clip-random-tiny
@@ -26,6 +27,8 @@ import onnx_graph
 CONFIGS = {
     # name: (embed, image width, image layers, image heads, patch, text width, text layers, text heads)
     "tiny": (32, 32, 1, 2, 32, 32, 1, 2),
+    # ViT-B's 512-d embeddings with a tiny tower: real-size feature artifacts, seconds of compute.
+    "tiny-512": (512, 32, 1, 2, 32, 32, 1, 2),
     "vit-b-16": (512, 768, 12, 12, 16, 512, 12, 8),
     "vit-b-32": (512, 768, 12, 12, 32, 512, 12, 8),
 }

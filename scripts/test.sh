@@ -12,6 +12,8 @@ python3 scripts/check-layout.py
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 cargo build --workspace --locked
 cargo test --workspace --locked
+# The cache soak, short: kills, concurrent processes, a full disk, damaged files (docs/caching.md).
+./target/debug/soak --trials 3 --n2p ./target/debug/n2p
 # Batch graphs read their dataset's splits.json when planning; check them against a stand-in.
 mkdir -p target/abo-check && echo '{"train": ["a"], "val": ["b"], "test": ["c"]}' > target/abo-check/splits.json
 for g in graphs/*.ron; do

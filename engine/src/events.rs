@@ -41,6 +41,8 @@ pub struct Summary {
     pub cancelled: bool,
     pub retryable_failures: usize,
     pub duration_ms: u64,
+    /// Time spent deciding whether nodes can be reused (cache lookups, file fingerprints).
+    pub check_micros: u64,
     /// The graph's declared outputs: name to digests (one per foreach item for gathered outputs).
     pub outputs: BTreeMap<String, Vec<Digest>>,
     /// Each output's artifact type, so a reader fetches only the outputs it shows.

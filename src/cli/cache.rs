@@ -22,6 +22,8 @@ pub(crate) enum CacheCommand {
         #[arg(long, value_name = "SIZE")]
         max_size: String,
     },
+    /// Read every blob and action record back, removing what is corrupt (the next run recomputes it).
+    Verify,
     /// Write an artifact's bytes to stdout.
     Cat { digest: String },
     /// Write a `point_cloud`, `features` (coloured by PCA) or `property_field` (coloured by value,
@@ -52,6 +54,24 @@ pub(crate) fn cache_command(cmd: CacheCommand, cache: CacheSpec) -> Result<u8> {
                 println!("actions:  {} ({} recorded)", s.actions, s.recorded_actions);
                 println!("runs:     {}", s.runs);
                 println!("temp:     {} files ({})", s.temp_files, human_bytes(s.temp_bytes));
+            }
+            Ok(exit::OK)
+        }
+        CacheCommand::Verify => {
+            let store = open_store(cache, LockMode::Shared)?;
+            let r = store.verify()?;
+            let removed = r.corrupt_blobs + r.corrupt_actions + r.orphaned_actions;
+            println!(
+                "checked {} blobs and {} action records in {}: {} corrupt blobs, {} corrupt and {} orphaned action records removed",
+                r.blobs,
+                r.actions,
+                store.location(),
+                r.corrupt_blobs,
+                r.corrupt_actions,
+                r.orphaned_actions
+            );
+            if removed > 0 {
+                println!("the next run recomputes what was removed");
             }
             Ok(exit::OK)
         }

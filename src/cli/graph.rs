@@ -192,12 +192,15 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: CacheSpec, registry: Arc<R
         }
         GraphCommand::Run(args) => {
             install_ctrlc();
+            let t = Timings::start();
             let mut l = match load(&args.graph, registry.clone(), args.refresh.clone())? {
                 Ok(l) => l,
                 Err(code) => return Ok(code),
             };
+            t.lap("read the graph file");
             let store = open_store(cache, LockMode::Shared)?;
-            run_once(&mut l, &args, &registry, &*store)
+            t.lap("open the cache");
+            run_once(&mut l, &args, &registry, &*store, &t)
         }
         GraphCommand::Explain { graph, node } => {
             let mut l = match load(&graph, registry, Vec::new())? {
@@ -248,7 +251,7 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: CacheSpec, registry: Arc<R
             let store = open_store(cache, LockMode::Shared)?;
             let mut last_seen = file_stamp(&args.graph.file);
             loop {
-                let _ = run_once(&mut l, &args, &registry, &*store)?;
+                let _ = run_once(&mut l, &args, &registry, &*store, &Timings::off())?;
                 // --refresh applies to the first run only.
                 l.planner.set_refresh(Vec::new());
                 output::eprint_line(&format!("watching {} for changes (Ctrl-C to stop)", args.graph.file.display()));
@@ -281,11 +284,33 @@ fn file_stamp(path: &Path) -> Option<(SystemTime, u64, Digest)> {
     Some((meta.modified().ok()?, meta.len(), Digest::of(&bytes)))
 }
 
-fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &dyn Store) -> Result<u8> {
+/// `N2P_TIMINGS=1`: where a run's time goes, one `timing:` line per phase on stderr.
+struct Timings(Option<std::cell::Cell<std::time::Instant>>);
+
+impl Timings {
+    fn start() -> Self {
+        Self(std::env::var_os("N2P_TIMINGS").map(|_| std::cell::Cell::new(std::time::Instant::now())))
+    }
+
+    fn off() -> Self {
+        Self(None)
+    }
+
+    fn lap(&self, what: &str) {
+        if let Some(c) = &self.0 {
+            let now = std::time::Instant::now();
+            output::eprint_line(&format!("timing: {what}: {:.1} ms", (now - c.get()).as_secs_f64() * 1000.0));
+            c.set(now);
+        }
+    }
+}
+
+fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &dyn Store, t: &Timings) -> Result<u8> {
     let g = match l.planner.resolved() {
         Ok(g) => g,
         Err(diags) => return Ok(report_diags(l, &diags)),
     };
+    t.lap("parse, check and resolve the graph");
     let refresh = match refresh_indices(&g, &args.refresh) {
         Ok(r) => r,
         Err(msg) => {
@@ -335,9 +360,11 @@ fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &dyn Sto
         sink.finish();
         r?
     };
+    t.lap(&format!("schedule, look up and check every node (fingerprint and cache checks {:.1} ms)", summary.check_micros as f64 / 1000.0));
     if !args.json {
         print_summary(&summary, g.nodes.len(), store);
     }
+    t.lap("print the summary and results");
     Ok(if summary.cancelled {
         exit::INTERRUPTED
     } else if summary.failed > summary.retryable_failures {

@@ -335,10 +335,10 @@ impl SharedStore for ObjectStoreBackend {
         let Some(bytes) = self.get(&path)? else {
             return Ok(None);
         };
-        match serde_json::from_slice::<ActionRecord>(&bytes) {
-            Ok(rec) if rec.key == *key && rec.components.key() == *key => Ok(Some(rec)),
-            Ok(_) | Err(_) => {
-                warn!("unreadable or mismatched action record {} in {}; discarding it", key.short(), self.location);
+        match ActionRecord::decode(&bytes, key) {
+            Ok(rec) => Ok(Some(rec)),
+            Err(why) => {
+                warn!("corrupt action record {} in {}: {why}; discarding it", key.short(), self.location);
                 self.delete(&path);
                 Ok(None)
             }
@@ -347,7 +347,8 @@ impl SharedStore for ObjectStoreBackend {
 
     fn put_action(&self, record: &ActionRecord, replace: bool) -> Result<ActionRecord, StoreError> {
         let path = self.action_path(&record.key);
-        let bytes = serde_json::to_vec_pretty(record)
+        let bytes = record
+            .encode()
             .map_err(|e| StoreError::Remote { location: self.location.clone(), detail: format!("encoding an action record: {e}") })?;
         if replace || record.determinism != Determinism::Recorded {
             self.put(&path, bytes, false)?;

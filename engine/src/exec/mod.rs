@@ -138,6 +138,7 @@ pub fn execute(
     let mut notes: Vec<(String, String)> = Vec::new();
     let mut cached_remote = 0;
     let mut known_miss: HashMap<usize, Digest> = HashMap::new();
+    let mut check_micros = 0u64;
     let mut ready: BTreeSet<(usize, usize)> = BTreeSet::new();
     let mut left_out = 0;
     if let Some(shard) = &opts.shard {
@@ -238,7 +239,10 @@ pub fn execute(
                 // worker looks again under the key's lock), and a remote lookup is a round trip.
                 let looked_up = known_miss.get(&i) == Some(&key);
                 let ask = hit::Ask { schema, params: &node.params, key, forced: is_forced, looked_up, rehash: opts.rehash };
-                if let Some(h) = hit::reusable(store, &ask)? {
+                let checked = Instant::now();
+                let reuse = hit::reusable(store, &ask)?;
+                check_micros += checked.elapsed().as_micros() as u64;
+                if let Some(h) = reuse {
                     events.event(&Event::NodeCached { node: node.id.clone(), kind: node.kind.clone(), key, tier: h.tier });
                     for n in &h.notes {
                         events.event(&Event::NodeNote { node: node.id.clone(), message: n.clone() });
@@ -384,7 +388,8 @@ pub fn execute(
         }
     }
 
-    let mut summary = Summary { graph: graph.name.clone(), cancelled, failures, notes, cached_remote, left_out, ..Default::default() };
+    let mut summary =
+        Summary { graph: graph.name.clone(), cancelled, failures, notes, cached_remote, left_out, check_micros, ..Default::default() };
     let mut records = Vec::with_capacity(n);
     for i in 0..n {
         let node = &graph.nodes[i];

@@ -24,7 +24,7 @@ use std::time::{Duration, SystemTime};
 
 use tracing::warn;
 
-use super::{ActionRecord, GcReport, KeyLock, RunRecord, SharedStore, StampRecord, Store, StoreError, StoreStats};
+use super::{ActionRecord, GcReport, KeyLock, RunRecord, SharedStore, StampRecord, Store, StoreError, StoreStats, VerifyReport};
 use crate::Digest;
 use crate::schema::Determinism;
 
@@ -216,18 +216,13 @@ impl SharedStore for LocalStore {
         let Some(bytes) = read_if_exists(&path)? else {
             return Ok(None);
         };
-        match serde_json::from_slice::<ActionRecord>(&bytes) {
-            Ok(rec) if rec.key == *key && rec.components.key() == *key => {
+        match ActionRecord::decode(&bytes, key) {
+            Ok(rec) => {
                 touch(&path);
                 Ok(Some(rec))
             }
-            Ok(_) => {
-                warn!("action record {} does not match its key; discarding it", key.short());
-                let _ = fs::remove_file(&path);
-                Ok(None)
-            }
-            Err(e) => {
-                warn!("unreadable action record {} ({e}); discarding it", key.short());
+            Err(why) => {
+                warn!("corrupt action record {}: {why}; discarding it", key.short());
                 let _ = fs::remove_file(&path);
                 Ok(None)
             }
@@ -237,7 +232,7 @@ impl SharedStore for LocalStore {
     fn put_action(&self, record: &ActionRecord, _replace: bool) -> Result<ActionRecord, StoreError> {
         // The scheduler holds the key's lock (`lock_key`) while it computes and writes, so two
         // processes on this machine never race here.
-        let bytes = serde_json::to_vec_pretty(record).map_err(|e| io_err(&self.root)(e.into()))?;
+        let bytes = record.encode().map_err(|e| io_err(&self.root)(e.into()))?;
         self.write(&self.action_path(&record.key), &bytes)?;
         Ok(record.clone())
     }
@@ -325,6 +320,38 @@ impl Store for LocalStore {
         s.temp_files = tmp.len() as u64;
         s.temp_bytes = tmp.iter().map(|e| e.size).sum();
         Ok(s)
+    }
+
+    fn verify(&self) -> Result<VerifyReport, StoreError> {
+        let mut r = VerifyReport::default();
+        let mut blobs = Vec::new();
+        walk(&self.root.join("blobs"), &mut blobs)?;
+        for b in &blobs {
+            r.blobs += 1;
+            if let Some(d) = digest_of_name(&b.path) {
+                // get_blob hashes, warns and removes a corrupt one.
+                if self.get_blob(&d)?.is_none() {
+                    r.corrupt_blobs += 1;
+                }
+            }
+        }
+        let mut actions = Vec::new();
+        walk(&self.root.join("actions"), &mut actions)?;
+        for a in &actions {
+            r.actions += 1;
+            let Some(key) = digest_of_name(&a.path) else { continue };
+            match self.get_action(&key)? {
+                None => r.corrupt_actions += 1,
+                Some(rec) => {
+                    if !rec.outputs.values().all(|o| self.blob_path(&o.digest).is_file()) {
+                        warn!("action record {} names outputs that are gone; discarding it", key.short());
+                        let _ = fs::remove_file(&a.path);
+                        r.orphaned_actions += 1;
+                    }
+                }
+            }
+        }
+        Ok(r)
     }
 
     fn gc(&self, max_bytes: u64) -> Result<GcReport, StoreError> {

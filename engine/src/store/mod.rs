@@ -46,6 +46,55 @@ pub struct ActionRecord {
     pub notes: Vec<String>,
 }
 
+/// An action record as stored: the record and a digest of it, so a flipped bit anywhere (a
+/// duration, a note) is caught, not only in the key or an output's name.
+#[derive(Serialize, Deserialize)]
+struct Sealed<'a> {
+    #[serde(flatten)]
+    record: std::borrow::Cow<'a, ActionRecord>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    check: Option<Digest>,
+}
+
+fn record_digest(rec: &ActionRecord) -> Result<Digest, serde_json::Error> {
+    Ok(Digest::of(&serde_json::to_vec(rec)?))
+}
+
+impl ActionRecord {
+    /// The bytes a backend stores.
+    pub fn encode(&self) -> Result<Vec<u8>, serde_json::Error> {
+        let check = Some(record_digest(self)?);
+        serde_json::to_vec_pretty(&Sealed { record: std::borrow::Cow::Borrowed(self), check })
+    }
+
+    /// The record in `bytes` if they parse, match `key` and their check (records written before
+    /// checks existed have none and are judged by the key alone); else why not.
+    pub fn decode(bytes: &[u8], key: &Digest) -> Result<ActionRecord, String> {
+        let sealed: Sealed<'static> = serde_json::from_slice(bytes).map_err(|e| format!("unreadable ({e})"))?;
+        let rec = sealed.record.into_owned();
+        if rec.key != *key || rec.components.key() != *key {
+            return Err("it does not match its key".into());
+        }
+        if let Some(check) = sealed.check
+            && record_digest(&rec).map_err(|e| e.to_string())? != check
+        {
+            return Err("its content does not match its check digest".into());
+        }
+        Ok(rec)
+    }
+}
+
+/// What `n2p cache verify` found and removed.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct VerifyReport {
+    pub blobs: u64,
+    pub corrupt_blobs: u64,
+    pub actions: u64,
+    pub corrupt_actions: u64,
+    /// Action records whose outputs are gone (they could never hit again).
+    pub orphaned_actions: u64,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum NodeStatus {
@@ -225,6 +274,9 @@ pub trait Store: SharedStore + crate::files::DigestMemo {
     /// Serialises execution of one key across processes, so two runs do not compute it twice.
     fn lock_key(&self, key: &Digest) -> Result<KeyLock, StoreError>;
     fn stats(&self) -> Result<StoreStats, StoreError>;
+    /// Reads every blob and action record of the local cache, removing what is corrupt (the
+    /// next run recomputes it).
+    fn verify(&self) -> Result<VerifyReport, StoreError>;
     /// Evicts least-recently-used entries until the cache holds at most `max_bytes`, never
     /// touching what the latest run of any graph needs.
     fn gc(&self, max_bytes: u64) -> Result<GcReport, StoreError>;

@@ -116,6 +116,11 @@ impl Store for TieredStore {
         self.local.lock_key(key)
     }
 
+    /// The local copy only (every object read from the bucket is verified as it is read).
+    fn verify(&self) -> Result<super::VerifyReport, StoreError> {
+        self.local.verify()
+    }
+
     fn stats(&self) -> Result<StoreStats, StoreError> {
         Ok(StoreStats { remote: Some(self.remote.location()), ..self.local.stats()? })
     }
