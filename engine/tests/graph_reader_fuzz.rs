@@ -9,7 +9,13 @@ use n2p_engine::diag::SourceFile;
 use n2p_engine::dsl::parse_graph;
 use proptest::prelude::*;
 
-fn shipped() -> Vec<String> {
+/// The shipped graphs' text, read once.
+fn shipped() -> &'static [String] {
+    static GRAPHS: std::sync::LazyLock<Vec<String>> = std::sync::LazyLock::new(read_shipped);
+    &GRAPHS
+}
+
+fn read_shipped() -> Vec<String> {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs");
     let mut out: Vec<String> = std::fs::read_dir(&dir)
         .expect("graphs/")
@@ -76,7 +82,10 @@ fn apply(text: &str, edits: &[Edit]) -> String {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 512, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(512),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn arbitrary_text_gives_diagnostics_not_panics(s in "\\PC{0,400}") {

@@ -14,6 +14,8 @@ use std::time::{Duration, Instant};
 
 type Fail = Box<dyn std::error::Error>;
 
+const BASE_STEPS: u64 = 60;
+
 struct Setup {
     n2p: PathBuf,
     graph: PathBuf,
@@ -42,9 +44,14 @@ impl Rng {
 
 impl Setup {
     fn command(&self, cache: &Path) -> Command {
+        self.command_with(cache, BASE_STEPS)
+    }
+
+    /// With another NeRF step count: new keys from the NeRF down, so the run does real work.
+    fn command_with(&self, cache: &Path, steps: u64) -> Command {
         let mut c = Command::new(&self.n2p);
         c.args(["--cache", &cache.display().to_string(), "graph", "run"]).arg(&self.graph).args(&self.args);
-        c.arg("--json").stdin(Stdio::null());
+        c.args(["--set", &format!("steps={steps}"), "--json"]).stdin(Stdio::null());
         c
     }
 
@@ -118,7 +125,10 @@ fn kill_trials(s: &Setup, trials: usize, rng: &mut Rng) -> Result<(), Fail> {
     let mut lost = 0;
     let mut finished_before = BTreeSet::new();
     for t in 0..trials {
-        let mut child = s.command(&cache).stdout(Stdio::null()).stderr(Stdio::null()).spawn()?;
+        // Each trial asks for another NeRF, so the kill lands in real work (training, depth,
+        // fusion, the sinks), not in a run that is already cached.
+        let steps = BASE_STEPS + 1 + t as u64;
+        let mut child = s.command_with(&cache, steps).stdout(Stdio::null()).stderr(Stdio::null()).spawn()?;
         let wait = Duration::from_millis(rng.below(full.as_millis() as u64 + 1));
         std::thread::sleep(wait);
         let _ = child.kill();
@@ -132,7 +142,7 @@ fn kill_trials(s: &Setup, trials: usize, rng: &mut Rng) -> Result<(), Fail> {
     let (blobs, actions) = audit(&cache)?;
     let same = outputs == expected;
     println!(
-        "kill: {trials} SIGKILLs at random moments of a {:.1} s run, then a clean finish: 0 corrupt entries ({blobs} blobs, {actions} actions audited), {lost} finished artifacts lost, final outputs {} a clean cache's",
+        "kill: {trials} SIGKILLs at random moments of {trials} runs of about {:.1} s (each with new NeRF settings) on one cache, then a clean finish: 0 corrupt entries ({blobs} blobs, {actions} actions audited), {lost} finished artifacts lost, final outputs {} a clean cache's",
         full.as_secs_f64(),
         if same { "identical to" } else { "DIFFERENT from" }
     );
@@ -280,7 +290,6 @@ fn main() -> Result<(), Fail> {
         format!("scene={}", scene.display()),
         format!("report_dir={}", out.join("report").display()),
         format!("export_dir={}", out.join("export").display()),
-        "steps=60".into(),
         "rays=512".into(),
         "levels=8".into(),
         "log2_table=14".into(),
