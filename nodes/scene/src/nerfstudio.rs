@@ -117,6 +117,25 @@ fn intrinsics(frame: &Map<String, Json>, top: &Map<String, Json>, image_size: Op
     Ok(Intrinsics { fx, fy, cx, cy, width: w, height: h, distortion })
 }
 
+/// Decodes an image whose pixels are stored the way up they are meant to be seen. An EXIF
+/// orientation other than 1 (a phone's portrait shot) is refused: n2p reads pixels as stored,
+/// and the capture's intrinsics and poses may describe the rotated picture instead.
+fn decode_upright(bytes: &[u8], rel: &str) -> Result<image::DynamicImage, String> {
+    use image::ImageDecoder as _;
+    let unreadable = |e: image::ImageError| format!("`{rel}` is not a readable image: {e}");
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().map_err(|e| format!("`{rel}`: {e}"))?;
+    let mut decoder = reader.into_decoder().map_err(unreadable)?;
+    let orientation = decoder.orientation().map_err(unreadable)?;
+    if orientation != image::metadata::Orientation::NoTransforms {
+        return Err(format!(
+            "`{rel}` has an EXIF orientation ({orientation:?}) that rotates or flips it: n2p reads pixels as stored, and the \
+             intrinsics and poses may describe the turned picture; write the pixels upright and drop the tag (for example \
+             `mogrify -auto-orient`), then check that the intrinsics match"
+        ));
+    }
+    image::DynamicImage::from_decoder(decoder).map_err(unreadable)
+}
+
 struct LoadedView {
     meta: ViewMeta,
     image: Vec<u8>,
@@ -129,7 +148,7 @@ fn load_view(root: &Path, root_canonical: &Path, top: &Map<String, Json>, frame:
     let c2w = pose(frame)?;
     let image_path = inside(root_canonical, root, rel)?;
     let image = std::fs::read(&image_path).map_err(|e| format!("cannot read `{rel}`: {e}"))?;
-    let decoded = image::load_from_memory(&image).map_err(|e| format!("`{rel}` is not a readable image: {e}"))?;
+    let decoded = decode_upright(&image, rel)?;
     let size = (decoded.width(), decoded.height());
     let k = intrinsics(frame, top, Some(size))?;
     if size != (k.width, k.height) {

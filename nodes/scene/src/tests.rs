@@ -83,6 +83,87 @@ fn broken(edit: impl FnOnce(&Path)) -> String {
     load(d.path(), &LoadOptions::default()).expect_err("must fail").to_string()
 }
 
+/// A JPEG of `rgb` with an EXIF APP1 segment whose only entry is the orientation tag.
+fn jpeg_with_orientation(rgb: &image::RgbImage, orientation: u16) -> Vec<u8> {
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new(&mut jpeg).encode_image(rgb).expect("jpeg");
+    let mut tiff = b"II*\0".to_vec();
+    tiff.extend_from_slice(&8u32.to_le_bytes());
+    tiff.extend_from_slice(&1u16.to_le_bytes());
+    tiff.extend_from_slice(&0x0112u16.to_le_bytes());
+    tiff.extend_from_slice(&3u16.to_le_bytes());
+    tiff.extend_from_slice(&1u32.to_le_bytes());
+    tiff.extend_from_slice(&orientation.to_le_bytes());
+    tiff.extend_from_slice(&[0, 0, 0, 0, 0, 0]);
+    let mut app1 = b"Exif\0\0".to_vec();
+    app1.extend_from_slice(&tiff);
+    let mut out = jpeg[..2].to_vec();
+    out.extend_from_slice(&[0xFF, 0xE1]);
+    out.extend_from_slice(&((app1.len() + 2) as u16).to_be_bytes());
+    out.extend_from_slice(&app1);
+    out.extend_from_slice(&jpeg[2..]);
+    out
+}
+
+#[test]
+fn unusual_scenes_fail_with_a_named_error_or_load_when_valid() {
+    // Half an image, a zero or huge size, a number JSON cannot hold.
+    let e = broken(|d| {
+        let p = d.join("images/frame_00001.png");
+        let b = std::fs::read(&p).expect("read");
+        std::fs::write(&p, &b[..b.len() / 2]).expect("w");
+    });
+    assert!(e.contains("frame 1") && e.contains("is not a readable image"), "{e}");
+    let e = broken(|d| {
+        edit_transforms(d, |v| {
+            v["w"] = 0.into();
+            v["h"] = 0.into();
+        })
+    });
+    assert!(e.contains("but the intrinsics say 0x0"), "{e}");
+    let e = broken(|d| edit_transforms(d, |v| v["w"] = 1_000_000_000u64.into()));
+    assert!(e.contains("but the intrinsics say 1000000000x32"), "{e}");
+    let e = broken(|d| {
+        edit_transforms(d, |v| v["frames"][0]["transform_matrix"][0][3] = "HUGE".into());
+        let text = std::fs::read_to_string(d.join("transforms.json")).expect("read");
+        std::fs::write(d.join("transforms.json"), text.replace("\"HUGE\"", "1e999")).expect("w");
+    });
+    assert!(e.contains("transforms.json"), "{e}");
+    // A depth map of another aspect ratio.
+    let e = broken(|d| {
+        let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_pixel(32, 24, image::Luma([1000]));
+        depth.save(d.join("depth/frame_00000.png")).expect("save");
+    });
+    assert!(e.contains("depth") && e.contains("32x24"), "{e}");
+    // A phone's portrait JPEG (EXIF orientation 6), named with its tag.
+    let e = broken(|d| {
+        let rgb = image::open(d.join("images/frame_00000.png")).expect("open").to_rgb8();
+        std::fs::write(d.join("images/frame_00000.jpg"), jpeg_with_orientation(&rgb, 6)).expect("w");
+        edit_transforms(d, |v| v["frames"][0]["file_path"] = "images/frame_00000.jpg".into());
+    });
+    assert!(e.contains("images/frame_00000.jpg") && e.contains("EXIF orientation"), "{e}");
+    // Orientation 1 is upright: it loads.
+    let d = tempfile::tempdir().expect("tmp");
+    small_scene("plastic_box.ron", d.path(), 2, 32).expect("synthetic scene");
+    let rgb = image::open(d.path().join("images/frame_00000.png")).expect("open").to_rgb8();
+    std::fs::write(d.path().join("images/frame_00000.jpg"), jpeg_with_orientation(&rgb, 1)).expect("w");
+    edit_transforms(d.path(), |v| v["frames"][0]["file_path"] = "images/frame_00000.jpg".into());
+    load(d.path(), &LoadOptions::default()).expect("an upright JPEG loads");
+    // 16-bit and grey images are valid.
+    for (name, convert) in [("16-bit", true), ("grey", false)] {
+        let d = tempfile::tempdir().expect("tmp");
+        small_scene("plastic_box.ron", d.path(), 2, 32).expect("synthetic scene");
+        for i in 0..2 {
+            let p = d.path().join(format!("images/frame_{i:05}.png"));
+            let img = image::open(&p).expect("open");
+            let out =
+                if convert { image::DynamicImage::ImageRgb16(img.to_rgb16()) } else { image::DynamicImage::ImageLuma8(img.to_luma8()) };
+            out.save(&p).expect("save");
+        }
+        load(d.path(), &LoadOptions::default()).unwrap_or_else(|e| panic!("{name} images must load: {e}"));
+    }
+}
+
 #[test]
 fn broken_scenes_fail_naming_the_file_and_the_problem() {
     let e = broken(|d| std::fs::remove_file(d.join("images/frame_00001.png")).expect("rm"));
