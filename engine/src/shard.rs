@@ -74,12 +74,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_item_keeps_its_shard_when_items_are_added() {
-        let before: Vec<usize> = (0..50).map(|i| shard_of(&format!("scenes/obj{i}"), 4)).collect();
-        let after: Vec<usize> = (0..50).map(|i| shard_of(&format!("scenes/obj{i}"), 4)).collect();
-        assert_eq!(before, after);
+    fn fifty_items_fill_every_one_of_four_shards() {
+        // Stability when items are added needs no test: `shard_of` reads only the item's id and N.
+        let shards: Vec<usize> = (0..50).map(|i| shard_of(&format!("scenes/obj{i}"), 4)).collect();
         for s in 0..4 {
-            assert!(before.contains(&s), "50 items fill every one of 4 shards: {before:?}");
+            assert!(shards.contains(&s), "50 items fill every one of 4 shards: {shards:?}");
         }
     }
 }

@@ -199,8 +199,8 @@ fn disk_full(s: &Setup) -> Result<(), Fail> {
         let cache = mount.join("cache");
         // Leave about 2 MB: the scene and the first artifacts fit, the NeRF does not.
         let filler = mount.join("filler");
-        let free = 62 * 1024 * 1024;
-        std::fs::write(&filler, vec![0u8; free])?;
+        let filler_bytes = 62 * 1024 * 1024;
+        std::fs::write(&filler, vec![0u8; filler_bytes])?;
         let o = s.command(&cache).stdout(Stdio::piped()).stderr(Stdio::piped()).output()?;
         let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
         let named = text.contains(&cache.display().to_string()) && text.to_lowercase().contains("no space");
