@@ -1,8 +1,11 @@
-//! `integrate`: mass by integrating density times thickness over the surface, bounded by the
-//! carved volume.
+//! `integrate`: mass from the density field, by one of two methods. `cuboids` is the paper's:
+//! density times thickness over a d x d cuboid at every dense surface point, scaled down to the
+//! carved volume where the cuboids exceed it. `volumetric` fuses the depth maps into a solid
+//! voxel model and integrates density over the cells within each material's thickness of the
+//! surface (docs/pipelines.md says why it is the default).
 
 use crate::files::failed;
-use glam::DVec3;
+use glam::{DMat3, DVec3};
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
@@ -10,9 +13,11 @@ use n2p_engine::{NodeContext, Outputs};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::MaterialDict;
-use crate::artifacts::{DepthMaps, PropertyField, ScalarRange, Space};
+use crate::artifacts::{DepthMaps, MassBody, PropertyField, ScalarRange, Space};
+use crate::volumetric::volumetric_mass;
 use n2p_scene::Scene;
-use n2p_scene::geometry::{CarveView, DepthConvention, Grid, carve};
+use n2p_scene::geometry::solid::inside_silhouettes;
+use n2p_scene::geometry::{CarveView, DepthConvention, FusionOptions, Grid, Solid, carve};
 
 /// Mass of the surface cuboids: per point `sum_k p_k rho_k t_k d^2` (low and high separately),
 /// and their volume `sum_k p_k t_k d^2`; `rho` are the field's material ranges.
@@ -32,22 +37,34 @@ pub fn cuboid_mass(field: &PropertyField, thickness: &[(f64, f64)], d: f64) -> (
     (m, v)
 }
 
+/// The paper's scale factor, used by `cuboids` when `c` is 0.
+pub const CUBOIDS_C: f64 = 0.6;
+/// A physical integral needs no fudge factor.
+pub const VOLUMETRIC_C: f64 = 1.0;
+
+/// Grids beyond this many cells are coarsened (with a note) so memory stays bounded.
+const MAX_CELLS: usize = 64 << 20;
+
 pub struct Integrate {
     schema: NodeSchema,
 }
 
 impl Integrate {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("integrate", 1, "Mass [low, high] in kg: density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where the cuboids exceed it, times c.")
-            .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(Value::Float(0.005)), "the dense points' voxel size in field units (cuboid side d = voxel / scale)")
-            .param("carve_cell_ns", ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(1.0 / 512.0)), "carving grid cell, field units (0 disables carving)")
+        let schema = NodeSchema::new("integrate", 2, "Mass [low, high] in kg, and how it is distributed. `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull, density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
+            .param("method", ParamType::Choice { options: vec!["volumetric".into(), "cuboids".into()] }, Some(Value::Str("volumetric".into())), "`volumetric`: over the fused solid, independent of how densely the surface was sampled; `cuboids`: the paper's surface sum")
+            .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(Value::Float(0.005)), "cuboids: the dense points' voxel size in field units (cuboid side d = voxel / scale)")
+            .param("carve_cell_ns", ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(1.0 / 512.0)), "cuboids: carving grid cell, field units (0 disables carving)")
+            .param("grid_cell_ns", ParamType::Float { min: Some(1e-4), max: None }, Some(Value::Float(1.0 / 256.0)), "volumetric: the solid grid's cell, field units (the object spans about 1)")
+            .param("truncation_cells", ParamType::Float { min: Some(0.5), max: None }, Some(Value::Float(3.0)), "volumetric: a view votes on a cell at most this many cells behind the surface it sees")
             .param("carve_tolerance_ns", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.05)), "a cell survives unless it is in front of the observed depth by more than this")
-            .param("c", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.6)), "the final scale factor (the paper's c)")
+            .param("c", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "the final scale factor; 0: the method's own (0.6 for cuboids, the paper's c; 1 for volumetric)")
             .input("density", types::PROPERTY_FIELD, "density at the dense surface points")
             .input("thickness", types::MATERIAL_DICT, "thickness of the same materials")
             .input("scene", types::SCENE, "masks and cameras for carving")
-            .input("depths", types::DEPTH_MAPS, "per-view depth for carving")
-            .output("mass", types::SCALAR_RANGE, "the predicted mass range");
+            .input("depths", types::DEPTH_MAPS, "per-view depth for carving and fusion")
+            .output("mass", types::SCALAR_RANGE, "the predicted mass range")
+            .output("body", types::MASS_BODY, "the mass's centre and inertia, over the same cells or cuboids (for physics_export)");
         Self { schema }
     }
 }
@@ -74,6 +91,15 @@ impl NodeKind for Integrate {
         if field.property != "density" {
             return Err(NodeError::failed(format!("`density` is a field of `{}`", field.property)));
         }
+        if field.positions.is_empty() {
+            return Err(NodeError::failed_with_help(
+                "the density field has no points",
+                "check the dense points upstream (depth_extract or depth_points)",
+            ));
+        }
+        if depths.distance.len() != scene.len() {
+            return Err(NodeError::failed(format!("{} depth maps for {} views", depths.distance.len(), scene.len())));
+        }
         // Thickness per material, in the field's order (densities travel in the field).
         let mut t = Vec::with_capacity(field.materials.len());
         for m in &field.materials {
@@ -85,40 +111,17 @@ impl NodeKind for Integrate {
             })?;
             t.push((e.low, e.high));
         }
-        let d = scene.header.transform.length_to_world(ctx.f64_param("voxel_ns")?);
-        let ((mut lo, mut hi), (vlo, vhi)) = cuboid_mass(&field, &t, d);
-        let cell_ns = ctx.f64_param("carve_cell_ns")?;
-        if cell_ns > 0.0 && !field.positions.is_empty() {
-            let tr = scene.header.transform;
-            let (mut a, mut b) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-            for p in &field.positions {
-                let v = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
-                a = a.min(v);
-                b = b.max(v);
-            }
-            let grid = Grid::covering(a, b, tr.length_to_world(cell_ns));
-            let masks: Vec<image::GrayImage> = (0..scene.len()).map(|i| scene.mask(i)).collect::<Result<_, _>>().map_err(failed)?;
-            let cams = scene.cameras();
-            if depths.distance.len() != cams.len() {
-                return Err(NodeError::failed(format!("{} depth maps for {} views", depths.distance.len(), cams.len())));
-            }
-            let views: Vec<CarveView<'_>> = cams
-                .iter()
-                .zip(&masks)
-                .zip(&depths.distance)
-                .map(|((c, m), dd)| CarveView { camera: c, mask: m, depth: Some((dd.as_slice(), DepthConvention::Distance)) })
-                .collect();
-            ctx.check_cancelled()?;
-            let carved = carve(grid, &views, tr.length_to_world(ctx.f64_param("carve_tolerance_ns")?)).volume();
-            if vlo > carved && vlo > 0.0 {
-                lo *= carved / vlo;
-            }
-            if vhi > carved && vhi > 0.0 {
-                hi *= carved / vhi;
-            }
-            ctx.note(format!("carved volume {carved:.3e} m^3; cuboid volume {vlo:.3e}..{vhi:.3e} m^3"));
-        }
-        let c = ctx.f64_param("c")?;
+        let method = ctx.str_param("method")?;
+        let (lo, hi, body) = if method == "cuboids" {
+            integrate_cuboids(ctx, &field, &t, &scene, &depths)?
+        } else {
+            integrate_volumetric(ctx, &field, &t, &scene, &depths)?
+        };
+        let c = match ctx.f64_param("c")? {
+            0.0 if method == "cuboids" => CUBOIDS_C,
+            0.0 => VOLUMETRIC_C,
+            c => c,
+        };
         let out = ScalarRange {
             format: ScalarRange::FORMAT,
             property: "mass".into(),
@@ -129,8 +132,133 @@ impl NodeKind for Integrate {
             method: Some(field.method.clone()),
             absent: None,
         };
-        Ok(Outputs::from([("mass".to_string(), out.to_bytes())]))
+        Ok(Outputs::from([("mass".to_string(), out.to_bytes()), ("body".to_string(), body.to_bytes())]))
     }
+}
+
+/// The views with their masks and depth maps.
+fn views_of<'a>(cams: &'a [n2p_scene::Camera], masks: &'a [image::GrayImage], depths: &'a DepthMaps) -> Vec<CarveView<'a>> {
+    cams.iter()
+        .zip(masks)
+        .zip(&depths.distance)
+        .map(|((c, m), dd)| CarveView { camera: c, mask: m, depth: Some((dd.as_slice(), DepthConvention::Distance)) })
+        .collect()
+}
+
+fn masks_of(scene: &Scene) -> Result<Vec<image::GrayImage>, NodeError> {
+    (0..scene.len()).map(|i| scene.mask(i)).collect::<Result<_, _>>().map_err(failed)
+}
+
+/// The world-space bounding box of the field's points.
+fn bounds(field: &PropertyField) -> (DVec3, DVec3) {
+    bounds_of(&field.positions)
+}
+
+fn bounds_of(points: &[[f32; 3]]) -> (DVec3, DVec3) {
+    let (mut a, mut b) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for p in points {
+        let v = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        a = a.min(v);
+        b = b.max(v);
+    }
+    (a, b)
+}
+
+/// The paper's method, unchanged: cuboids at the points, clamped by the carved volume.
+fn integrate_cuboids(
+    ctx: &NodeContext<'_>,
+    field: &PropertyField,
+    t: &[(f64, f64)],
+    scene: &Scene,
+    depths: &DepthMaps,
+) -> Result<(f64, f64, MassBody), NodeError> {
+    let d = scene.header.transform.length_to_world(ctx.f64_param("voxel_ns")?);
+    let ((mut lo, mut hi), (vlo, vhi)) = cuboid_mass(field, t, d);
+    let cell_ns = ctx.f64_param("carve_cell_ns")?;
+    if cell_ns > 0.0 {
+        let tr = scene.header.transform;
+        let (a, b) = bounds(field);
+        let grid = Grid::covering(a, b, tr.length_to_world(cell_ns));
+        let masks = masks_of(scene)?;
+        let cams = scene.cameras();
+        let views = views_of(&cams, &masks, depths);
+        ctx.check_cancelled()?;
+        let carved = carve(grid, &views, tr.length_to_world(ctx.f64_param("carve_tolerance_ns")?)).volume();
+        if vlo > carved && vlo > 0.0 {
+            lo *= carved / vlo;
+        }
+        if vhi > carved && vhi > 0.0 {
+            hi *= carved / vhi;
+        }
+        ctx.note(format!("carved volume {carved:.3e} m^3; cuboid volume {vlo:.3e}..{vhi:.3e} m^3"));
+    }
+    let inertial = crate::physics_export::inertial(field, t, d, 0.5 * (lo + hi)).map_err(NodeError::failed)?;
+    let body =
+        MassBody { format: MassBody::FORMAT, method: "cuboids".into(), mass: inertial.mass, com: inertial.com, inertia: inertial.inertia };
+    Ok((lo, hi, body))
+}
+
+/// The fused solid, integrated within each material's thickness of the surface.
+fn integrate_volumetric(
+    ctx: &NodeContext<'_>,
+    field: &PropertyField,
+    t: &[(f64, f64)],
+    scene: &Scene,
+    depths: &DepthMaps,
+) -> Result<(f64, f64, MassBody), NodeError> {
+    let tr = scene.header.transform;
+    let masks = masks_of(scene)?;
+    let cams = scene.cameras();
+    let views = views_of(&cams, &masks, depths);
+    // The grid spans the surface points that every silhouette agrees with (floaters would
+    // stretch it over unobserved space, which would then count as inside).
+    let kept: Vec<[f32; 3]> =
+        field.positions.iter().copied().filter(|p| inside_silhouettes(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64), &views)).collect();
+    let dropped = field.positions.len() - kept.len();
+    let (a, b) = if kept.len() * 2 >= field.positions.len() {
+        bounds_of(&kept)
+    } else {
+        // Masks that disagree with most of the surface: keep every point, and say so.
+        ctx.note(format!("{dropped} of {} surface points lie outside a silhouette: the grid spans them all", field.positions.len()));
+        bounds(field)
+    };
+    let mut cell = tr.length_to_world(ctx.f64_param("grid_cell_ns")?);
+    // One layer of outside cells around the points' bounds.
+    let mut grid = Grid::covering(a - cell, b + cell, cell);
+    if grid.len() > MAX_CELLS {
+        cell *= (grid.len() as f64 / MAX_CELLS as f64).cbrt() * 1.01;
+        grid = Grid::covering(a - cell, b + cell, cell);
+        ctx.note(format!(
+            "the points span {:.3?} m: the solid grid was coarsened to {cell:.3e} m cells to stay under {MAX_CELLS} cells",
+            (b - a).to_array()
+        ));
+    }
+    let options = FusionOptions {
+        truncation: ctx.f64_param("truncation_cells")? * cell,
+        carve_tolerance: tr.length_to_world(ctx.f64_param("carve_tolerance_ns")?),
+    };
+    ctx.check_cancelled()?;
+    let solid = Solid::fuse(grid, &views, options);
+    ctx.check_cancelled()?;
+    let m = volumetric_mass(field, t, &solid).map_err(|e| {
+        NodeError::failed_with_help(e, "the depth maps and masks carve nothing solid: check the scene's masks and the depth maps upstream")
+    })?;
+    ctx.note(format!(
+        "solid volume {:.3e} m^3 ({} cells of {cell:.2e} m, {dropped} floating points outside a silhouette left out of its bounds); counted within the thickness {:.3e}..{:.3e} m^3",
+        solid.volume(),
+        solid.count(),
+        m.volume.0,
+        m.volume.1
+    ));
+    let rows = |i: DMat3| [i.row(0).to_array(), i.row(1).to_array(), i.row(2).to_array()];
+    let body = MassBody {
+        format: MassBody::FORMAT,
+        method: "volumetric".into(),
+        mass: m.moments.mass,
+        com: m.moments.com.to_array(),
+        inertia: rows(m.moments.inertia),
+    };
+    Ok((m.mass.0, m.mass.1, body))
 }
 
 #[cfg(test)]
@@ -185,7 +313,7 @@ mod tests {
         let tb = t.to_bytes().expect("bytes");
         let out = run(
             &Integrate::new(),
-            &[("c", Value::Float(1.0)), ("carve_cell_ns", Value::Float(1.0 / 128.0))],
+            &[("method", Value::Str("cuboids".into())), ("c", Value::Float(1.0)), ("carve_cell_ns", Value::Float(1.0 / 128.0))],
             vec![
                 ("density", artifact(types::PROPERTY_FIELD, fb)),
                 ("thickness", artifact(types::MATERIAL_DICT, tb)),

@@ -30,6 +30,8 @@ pub mod evaluate_points;
 pub mod fuse_clip;
 pub mod ground_truth;
 pub mod integrate;
+#[cfg(test)]
+mod integrate_tests;
 pub mod load_scene;
 pub mod measured;
 pub mod nerf_train;
@@ -42,6 +44,7 @@ pub mod render_depth;
 pub mod report;
 pub mod summary_report;
 pub mod text_model;
+pub mod volumetric;
 
 use std::sync::Arc;
 

@@ -1,6 +1,7 @@
-//! Physics-ready export: total mass, centre of mass and inertia tensor from the dense density
-//! field, integrated over the same d x d x t cuboids as the mass (scaled to the integrated mass,
-//! so the carving clamp and c apply alike), written as a URDF link, an MJCF body and a USD prim
+//! Physics-ready export: total mass, centre of mass and inertia tensor, from `integrate`'s mass
+//! body when it is wired (the same cells or cuboids as the mass), else from the dense density
+//! field over d x d x t cuboids; either is scaled to the integrated mass, so the carving clamp
+//! and c apply alike; written as a URDF link, an MJCF body and a USD prim
 //! with UsdPhysics' MassAPI, each beside the PLY point cloud it describes.
 
 use std::path::Path;
@@ -13,7 +14,7 @@ use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType};
 use n2p_engine::{NodeContext, Outputs};
 
 use crate::artifacts::MaterialDict;
-use crate::artifacts::{PropertyField, ScalarRange, Space};
+use crate::artifacts::{MassBody, PropertyField, ScalarRange, Space};
 use n2p_scene::Scene;
 use n2p_scene::ply::{Column, PlyCloud};
 
@@ -263,8 +264,8 @@ impl PhysicsExport {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "physics_export",
-            1,
-            "Writes the object for simulators into a directory: mass, centre of mass and inertia tensor (over the same cuboids as the mass, scaled to it) as a URDF link, an MJCF body and a USD prim with UsdPhysics MassAPI, beside a PLY of the points with their density.",
+            2,
+            "Writes the object for simulators into a directory: mass, centre of mass and inertia tensor (from `integrate`'s body when wired, else over cuboids at the points; scaled to the mass) as a URDF link, an MJCF body and a USD prim with UsdPhysics MassAPI, beside a PLY of the points with their density.",
         )
         .param("dir", ParamType::Path, None, "the directory to write (created; files are replaced atomically)")
         .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(n2p_engine::Value::Float(0.005)), "the dense points' voxel size in field units (as `integrate`'s)")
@@ -272,6 +273,7 @@ impl PhysicsExport {
         .input("thickness", types::MATERIAL_DICT, "thickness of the same materials")
         .input("mass", types::SCALAR_RANGE, "the integrated mass (its centre is the exported mass)")
         .input("scene", types::SCENE, "the scene (its name and scale)")
+        .optional_input("body", types::MASS_BODY, "integrate's mass distribution: when wired, the centre of mass and inertia come from the integral's own cells (volumetric) or cuboids, else from cuboids at the points")
         .output("inertial", types::TEXT, "the mass properties as JSON")
         .determinism(Determinism::Sink);
         Self { schema }
@@ -307,7 +309,17 @@ impl NodeKind for PhysicsExport {
             .collect::<Option<_>>()
             .ok_or_else(|| NodeError::failed("the thickness dictionary lacks a material of the density field"))?;
         let d = scene.header.transform.length_to_world(ctx.f64_param("voxel_ns")?);
-        let inert = inertial(&field, &t, d, mass.point()).map_err(NodeError::failed)?;
+        let mut inert = inertial(&field, &t, d, mass.point()).map_err(NodeError::failed)?;
+        if let Some(body) = ctx.inputs_of("body").first() {
+            // The integral's own distribution, scaled to the exported mass (c and any clamp).
+            let body = MassBody::from_artifact(body)?;
+            if !body.mass.is_finite() || body.mass <= 0.0 {
+                return Err(NodeError::failed(format!("the mass body has mass {}", body.mass)));
+            }
+            let scale = mass.point() / body.mass;
+            inert.com = body.com;
+            inert.inertia = body.inertia.map(|row| row.map(|v| v * scale));
+        }
         let dir = Path::new(ctx.str_param("dir")?);
         std::fs::create_dir_all(dir).map_err(|e| NodeError::failed(format!("creating {}: {e}", dir.display())))?;
         let name: String = scene.header.name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }).collect();

@@ -268,6 +268,22 @@ fn the_mass_pipeline_runs_end_to_end_with_provenance_and_a_cached_second_run() {
     started.sort();
     assert_eq!(started, ["clip"], "{}", again.dump());
     assert_eq!(again.summary()["outputs"]["mass"], first.summary()["outputs"]["mass"]);
+
+    // Sampling invariance (issue 16): half and double the dense rays (the NeRF is reused) change
+    // the volumetric mass by under 5%; the paper's cuboids are reported, not asserted.
+    let mass_at = |rays: u32, method: &str| {
+        let (rays, method) = (format!("dense_rays={rays}"), format!("method={method}"));
+        let r = small_run(&d, "graphs/mass.ron", "scene=../data/mug", &["--set", &rays, "--set", &method]);
+        let m = output_json(&d, &r, "mass");
+        0.5 * (m["low"].as_f64().expect("low") + m["high"].as_f64().expect("high"))
+    };
+    let volumetric = [mass_at(4000, "volumetric"), mass_at(8000, "volumetric"), mass_at(16000, "volumetric")];
+    let cuboids = [mass_at(4000, "cuboids"), mass_at(8000, "cuboids"), mass_at(16000, "cuboids")];
+    eprintln!("dense rays 4000/8000/16000: volumetric {volumetric:?} kg, cuboids {cuboids:?} kg");
+    assert!((volumetric[1] - predicted).abs() < 1e-9 * predicted, "the default is volumetric");
+    for other in [volumetric[0], volumetric[2]] {
+        assert!((other / volumetric[1] - 1.0).abs() < 0.05, "volumetric {volumetric:?}, cuboids {cuboids:?}");
+    }
 }
 
 #[test]

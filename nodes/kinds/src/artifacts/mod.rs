@@ -7,6 +7,7 @@
 pub mod bundle;
 pub mod depth_maps;
 pub mod features;
+pub mod mass_body;
 pub mod materials;
 pub mod metrics;
 pub mod models;
@@ -22,6 +23,7 @@ use n2p_engine::ArtifactType;
 pub use bundle::{Bundle, bytes_to_f32s, f32s_to_bytes};
 pub use depth_maps::DepthMaps;
 pub use features::Features;
+pub use mass_body::MassBody;
 pub use materials::{Caption, MaterialDict};
 pub use metrics::{Metrics, ObjectMetrics, PointMetrics, SkippedObject};
 pub use models::{FileDigest, ModelManifest, TextModelManifest};
@@ -44,6 +46,7 @@ pub mod types {
     pub const MATERIAL_DICT: ArtifactType = ArtifactType::known("material_dict");
     pub const PROPERTY_FIELD: ArtifactType = ArtifactType::known("property_field");
     pub const SCALAR_RANGE: ArtifactType = ArtifactType::known("scalar_range");
+    pub const MASS_BODY: ArtifactType = ArtifactType::known("mass_body");
     pub const METRICS: ArtifactType = ArtifactType::known("metrics");
     pub const POINT_METRICS: ArtifactType = ArtifactType::known("point_metrics");
     pub const REPORT: ArtifactType = ArtifactType::known("report");

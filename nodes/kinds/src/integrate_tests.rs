@@ -1,0 +1,135 @@
+//! `integrate`'s volumetric method on shapes of known volume, from exact depth maps: the scene's
+//! rendered depth through `depth_points`, as `graphs/rgbd-mass.ron` wires it.
+
+use crate::artifacts::{PropertyField, ScalarRange, SceneArtifact, point_cloud_from_artifact, types};
+use crate::integrate::Integrate;
+use crate::test_support::{artifact, dict, run};
+use n2p_engine::Value;
+use n2p_scene::synth::{Object, SynthOptions, write_scene};
+
+/// One material of density 1000, so a mass in kg is a volume in litres.
+const WATER: f64 = 1000.0;
+
+struct Rendered {
+    _dir: tempfile::TempDir,
+    truth: f64,
+    scene: n2p_engine::Artifact,
+    points: Vec<[f32; 3]>,
+    depths: n2p_engine::Artifact,
+}
+
+/// `part` (a RON `Part(...)` of material `m`) rendered at 24 views of 160 x 160, and its exact
+/// surface points and depth maps from `depth_points`.
+fn render(part: &str, dense_samples: i64) -> Rendered {
+    let dir = tempfile::tempdir().expect("tmp");
+    let desc = format!(
+        "SynthScene(name: \"shape\", description: \"a test shape\", materials: {{ \"m\": Material(density: {WATER}) }}, parts: [{part}])"
+    );
+    std::fs::write(dir.path().join("shape.ron"), desc).expect("writes");
+    let obj = Object::load(&dir.path().join("shape.ron")).expect("builds");
+    let truth = obj.volume();
+    let out = dir.path().join("scene");
+    let opts = SynthOptions { views: 24, width: 160, height: 160, seed: 1, surface_points: 100, ..Default::default() };
+    write_scene(&obj, &out, &opts, |_, _| {}).expect("renders");
+    let scene = n2p_scene::nerfstudio::load(&out, &Default::default()).expect("loads");
+    let scene_art = artifact(types::SCENE, scene.to_bytes().expect("bytes"));
+    let dp = run(
+        &crate::depth_points::DepthPoints::new(),
+        &[("samples", Value::Int(dense_samples)), ("voxel_ns", Value::Float(0.005)), ("seed", Value::Int(1))],
+        vec![("scene", scene_art.clone())],
+    )
+    .expect("depth points");
+    let points = point_cloud_from_artifact(&artifact(types::POINT_CLOUD, dp["points"].clone())).expect("points").0.positions;
+    Rendered { _dir: dir, truth, scene: scene_art, points, depths: artifact(types::DEPTH_MAPS, dp["depths"].clone()) }
+}
+
+/// The integrated volume (m^3) with thickness `t` metres, `c` = 1.
+fn integrate(r: &Rendered, t: f64, set: &[(&str, Value)]) -> f64 {
+    let n = r.points.len();
+    let field = PropertyField::single_material("density", "kg/m^3", "m", r.points.clone(), vec![WATER as f32; n]);
+    let mut params = vec![("c", Value::Float(1.0))];
+    params.extend(set.iter().cloned());
+    let out = run(
+        &Integrate::new(),
+        &params,
+        vec![
+            ("density", artifact(types::PROPERTY_FIELD, field.to_bytes().expect("bytes"))),
+            ("thickness", artifact(types::MATERIAL_DICT, dict("thickness", &[("m", t, t)]).to_bytes().expect("bytes"))),
+            ("scene", r.scene.clone()),
+            ("depths", r.depths.clone()),
+        ],
+    )
+    .expect("integrates");
+    let m = ScalarRange::from_artifact(&artifact(types::SCALAR_RANGE, out["mass"].clone()), "mass").expect("mass");
+    assert!((m.high - m.low).abs() < 1e-12 * m.high.max(1.0), "one thickness, one density: {m:?}");
+    m.low / WATER
+}
+
+fn assert_close(what: &str, got: f64, want: f64, tolerance: f64) {
+    let err = (got - want) / want;
+    eprintln!("{what}: {:+.2}%", err * 100.0);
+    assert!(
+        err.abs() < tolerance,
+        "{what}: {got:.6e} m^3 against {want:.6e} m^3 ({:+.1}%, allowed {:.0}%)",
+        err * 100.0,
+        tolerance * 100.0
+    );
+}
+
+// Tolerances at the default grid (1/256 field units: about 3-4 mm cells for these shapes).
+
+#[test]
+fn a_solid_box_integrates_to_its_volume() {
+    let r = render(
+        "Part(name: \"p\", shape: Box(size: (0.3, 0.2, 0.15)), position: (0.0, 0.0, 0.075), rotation_deg: (0.0, 0.0, 20.0), material: \"m\")",
+        20_000,
+    );
+    assert_close("solid box", integrate(&r, 1.0, &[]), r.truth, 0.04);
+}
+
+#[test]
+fn a_hollow_box_integrates_to_its_walls() {
+    let r = render(
+        "Part(name: \"p\", shape: Box(size: (0.4, 0.3, 0.2)), position: (0.0, 0.0, 0.1), material: \"m\", wall: Some(0.01))",
+        20_000,
+    );
+    assert_close("hollow box, 1 cm walls", integrate(&r, 0.01, &[]), r.truth, 0.06);
+}
+
+#[test]
+fn a_plate_thinner_than_twice_the_thickness_counts_once() {
+    let r = render(
+        "Part(name: \"p\", shape: Box(size: (0.4, 0.3, 0.015)), position: (0.0, 0.0, 0.0075), rotation_deg: (0.0, 0.0, 10.0), material: \"m\")",
+        20_000,
+    );
+    assert_close("1.5 cm plate, 2 cm thickness", integrate(&r, 0.02, &[]), r.truth, 0.10);
+    // The paper's cuboids give every seen face the full thickness (the bottom is never seen).
+    let cuboids = integrate(&r, 0.02, &[("method", Value::Str("cuboids".into())), ("carve_cell_ns", Value::Float(0.0))]);
+    assert!(cuboids > 1.3 * r.truth, "cuboids {cuboids:.4e} vs {:.4e}", r.truth);
+}
+
+#[test]
+fn a_cylinder_shell_integrates_to_its_walls() {
+    let r = render(
+        "Part(name: \"p\", shape: Cylinder(radius: 0.1, height: 0.3), position: (0.0, 0.0, 0.15), material: \"m\", wall: Some(0.008))",
+        20_000,
+    );
+    assert_close("cylinder shell, 8 mm walls", integrate(&r, 0.008, &[]), r.truth, 0.08);
+}
+
+#[test]
+fn the_volumetric_mass_does_not_depend_on_how_densely_the_surface_was_sampled() {
+    let part = "Part(name: \"p\", shape: Box(size: (0.4, 0.3, 0.2)), position: (0.0, 0.0, 0.1), material: \"m\", wall: Some(0.004))";
+    let (half, full, double) = (render(part, 10_000), render(part, 20_000), render(part, 40_000));
+    let at = |r: &Rendered, method: &str| integrate(r, 0.004, &[("method", Value::Str(method.into()))]);
+    let v = [at(&half, "volumetric"), at(&full, "volumetric"), at(&double, "volumetric")];
+    let c = [at(&half, "cuboids"), at(&full, "cuboids"), at(&double, "cuboids")];
+    eprintln!(
+        "dense samples 10k/20k/40k: volumetric {v:.4?}, cuboids {c:.4?} (change {:+.1}% / {:+.1}%)",
+        (c[0] / c[1] - 1.0) * 100.0,
+        (c[2] / c[1] - 1.0) * 100.0
+    );
+    for (k, x) in [v[0], v[2]].iter().enumerate() {
+        assert!((x / v[1] - 1.0).abs() < 0.05, "volumetric changed by {:+.1}% ({})", (x / v[1] - 1.0) * 100.0, ["half", "double"][k]);
+    }
+}

@@ -1,0 +1,174 @@
+//! The volumetric mass integral: density times volume over the object's solid cells, limited to
+//! the material's thickness below the surface. Unlike the paper's surface cuboids it does not
+//! grow with the number of surface samples or their noise, and a part thinner than twice the
+//! thickness is counted once, at its real thickness.
+
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+
+use crate::artifacts::PropertyField;
+use n2p_scene::geometry::{CellSpan, Knn, Solid};
+
+/// Low and high mass (kg) and volume (m^3) of the counted cells, and the mass distribution at
+/// the centres of the ranges.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VolumetricMass {
+    pub mass: (f64, f64),
+    pub volume: (f64, f64),
+    pub moments: Moments,
+}
+
+/// Mass, centre of mass and inertia about it (world axes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Moments {
+    pub mass: f64,
+    pub com: DVec3,
+    pub inertia: DMat3,
+}
+
+/// Running sums over cells: low/high mass and volume, and the mid mass's first and second
+/// moments.
+#[derive(Debug, Clone, Copy)]
+struct Sums {
+    m_lo: f64,
+    m_hi: f64,
+    v_lo: f64,
+    v_hi: f64,
+    m_mid: f64,
+    first: DVec3,
+    second: DMat3,
+}
+
+impl Default for Sums {
+    // Not derived: glam's matrices default to the identity.
+    fn default() -> Self {
+        Self { m_lo: 0.0, m_hi: 0.0, v_lo: 0.0, v_hi: 0.0, m_mid: 0.0, first: DVec3::ZERO, second: DMat3::ZERO }
+    }
+}
+
+impl Sums {
+    fn add(mut self, o: Sums) -> Sums {
+        self.m_lo += o.m_lo;
+        self.m_hi += o.m_hi;
+        self.v_lo += o.v_lo;
+        self.v_hi += o.v_hi;
+        self.m_mid += o.m_mid;
+        self.first += o.first;
+        self.second += o.second;
+        self
+    }
+}
+
+/// The share of a cell (of side `cell`) whose inside part spans `[shallow, deep]` below the
+/// surface that lies within `thickness` of it.
+pub fn within_thickness(span: &CellSpan, cell: f64, thickness: f64) -> f64 {
+    ((thickness.min(span.deep) - span.shallow) / cell).clamp(0.0, 1.0)
+}
+
+/// Cells per task: fixed, so the sums (and the cached mass) do not depend on the thread count.
+const CELLS_PER_TASK: usize = 4096;
+
+/// Integrates `field`'s densities over `solid`: each inside cell takes the material distribution
+/// of the nearest surface point, and counts, per material, the share of its volume within that
+/// material's thickness (`thickness[k]` low and high, metres) of the surface.
+pub fn volumetric_mass(field: &PropertyField, thickness: &[(f64, f64)], solid: &Solid) -> Result<VolumetricMass, String> {
+    if field.positions.is_empty() {
+        return Err("the density field has no points".into());
+    }
+    let h = solid.grid.cell;
+    let deepest = thickness.iter().map(|t| t.0.max(t.1)).fold(0.0, f64::max);
+    // Only cells whose top lies within the thickest material's reach can count.
+    let cells: Vec<CellSpan> = solid.spans().filter(|c| c.shallow < deepest).collect();
+    let knn = Knn::new(&field.positions);
+    let rho: Vec<(f64, f64)> = field.materials.iter().map(|e| (e.low, e.high)).collect();
+    let cell_volume = solid.grid.cell_volume();
+    let partials: Vec<Sums> = cells
+        .par_chunks(CELLS_PER_TASK)
+        .map(|chunk| {
+            let mut s = Sums::default();
+            for span in chunk {
+                let p = span.centre;
+                let q = [p.x as f32, p.y as f32, p.z as f32];
+                let Some((nearest, _)) = knn.nearest_one(&q) else {
+                    continue;
+                };
+                let mut mid = 0.0;
+                for (k, &prob) in field.probs(nearest).iter().enumerate() {
+                    let prob = prob as f64;
+                    if prob == 0.0 {
+                        continue;
+                    }
+                    let (t_lo, t_hi) = thickness[k];
+                    let (w_lo, w_hi) = (within_thickness(span, h, t_lo), within_thickness(span, h, t_hi));
+                    s.m_lo += prob * rho[k].0 * w_lo * cell_volume;
+                    s.m_hi += prob * rho[k].1 * w_hi * cell_volume;
+                    s.v_lo += prob * w_lo * cell_volume;
+                    s.v_hi += prob * w_hi * cell_volume;
+                    let w_mid = within_thickness(span, h, 0.5 * (t_lo + t_hi));
+                    mid += prob * 0.5 * (rho[k].0 + rho[k].1) * w_mid * cell_volume;
+                }
+                s.m_mid += mid;
+                s.first += p * mid;
+                s.second += outer(p, p) * mid;
+            }
+            s
+        })
+        .collect();
+    let s = partials.into_iter().fold(Sums::default(), Sums::add);
+    if !s.m_mid.is_finite() || s.m_mid <= 0.0 {
+        return Err(format!("no mass inside the fused volume ({} inside cells of {:.2e} m)", solid.count(), h));
+    }
+    let com = s.first / s.m_mid;
+    // Second moment about the centre of mass, then I = tr(S) 1 - S, plus each cube's own h^2/6.
+    let centred = s.second - outer(com, com) * s.m_mid;
+    let trace = centred.x_axis.x + centred.y_axis.y + centred.z_axis.z;
+    let inertia = DMat3::IDENTITY * (trace + s.m_mid * h * h / 6.0) - centred;
+    Ok(VolumetricMass { mass: (s.m_lo, s.m_hi), volume: (s.v_lo, s.v_hi), moments: Moments { mass: s.m_mid, com, inertia } })
+}
+
+fn outer(a: DVec3, b: DVec3) -> DMat3 {
+    DMat3::from_cols(a * b.x, a * b.y, a * b.z)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use n2p_scene::geometry::Grid;
+
+    #[test]
+    fn a_cell_counts_the_share_of_its_depth_within_the_thickness() {
+        let span = |shallow, deep| CellSpan { centre: DVec3::ZERO, shallow, deep };
+        // A first layer spans [0, h]; one that the surface crosses a third of the way, [0, h/3].
+        assert!((within_thickness(&span(0.0, 0.01), 0.01, 0.003) - 0.3).abs() < 1e-12);
+        assert_eq!(within_thickness(&span(0.0, 0.01), 0.01, 0.05), 1.0);
+        assert!((within_thickness(&span(0.0, 0.01 / 3.0), 0.01, 0.05) - 1.0 / 3.0).abs() < 1e-12);
+        assert_eq!(within_thickness(&span(0.02, 0.03), 0.01, 0.015), 0.0);
+        assert!((within_thickness(&span(0.01, 0.02), 0.01, 0.015) - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_solid_cube_of_cells_has_the_moments_of_a_cube() {
+        // 10^3 inside cells of 1 cm in a grid with one outside layer around them.
+        let dims = [12, 12, 12];
+        let inside: Vec<bool> = (0..12 * 12 * 12)
+            .map(|i| {
+                let (x, y, z) = (i % 12, (i / 12) % 12, i / 144);
+                [x, y, z].iter().all(|c| (1..11).contains(c))
+            })
+            .collect();
+        let grid = Grid { min: DVec3::splat(-0.06), cell: 0.01, dims };
+        let solid = Solid::from_occupancy(grid, inside);
+        let field = PropertyField::single_material("density", "kg/m^3", "water", vec![[0.0, 0.0, 0.0]], vec![1000.0]);
+        let m = volumetric_mass(&field, &[(1.0, 1.0)], &solid).expect("integrates");
+        assert!((m.mass.0 - 1.0).abs() < 1e-9, "{m:?}");
+        assert!(m.moments.com.length() < 1e-12);
+        // A cube of side a: I = m a^2 / 6 on each axis, 0 off the diagonal.
+        for a in 0..3 {
+            assert!((m.moments.inertia.col(a)[a] - 0.1 * 0.1 / 6.0).abs() < 1e-9, "{:?}", m.moments.inertia);
+            assert!(m.moments.inertia.col(a)[(a + 1) % 3].abs() < 1e-12);
+        }
+        // 1 cm of thickness keeps the outer layer only: 1000 - 8^3 cells.
+        let shell = volumetric_mass(&field, &[(0.01, 0.01)], &solid).expect("integrates");
+        assert!((shell.volume.0 - 488e-6).abs() < 1e-9, "{shell:?}");
+    }
+}

@@ -1,0 +1,421 @@
+//! A solid voxel model of an object from its views, for integrals over its volume: the depth maps
+//! fused into a truncated signed distance (TSDF) inside the silhouette hull, then each inside
+//! cell's exact Euclidean distance to the outside (Felzenszwalb and Huttenlocher's transform).
+//!
+//! A cell is inside when its centre is (1) inside the object mask in every view it projects into,
+//! and it projects into at least half of the images, (2) nowhere seen through, that is, in no view in front of the observed surface by more than
+//! the carving tolerance, and (3) behind the surface on average over the views that see it
+//! within the truncation band (the TSDF's sign); a cell that no view sees within the band (deep
+//! inside, or hidden) is inside when (1) and (2) hold. Averaging (3) over views is what makes
+//! the surface's position robust to per-view depth noise, where carving alone keeps the
+//! worst view's error.
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use super::carve::{CarveView, DepthConvention, Grid};
+
+/// How depth maps are fused into cells.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionOptions {
+    /// Half-width of the TSDF band: a view votes on a cell only if the cell is at most this far
+    /// behind the surface it observes (grid units, e.g. metres).
+    pub truncation: f64,
+    /// A cell in front of an observed surface by more than this was seen through: outside.
+    pub carve_tolerance: f64,
+}
+
+/// Inside cells of a grid, and their distance to the nearest outside cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solid {
+    pub grid: Grid,
+    /// x-fastest, as [`Grid::centre`]'s indices.
+    pub inside: Vec<bool>,
+    /// Per inside cell, the Euclidean distance from its centre to the nearest outside cell's
+    /// centre (at least one cell); 0 for outside cells. The cell spans depths `[D - cell, D]`
+    /// below the surface, which lies between the two centres.
+    pub distance: Vec<f32>,
+    /// The fused signed distance (positive outside) where views voted on the cell, else NaN.
+    pub sdf: Vec<f32>,
+}
+
+/// Where the surface's sub-cell position comes from the fused signed distance rather than the
+/// binary distance transform: within this many cells of the surface.
+const SDF_BAND_CELLS: f64 = 1.5;
+
+/// A cell holding some of the object's volume: its centre and the depths below the surface
+/// that its inside part spans (`deep - shallow` is its inside share of one cell side).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CellSpan {
+    pub centre: DVec3,
+    pub shallow: f64,
+    pub deep: f64,
+}
+
+impl Solid {
+    /// Fuses `views` over `grid`. Cells on the grid's outer layer are outside (the grid is meant
+    /// to be the object's bounds grown by one cell), so every inside cell has a finite distance.
+    pub fn fuse(grid: Grid, views: &[CarveView<'_>], options: FusionOptions) -> Self {
+        let [nx, ny, nz] = grid.dims;
+        let cells: Vec<(bool, f32)> = (0..nz)
+            .into_par_iter()
+            .flat_map_iter(|z| {
+                let mut slice = Vec::with_capacity(nx * ny);
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let border = x == 0 || y == 0 || z == 0 || x + 1 == nx || y + 1 == ny || z + 1 == nz;
+                        slice.push(if border { (false, f32::NAN) } else { classify(grid.centre(x, y, z), views, options) });
+                    }
+                }
+                slice
+            })
+            .collect();
+        let (mut inside, mut sdf): (Vec<bool>, Vec<f32>) = cells.into_iter().unzip();
+        fill_cavities(grid.dims, &mut inside, &mut sdf);
+        let mut solid = Self::from_occupancy(grid, inside);
+        solid.sdf = sdf;
+        solid
+    }
+
+    /// The distances for a given occupancy (cells beyond the grid count as outside), with no
+    /// fused signed distance.
+    pub fn from_occupancy(grid: Grid, inside: Vec<bool>) -> Self {
+        let squared = squared_distance_to_outside(grid.dims, &inside);
+        let distance = squared.iter().map(|&d2| (d2.sqrt() * grid.cell) as f32).collect();
+        let sdf = vec![f32::NAN; inside.len()];
+        Self { grid, inside, distance, sdf }
+    }
+
+    /// Every cell with some inside volume. Near the surface (within 1.5 cells, by the fused
+    /// signed distance) a cell's inside part is where the signed distance puts the surface, so
+    /// thin parts keep their sub-cell thickness; deeper cells, and cells no view voted on, span
+    /// `[D - cell, D]` by the distance transform.
+    pub fn spans(&self) -> impl Iterator<Item = CellSpan> + '_ {
+        let [nx, ny, _] = self.grid.dims;
+        let h = self.grid.cell;
+        (0..self.inside.len()).filter_map(move |idx| {
+            let centre = || self.grid.centre(idx % nx, (idx / nx) % ny, idx / (nx * ny));
+            let sdf = self.sdf[idx] as f64;
+            if sdf.is_finite() && sdf.abs() <= SDF_BAND_CELLS * h {
+                let (shallow, deep) = ((-sdf - 0.5 * h).max(0.0), -sdf + 0.5 * h);
+                return (deep > shallow).then(|| CellSpan { centre: centre(), shallow, deep });
+            }
+            if !self.inside[idx] {
+                return None;
+            }
+            let d = self.distance[idx] as f64;
+            Some(CellSpan { centre: centre(), shallow: d - h, deep: d })
+        })
+    }
+
+    pub fn count(&self) -> usize {
+        self.inside.iter().filter(|i| **i).count()
+    }
+
+    /// The inside volume, with the sub-cell shares near the surface.
+    pub fn volume(&self) -> f64 {
+        let h = self.grid.cell;
+        self.spans().map(|s| ((s.deep - s.shallow) / h).min(1.0)).sum::<f64>() * self.grid.cell_volume()
+    }
+}
+
+/// Outside cells that the grid's border cannot reach through outside cells become inside: every
+/// camera sees a cell along a line of free space, so an enclosed pocket of "free" cells is depth
+/// noise (a NeRF's, typically), not a cavity anyone observed. Their signed distance is dropped,
+/// so their depth comes from the distance transform.
+fn fill_cavities(dims: [usize; 3], inside: &mut [bool], sdf: &mut [f32]) {
+    let [nx, ny, nz] = dims;
+    let mut reached = vec![false; inside.len()];
+    let mut stack: Vec<usize> = Vec::new();
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                if x == 0 || y == 0 || z == 0 || x + 1 == nx || y + 1 == ny || z + 1 == nz {
+                    let i = (z * ny + y) * nx + x;
+                    if !inside[i] && !reached[i] {
+                        reached[i] = true;
+                        stack.push(i);
+                    }
+                }
+            }
+        }
+    }
+    while let Some(i) = stack.pop() {
+        let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
+        let mut visit = |j: usize| {
+            if !inside[j] && !reached[j] {
+                reached[j] = true;
+                stack.push(j);
+            }
+        };
+        if x > 0 {
+            visit(i - 1);
+        }
+        if x + 1 < nx {
+            visit(i + 1);
+        }
+        if y > 0 {
+            visit(i - nx);
+        }
+        if y + 1 < ny {
+            visit(i + nx);
+        }
+        if z > 0 {
+            visit(i - nx * ny);
+        }
+        if z + 1 < nz {
+            visit(i + nx * ny);
+        }
+    }
+    for i in 0..inside.len() {
+        if !inside[i] && !reached[i] {
+            inside[i] = true;
+            sdf[i] = f32::NAN;
+        }
+    }
+}
+
+/// Whether a point lies inside the object mask in every view it projects into: surface points
+/// that fail are floaters, which must not stretch the grid's bounds.
+pub fn inside_silhouettes(p: DVec3, views: &[CarveView<'_>]) -> bool {
+    let mut seen = 0;
+    for v in views {
+        let Some(uv) = v.camera.intrinsics.project_cv(v.camera.world_to_cv(p)) else {
+            continue;
+        };
+        if !v.camera.intrinsics.contains(uv) {
+            continue;
+        }
+        if v.mask.get_pixel(uv.x as u32, uv.y as u32).0[0] == 0 {
+            return false;
+        }
+        seen += 1;
+    }
+    seen_by_enough(seen, views.len())
+}
+
+/// The object is what the cameras look at: a point in fewer than half of the images (near the
+/// cameras, typically) is not part of it, whatever the few views that see it say. A NeRF's
+/// floaters live there, and so does the far end of every visual hull.
+fn seen_by_enough(seen: usize, views: usize) -> bool {
+    2 * seen >= views
+}
+
+/// Whether a cell's centre is inside, and its fused signed distance where views voted on it.
+fn classify(p: DVec3, views: &[CarveView<'_>], o: FusionOptions) -> (bool, f32) {
+    const OUT: (bool, f32) = (false, f32::NAN);
+    let (mut sum, mut votes, mut seen) = (0.0, 0u32, 0usize);
+    for v in views {
+        let cv = v.camera.world_to_cv(p);
+        let Some(uv) = v.camera.intrinsics.project_cv(cv) else {
+            continue;
+        };
+        if !v.camera.intrinsics.contains(uv) {
+            continue;
+        }
+        seen += 1;
+        let (x, y) = (uv.x as u32, uv.y as u32);
+        if v.mask.get_pixel(x, y).0[0] == 0 {
+            return OUT;
+        }
+        let Some((depth, convention)) = v.depth else {
+            continue;
+        };
+        let observed = depth[(y * v.camera.intrinsics.width + x) as usize] as f64;
+        if observed <= 0.0 || !observed.is_finite() {
+            continue;
+        }
+        let d = match convention {
+            DepthConvention::Z => cv.z,
+            DepthConvention::Distance => cv.length(),
+        };
+        // Positive in front of the observed surface (free space), negative behind it.
+        let signed = observed - d;
+        if signed > o.carve_tolerance {
+            return OUT;
+        }
+        if signed < -o.truncation {
+            continue;
+        }
+        sum += signed.min(o.truncation);
+        votes += 1;
+    }
+    if !seen_by_enough(seen, views.len()) {
+        return OUT;
+    }
+    if votes == 0 {
+        return (true, f32::NAN);
+    }
+    // The mean over voting views: positive outside, like each view's.
+    let sdf = sum / votes as f64;
+    (sdf <= 0.0, sdf as f32)
+}
+
+/// Squared distance, in cells, from every inside cell's centre to the nearest outside cell's
+/// centre (0 for outside cells); exact, by three passes of the 1-D lower envelope of parabolas.
+fn squared_distance_to_outside(dims: [usize; 3], inside: &[bool]) -> Vec<f64> {
+    let [nx, ny, nz] = dims;
+    // Beyond the grid is outside: a line with no outside cell measures to one cell past its ends.
+    let mut f: Vec<f64> = inside.iter().map(|&i| if i { f64::INFINITY } else { 0.0 }).collect();
+    // Along x: contiguous lines, padded at both ends with an outside cell.
+    f.par_chunks_mut(nx).for_each(transform_padded);
+    // Along y, then z: gather each line, transform, scatter back, one slice (or row) per task.
+    f.par_chunks_mut(nx * ny).for_each(|slice| {
+        let mut line = vec![0.0; ny];
+        for x in 0..nx {
+            for (y, l) in line.iter_mut().enumerate() {
+                *l = slice[y * nx + x];
+            }
+            transform_padded(&mut line);
+            for (y, l) in line.iter().enumerate() {
+                slice[y * nx + x] = *l;
+            }
+        }
+    });
+    let columns: Vec<Vec<f64>> = (0..nx * ny)
+        .into_par_iter()
+        .map(|xy| {
+            let mut line: Vec<f64> = (0..nz).map(|z| f[z * nx * ny + xy]).collect();
+            transform_padded(&mut line);
+            line
+        })
+        .collect();
+    for (xy, line) in columns.into_iter().enumerate() {
+        for (z, v) in line.into_iter().enumerate() {
+            f[z * nx * ny + xy] = v;
+        }
+    }
+    f
+}
+
+/// One pass over a line with an outside cell one step beyond each end.
+fn transform_padded(line: &mut [f64]) {
+    let mut padded = Vec::with_capacity(line.len() + 2);
+    padded.push(0.0);
+    padded.extend_from_slice(line);
+    padded.push(0.0);
+    let out = lower_envelope(&padded);
+    line.copy_from_slice(&out[1..out.len() - 1]);
+}
+
+/// `out[q] = min_p (q - p)^2 + f[p]` (Felzenszwalb and Huttenlocher 2012); `f` may hold
+/// infinities but not only infinities.
+fn lower_envelope(f: &[f64]) -> Vec<f64> {
+    let n = f.len();
+    let mut out = vec![f64::INFINITY; n];
+    let seeds: Vec<usize> = (0..n).filter(|&q| f[q].is_finite()).collect();
+    if seeds.is_empty() {
+        return out;
+    }
+    // v: the parabolas of the envelope; z: where each starts to be the lowest.
+    let mut v = vec![0usize; seeds.len()];
+    let mut z = vec![0.0f64; seeds.len() + 1];
+    let intersect = |p: usize, q: usize| ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64));
+    let mut k = 0usize;
+    v[0] = seeds[0];
+    z[0] = f64::NEG_INFINITY;
+    z[1] = f64::INFINITY;
+    for &q in &seeds[1..] {
+        let mut s = intersect(v[k], q);
+        while s <= z[k] {
+            k -= 1;
+            s = intersect(v[k], q);
+        }
+        k += 1;
+        v[k] = q;
+        z[k] = s;
+        z[k + 1] = f64::INFINITY;
+    }
+    let mut k = 0usize;
+    for (q, o) in out.iter_mut().enumerate() {
+        while z[k + 1] < q as f64 {
+            k += 1;
+        }
+        let d = q as f64 - v[k] as f64;
+        *o = d * d + f[v[k]];
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute_force(dims: [usize; 3], inside: &[bool]) -> Vec<f64> {
+        let [nx, ny, nz] = dims;
+        let idx = |x: i64, y: i64, z: i64| -> bool {
+            if x < 0 || y < 0 || z < 0 || x >= nx as i64 || y >= ny as i64 || z >= nz as i64 {
+                return false;
+            }
+            inside[(z as usize * ny + y as usize) * nx + x as usize]
+        };
+        let mut out = vec![0.0; inside.len()];
+        for z in 0..nz as i64 {
+            for y in 0..ny as i64 {
+                for x in 0..nx as i64 {
+                    if !idx(x, y, z) {
+                        continue;
+                    }
+                    let mut best = f64::INFINITY;
+                    for c in -1..=nz as i64 {
+                        for b in -1..=ny as i64 {
+                            for a in -1..=nx as i64 {
+                                if !idx(a, b, c) {
+                                    best = best.min(((a - x).pow(2) + (b - y).pow(2) + (c - z).pow(2)) as f64);
+                                }
+                            }
+                        }
+                    }
+                    out[(z as usize * ny + y as usize) * nx + x as usize] = best;
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_distance_transform_matches_brute_force() {
+        let dims = [9, 7, 6];
+        // A pseudo-random blob, a full grid (outside only beyond it) and an empty one.
+        let mut state = 12345u64;
+        let blob: Vec<bool> = (0..dims.iter().product::<usize>())
+            .map(|_| {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                !(state >> 33).is_multiple_of(5)
+            })
+            .collect();
+        for inside in [blob, vec![true; 9 * 7 * 6], vec![false; 9 * 7 * 6]] {
+            assert_eq!(squared_distance_to_outside(dims, &inside), brute_force(dims, &inside));
+        }
+    }
+
+    #[test]
+    fn enclosed_pockets_are_filled_and_open_ones_are_not() {
+        // A 7^3 grid: a solid 5^3 block with a one-cell pocket at its centre, and a notch open
+        // to the border.
+        let dims = [7, 7, 7];
+        let at = |x: usize, y: usize, z: usize| (z * 7 + y) * 7 + x;
+        let mut inside: Vec<bool> = (0..343).map(|i| [i % 7, (i / 7) % 7, i / 49].iter().all(|c| (1..6).contains(c))).collect();
+        inside[at(3, 3, 3)] = false;
+        inside[at(1, 3, 3)] = false;
+        let mut sdf = vec![0.5f32; 343];
+        fill_cavities(dims, &mut inside, &mut sdf);
+        assert!(inside[at(3, 3, 3)] && sdf[at(3, 3, 3)].is_nan(), "the enclosed pocket is filled");
+        assert!(!inside[at(1, 3, 3)] && sdf[at(1, 3, 3)] == 0.5, "the notch reaches the border");
+        assert!(!inside[at(0, 0, 0)]);
+    }
+
+    #[test]
+    fn a_slab_of_cells_measures_its_depth_from_both_faces() {
+        let dims = [5, 5, 8];
+        let inside: Vec<bool> = (0..200).map(|i| (1..7).contains(&(i / 25))).collect();
+        let grid = Grid { min: DVec3::ZERO, cell: 0.01, dims };
+        let solid = Solid::from_occupancy(grid, inside);
+        let column: Vec<f32> = (0..8).map(|z| solid.distance[z * 25 + 12]).collect();
+        let want = [0.0, 0.01, 0.02, 0.03, 0.03, 0.02, 0.01, 0.0];
+        for (got, want) in column.iter().zip(want) {
+            assert!((*got as f64 - want).abs() < 1e-7, "{column:?}");
+        }
+        assert!((solid.volume() - 150.0 * 1e-6).abs() < 1e-12);
+    }
+}
