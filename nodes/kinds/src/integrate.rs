@@ -149,11 +149,7 @@ fn masks_of(scene: &Scene) -> Result<Vec<image::GrayImage>, NodeError> {
     (0..scene.len()).map(|i| scene.mask(i)).collect::<Result<_, _>>().map_err(failed)
 }
 
-/// The world-space bounding box of the field's points.
-fn bounds(field: &PropertyField) -> (DVec3, DVec3) {
-    bounds_of(&field.positions)
-}
-
+/// The world-space bounding box of points.
 fn bounds_of(points: &[[f32; 3]]) -> (DVec3, DVec3) {
     let (mut a, mut b) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
     for p in points {
@@ -177,7 +173,7 @@ fn integrate_cuboids(
     let cell_ns = ctx.f64_param("carve_cell_ns")?;
     if cell_ns > 0.0 {
         let tr = scene.header.transform;
-        let (a, b) = bounds(field);
+        let (a, b) = bounds_of(&field.positions);
         let grid = Grid::covering(a, b, tr.length_to_world(cell_ns));
         let masks = masks_of(scene)?;
         let cams = scene.cameras();
@@ -220,7 +216,7 @@ fn integrate_volumetric(
     } else {
         // Masks that disagree with most of the surface: keep every point, and say so.
         ctx.note(format!("{dropped} of {} surface points lie outside a silhouette: the grid spans them all", field.positions.len()));
-        bounds(field)
+        bounds_of(&field.positions)
     };
     let mut cell = tr.length_to_world(ctx.f64_param("grid_cell_ns")?);
     // One layer of outside cells around the points' bounds.

@@ -76,30 +76,49 @@ impl Carved {
     }
 }
 
-fn survives(p: DVec3, views: &[CarveView<'_>], tolerance: f64) -> bool {
-    for v in views {
-        let cv = v.camera.world_to_cv(p);
-        let Some(uv) = v.camera.intrinsics.project_cv(cv) else {
-            continue;
-        };
-        if !v.camera.intrinsics.contains(uv) {
-            continue;
+/// What one view sees at a point's pixel.
+pub(crate) struct Sighting {
+    /// Whether the pixel is in the object mask.
+    pub in_mask: bool,
+    /// The depth map's value at the pixel (0 where unknown) and the point's own depth in the
+    /// map's convention, when the view has a depth map.
+    pub depth: Option<(f64, f64)>,
+}
+
+impl CarveView<'_> {
+    /// `None` when `p` is behind the camera or outside the image: the view says nothing of it.
+    pub(crate) fn sight(&self, p: DVec3) -> Option<Sighting> {
+        let cv = self.camera.world_to_cv(p);
+        let uv = self.camera.intrinsics.project_cv(cv)?;
+        if !self.camera.intrinsics.contains(uv) {
+            return None;
         }
         let (x, y) = (uv.x as u32, uv.y as u32);
-        if v.mask.get_pixel(x, y).0[0] == 0 {
+        let depth = self.depth.map(|(depth, convention)| {
+            let observed = depth[(y * self.camera.intrinsics.width + x) as usize] as f64;
+            let own = match convention {
+                DepthConvention::Z => cv.z,
+                DepthConvention::Distance => cv.length(),
+            };
+            (observed, own)
+        });
+        Some(Sighting { in_mask: self.mask.get_pixel(x, y).0[0] != 0, depth })
+    }
+}
+
+fn survives(p: DVec3, views: &[CarveView<'_>], tolerance: f64) -> bool {
+    for v in views {
+        let Some(seen) = v.sight(p) else {
+            continue;
+        };
+        if !seen.in_mask {
             return false;
         }
-        if let Some((depth, convention)) = v.depth {
-            let observed = depth[(y * v.camera.intrinsics.width + x) as usize] as f64;
-            if observed > 0.0 {
-                let d = match convention {
-                    DepthConvention::Z => cv.z,
-                    DepthConvention::Distance => cv.length(),
-                };
-                if d < observed - tolerance {
-                    return false;
-                }
-            }
+        if let Some((observed, d)) = seen.depth
+            && observed > 0.0
+            && d < observed - tolerance
+        {
+            return false;
         }
     }
     true

@@ -13,7 +13,7 @@
 use glam::DVec3;
 use rayon::prelude::*;
 
-use super::carve::{CarveView, DepthConvention, Grid};
+use super::carve::{CarveView, Grid};
 
 /// How depth maps are fused into cells.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -179,14 +179,8 @@ fn fill_cavities(dims: [usize; 3], inside: &mut [bool], sdf: &mut [f32]) {
 /// that fail are floaters, which must not stretch the grid's bounds.
 pub fn inside_silhouettes(p: DVec3, views: &[CarveView<'_>]) -> bool {
     let mut seen = 0;
-    for v in views {
-        let Some(uv) = v.camera.intrinsics.project_cv(v.camera.world_to_cv(p)) else {
-            continue;
-        };
-        if !v.camera.intrinsics.contains(uv) {
-            continue;
-        }
-        if v.mask.get_pixel(uv.x as u32, uv.y as u32).0[0] == 0 {
+    for sighting in views.iter().filter_map(|v| v.sight(p)) {
+        if !sighting.in_mask {
             return false;
         }
         seen += 1;
@@ -205,30 +199,17 @@ fn seen_by_enough(seen: usize, views: usize) -> bool {
 fn classify(p: DVec3, views: &[CarveView<'_>], o: FusionOptions) -> (bool, f32) {
     const OUT: (bool, f32) = (false, f32::NAN);
     let (mut sum, mut votes, mut seen) = (0.0, 0u32, 0usize);
-    for v in views {
-        let cv = v.camera.world_to_cv(p);
-        let Some(uv) = v.camera.intrinsics.project_cv(cv) else {
-            continue;
-        };
-        if !v.camera.intrinsics.contains(uv) {
-            continue;
-        }
+    for sighting in views.iter().filter_map(|v| v.sight(p)) {
         seen += 1;
-        let (x, y) = (uv.x as u32, uv.y as u32);
-        if v.mask.get_pixel(x, y).0[0] == 0 {
+        if !sighting.in_mask {
             return OUT;
         }
-        let Some((depth, convention)) = v.depth else {
+        let Some((observed, d)) = sighting.depth else {
             continue;
         };
-        let observed = depth[(y * v.camera.intrinsics.width + x) as usize] as f64;
         if observed <= 0.0 || !observed.is_finite() {
             continue;
         }
-        let d = match convention {
-            DepthConvention::Z => cv.z,
-            DepthConvention::Distance => cv.length(),
-        };
         // Positive in front of the observed surface (free space), negative behind it.
         let signed = observed - d;
         if signed > o.carve_tolerance {
