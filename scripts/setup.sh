@@ -44,7 +44,8 @@ export N2P_CLIP_VOCAB="$vocab"
 # A Python environment with onnx, numpy and onnxruntime: the runtime library n2p loads
 # dynamically, and what scripts/make_clip_onnx.py and the benchmarks' reference loop need.
 venv="$assets/py"
-pins="onnx==1.23.2 numpy==2.4.6 onnxruntime==1.32.0 pillow==13.0.0"
+ort_version=1.32.0
+pins="onnx==1.23.2 numpy==2.4.6 onnxruntime==$ort_version pillow==13.0.0"
 # A stamp of the pins, written once the imports work, keeps a second run fast (no Python start).
 if [ "$(cat "$venv/.n2p-pins" 2>/dev/null)" != "$pins" ]; then
   if ! "$venv/bin/python" -c "import onnx, numpy, onnxruntime, PIL" >/dev/null 2>&1; then
@@ -64,6 +65,25 @@ if [ "$(cat "$venv/.n2p-moto" 2>/dev/null)" != "$moto_pin" ]; then
   echo "$moto_pin" > "$venv/.n2p-moto"
 fi
 ORT_DYLIB_PATH="$(ls "$venv"/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.1.* | head -n 1)"
+# On a machine with an NVIDIA GPU, the CUDA build of the same ONNX Runtime version in its own
+# environment (its `cuda` and `cudnn` extras bring the CUDA and cuDNN libraries from PyPI), so
+# `provider: cuda` runs CLIP on the GPU. N2P_ORT_CPU=1 keeps the CPU library.
+has_nvidia() { [ -e /proc/driver/nvidia/version ] || { command -v nvidia-smi >/dev/null 2>&1 && nvidia-smi -L >/dev/null 2>&1; }; }
+if [ -z "${N2P_ORT_CPU:-}" ] && has_nvidia; then
+  gpu_venv="$assets/py-gpu"
+  gpu_pin="onnxruntime-gpu[cuda,cudnn]==$ort_version"
+  if [ "$(cat "$gpu_venv/.n2p-pins" 2>/dev/null)" != "$gpu_pin" ]; then
+    rm -rf "$gpu_venv"
+    python3 -m venv "$gpu_venv"
+    "$gpu_venv/bin/python" -m pip install -q --disable-pip-version-check "$gpu_pin" >/dev/null
+    echo "$gpu_pin" > "$gpu_venv/.n2p-pins"
+  fi
+  ORT_DYLIB_PATH="$(ls "$gpu_venv"/lib/python3*/site-packages/onnxruntime/capi/libonnxruntime.so.1.* | head -n 1)"
+  # The CUDA provider finds cuBLAS, cuDNN and the runtime through the loader's path.
+  nvidia_libs="$(ls -d "$gpu_venv"/lib/python3*/site-packages/nvidia/*/lib 2>/dev/null | paste -sd: -)"
+  export LD_LIBRARY_PATH="$nvidia_libs${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+  echo "setup: NVIDIA GPU found: ONNX Runtime with CUDA ($gpu_pin), provider cuda available" >&2
+fi
 export ORT_DYLIB_PATH
 export N2P_PYTHON="$venv/bin/python"
 # The random-weight CLIP the tests load (CLIP's exact interface; ~7 MB, generated, never committed).
@@ -92,3 +112,7 @@ export N2P_PYTHON="$N2P_PYTHON"
 export XDG_RUNTIME_DIR="\${XDG_RUNTIME_DIR:-/tmp}"
 export PATH="${assets%/n2p-assets}/debug:\$PATH"
 ENV
+if [ -n "${nvidia_libs:-}" ]; then
+  # shellcheck disable=SC2016
+  printf 'export LD_LIBRARY_PATH="%s${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"\n' "$nvidia_libs" >> "$assets/env.sh"
+fi

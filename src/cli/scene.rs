@@ -1,5 +1,5 @@
-//! `n2p scene synth|dataset|check`: synthetic scenes with exact ground truth, and checking
-//! captured ones.
+//! `n2p scene synth|dataset|check|import|export`: synthetic scenes with exact ground truth,
+//! checking captured ones, and converting captures from and to other tools.
 
 use std::path::{Path, PathBuf};
 
@@ -37,6 +37,55 @@ pub(crate) enum SceneCommand {
     },
     /// Load a nerfstudio scene directory, check it, and summarise it.
     Check { dir: PathBuf },
+    /// Convert a capture into a nerfstudio scene (checked as `scene check` does).
+    Import {
+        /// What made the capture.
+        #[arg(value_enum)]
+        kind: ImportKind,
+        /// The capture: a COLMAP project or model folder, a Record3D EXR + JPG export, a Polycam
+        /// raw data export.
+        src: PathBuf,
+        /// The scene folder to write (new or empty).
+        #[arg(long)]
+        out: PathBuf,
+        /// COLMAP: the image folder, when it is not `images/` beside the model.
+        #[arg(long)]
+        images: Option<PathBuf>,
+        /// The lowest LiDAR confidence kept (0 low, 1 medium, 2 high) where the capture has
+        /// confidence maps (Polycam).
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(0..=2))]
+        min_confidence: u8,
+        /// A description of the object, written to the scene's metadata.json (the caption's
+        /// fallback).
+        #[arg(long)]
+        description: Option<String>,
+    },
+    /// Write a scene's cameras and images for other tools.
+    Export {
+        #[arg(value_enum)]
+        format: ExportFormat,
+        /// The nerfstudio scene folder.
+        scene: PathBuf,
+        /// The folder to write (new or empty): sparse/0/{cameras,images,points3D}.txt and images/.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+pub(crate) enum ImportKind {
+    /// A COLMAP sparse model (text or binary) and its images.
+    Colmap,
+    /// Record3D's EXR + JPG export (metadata.json, rgb/, depth/).
+    Record3d,
+    /// Polycam's raw data export (keyframes/ with images, cameras, depth, confidence).
+    Polycam,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy)]
+pub(crate) enum ExportFormat {
+    /// A COLMAP text model.
+    Colmap,
 }
 
 /// How synthetic scenes are rendered (`scene synth`, `scene dataset`).
@@ -119,6 +168,48 @@ pub(crate) fn scene_command(cmd: SceneCommand) -> Result<u8> {
             );
             Ok(exit::OK)
         }
+        SceneCommand::Import { kind, src, out, images, min_confidence, description } => {
+            use n2p_scene::capture::{CaptureKind, ImportOptions};
+            let kind = match kind {
+                ImportKind::Colmap => CaptureKind::Colmap,
+                ImportKind::Record3d => CaptureKind::Record3d,
+                ImportKind::Polycam => CaptureKind::Polycam,
+            };
+            let opts = ImportOptions { images, min_confidence, description };
+            match n2p_scene::capture::import(kind, &src, &out, &opts) {
+                Ok(s) => {
+                    for n in &s.notes {
+                        output::eprint_line(&format!("note: {n}"));
+                    }
+                    println!(
+                        "wrote {} ({} views, {} with depth, {} with a mask); check it with `n2p scene check {}`",
+                        out.display(),
+                        s.views,
+                        s.with_depth,
+                        s.with_mask,
+                        out.display()
+                    );
+                    if s.with_mask < s.views {
+                        println!("  views without a mask are all object to n2p: add masks/ (see docs/scenes.md) for the best results");
+                    }
+                    Ok(exit::OK)
+                }
+                Err(e) => {
+                    output::eprint_line(&format!("error: {e}"));
+                    Ok(exit::GRAPH_ERROR)
+                }
+            }
+        }
+        SceneCommand::Export { format: ExportFormat::Colmap, scene, out } => match n2p_scene::capture::colmap::export(&scene, &out) {
+            Ok(n) => {
+                println!("wrote {} views as a COLMAP text model to {}", n, out.join("sparse/0").display());
+                Ok(exit::OK)
+            }
+            Err(e) => {
+                output::eprint_line(&format!("error: {e}"));
+                Ok(exit::GRAPH_ERROR)
+            }
+        },
         SceneCommand::Check { dir } => {
             let scene = match n2p_scene::nerfstudio::load(&dir, &Default::default()) {
                 Ok(s) => s,

@@ -522,6 +522,34 @@ mod tests {
         assert_eq!(store.get_action(&rec.key).expect("get"), None);
     }
 
+    /// Regression (the soak's damage phase, trial 98 of a 100-trial run): a flipped bit that
+    /// still parsed to an equal record (a damaged `"check"` name, ignored as an unknown field)
+    /// passed `cache verify`. Every single-bit flip of a record is now refused.
+    #[test]
+    fn every_single_bit_flip_of_an_action_record_is_refused() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let store = LocalStore::open(dir.path(), LockMode::Shared).expect("open");
+        let mut rec = action(&store, b"x", "k");
+        rec.duration_ms = 1234;
+        rec.notes = vec!["caf\u{e9} 1e5".into()];
+        let bytes = rec.encode().expect("encode");
+        assert_eq!(ActionRecord::decode(&bytes, &rec.key), Ok(rec.clone()));
+        let mut accepted = Vec::new();
+        for i in 0..bytes.len() {
+            for bit in 0..8 {
+                let mut b = bytes.clone();
+                b[i] ^= 1 << bit;
+                if ActionRecord::decode(&b, &rec.key).is_ok() {
+                    accepted.push(format!("byte {i} ({:?}) bit {bit}", bytes[i] as char));
+                }
+            }
+        }
+        assert!(accepted.is_empty(), "{} flips accepted, e.g. {:?}", accepted.len(), &accepted[..accepted.len().min(5)]);
+        // A record from before checks existed (its plain encoding) still loads.
+        let plain = serde_json::to_vec_pretty(&rec).expect("plain");
+        assert_eq!(ActionRecord::decode(&plain, &rec.key), Ok(rec));
+    }
+
     #[test]
     fn gc_evicts_oldest_first_and_keeps_what_the_latest_run_needs() {
         let dir = tempfile::tempdir().expect("tempdir");

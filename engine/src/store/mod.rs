@@ -67,10 +67,16 @@ impl ActionRecord {
         serde_json::to_vec_pretty(&Sealed { record: std::borrow::Cow::Borrowed(self), check })
     }
 
-    /// The record in `bytes` if they parse, match `key` and their check (records written before
-    /// checks existed have none and are judged by the key alone); else why not.
+    /// The record in `bytes` if they parse, match `key` and their check, and are exactly the
+    /// bytes [`ActionRecord::encode`] writes for it (records written before checks existed have
+    /// none and must be exactly their plain encoding); else why not.
+    ///
+    /// The byte comparison is what catches a flipped bit that still parses to an equal record
+    /// (`e` to `E` in an exponent, a hex digit's case, a damaged `"check"` name that serde
+    /// would ignore as an unknown field).
     pub fn decode(bytes: &[u8], key: &Digest) -> Result<ActionRecord, String> {
         let sealed: Sealed<'static> = serde_json::from_slice(bytes).map_err(|e| format!("unreadable ({e})"))?;
+        let has_check = sealed.check.is_some();
         let rec = sealed.record.into_owned();
         if rec.key != *key || rec.components.key() != *key {
             return Err("it does not match its key".into());
@@ -79,6 +85,10 @@ impl ActionRecord {
             && record_digest(&rec).map_err(|e| e.to_string())? != check
         {
             return Err("its content does not match its check digest".into());
+        }
+        let canonical = if has_check { rec.encode() } else { serde_json::to_vec_pretty(&rec) }.map_err(|e| e.to_string())?;
+        if canonical != bytes {
+            return Err("its bytes differ from the record they encode".into());
         }
         Ok(rec)
     }

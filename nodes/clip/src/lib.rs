@@ -7,3 +7,6 @@ pub mod preprocess;
 pub mod runtime;
 pub mod textenc;
 pub mod tokenizer;
+
+#[cfg(test)]
+mod open_clip_export_tests;

@@ -146,18 +146,22 @@ mod tests {
     }
 
     /// `provider: cuda` never falls back to the CPU in silence: on a library without the CUDA
-    /// execution provider (the CPU-only PyPI wheel setup installs) loading fails, naming it.
+    /// execution provider (the CPU-only PyPI wheel setup installs) loading fails, naming it; on
+    /// the CUDA library (`onnxruntime-gpu`, which setup installs where an NVIDIA driver is) it
+    /// loads where a device is and fails naming CUDA where none is.
     #[test]
     fn cuda_on_a_library_without_it_fails_naming_what_is_missing() {
         let m = test_model();
-        if n2p_clip::runtime::cuda_built_in().expect("runtime") {
-            eprintln!("this ONNX Runtime has CUDA; the refusal is not exercised here");
-            return;
+        let loaded = load(&m, ExecutionProvider::Cuda, 1).map(drop).map_err(|e| e.to_string());
+        if !n2p_clip::runtime::cuda_built_in().expect("runtime") {
+            let e = loaded.expect_err("provider cuda loaded on a library without CUDA");
+            assert!(e.contains("no CUDA execution provider") && e.contains("onnxruntime-gpu"), "{e}");
+        } else if std::path::Path::new("/proc/driver/nvidia/version").exists() {
+            loaded.expect("the CUDA library and an NVIDIA driver: CLIP loads on the GPU");
+        } else {
+            let e = loaded.expect_err("provider cuda loaded with no NVIDIA driver on the machine");
+            eprintln!("the CUDA library without a device refuses: {e}");
+            assert!(e.contains("CUDA"), "{e}");
         }
-        let e = match load(&m, ExecutionProvider::Cuda, 1) {
-            Ok(_) => panic!("provider cuda loaded on a library without CUDA"),
-            Err(e) => e.to_string(),
-        };
-        assert!(e.contains("no CUDA execution provider") && e.contains("onnxruntime-gpu"), "{e}");
     }
 }

@@ -25,10 +25,33 @@ pub fn decode(enc: DepthEncoding, bytes: &[u8], width: u32, height: u32) -> Resu
         }
         DepthEncoding::NpyF32 => read_npy_f32(bytes)?,
     };
-    if (w, h) != (width, height) {
-        return Err(format!("depth map is {w}x{h} but the image is {width}x{height}"));
+    if (w, h) == (width, height) {
+        return Ok(values);
     }
-    Ok(values)
+    // A phone's LiDAR map is smaller than its colour image (256x192 against 1920x1440) but
+    // covers the same field of view: the same aspect within 1% is resampled, anything else is a
+    // different picture.
+    let aspect = |a: u32, b: u32| a as f64 / b.max(1) as f64;
+    if w == 0 || h == 0 || (aspect(w, h) / aspect(width, height) - 1.0).abs() > 0.01 {
+        return Err(format!(
+            "depth map is {w}x{h} but the image is {width}x{height}: a depth map of another size must have the image's aspect \
+             ratio (within 1%) to be resampled"
+        ));
+    }
+    Ok(resample_nearest(&values, w, h, width, height))
+}
+
+/// Nearest-neighbour resampling of a row-major map, pixel centres aligned: never mixes two
+/// depths at an edge into one that lies on neither surface.
+pub fn resample_nearest(values: &[f32], w: u32, h: u32, width: u32, height: u32) -> Vec<f32> {
+    let source = |i: u32, n: u32, m: u32| (((i as f64 + 0.5) * n as f64 / m as f64) as u32).min(n - 1);
+    let columns: Vec<u32> = (0..width).map(|x| source(x, w, width)).collect();
+    let mut out = Vec::with_capacity(width as usize * height as usize);
+    for y in 0..height {
+        let row = source(y, h, height) as usize * w as usize;
+        out.extend(columns.iter().map(|&sx| values[row + sx as usize]));
+    }
+    out
 }
 
 /// A 16-bit PNG of depth values (already divided by the depth scale).
@@ -118,5 +141,23 @@ mod tests {
         let png = encode_png16(&v, 4, 3).expect("encode");
         assert_eq!(decode(DepthEncoding::Png16, &png, 4, 3), Ok(v));
         assert!(decode(DepthEncoding::Png16, &png, 3, 4).unwrap_err().contains("4x3"));
+    }
+
+    #[test]
+    fn a_smaller_map_of_the_same_aspect_is_resampled_without_mixing_depths() {
+        // 2x2 quadrants of four depths, read at 4x4 (and at 6x6: not a multiple).
+        let v = vec![1.0, 2.0, 3.0, 4.0];
+        let png = encode_png16(&v, 2, 2).expect("encode");
+        let up = decode(DepthEncoding::Png16, &png, 4, 4).expect("same aspect");
+        assert_eq!(up, vec![1.0, 1.0, 2.0, 2.0, 1.0, 1.0, 2.0, 2.0, 3.0, 3.0, 4.0, 4.0, 3.0, 3.0, 4.0, 4.0]);
+        let up6 = resample_nearest(&v, 2, 2, 6, 6);
+        assert!(up6.iter().all(|d| v.contains(d)), "only source depths: {up6:?}");
+        assert_eq!(up6.iter().filter(|&&d| d == 1.0).count(), 9);
+        // 256x192 LiDAR against 1920x1440 colour: 4:3 both.
+        let lidar = vec![0.5f32; 256 * 192];
+        assert_eq!(decode(DepthEncoding::NpyF32, &write_npy_f32(&lidar, 256, 192), 1920, 1440).map(|d| d.len()), Ok(1920 * 1440));
+        // Another aspect is refused, naming both sizes.
+        let e = decode(DepthEncoding::Png16, &png, 4, 3).unwrap_err();
+        assert!(e.contains("2x2") && e.contains("4x3") && e.contains("aspect"), "{e}");
     }
 }

@@ -6,6 +6,7 @@
 //! artifact formats in `n2p-kinds`.
 
 pub mod camera;
+pub mod capture;
 pub mod colour;
 pub mod dataset;
 pub mod depth;

@@ -1,6 +1,7 @@
 //! Integration tests: the real CLI (`n2p-test` = `n2p` plus test-only kinds, and the shipped
 //! `n2p`), each in its own temp directory with a scrubbed environment.
 
+mod captures;
 mod deploy;
 mod diagnostics;
 mod fingerprints;
