@@ -98,11 +98,22 @@ pub(crate) struct RenderArgs {
     size: u32,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Plain RGB images without the object's silhouette as alpha, as a camera gives them (a
+    /// description's `surroundings` puts a floor and a backdrop around the object).
+    #[arg(long)]
+    no_alpha: bool,
 }
 
 impl RenderArgs {
     fn options(self) -> n2p_scene::synth::SynthOptions {
-        n2p_scene::synth::SynthOptions { views: self.views, width: self.size, height: self.size, seed: self.seed, ..Default::default() }
+        n2p_scene::synth::SynthOptions {
+            views: self.views,
+            width: self.size,
+            height: self.size,
+            seed: self.seed,
+            alpha: !self.no_alpha,
+            ..Default::default()
+        }
     }
 }
 
@@ -190,7 +201,10 @@ pub(crate) fn scene_command(cmd: SceneCommand) -> Result<u8> {
                         out.display()
                     );
                     if s.with_mask < s.views {
-                        println!("  views without a mask are all object to n2p: add masks/ (see docs/scenes.md) for the best results");
+                        println!(
+                            "  {} views have no mask: load_scene masks them by the object's box from depth (crop: auto; see docs/scenes.md)",
+                            s.views - s.with_mask
+                        );
                     }
                     Ok(exit::OK)
                 }

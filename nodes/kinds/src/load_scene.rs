@@ -17,8 +17,10 @@ impl LoadScene {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "load_scene",
-            2,
+            3,
             "Loads a nerfstudio scene (transforms.json + images, masks from alpha or mask_path, optional depth) and checks it. \
+             Views without a mask get one from their depth: the object is what lies in the crop box (`crop_box`, else the scene's \
+             own `crop_box`, else found around the point the cameras look at, above the floor). \
              Ground truth comes from the scene's ground_truth.json or, for <dataset>/scenes/<name>, the dataset's filtered_product_weights.json.",
         )
         .param("path", ParamType::Path, None, "the scene directory (holding transforms.json)")
@@ -27,6 +29,18 @@ impl LoadScene {
             ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None },
             Some(Value::Float(1.0)),
             "metres per unit of the poses: 1 for metric poses (ABO, phone AR captures); for a COLMAP capture, a known length in metres over the same length in pose units",
+        )
+        .param(
+            "crop",
+            ParamType::Choice { options: vec!["auto".into(), "off".into()] },
+            Some(Value::Str("auto".into())),
+            "for views without a mask: `auto` masks each one with depth by the object's region (a crop box, given or found); `off` takes the whole image as the object",
+        )
+        .param(
+            "crop_box",
+            ParamType::List { item: Box::new(ParamType::Float { min: None, max: None }) },
+            Some(Value::List(Vec::new())),
+            "the object's box in world metres, [xmin, ymin, zmin, xmax, ymax, zmax]; empty: the scene's `crop_box` in transforms.json, else found from depth",
         )
         .output("scene", types::SCENE, "posed views with intrinsics, masks, depth and the world-to-field transform (world space)")
         .determinism(Determinism::Volatile);
@@ -61,9 +75,19 @@ impl NodeKind for LoadScene {
         let path = ctx.str_param("path")?;
         ctx.check_cancelled()?;
         let opts = LoadOptions { scale: Some(ctx.f64_param("scale")?), ..Default::default() };
-        let scene = load(Path::new(path), &opts).map_err(|e| {
+        let mut scene = load(Path::new(path), &opts).map_err(|e| {
             NodeError::failed_with_help(e.to_string(), "fix the file named above; nerfstudio's data format is described in docs/scenes.md")
         })?;
+        if ctx.str_param("crop")? == "auto" && scene.header.views.iter().any(|v| v.mask == n2p_scene::MaskSource::None) {
+            let given = match ctx.param("crop_box")? {
+                Value::List(v) if v.is_empty() => {
+                    n2p_scene::nerfstudio::crop_box(Path::new(path), &opts).map_err(|e| NodeError::failed(e.to_string()))?
+                }
+                Value::List(v) => Some(crop_box(v)?),
+                _ => return Err(NodeError::failed("parameter `crop_box` is not a list")),
+            };
+            mask_by_region(ctx, &mut scene, given)?;
+        }
         ctx.progress(scene.len() as u64, scene.len() as u64, "views loaded");
         // The loader reads inside the folder (it refuses paths that escape) and, in an ABO-500
         // layout, the dataset's weights file: fingerprint every file and folder there, so the
@@ -80,4 +104,63 @@ impl NodeKind for LoadScene {
         }
         Ok(Outputs::from([("scene".to_string(), scene.to_bytes()?)]))
     }
+}
+
+/// Six numbers as a box, or why not.
+fn crop_box(values: &[Value]) -> Result<[f64; 6], NodeError> {
+    let v: Vec<f64> = values.iter().filter_map(Value::as_f64).collect();
+    match v.as_slice() {
+        &[x0, y0, z0, x1, y1, z1] if x0 < x1 && y0 < y1 && z0 < z1 => Ok([x0, y0, z0, x1, y1, z1]),
+        _ => Err(NodeError::failed_with_help(
+            format!("`crop_box` must be six numbers [xmin, ymin, zmin, xmax, ymax, zmax] with each min below its max, not {values:?}"),
+            "give the object's box in world metres (after `scale`), or leave it empty to find it from depth",
+        )),
+    }
+}
+
+/// Masks every view without one by the object's region (given, or found from depth), with a
+/// note saying what was found.
+fn mask_by_region(ctx: &NodeContext<'_>, scene: &mut n2p_scene::Scene, given: Option<[f64; 6]>) -> Result<(), NodeError> {
+    use glam::DVec3;
+    use n2p_scene::geometry::region::{Region, find_scene_region, mask_views};
+    let with_depth = scene.header.views.iter().filter(|v| v.mask == n2p_scene::MaskSource::None && v.depth.is_some()).count();
+    if with_depth == 0 && given.is_none() {
+        ctx.note("views without masks and without depth: the whole image is the object (give masks, or depth maps to find it)");
+        return Ok(());
+    }
+    let (region, how) = match given {
+        Some(b) => (
+            Region { min: DVec3::new(b[0], b[1], b[2]), max: DVec3::new(b[3], b[4], b[5]), floor: None, floor_tolerance: 0.0 },
+            "the crop box given",
+        ),
+        None => {
+            let r = find_scene_region(scene).map_err(|e| {
+                NodeError::failed_with_help(
+                    format!("the scene has no masks and its object was not found: {e}"),
+                    "give `crop_box`, or masks (docs/scenes.md)",
+                )
+            })?;
+            (r, if r.floor.is_some() { "found from depth, above the floor" } else { "found from depth (no floor found)" })
+        }
+    };
+    let done = mask_views(scene, &region).map_err(|e| NodeError::failed(e.to_string()))?;
+    let size = region.max - region.min;
+    ctx.note(format!(
+        "no masks: {} views masked by the object's box, {how}: {:.3} x {:.3} x {:.3} m at [{:.3}, {:.3}, {:.3}]{}",
+        done.masked,
+        size.x,
+        size.y,
+        size.z,
+        region.min.x,
+        region.min.y,
+        region.min.z,
+        if done.without_depth > 0 { format!("; {} views without depth stay whole", done.without_depth) } else { String::new() }
+    ));
+    if let Some(i) = scene.header.views.iter().position(|v| v.mask_area == 0) {
+        return Err(NodeError::failed_with_help(
+            format!("view {} ({}) sees nothing of the object's region", i, scene.header.views[i].name),
+            "check `crop_box` (world metres, after `scale`), or remove the view",
+        ));
+    }
+    Ok(())
 }

@@ -41,6 +41,12 @@ pub(crate) fn file_error(path: &std::path::Path, problem: impl Into<String>) -> 
 #[error("{0}")]
 pub struct ViewError(String);
 
+impl ViewError {
+    pub fn new(message: impl Into<String>) -> Self {
+        Self(message.into())
+    }
+}
+
 /// Where a view's object mask comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -258,6 +258,21 @@ pub fn load(dir: &Path, opts: &LoadOptions) -> Result<Scene, SceneError> {
     Ok(scene)
 }
 
+/// The scene's own `crop_box` (transforms.json, top level: [xmin, ymin, zmin, xmax, ymax, zmax]
+/// in pose units), scaled to metres like the poses; `None` when it has none.
+pub fn crop_box(dir: &Path, opts: &LoadOptions) -> Result<Option<[f64; 6]>, SceneError> {
+    let tf_path = dir.join("transforms.json");
+    let text = std::fs::read_to_string(&tf_path).map_err(|e| file_err(&tf_path, format!("cannot read: {e}")))?;
+    let json: Json = serde_json::from_str(&text).map_err(|e| file_err(&tf_path, format!("not valid JSON: {e}")))?;
+    let Some(v) = json.get("crop_box") else { return Ok(None) };
+    let s = opts.scale.unwrap_or(1.0);
+    let n: Vec<f64> = v.as_array().map(|a| a.iter().filter_map(Json::as_f64).collect()).unwrap_or_default();
+    match n.as_slice() {
+        &[x0, y0, z0, x1, y1, z1] if x0 < x1 && y0 < y1 && z0 < z1 => Ok(Some([x0 * s, y0 * s, z0 * s, x1 * s, y1 * s, z1 * s])),
+        _ => Err(file_err(&tf_path, "`crop_box` must be [xmin, ymin, zmin, xmax, ymax, zmax] with each min below its max")),
+    }
+}
+
 /// The per-point truth of a synthetic scene's `ground_truth.json` (`points`: position, density,
 /// friction, shore), positions scaled to metres like the poses; Shore values are `hardness`.
 fn truth_points(v: &Json, scale: f64) -> Vec<crate::TruthPoint> {

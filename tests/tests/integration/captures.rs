@@ -52,3 +52,82 @@ fn a_depth_map_smaller_than_its_image_runs_through_the_rgbd_graph() {
     let ply = n2p_scene::ply::PlyCloud::read(&std::fs::read(d.root.join("box.ply")).expect("ply")).expect("parses");
     assert!(ply.positions.len() > 50, "{} points", ply.positions.len());
 }
+
+/// The mug on a floor before a backdrop: rendered with masks (alpha) and without (plain RGB, as
+/// a phone gives it). Without masks the object is found from depth, above the floor, and the
+/// mass stays within 20% of the masked scene's.
+#[test]
+fn a_scene_without_masks_gives_the_mass_of_the_same_scene_with_them() {
+    let d = dir("no-masks");
+    let mug = std::fs::read_to_string(repo().join("graphs/scenes/mug.ron")).expect("mug.ron");
+    let body = mug.trim_end().strip_suffix(')').expect("a RON struct").trim_end().trim_end_matches(',');
+    let surroundings = "surroundings: Some(Surroundings(floor: Some(Floor(size: 2.0, texture: Wood(light: (0.8, 0.65, 0.45), \
+                        dark: (0.5, 0.35, 0.2), ring: 0.02))), backdrop: (0.5, 0.55, 0.6)))";
+    d.create("mug_on_floor.ron", &format!("{body},\n    {surroundings},\n)\n"));
+    for (dir_name, extra) in [("masked", None), ("plain", Some("--no-alpha"))] {
+        let mut args = vec!["scene", "synth", "mug_on_floor.ron", "--out", dir_name, "--views", "20", "--size", "96"];
+        args.extend(extra);
+        d.cmd(&args).ok().assert_stdout_has("mass 0.4173 kg");
+    }
+    let graph = repo().join("graphs/rgbd-mass.ron").to_string_lossy().into_owned();
+    let clip = std::env::var("N2P_TEST_CLIP").expect("N2P_TEST_CLIP (scripts/setup.sh sets it)");
+    let mass = |scene: &str| -> (f64, n2p_tests::harness::Ran) {
+        let args = [
+            format!("scene={}", d.root.join(scene).display()),
+            format!("clip_model={clip}"),
+            format!("report_dir={}", d.root.join(format!("out/{scene}/report")).display()),
+            format!("export_dir={}", d.root.join(format!("out/{scene}")).display()),
+            "source_samples=4000".into(),
+            "dense_samples=20000".into(),
+        ];
+        let mut cmd = vec!["graph", "run", &graph, "--json"];
+        for a in &args {
+            cmd.extend(["--set", a.as_str()]);
+        }
+        let r = with_clip_runtime(d.cmd(&cmd)).ok();
+        (centre(&crate::output_json(&d, &r, "mass")), r)
+    };
+    let (masked, _) = mass("masked");
+    let (plain, run) = mass("plain");
+    let notes = run.summary()["notes"].to_string();
+    assert!(notes.contains("no masks: 20 views masked by the object's box, found from depth, above the floor"), "{notes}");
+    let ratio = plain / masked;
+    eprintln!("mass: masked {masked:.4} kg, without masks {plain:.4} kg (ratio {ratio:.3}; truth 0.4173 kg)");
+    assert!((ratio - 1.0).abs() <= 0.2, "without masks {plain:.4} kg against {masked:.4} kg with them");
+    // `crop: off` keeps the old rule (the whole image is the object): the floor's points enter
+    // and the mass moves.
+    let clip_set = format!("clip_model={clip}");
+    let scene_set = format!("scene={}", d.root.join("plain").display());
+    let r = with_clip_runtime(d.cmd(&[
+        "graph",
+        "run",
+        &graph,
+        "--set",
+        &scene_set,
+        "--set",
+        &clip_set,
+        "--set",
+        "crop=\"off\"",
+        "--set",
+        "dense_samples=20000",
+        "--set",
+        "source_samples=4000",
+        "--json",
+    ]))
+    .ok();
+    let off = centre(&crate::output_json(&d, &r, "mass"));
+    eprintln!("  with crop off: {off:.4} kg");
+    assert!((off - plain).abs() > 1e-3 * plain, "crop off gave the cropped mass {off:.4} kg");
+    assert!(!r.summary()["notes"].to_string().contains("no masks:"), "crop off masked the views");
+}
+
+/// The environment the CLIP nodes need (ONNX Runtime and the BPE vocabulary), from setup.sh.
+fn with_clip_runtime(c: n2p_tests::harness::TestCommand) -> n2p_tests::harness::TestCommand {
+    let var = |k: &str| std::env::var(k).unwrap_or_else(|_| panic!("{k} is not set: run through scripts/test.sh (it sources setup.sh)"));
+    c.env("N2P_CLIP_VOCAB", var("N2P_CLIP_VOCAB")).env("ORT_DYLIB_PATH", var("ORT_DYLIB_PATH"))
+}
+
+/// A mass range's centre, the point estimate.
+fn centre(range: &serde_json::Value) -> f64 {
+    (range["low"].as_f64().expect("low") + range["high"].as_f64().expect("high")) / 2.0
+}

@@ -164,6 +164,7 @@ pub mod shape_carving {
                 texture: Texture::Default,
                 wall: None,
             }],
+            surroundings: None,
         };
         let obj = Object::build(desc, std::path::Path::new(".")).expect("builds");
         let opts = SynthOptions { views, width: size, height: size, ..Default::default() };

@@ -3,6 +3,7 @@
 
 pub mod carve;
 pub mod pointcloud;
+pub mod region;
 pub mod solid;
 
 pub use carve::{CarveView, DepthConvention, Grid, carve};

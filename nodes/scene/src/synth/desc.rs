@@ -13,6 +13,33 @@ pub struct SynthScene {
     pub description: String,
     pub materials: BTreeMap<String, Material>,
     pub parts: Vec<Part>,
+    /// The world around the object, for captures as a phone makes them: a floor under it and a
+    /// backdrop behind it, seen in the images (and the floor in the depth maps). Never part of
+    /// the object's truth.
+    #[serde(default)]
+    pub surroundings: Option<Surroundings>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Surroundings {
+    /// A square floor under the object's lowest point.
+    #[serde(default)]
+    pub floor: Option<Floor>,
+    /// The colour of rays that hit nothing (beyond the depth sensor's range: depth 0 there).
+    #[serde(default = "backdrop_grey")]
+    pub backdrop: (f64, f64, f64),
+}
+
+fn backdrop_grey() -> (f64, f64, f64) {
+    (0.55, 0.6, 0.65)
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Floor {
+    /// Side length, metres, centred under the object.
+    pub size: f64,
+    #[serde(default)]
+    pub texture: Texture,
 }
 
 /// A material's true properties.

@@ -6,6 +6,7 @@
 
 pub mod desc;
 pub mod shapes;
+mod surroundings;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -16,7 +17,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::{Camera, Distortion, Intrinsics};
-pub use desc::{Material, Part, Shape, SynthScene, Texture};
+pub use desc::{Floor, Material, Part, Shape, Surroundings, SynthScene, Texture};
 use shapes::{Solid, parse_obj, rotation_xyz_deg};
 
 #[derive(Debug, thiserror::Error)]
@@ -39,11 +40,14 @@ pub struct SynthOptions {
     pub fov_deg: f64,
     /// Surface points with property values written to ground_truth.json.
     pub surface_points: usize,
+    /// Write the object's silhouette as the images' alpha; without it the images are plain RGB
+    /// (no mask), as a camera gives them.
+    pub alpha: bool,
 }
 
 impl Default for SynthOptions {
     fn default() -> Self {
-        Self { views: 30, width: 256, height: 256, seed: 0, fov_deg: 40.0, surface_points: 2000 }
+        Self { views: 30, width: 256, height: 256, seed: 0, fov_deg: 40.0, surface_points: 2000, alpha: true }
     }
 }
 
@@ -58,7 +62,7 @@ struct Placed {
     volume: f64,
 }
 
-enum Tex {
+pub(crate) enum Tex {
     Default,
     Solid(DVec3),
     Wood { light: DVec3, dark: DVec3, ring: f64 },
@@ -72,6 +76,23 @@ enum Tex {
 pub struct Object {
     pub desc: SynthScene,
     parts: Vec<Placed>,
+    surroundings: Option<surroundings::World>,
+}
+
+fn tex_of(t: &Texture, base: &Path) -> Result<Tex, String> {
+    Ok(match t {
+        Texture::Default => Tex::Default,
+        Texture::Solid { color } => Tex::Solid(v3(*color)),
+        Texture::Wood { light, dark, ring } => Tex::Wood { light: v3(*light), dark: v3(*dark), ring: *ring },
+        Texture::BrushedMetal { color } => Tex::Metal(v3(*color)),
+        Texture::Fabric { warp, weft, period } => Tex::Fabric { warp: v3(*warp), weft: v3(*weft), period: *period },
+        Texture::Plastic { color } => Tex::Plastic(v3(*color)),
+        Texture::Image { path, scale } => {
+            let full: PathBuf = base.join(path);
+            let img = image::open(&full).map_err(|e| format!("texture {}: {e}", full.display()))?.to_rgba8();
+            Tex::Image { img, scale: *scale }
+        }
+    })
 }
 
 fn v3(t: (f64, f64, f64)) -> DVec3 {
@@ -106,19 +127,7 @@ impl Object {
             };
             let solid = Solid::from_shape(&p.shape, &load_obj).map_err(perr)?;
             let volume = solid.volume(p.wall).map_err(perr)?;
-            let texture = match &p.texture {
-                Texture::Default => Tex::Default,
-                Texture::Solid { color } => Tex::Solid(v3(*color)),
-                Texture::Wood { light, dark, ring } => Tex::Wood { light: v3(*light), dark: v3(*dark), ring: *ring },
-                Texture::BrushedMetal { color } => Tex::Metal(v3(*color)),
-                Texture::Fabric { warp, weft, period } => Tex::Fabric { warp: v3(*warp), weft: v3(*weft), period: *period },
-                Texture::Plastic { color } => Tex::Plastic(v3(*color)),
-                Texture::Image { path, scale } => {
-                    let full: PathBuf = base.join(path);
-                    let img = image::open(&full).map_err(|e| perr(format!("texture {}: {e}", full.display())))?.to_rgba8();
-                    Tex::Image { img, scale: *scale }
-                }
-            };
+            let texture = tex_of(&p.texture, base).map_err(perr)?;
             parts.push(Placed {
                 name: p.name.clone(),
                 solid,
@@ -129,7 +138,19 @@ impl Object {
                 volume,
             });
         }
-        Ok(Self { desc, parts })
+        let mut obj = Self { desc, parts, surroundings: None };
+        if let Some(sur) = &obj.desc.surroundings {
+            let floor = match &sur.floor {
+                Some(f) => {
+                    let tex = tex_of(&f.texture, base).map_err(|problem| SynthError::Part { part: "floor".into(), problem })?;
+                    let (lo, hi) = obj.bounds();
+                    Some(surroundings::Floor { texture: tex, z: lo.z, centre: ((lo + hi) * 0.5).truncate(), half: f.size * 0.5 })
+                }
+                None => None,
+            };
+            obj.surroundings = Some(surroundings::World { floor, backdrop: v3(sur.backdrop) });
+        }
+        Ok(obj)
     }
 
     /// World-space bounds of every part.
@@ -206,40 +227,50 @@ impl Object {
     fn shade(&self, part: usize, p_world: DVec3, n: DVec3, view: DVec3, seed: u64) -> DVec3 {
         let pt = &self.parts[part];
         let local = pt.rotation.transpose() * (p_world - pt.position);
-        let (albedo, spec) = match &pt.texture {
-            Tex::Default => (DVec3::splat(0.7), 0.1),
-            Tex::Solid(c) => (*c, 0.05),
-            Tex::Wood { light, dark, ring } => {
-                // Growth rings around an axis along the board (local x), so faces show stripes.
-                let r = ((local.y + 0.37).powi(2) + (local.z - 0.21).powi(2)).sqrt() / ring.max(1e-6) + 0.8 * fbm(local * 12.0, seed);
-                let t = smoothstep(0.15, 0.85, r.fract());
-                let grain = 0.9 + 0.1 * fbm(DVec3::new(local.x * 6.0, local.y * 150.0, local.z * 150.0), seed + 1);
-                (dark.lerp(*light, t) * grain, 0.08)
-            }
-            Tex::Metal(c) => (*c * (0.85 + 0.15 * fbm(DVec3::new(local.x * 3.0, local.y * 600.0, local.z * 600.0), seed)), 0.6),
-            Tex::Fabric { warp, weft, period } => {
-                let (u, v) = plane_coords(local, pt.rotation.transpose() * n);
-                let (fu, fv) = (u / period, v / period);
-                let over = (fu.floor() as i64 + fv.floor() as i64).rem_euclid(2) == 0;
-                let (c, along) = if over { (*warp, fv.fract()) } else { (*weft, fu.fract()) };
-                (c * (0.75 + 0.25 * (std::f64::consts::PI * along).sin()), 0.02)
-            }
-            Tex::Plastic(c) => (*c, 0.4),
-            Tex::Image { img, scale } => {
-                let (u, v) = plane_coords(local, pt.rotation.transpose() * n);
-                let (w, h) = img.dimensions();
-                let x = ((u / scale).rem_euclid(1.0) * w as f64) as u32 % w;
-                let y = ((v / scale).rem_euclid(1.0) * h as f64) as u32 % h;
-                let px = img.get_pixel(x, y).0;
-                (DVec3::new(px[0] as f64, px[1] as f64, px[2] as f64) / 255.0, 0.05)
-            }
-        };
-        let key = DVec3::new(0.3, -0.5, 1.0).normalize();
-        let diffuse = 0.25 + 0.5 * n.dot(key).max(0.0) + 0.3 * n.dot(view).max(0.0);
-        let half = (key + view).normalize();
-        let highlight = spec * n.dot(half).max(0.0).powi(40);
-        (albedo * diffuse + DVec3::splat(highlight)).clamp(DVec3::ZERO, DVec3::ONE)
+        let (albedo, spec) = albedo(&pt.texture, local, pt.rotation.transpose() * n, seed);
+        lit(albedo, spec, n, view)
     }
+}
+
+/// A texture's colour and shininess at a point, in the textured thing's own frame.
+fn albedo(texture: &Tex, local: DVec3, n_local: DVec3, seed: u64) -> (DVec3, f64) {
+    match texture {
+        Tex::Default => (DVec3::splat(0.7), 0.1),
+        Tex::Solid(c) => (*c, 0.05),
+        Tex::Wood { light, dark, ring } => {
+            // Growth rings around an axis along the board (local x), so faces show stripes.
+            let r = ((local.y + 0.37).powi(2) + (local.z - 0.21).powi(2)).sqrt() / ring.max(1e-6) + 0.8 * fbm(local * 12.0, seed);
+            let t = smoothstep(0.15, 0.85, r.fract());
+            let grain = 0.9 + 0.1 * fbm(DVec3::new(local.x * 6.0, local.y * 150.0, local.z * 150.0), seed + 1);
+            (dark.lerp(*light, t) * grain, 0.08)
+        }
+        Tex::Metal(c) => (*c * (0.85 + 0.15 * fbm(DVec3::new(local.x * 3.0, local.y * 600.0, local.z * 600.0), seed)), 0.6),
+        Tex::Fabric { warp, weft, period } => {
+            let (u, v) = plane_coords(local, n_local);
+            let (fu, fv) = (u / period, v / period);
+            let over = (fu.floor() as i64 + fv.floor() as i64).rem_euclid(2) == 0;
+            let (c, along) = if over { (*warp, fv.fract()) } else { (*weft, fu.fract()) };
+            (c * (0.75 + 0.25 * (std::f64::consts::PI * along).sin()), 0.02)
+        }
+        Tex::Plastic(c) => (*c, 0.4),
+        Tex::Image { img, scale } => {
+            let (u, v) = plane_coords(local, n_local);
+            let (w, h) = img.dimensions();
+            let x = ((u / scale).rem_euclid(1.0) * w as f64) as u32 % w;
+            let y = ((v / scale).rem_euclid(1.0) * h as f64) as u32 % h;
+            let px = img.get_pixel(x, y).0;
+            (DVec3::new(px[0] as f64, px[1] as f64, px[2] as f64) / 255.0, 0.05)
+        }
+    }
+}
+
+/// The scene's one light: a key light plus a view-facing fill and a highlight.
+fn lit(albedo: DVec3, spec: f64, n: DVec3, view: DVec3) -> DVec3 {
+    let key = DVec3::new(0.3, -0.5, 1.0).normalize();
+    let diffuse = 0.25 + 0.5 * n.dot(key).max(0.0) + 0.3 * n.dot(view).max(0.0);
+    let half = (key + view).normalize();
+    let highlight = spec * n.dot(half).max(0.0).powi(40);
+    (albedo * diffuse + DVec3::splat(highlight)).clamp(DVec3::ZERO, DVec3::ONE)
 }
 
 /// Coordinates in the plane most facing the normal (box projection).
@@ -312,7 +343,15 @@ pub fn render_view(obj: &Object, camera: Camera, seed: u64) -> RenderedView {
             let mut hits = Vec::new();
             for x in 0..w {
                 let (o, d) = camera.ray(DVec2::new(x as f64 + 0.5, y as f64 + 0.5));
-                match obj.intersect(o, d) {
+                let hit = obj.intersect(o, d);
+                if let Some(world) = &obj.surroundings
+                    && let Some((colour, t)) = world.seen(o, d, hit.map(|h| h.0), seed)
+                {
+                    px.push([(colour.x * 255.0).round() as u8, (colour.y * 255.0).round() as u8, (colour.z * 255.0).round() as u8, 0]);
+                    depth.push(if t.is_finite() { camera.world_to_cv(o + d * t).z as f32 } else { 0.0 });
+                    continue;
+                }
+                match hit {
                     Some((t, n, part)) => {
                         let p = o + d * t;
                         let n = if n.dot(d) > 0.0 { -n } else { n };
@@ -400,7 +439,12 @@ pub fn write_scene(
         let v = render_view(obj, *cam, opts.seed);
         let img_rel = format!("images/frame_{i:05}.png");
         let depth_rel = format!("depth/frame_{i:05}.png");
-        v.rgba.save(out.join(&img_rel)).map_err(|e| werr(&out.join(&img_rel), e.to_string()))?;
+        let saved = if opts.alpha {
+            v.rgba.save(out.join(&img_rel))
+        } else {
+            image::DynamicImage::ImageRgba8(v.rgba).to_rgb8().save(out.join(&img_rel))
+        };
+        saved.map_err(|e| werr(&out.join(&img_rel), e.to_string()))?;
         let scaled: Vec<f32> = v.depth_z.iter().map(|d| (*d as f64 / depth_scale) as f32).collect();
         let png =
             crate::depth::encode_png16(&scaled, cam.intrinsics.width, cam.intrinsics.height).map_err(|e| werr(&out.join(&depth_rel), e))?;

@@ -1,0 +1,415 @@
+//! The object in a capture without masks: a region of space (a box, above the floor when there
+//! is one) and the masks it gives each view with depth.
+//!
+//! Found from the depth maps alone: the point the cameras look at (nearest, in least squares,
+//! to every optical axis), the floor as the dominant plane below it (RANSAC), and the object as
+//! the connected cluster of the remaining points nearest that point. A view's mask is then the
+//! pixels whose depth lands inside the region, with enclosed unmeasured holes filled (a LiDAR
+//! dropout on the object is not a view through it).
+
+use glam::{DMat3, DVec2, DVec3};
+use image::GrayImage;
+
+use crate::Camera;
+
+/// A plane `normal · p = offset`; "above" is the side the normal points to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plane {
+    pub normal: DVec3,
+    pub offset: f64,
+}
+
+impl Plane {
+    pub fn height(&self, p: DVec3) -> f64 {
+        self.normal.dot(p) - self.offset
+    }
+}
+
+/// Where the object is: inside the box and, when a floor was found, above it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Region {
+    pub min: DVec3,
+    pub max: DVec3,
+    pub floor: Option<Plane>,
+    /// Points within this height of the floor belong to it.
+    pub floor_tolerance: f64,
+}
+
+impl Region {
+    pub fn contains(&self, p: DVec3) -> bool {
+        p.cmpge(self.min).all() && p.cmple(self.max).all() && self.floor.is_none_or(|f| f.height(p) > self.floor_tolerance)
+    }
+}
+
+/// The point nearest, in least squares, to every camera's optical axis: what an object-centred
+/// capture looks at. `None` when the axes are (nearly) parallel.
+pub fn look_at_point(cameras: &[Camera]) -> Option<DVec3> {
+    let (mut a, mut b) = (DMat3::ZERO, DVec3::ZERO);
+    for c in cameras {
+        let d = -c.camera_to_world.z_axis.truncate().normalize();
+        let proj = DMat3::IDENTITY - DMat3::from_cols(d * d.x, d * d.y, d * d.z);
+        a += proj;
+        b += proj * c.center();
+    }
+    (a.determinant().abs() > 1e-6 * cameras.len().pow(3) as f64).then(|| a.inverse() * b)
+}
+
+/// World points of a view's z-depth map (0: not measured), every `stride`-th pixel.
+pub fn depth_points(camera: &Camera, depth: &[f32], stride: u32) -> Vec<DVec3> {
+    let k = camera.intrinsics;
+    let mut out = Vec::new();
+    for y in (0..k.height).step_by(stride.max(1) as usize) {
+        for x in (0..k.width).step_by(stride.max(1) as usize) {
+            if let Some(p) = pixel_point(camera, depth, x, y) {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
+
+fn pixel_point(camera: &Camera, depth: &[f32], x: u32, y: u32) -> Option<DVec3> {
+    let k = camera.intrinsics;
+    let z = depth[(y * k.width + x) as usize];
+    if !(z > 0.0 && z.is_finite()) {
+        return None;
+    }
+    let uv = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
+    let (o, d) = camera.ray(uv);
+    Some(o + d * (z as f64 * k.unproject_cv(uv).length()))
+}
+
+/// A small deterministic generator for RANSAC's samples (the result must not vary per run).
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn below(&mut self, n: usize) -> usize {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) % n as u64) as usize
+    }
+}
+
+/// The dominant plane below `target` (the floor): the plane with the most points within
+/// `tolerance`, among those with the target above them and the cameras on the same side;
+/// `None` unless it holds at least 15% of the points.
+fn find_floor(points: &[DVec3], target: DVec3, eye: DVec3, tolerance: f64) -> Option<Plane> {
+    if points.len() < 50 {
+        return None;
+    }
+    let mut rng = SplitMix(points.len() as u64);
+    let mut best: Option<(usize, Plane)> = None;
+    for _ in 0..400 {
+        let (a, b, c) = (points[rng.below(points.len())], points[rng.below(points.len())], points[rng.below(points.len())]);
+        let n = (b - a).cross(c - a);
+        if n.length_squared() < 1e-18 {
+            continue;
+        }
+        let mut normal = n.normalize();
+        if normal.dot(eye - a) < 0.0 {
+            normal = -normal;
+        }
+        let plane = Plane { normal, offset: normal.dot(a) };
+        if plane.height(target) <= tolerance {
+            continue;
+        }
+        let inliers = points.iter().filter(|p| plane.height(**p).abs() <= tolerance).count();
+        if best.is_none_or(|(n, _)| inliers > n) {
+            best = Some((inliers, plane));
+        }
+    }
+    let (count, plane) = best?;
+    if count * 100 < points.len() * 15 {
+        return None;
+    }
+    // Refit to the inliers (least squares through their centroid) for a floor that is exact to
+    // the depth's noise, not to three samples.
+    let inliers: Vec<DVec3> = points.iter().copied().filter(|p| plane.height(*p).abs() <= tolerance).collect();
+    let centroid = inliers.iter().copied().sum::<DVec3>() / inliers.len() as f64;
+    let mut cov = DMat3::ZERO;
+    for p in &inliers {
+        let q = *p - centroid;
+        cov += DMat3::from_cols(q * q.x, q * q.y, q * q.z);
+    }
+    let normal = smallest_eigenvector(cov).unwrap_or(plane.normal);
+    let normal = if normal.dot(plane.normal) < 0.0 { -normal } else { normal };
+    Some(Plane { normal, offset: normal.dot(centroid) })
+}
+
+/// The eigenvector of a symmetric 3x3 matrix with the smallest eigenvalue, by inverse iteration.
+fn smallest_eigenvector(m: DMat3) -> Option<DVec3> {
+    let shifted = m + DMat3::IDENTITY * (m.determinant().abs().cbrt() * 1e-9 + 1e-15);
+    let inv = shifted.inverse();
+    if !inv.is_finite() {
+        return None;
+    }
+    let mut v = DVec3::new(0.577, 0.577, 0.577);
+    for _ in 0..50 {
+        v = (inv * v).normalize();
+    }
+    v.is_finite().then_some(v)
+}
+
+/// The object's region from posed depth maps: see the module's documentation. `cell` is the
+/// clustering resolution (world units); `Err` says why no object was found.
+pub fn find_region(cameras: &[Camera], points: &[DVec3], cell: f64) -> Result<Region, String> {
+    if points.is_empty() {
+        return Err("no view has depth: without masks n2p finds the object from depth maps (or give a crop box)".into());
+    }
+    let target = look_at_point(cameras).ok_or("the cameras' axes are parallel: give a crop box, n2p cannot tell what they look at")?;
+    let eye = cameras.iter().map(Camera::center).sum::<DVec3>() / cameras.len().max(1) as f64;
+    let tolerance = 1.5 * cell;
+    let floor = find_floor(points, target, eye, tolerance);
+    let above: Vec<DVec3> = points.iter().copied().filter(|p| floor.is_none_or(|f| f.height(*p) > tolerance)).collect();
+    // Occupied cells and their connected components (26-neighbourhood).
+    let key = |p: DVec3| ((p / cell).floor().as_i64vec3()).to_array();
+    let mut cells: std::collections::HashMap<[i64; 3], usize> = std::collections::HashMap::new();
+    for p in &above {
+        *cells.entry(key(*p)).or_default() += 1;
+    }
+    let seed = *cells
+        .keys()
+        .min_by(|a, b| {
+            let da = (DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64) + 0.5) * cell - target;
+            let db = (DVec3::new(b[0] as f64, b[1] as f64, b[2] as f64) + 0.5) * cell - target;
+            da.length_squared().total_cmp(&db.length_squared()).then(a.cmp(b))
+        })
+        .ok_or("every measured point lies on the floor: there is no object above it")?;
+    let mut component = std::collections::HashSet::from([seed]);
+    let mut stack = vec![seed];
+    while let Some(c) = stack.pop() {
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let n = [c[0] + dx, c[1] + dy, c[2] + dz];
+                    if cells.contains_key(&n) && component.insert(n) {
+                        stack.push(n);
+                    }
+                }
+            }
+        }
+    }
+    let (mut min, mut max) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for p in above.iter().filter(|p| component.contains(&key(**p))) {
+        min = min.min(*p);
+        max = max.max(*p);
+    }
+    // A margin of a cell, so points on the box's faces are inside.
+    Ok(Region { min: min - cell, max: max + cell, floor, floor_tolerance: tolerance })
+}
+
+/// A view's mask from its depth: pixels whose point lies in the region, plus enclosed pixels
+/// without depth (holes in the sensor's map, not views through the object).
+pub fn mask_from_depth(camera: &Camera, depth: &[f32], region: &Region) -> GrayImage {
+    let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
+    let mut inside = vec![false; (w * h) as usize];
+    let mut unmeasured = vec![false; (w * h) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            match pixel_point(camera, depth, x, y) {
+                Some(p) => inside[i] = region.contains(p),
+                None => unmeasured[i] = true,
+            }
+        }
+    }
+    // Unmeasured pixels reachable from the border through unmeasured pixels are background.
+    let mut open = vec![false; (w * h) as usize];
+    let mut stack: Vec<(u32, u32)> = Vec::new();
+    for x in 0..w {
+        stack.extend([(x, 0), (x, h - 1)]);
+    }
+    for y in 0..h {
+        stack.extend([(0, y), (w - 1, y)]);
+    }
+    while let Some((x, y)) = stack.pop() {
+        let i = (y * w + x) as usize;
+        if !unmeasured[i] || open[i] {
+            continue;
+        }
+        open[i] = true;
+        if x > 0 {
+            stack.push((x - 1, y));
+        }
+        if y > 0 {
+            stack.push((x, y - 1));
+        }
+        if x + 1 < w {
+            stack.push((x + 1, y));
+        }
+        if y + 1 < h {
+            stack.push((x, y + 1));
+        }
+    }
+    // An enclosed hole belongs to the object only when the object surrounds it; a hole in the
+    // floor stays background.
+    let mut mask = GrayImage::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            let hole = unmeasured[i] && !open[i] && next_to_object(&inside, &unmeasured, w, x, y);
+            mask.put_pixel(x, y, image::Luma([if inside[i] || hole { 255 } else { 0 }]));
+        }
+    }
+    mask
+}
+
+/// Whether the nearest measured pixels to the left and to the right of (x, y) in its row are
+/// both object.
+fn next_to_object(inside: &[bool], unmeasured: &[bool], w: u32, x: u32, y: u32) -> bool {
+    let row = (y * w) as usize..((y + 1) * w) as usize;
+    let (inside, unmeasured) = (&inside[row.clone()], &unmeasured[row]);
+    let x = x as usize;
+    let left = (0..x).rev().find(|&i| !unmeasured[i]).is_some_and(|i| inside[i]);
+    let right = (x + 1..w as usize).find(|&i| !unmeasured[i]).is_some_and(|i| inside[i]);
+    left && right
+}
+
+/// The region of a scene's object, found from its depth maps at a cell of 1/100 of the median
+/// camera distance to the point they look at.
+pub fn find_scene_region(scene: &crate::Scene) -> Result<Region, String> {
+    let cameras = scene.cameras();
+    let target = look_at_point(&cameras).ok_or("the cameras' axes are parallel: give a crop box, n2p cannot tell what they look at")?;
+    let mut distances: Vec<f64> = cameras.iter().map(|c| (c.center() - target).length()).collect();
+    distances.sort_by(f64::total_cmp);
+    let cell = distances.get(distances.len() / 2).copied().unwrap_or(1.0) / 100.0;
+    // About 400 000 points in all, whatever the depth maps' sizes.
+    let pixels: u64 = cameras.iter().map(|c| c.intrinsics.width as u64 * c.intrinsics.height as u64).sum();
+    let stride = ((pixels as f64 / 400_000.0).sqrt().ceil() as u32).max(1);
+    let mut points = Vec::new();
+    for (i, c) in cameras.iter().enumerate() {
+        if let Some(d) = scene.depth(i).map_err(|e| e.to_string())? {
+            points.extend(depth_points(c, &d, stride));
+        }
+    }
+    find_region(&cameras, &points, cell)
+}
+
+/// What [`mask_views`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Masked {
+    /// Views without a mask that now have one from their depth.
+    pub masked: usize,
+    /// Views without a mask and without depth, left as all object.
+    pub without_depth: usize,
+}
+
+/// Gives every view without a mask the mask of `region` from its depth (a PNG mask file).
+pub fn mask_views(scene: &mut crate::Scene, region: &Region) -> Result<Masked, crate::ViewError> {
+    let mut done = Masked::default();
+    for i in 0..scene.len() {
+        if scene.header.views[i].mask != crate::MaskSource::None {
+            continue;
+        }
+        let Some(depth) = scene.depth(i)? else {
+            done.without_depth += 1;
+            continue;
+        };
+        let view = &scene.header.views[i];
+        let mask = mask_from_depth(&view.camera, &depth, region);
+        let area = mask.pixels().filter(|p| p.0[0] > 0).count() as u64;
+        let mut png = std::io::Cursor::new(Vec::new());
+        mask.write_to(&mut png, image::ImageFormat::Png)
+            .map_err(|e| crate::ViewError::new(format!("encoding the mask of {}: {e}", view.name)))?;
+        scene.masks[i] = Some(png.into_inner());
+        let view = &mut scene.header.views[i];
+        view.mask = crate::MaskSource::File;
+        view.mask_area = area;
+        done.masked += 1;
+    }
+    Ok(done)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{Floor, Object, Surroundings, SynthOptions, Texture, render_view};
+
+    /// The mug on a wooden floor with a backdrop, rendered as a camera without masks sees it:
+    /// (cameras, depth maps, true silhouettes, the object's true bounds).
+    /// Cameras, depth maps, true silhouettes and the object's true bounds.
+    type Rendered = (Vec<Camera>, Vec<Vec<f32>>, Vec<GrayImage>, (DVec3, DVec3));
+
+    fn mug_on_floor(views: usize, size: u32) -> Rendered {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../graphs/scenes/mug.ron");
+        let mut desc: crate::synth::SynthScene = ron::from_str(&std::fs::read_to_string(&path).expect("mug.ron")).expect("desc");
+        let wood = Texture::Wood { light: (0.8, 0.65, 0.45), dark: (0.5, 0.35, 0.2), ring: 0.02 };
+        desc.surroundings = Some(Surroundings { floor: Some(Floor { size: 2.0, texture: wood }), backdrop: (0.5, 0.55, 0.6) });
+        let obj = Object::build(desc, path.parent().expect("dir")).expect("builds");
+        let opts = SynthOptions { views, width: size, height: size, ..Default::default() };
+        let rendered: Vec<_> = obj.rig(&opts).into_iter().map(|c| render_view(&obj, c, 0)).collect();
+        let masks = rendered.iter().map(|v| GrayImage::from_fn(size, size, |x, y| image::Luma([v.rgba.get_pixel(x, y).0[3]]))).collect();
+        let cameras = rendered.iter().map(|v| v.camera).collect();
+        (cameras, rendered.into_iter().map(|v| v.depth_z).collect(), masks, obj.bounds())
+    }
+
+    #[test]
+    fn the_object_is_found_above_the_floor_and_its_masks_match_the_true_silhouettes() {
+        let (cameras, depths, truth, (lo, hi)) = mug_on_floor(16, 96);
+        let points: Vec<DVec3> = cameras.iter().zip(&depths).flat_map(|(c, d)| depth_points(c, d, 1)).collect();
+        let target = look_at_point(&cameras).expect("an object-centred rig");
+        assert!((target - (lo + hi) * 0.5).length() < 1e-6, "the rig looks at the object's centre: {target}");
+        let distance = (cameras[0].center() - target).length();
+        let region = find_region(&cameras, &points, distance / 100.0).expect("found");
+        let floor = region.floor.expect("the floor is found");
+        assert!(floor.normal.dot(DVec3::Z) > 0.999 && (floor.offset - lo.z).abs() < 1e-3, "{floor:?} against z = {}", lo.z);
+        // The box holds the object and little else: within two cells of its true bounds.
+        let cell = distance / 100.0;
+        for (got, want, side) in [(region.min, lo, "min"), (region.max, hi, "max")] {
+            let off = (got - want).abs().max_element();
+            assert!(off < 2.5 * cell, "{side}: {got} against {want} ({off:.4} m off, cell {cell:.4})");
+        }
+        // Derived masks against the true silhouettes.
+        let (mut both, mut either) = (0u64, 0u64);
+        for ((c, d), t) in cameras.iter().zip(&depths).zip(&truth) {
+            let m = mask_from_depth(c, d, &region);
+            for (a, b) in m.pixels().zip(t.pixels()) {
+                both += (a.0[0] > 0 && b.0[0] > 0) as u64;
+                either += (a.0[0] > 0 || b.0[0] > 0) as u64;
+            }
+        }
+        let iou = both as f64 / either as f64;
+        assert!(iou > 0.97, "intersection over union {iou:.4}");
+    }
+
+    #[test]
+    fn a_hole_in_the_depth_on_the_object_stays_object_and_one_in_the_floor_does_not() {
+        let (cameras, mut depths, truth, _) = mug_on_floor(8, 64);
+        let points: Vec<DVec3> = cameras.iter().zip(&depths).flat_map(|(c, d)| depth_points(c, d, 1)).collect();
+        let distance = (cameras[0].center() - look_at_point(&cameras).expect("target")).length();
+        let region = find_region(&cameras, &points, distance / 100.0).expect("found");
+        // A LiDAR dropout in the middle of the object in view 0, and one on the floor.
+        let (w, t) = (64u32, &truth[0]);
+        // Inside the silhouette with every neighbour object and measured (a pixel beside the
+        // handle's opening touches the unmeasured backdrop, which no rule can tell from a view
+        // through the object).
+        let on_object = (0..64 * 64).find(|&i| {
+            let (x, y) = ((i % w) as i32, (i / w) as i32);
+            (2..62).contains(&x)
+                && (2..62).contains(&y)
+                && (-1..=1).all(|dy| {
+                    (-1..=1).all(|dx| {
+                        let (nx, ny) = ((x + dx) as u32, (y + dy) as u32);
+                        t.get_pixel(nx, ny).0[0] > 0 && depths[0][(ny * w + nx) as usize] > 0.0
+                    })
+                })
+        });
+        let on_floor = (0..64 * 64).rev().find(|&i| t.get_pixel(i % w, i / w).0[0] == 0 && depths[0][i as usize] > 0.0);
+        let (a, b) = (on_object.expect("an object pixel") as usize, on_floor.expect("a floor pixel") as usize);
+        depths[0][a] = 0.0;
+        depths[0][b] = 0.0;
+        let m = mask_from_depth(&cameras[0], &depths[0], &region);
+        assert_eq!(m.get_pixel(a as u32 % w, a as u32 / w).0[0], 255, "a hole on the object is object");
+        assert_eq!(m.get_pixel(b as u32 % w, b as u32 / w).0[0], 0, "a hole in the floor is background");
+    }
+
+    #[test]
+    fn without_depth_or_a_target_the_reason_is_given() {
+        let (cameras, _, _, _) = mug_on_floor(4, 16);
+        assert!(find_region(&cameras, &[], 0.01).unwrap_err().contains("no view has depth"));
+        let parallel = vec![cameras[0]; 3];
+        assert!(find_region(&parallel, &[DVec3::ZERO], 0.01).unwrap_err().contains("parallel"));
+    }
+}
