@@ -8,9 +8,11 @@ mod graph;
 mod models;
 mod nodes;
 mod plugin;
+mod plugin_try;
 mod report;
 mod results;
 mod scene;
+mod sdk;
 mod shard;
 
 use std::path::PathBuf;

@@ -1,5 +1,6 @@
-//! `n2p plugin list|check|install|new|build`: sandboxed plugins. `new` writes the files under
-//! `templates/`, each the literal text a user gets but for its `{{placeholder}}`s.
+//! `n2p plugin list|check|install|new|build|try`: sandboxed plugins. `new` writes the files under
+//! `templates/`, each the literal text a user gets but for its `{{placeholder}}`s, against the
+//! SDK this binary carries (`sdk.rs`).
 
 use std::path::{Path, PathBuf};
 
@@ -22,30 +23,39 @@ pub(crate) enum PluginCommand {
         #[arg(long)]
         force: bool,
     },
-    /// Scaffold a plugin crate.
+    /// Scaffold a plugin crate (in any folder: the SDK comes with n2p).
     New {
         name: String,
         #[arg(long, value_parser = ["property", "prompt", "provider"])]
         kind: String,
-        /// The SDK crate (a path; the default suits a checkout of n2p).
-        #[arg(long, default_value = "plugins/sdk")]
-        sdk: PathBuf,
+        /// Another SDK crate (a path), instead of the one this n2p writes to its data directory.
+        #[arg(long)]
+        sdk: Option<PathBuf>,
     },
     /// Build a plugin crate for wasm32-wasip2 and check the component.
     Build {
         #[arg(default_value = ".")]
         dir: PathBuf,
     },
+    /// Run a plugin's part without a graph: a property's messages and reply parsing, a prompt
+    /// plugin's transform, a provider's completion against --base-url.
+    Try(super::plugin_try::TryArgs),
 }
 
 const CARGO_TOML: &str = include_str!("templates/Cargo.toml.txt");
 const PROPERTY_RS: &str = include_str!("templates/property.rs.txt");
 const PROMPT_RS: &str = include_str!("templates/prompt.rs.txt");
 const PROVIDER_RS: &str = include_str!("templates/provider.rs.txt");
+const PROPERTY_TESTS: &str = include_str!("templates/property_tests.rs.txt");
+const PROMPT_TESTS: &str = include_str!("templates/prompt_tests.rs.txt");
+const PROVIDER_TESTS: &str = include_str!("templates/provider_tests.rs.txt");
 
 fn describe_plugin(path: &Path) -> std::result::Result<String, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let p = n2p_kinds::plugin::load_component(&bytes, &path.display().to_string()).map_err(|e| e.to_string())?;
+    for warning in super::plugin_try::placeholders_left(&p) {
+        output::eprint_line(&format!("warning: {}: {warning}", path.display()));
+    }
     let m = &p.manifest;
     let caps = |v: &[String]| if v.is_empty() { "none".to_string() } else { v.join(", ") };
     Ok(format!(
@@ -103,6 +113,11 @@ pub(crate) fn plugin_command(cmd: PluginCommand) -> Result<u8> {
                     return Ok(exit::ERROR);
                 }
             };
+            let left = super::plugin_try::placeholders_left(&plugin);
+            if !left.is_empty() {
+                output::eprint_line(&format!("error: {} is not ready to install: {}", file.display(), left.join("; ")));
+                return Ok(exit::ERROR);
+            }
             let Some(dir) = n2p_kinds::plugin::install_dir() else {
                 output::eprint_line("error: no user data directory (set XDG_DATA_HOME or HOME)");
                 return Ok(exit::ERROR);
@@ -153,26 +168,43 @@ pub(crate) fn plugin_command(cmd: PluginCommand) -> Result<u8> {
             }
             let crate_name = name.replace('_', "-");
             let ident = name.replace('-', "_");
-            let sdk_rel = pathdiff(&sdk, &dir);
+            let sdk_path = match sdk {
+                Some(p) => pathdiff(&p, &dir),
+                None => super::sdk::ensure()?,
+            };
             std::fs::create_dir_all(dir.join("src"))?;
-            std::fs::write(dir.join("Cargo.toml"), cargo_toml(&crate_name, &sdk_rel.display().to_string(), &kind))?;
+            std::fs::write(dir.join("Cargo.toml"), cargo_toml(&crate_name, &sdk_path.display().to_string(), &kind))?;
             std::fs::write(dir.join("src/lib.rs"), plugin_template(&kind, &ident))?;
-            println!("wrote {}/ ({kind} plugin); build it with `n2p plugin build {}`", dir.display(), dir.display());
+            std::fs::write(dir.join("src/tests.rs"), fill(tests_template(&kind), &[("name", &ident)]))?;
+            println!(
+                "wrote {}/ ({kind} plugin for {}, SDK {}); fill in its placeholders, test it natively with `cargo test`, build it with \
+                 `n2p plugin build {}`, try it with `n2p plugin try`",
+                dir.display(),
+                n2p_plugin_host::WIT_PACKAGE,
+                sdk_path.display(),
+                dir.display()
+            );
             Ok(exit::OK)
         }
+        PluginCommand::Try(args) => super::plugin_try::plugin_try(args),
         PluginCommand::Build { dir } => {
-            // Cargo names the components it built (wherever CARGO_TARGET_DIR puts them); its
-            // diagnostics still go to stderr, rendered.
+            if let Some(missing) = missing_wasm_target(&dir) {
+                output::eprint_line(&format!("error: {missing}"));
+                return Ok(exit::ERROR);
+            }
+            // Cargo names the components it built (wherever CARGO_TARGET_DIR puts them) on
+            // stdout; its diagnostics go to our stderr as cargo renders them.
+            let colour = if std::io::IsTerminal::is_terminal(&std::io::stderr()) { "always" } else { "never" };
             let run = std::process::Command::new("cargo")
                 .args(["build", "--release", "--target", "wasm32-wasip2", "--message-format=json-render-diagnostics"])
+                .arg(format!("--color={colour}"))
                 .current_dir(&dir)
                 .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::inherit())
                 .output()
-                .context(
-                    "running cargo (is a Rust toolchain with the wasm32-wasip2 target installed? `rustup target add wasm32-wasip2`)",
-                )?;
+                .context("running cargo (is a Rust toolchain installed? https://rustup.rs)")?;
             if !run.status.success() {
-                output::eprint_line("error: the plugin did not build (see cargo's output above)");
+                output::eprint_line("error: the plugin did not build (cargo's errors are above)");
                 return Ok(exit::ERROR);
             }
             let components: Vec<PathBuf> = String::from_utf8_lossy(&run.stdout)
@@ -201,6 +233,28 @@ pub(crate) fn plugin_command(cmd: PluginCommand) -> Result<u8> {
     }
 }
 
+/// Why `cargo build --target wasm32-wasip2` cannot work in `dir`, when the toolchain there lacks
+/// the target's standard library.
+fn missing_wasm_target(dir: &Path) -> Option<String> {
+    let out = std::process::Command::new("rustc").args(["--print", "target-libdir", "--target", "wasm32-wasip2"]).current_dir(dir).output();
+    match out {
+        Ok(o) if o.status.success() => {
+            let libdir = PathBuf::from(String::from_utf8_lossy(&o.stdout).trim());
+            (!libdir.is_dir()).then(|| {
+                "the Rust target wasm32-wasip2 is not installed (plugins are built for it): run `rustup target add wasm32-wasip2`"
+                    .to_string()
+            })
+        }
+        Ok(o) => Some(format!(
+            "rustc does not know the target wasm32-wasip2 ({}): plugins need Rust 1.82 or later with `rustup target add wasm32-wasip2`",
+            String::from_utf8_lossy(&o.stderr).trim()
+        )),
+        Err(e) => {
+            Some(format!("cannot run rustc ({e}): install a Rust toolchain (https://rustup.rs), then `rustup target add wasm32-wasip2`"))
+        }
+    }
+}
+
 /// `to` relative to `from` when both are relative paths (the scaffold's SDK dependency).
 fn pathdiff(to: &Path, from: &Path) -> PathBuf {
     if to.is_absolute() {
@@ -216,7 +270,16 @@ fn pathdiff(to: &Path, from: &Path) -> PathBuf {
 
 /// The scaffold's Cargo.toml: the crate, the SDK at `sdk` with the feature of `kind`.
 fn cargo_toml(crate_name: &str, sdk: &str, kind: &str) -> String {
-    fill(CARGO_TOML, &[("crate_name", crate_name), ("sdk", sdk), ("kind", kind)])
+    fill(CARGO_TOML, &[("crate_name", crate_name), ("wit", n2p_plugin_host::WIT_PACKAGE), ("sdk", sdk), ("kind", kind)])
+}
+
+/// The scaffold's native tests (`cargo test` on the host: the plugin's logic without wasm).
+fn tests_template(kind: &str) -> &'static str {
+    match kind {
+        "property" => PROPERTY_TESTS,
+        "prompt" => PROMPT_TESTS,
+        _ => PROVIDER_TESTS,
+    }
 }
 
 /// The scaffold's src/lib.rs for a plugin `kind` named `name` (an identifier).
@@ -281,7 +344,10 @@ mod tests {
         for template in [PROPERTY_RS, PROMPT_RS, PROVIDER_RS] {
             assert_eq!(placeholders(template).first().map(String::as_str), Some("name"));
         }
-        assert_eq!(placeholders(CARGO_TOML), ["crate_name", "sdk", "kind"]);
+        assert_eq!(placeholders(CARGO_TOML), ["wit", "crate_name", "sdk", "kind"]);
+        for kind in ["property", "prompt", "provider"] {
+            assert_eq!(placeholders(&fill(tests_template(kind), &[("name", "p")])), Vec::<String>::new(), "{kind} tests");
+        }
     }
 
     #[test]
@@ -291,8 +357,10 @@ mod tests {
     }
 
     #[test]
-    fn cargo_toml_is_unchanged() {
+    fn cargo_toml_is_as_documented() {
         let expected = concat!(
+            "# A plugin for n2p's plugin interface n2p:plugin@0.1.0: `n2p plugin check` refuses a component built for\n",
+            "# another version.\n",
             "[package]\nname = \"my-plugin\"\nversion = \"0.1.0\"\nedition = \"2024\"\n\n[lib]\ncrate-type = [\"cdylib\"]\n\n",
             "[dependencies]\nn2p-plugin-sdk = { path = \"../plugins/sdk\", features = [\"prompt\"] }\n\n",
             "[profile.release]\nopt-level = \"s\"\nlto = true\nstrip = true\npanic = \"abort\"\n\n[workspace]\n"

@@ -351,6 +351,16 @@ impl Host {
         let (component, from_cache) = self.compile(bytes, &digest, origin)?;
         let ty = component.component_type();
         let exports: Vec<String> = ty.exports(&self.engine).map(|(n, _)| n.to_string()).collect();
+        let imports: Vec<String> = ty.imports(&self.engine).map(|(n, _)| n.to_string()).collect();
+        if let Some(other) = other_interface_version(exports.iter().chain(&imports)) {
+            return Err(PluginError::World {
+                origin: origin.into(),
+                message: format!(
+                    "it was built for n2p:plugin@{other}, and this n2p speaks {WIT_PACKAGE}: rebuild it against this n2p's SDK \
+                     (`n2p plugin new` points a crate at it; `n2p plugin build`), or use an n2p that speaks n2p:plugin@{other}"
+                ),
+            });
+        }
         let kind = if exports.iter().any(|e| e == "n2p:plugin/property@0.1.0") {
             PluginKind::Property
         } else if exports.iter().any(|e| e == "n2p:plugin/prompt@0.1.0") {
@@ -397,6 +407,18 @@ impl Host {
         }
         Ok(plugin)
     }
+}
+
+/// The version of n2p's plugin interface a component names (`n2p:plugin/<interface>@<version>`)
+/// when it is not the one this host speaks.
+fn other_interface_version<'a>(names: impl Iterator<Item = &'a String>) -> Option<String> {
+    let ours = WIT_PACKAGE.rsplit('@').next().unwrap_or_default();
+    names
+        .filter_map(|n| n.strip_prefix("n2p:plugin/"))
+        .filter_map(|n| n.rsplit_once('@'))
+        .map(|(_, v)| v)
+        .find(|v| *v != ours)
+        .map(str::to_string)
 }
 
 /// A loaded, checked plugin.

@@ -156,6 +156,13 @@ fn a_provider_plugin_answers_through_the_host_with_an_injected_secret() {
     let failed: Vec<_> = r.events().into_iter().filter(|e| e["event"] == "node_failed").collect();
     let msg = failed.first().and_then(|e| e["error"].as_str()).unwrap_or("").to_string();
     assert!(msg.contains("anthropic") && msg.contains("ANTHROPIC_API_KEY"), "{}", r.dump());
+    // `plugin try` against the server the user names, with the secret the plugin declares.
+    d.cmd(&["plugin", "try", "anthropic.wasm", "--base-url", &url, "--model", "claude-test"])
+        .env("ANTHROPIC_API_KEY", "sk-plugin-test")
+        .env("N2P_PLUGIN_CACHE", "compiled")
+        .ok()
+        .assert_stdout_has("(ceramic: 2200-2600 kg/m^3)")
+        .assert_stdout_has("tokens: 50 in, 40 out");
 }
 
 #[test]
@@ -183,8 +190,10 @@ fn every_scaffold_builds_into_a_plugin_of_its_kind() {
     let d = dir("plugin-scaffolds");
     let sdk = repo().join("plugins/sdk").to_string_lossy().into_owned();
     let home = std::env::var("HOME").expect("HOME");
-    for kind in ["property", "prompt", "provider"] {
-        let name = format!("my_{kind}");
+    // The property is Young's modulus, which the offline materials base (the graph's provider
+    // here) can answer for.
+    for (kind, name) in [("property", "youngs_modulus"), ("prompt", "my_prompt"), ("provider", "my_provider")] {
+        let name = name.to_string();
         d.cmd(&["plugin", "new", &name, "--kind", kind, "--sdk", &sdk]).ok();
         // The real toolchain, and the plugins' shared target folder so the SDK builds once.
         let built = d
@@ -237,4 +246,91 @@ fn an_installed_plugin_is_found_by_name() {
     // Both a path and a name is an error that says so.
     d.create("both.ron", &PROPERTY.replace(r#""path": "property.wasm""#, r#""path": "ym.wasm", "name": "youngs_modulus""#));
     d.cmd(&["graph", "run", "both.ron"]).expect_code(3).assert_stderr_has("exactly one of `path` and `name`");
+}
+
+/// The toolchain's environment for `plugin build` and `cargo test` in a scrubbed test folder, and
+/// the plugins' shared target folder so the SDK builds once.
+fn with_toolchain(c: n2p_tests::harness::TestCommand) -> n2p_tests::harness::TestCommand {
+    let home = std::env::var("HOME").expect("HOME");
+    c.env("RUSTUP_HOME", std::env::var("RUSTUP_HOME").unwrap_or_else(|_| format!("{home}/.rustup")))
+        .env("CARGO_HOME", std::env::var("CARGO_HOME").unwrap_or_else(|_| format!("{home}/.cargo")))
+        .env("CARGO_TARGET_DIR", repo().join("target/plugins"))
+        .env("N2P_PLUGIN_CACHE", "compiled")
+}
+
+/// Issue 18: a plugin authored in an empty folder with no n2p checkout above it (the SDK comes
+/// from the binary, written under XDG_DATA_HOME): scaffold, native `cargo test`, build, try,
+/// install and use in a graph, for each kind; cargo's own errors shown; wrong interface
+/// versions and a missing wasm target named.
+#[test]
+fn a_plugin_is_authored_in_any_folder_with_the_sdk_n2p_carries() {
+    let d = dir("plugin-anywhere");
+    let data = d.root.join("data").to_string_lossy().into_owned();
+    let n2p = |args: &[&str]| with_toolchain(d.cmd(args)).env("XDG_DATA_HOME", &data);
+    let cargo = |dir: &str, args: &[&str]| {
+        let o = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+            .args(args)
+            .current_dir(d.root.join(dir))
+            .env("CARGO_TARGET_DIR", repo().join("target/plugins"))
+            .output()
+            .expect("cargo runs");
+        (o.status.success(), String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr))
+    };
+    // The property is Young's modulus, which the offline materials base (the graph's provider
+    // here) can answer for.
+    for (kind, name) in [("property", "youngs_modulus"), ("prompt", "my_prompt"), ("provider", "my_provider")] {
+        let name = name.to_string();
+        n2p(&["plugin", "new", &name, "--kind", kind]).ok().assert_stdout_has("n2p:plugin@0.1.0").assert_stdout_has("data/n2p/sdk/0.1.0");
+        let toml = std::fs::read_to_string(d.root.join(&name).join("Cargo.toml")).expect("Cargo.toml");
+        assert!(toml.contains(&format!("{data}/n2p/sdk/0.1.0")) && toml.contains("n2p:plugin@0.1.0"), "{toml}");
+        // The placeholders cannot be missed: the scaffold's own tests fail until they are filled.
+        let (ok, out) = cargo(&name, &["test", "--quiet"]);
+        assert!(!ok && out.contains("src/lib.rs"), "{kind}: the fresh scaffold's tests passed:\n{out}");
+        let lib = d.root.join(&name).join("src/lib.rs");
+        let text = std::fs::read_to_string(&lib).expect("lib.rs");
+        let filled = text
+            .replace("<unit, e.g. GPa>", "GPa")
+            .replace(&format!("<what {name} is, in one sentence>"), "the strength of it")
+            .replace("<what it changes in the prompts>", "asks in French")
+            .replace("<which API it speaks>", "an echo API");
+        std::fs::write(&lib, filled).expect("fill");
+        let (ok, out) = cargo(&name, &["test", "--quiet"]);
+        assert!(ok, "{kind}: the filled scaffold's native tests fail:\n{out}");
+        n2p(&["plugin", "build", &name]).ok().assert_stdout_has(&format!("{name} 0.1.0 ({kind} plugin"));
+    }
+    let wasm = |name: &str| repo().join(format!("target/plugins/wasm32-wasip2/release/{name}.wasm")).to_string_lossy().into_owned();
+    // The property: its messages, a reply parsed by the host grammar, a bad reply named.
+    let prop = wasm("youngs_modulus");
+    n2p(&["plugin", "try", &prop, "--caption", "a steel bolt", "--k", "2", "--reply", "steel: 190-210 GPa; brass: 90-110 GPa"])
+        .ok()
+        .assert_stdout_has("give me 2 materials")
+        .assert_stdout_has("a steel bolt")
+        .assert_stdout_has("steel: 190-210 GPa");
+    n2p(&["plugin", "try", &prop, "--reply", "no idea"]).expect_code(1).assert_stderr_has("the reply does not parse");
+    n2p(&["plugin", "try", &wasm("my_prompt")]).ok().assert_stdout_has("after the plugin's transform");
+    n2p(&["plugin", "try", &wasm("my_provider")]).expect_code(1).assert_stderr_has("needs --base-url");
+    // Installed by name and used in a graph.
+    n2p(&["plugin", "install", &prop]).ok().assert_stdout_has("data/n2p/plugins/youngs_modulus.wasm");
+    scene(&d);
+    d.create("g.ron", &PROPERTY.replace(r#""path": "property.wasm""#, r#""name": "youngs_modulus""#));
+    let run = n2p(&["graph", "run", "g.ron", "--json"]).ok();
+    let ym = output_json(&d, &run, "youngs");
+    assert_eq!((ym["property"].as_str(), ym["unit"].as_str()), (Some("youngs_modulus"), Some("GPa")));
+    // A syntax error: cargo's own error text reaches the user.
+    let lib = d.root.join("my_prompt/src/lib.rs");
+    std::fs::write(&lib, std::fs::read_to_string(&lib).expect("lib.rs").replace("struct Plugin;", "struct Plugin")).expect("break");
+    n2p(&["plugin", "build", "my_prompt"]).expect_code(1).assert_stderr_has("error: expected").assert_stderr_has("src/lib.rs");
+    // A component of another interface version is refused naming both.
+    let future = plugins().join("hostile-future-wit.wasm").to_string_lossy().into_owned();
+    n2p(&["plugin", "check", &future])
+        .expect_code(1)
+        .assert_stderr_has("built for n2p:plugin@0.2.0")
+        .assert_stderr_has("speaks n2p:plugin@0.1.0");
+    // Without the wasm target: the missing piece is named (a rustc whose target folder is absent).
+    let fake = d.root.join("fakebin");
+    std::fs::create_dir_all(&fake).expect("dir");
+    std::fs::write(fake.join("rustc"), "#!/bin/sh\necho /nonexistent/lib/rustlib/wasm32-wasip2/lib\n").expect("w");
+    std::process::Command::new("chmod").arg("+x").arg(fake.join("rustc")).status().expect("chmod");
+    let path = format!("{}:{}", fake.display(), std::env::var("PATH").unwrap_or_default());
+    n2p(&["plugin", "build", "youngs_modulus"]).env("PATH", &path).expect_code(1).assert_stderr_has("rustup target add wasm32-wasip2");
 }
