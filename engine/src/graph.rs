@@ -11,6 +11,9 @@ use petgraph::graph::{DiGraph, NodeIndex};
 use crate::diag::{Diagnostic, SourceFile, SourceId, did_you_mean};
 use crate::dsl::ast::literal;
 use crate::dsl::{GraphFile, NodeDecl, Over, RonValue, Span, Spanned};
+use crate::overrides::{Origins, graph_params};
+pub use crate::paths::PathDirs;
+use crate::paths::{PathOrigin, PathRule, resolve_path};
 use crate::registry::Registry;
 use crate::schema::{ArtifactType, NodeSchema};
 use crate::value::{ParamType, Value};
@@ -32,6 +35,8 @@ pub struct ResolvedNode {
     /// The foreach instance (`scenes/chair_01`) the node belongs to; failures stay inside it.
     pub group: Option<String>,
     pub decl_span: Span,
+    /// Where each path parameter's value came from (for saying why a path does not exist).
+    pub path_origins: BTreeMap<String, PathOrigin>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -71,8 +76,9 @@ impl ResolvedGraph {
 
 /// Files a graph needs read before it can be resolved (dataset split lists), as paths relative
 /// to nothing: they are already joined with the graph's folder.
-pub fn required_files(file: &GraphFile, overrides: &[SourceFile], base_dir: &Path) -> Vec<String> {
-    let (params, _) = graph_params(file, overrides, base_dir);
+pub fn required_files(file: &GraphFile, overrides: &[SourceFile], dirs: &PathDirs) -> Vec<String> {
+    let base_dir = dirs.graph.as_path();
+    let (params, _, _) = graph_params(file, overrides, dirs);
     let mut out = Vec::new();
     for f in &file.foreach {
         if let Over::Split { dataset, .. } = &f.over.value
@@ -93,12 +99,12 @@ fn split_file(dataset: &str) -> String {
 pub fn resolve(
     file: &GraphFile,
     overrides: &[SourceFile],
-    base_dir: &Path,
+    dirs: &PathDirs,
     registry: &Registry,
     files: &BTreeMap<String, Result<String, String>>,
 ) -> Result<ResolvedGraph, Vec<Diagnostic>> {
-    let (params, mut diags) = graph_params(file, overrides, base_dir);
-    let mut r = Resolver { registry, base_dir, diags: Vec::new(), nodes: Vec::new(), decls: Vec::new() };
+    let (params, origins, mut diags) = graph_params(file, overrides, dirs);
+    let mut r = Resolver { registry, base_dir: &dirs.graph, origins, diags: Vec::new(), nodes: Vec::new(), decls: Vec::new() };
     r.diags.append(&mut diags);
 
     // Top-level node ids, then foreach ids, must be unique.
@@ -215,87 +221,6 @@ pub fn resolve(
     }
 }
 
-/// Effective graph parameters: defaults, then `--set` overrides.
-fn graph_params(file: &GraphFile, overrides: &[SourceFile], base_dir: &Path) -> (BTreeMap<String, Value>, Vec<Diagnostic>) {
-    let mut diags = Vec::new();
-    let mut values = BTreeMap::new();
-    for p in &file.params {
-        if let Some(d) = &p.default {
-            match literal(&d.value).ok_or_else(|| "a default must be a literal".to_string()).and_then(|v| p.ty.coerce(&v)) {
-                Ok(v) => {
-                    values.insert(p.name.value.clone(), resolve_path(v, &p.ty, base_dir));
-                }
-                Err(e) => diags.push(
-                    Diagnostic::error("E0005", format!("default of graph parameter `{}` is invalid: {e}", p.name.value))
-                        .at(d.span.clone(), format!("expected {}", p.ty.name())),
-                ),
-            }
-        }
-    }
-    for (i, o) in overrides.iter().enumerate() {
-        let src = SourceId::Override(i);
-        let text: &str = &o.text;
-        let Some((name, raw)) = text.split_once('=') else {
-            diags.push(Diagnostic::error("E0012", format!("`--set {text}` is not of the form name=value")).with_primary(
-                src,
-                0..text.len(),
-                "expected name=value",
-            ));
-            continue;
-        };
-        let name_span = 0..name.len();
-        let value_span = name.len() + 1..text.len();
-        let Some(decl) = file.params.iter().find(|p| p.name.value == name) else {
-            let mut diag = Diagnostic::error("E0012", format!("graph `{}` has no parameter `{name}`", file.name.value)).with_primary(
-                src,
-                name_span,
-                "unknown parameter",
-            );
-            if let Some(s) = did_you_mean(name, file.params.iter().map(|p| p.name.value.as_str())) {
-                diag = diag.with_help(format!("did you mean `{s}`?"));
-            } else if file.params.is_empty() {
-                diag = diag.with_note("this graph declares no parameters");
-            } else {
-                let names: Vec<&str> = file.params.iter().map(|p| p.name.value.as_str()).collect();
-                diag = diag.with_note(format!("its parameters are: {}", names.join(", ")));
-            }
-            diags.push(diag);
-            continue;
-        };
-        match parse_override(raw, &decl.ty) {
-            Ok(v) => {
-                values.insert(name.to_string(), resolve_path(v, &decl.ty, base_dir));
-            }
-            Err(e) => diags.push(Diagnostic::error("E0005", format!("`--set {name}`: {e}")).with_primary(
-                src,
-                value_span,
-                format!("expected {}", decl.ty.name()),
-            )),
-        }
-    }
-    (values, diags)
-}
-
-/// An override's text as a value of the declared type; strings may be written without quotes.
-fn parse_override(raw: &str, ty: &ParamType) -> Result<Value, String> {
-    let parsed = crate::dsl::spanned::parse(raw).ok().and_then(|v| literal(&v.value));
-    let stringy = matches!(ty, ParamType::Str | ParamType::Path | ParamType::Choice { .. });
-    match parsed {
-        Some(Value::Str(s)) if stringy => ty.coerce(&Value::Str(s)),
-        _ if stringy => ty.coerce(&Value::Str(raw.to_string())),
-        Some(v) => ty.coerce(&v),
-        None => Err(format!("`{raw}` is not a valid {}", ty.name())),
-    }
-}
-
-fn resolve_path(v: Value, ty: &ParamType, base_dir: &Path) -> Value {
-    match (ty, v) {
-        (ParamType::Path, Value::Str(s)) => Value::Str(base_dir.join(s).to_string_lossy().into_owned()),
-        (ParamType::List { item }, Value::List(items)) => Value::List(items.into_iter().map(|v| resolve_path(v, item, base_dir)).collect()),
-        (_, v) => v,
-    }
-}
-
 /// Evaluates a parameter expression: a literal, `Param("name")`, or `Fmt("{a}/{b}")`.
 fn eval_expr(v: &Spanned<RonValue>, params: &BTreeMap<String, Value>, ty: &ParamType, base_dir: &Path) -> Result<Value, Diagnostic> {
     let value = match &v.value {
@@ -369,6 +294,7 @@ fn format_template(template: &str, params: &BTreeMap<String, Value>) -> Result<S
 struct Resolver<'a> {
     registry: &'a Registry,
     base_dir: &'a Path,
+    origins: Origins,
     diags: Vec<Diagnostic>,
     nodes: Vec<ResolvedNode>,
     decls: Vec<&'a NodeDecl>,
@@ -379,8 +305,25 @@ impl<'a> Resolver<'a> {
         self.registry.get(kind).map(|k| k.schema())
     }
 
+    /// How a node's path parameter expression got its value.
+    fn path_origin(&self, expr: &Spanned<RonValue>) -> Option<PathOrigin> {
+        match &expr.value {
+            RonValue::Tuple(Some(n), args) if n.value == "Param" => match args.first().map(|a| &a.value) {
+                Some(RonValue::Str(name)) => self.origins.get(name).cloned(),
+                _ => None,
+            },
+            RonValue::Tuple(Some(n), args) if n.value == "Fmt" => match args.first().map(|a| &a.value) {
+                Some(RonValue::Str(t)) => Some(PathOrigin { raw: t.clone(), rule: PathRule::Template }),
+                _ => None,
+            },
+            RonValue::Str(raw) => Some(PathOrigin::new(raw, PathRule::GraphDir)),
+            _ => None,
+        }
+    }
+
     fn add_node(&mut self, d: &'a NodeDecl, id: String, group: Option<String>, params: &BTreeMap<String, Value>) -> usize {
         let mut values = BTreeMap::new();
+        let mut path_origins = BTreeMap::new();
         match self.schema(&d.kind.value) {
             None => {
                 let mut diag =
@@ -405,6 +348,11 @@ impl<'a> Resolver<'a> {
                     };
                     match eval_expr(expr, params, &spec.ty, self.base_dir) {
                         Ok(v) => {
+                            if spec.ty == ParamType::Path
+                                && let Some(o) = self.path_origin(expr)
+                            {
+                                path_origins.insert(name.value.clone(), o);
+                            }
                             values.insert(name.value.clone(), v);
                         }
                         Err(diag) => self.diags.push(diag),
@@ -437,6 +385,7 @@ impl<'a> Resolver<'a> {
             inputs: BTreeMap::new(),
             group,
             decl_span: d.span.clone(),
+            path_origins,
         });
         self.decls.push(d);
         self.nodes.len() - 1
@@ -678,19 +627,5 @@ impl<'a> Resolver<'a> {
             }
         }
         self.nodes[idx].inputs = inputs;
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn paths_written_in_a_graph_resolve_against_its_folder() {
-        let base = Path::new("/g");
-        let p = |s: &str| resolve_path(Value::Str(s.into()), &ParamType::Path, base);
-        assert_eq!(p("data/x"), Value::Str("/g/data/x".into()));
-        assert_eq!(p("/abs"), Value::Str("/abs".into()));
-        assert_eq!(p(""), Value::Str("/g/".into()), "written in a graph, an empty path is the graph's folder");
     }
 }

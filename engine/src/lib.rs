@@ -14,6 +14,8 @@ pub mod files;
 pub mod graph;
 pub mod key;
 pub mod kind;
+mod overrides;
+pub mod paths;
 pub mod plan;
 pub mod registry;
 pub mod schema;

@@ -6,7 +6,6 @@
 //! sets it as input, until the plan needs nothing more.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::PathBuf;
 use std::sync::Arc;
 
 use salsa::Setter;
@@ -14,7 +13,7 @@ use salsa::Setter;
 use crate::Digest;
 use crate::diag::{Diagnostic, SourceFile};
 use crate::dsl::{GraphFile, parse_graph};
-use crate::graph::{ResolvedGraph, required_files, resolve};
+use crate::graph::{PathDirs, ResolvedGraph, required_files, resolve};
 use crate::key::{self, KeyComponents, describe_changes};
 use crate::registry::Registry;
 use crate::schema::Determinism;
@@ -49,8 +48,9 @@ pub type KnownOutputs = Option<(BTreeMap<String, Digest>, Tier)>;
 pub struct Session {
     #[returns(ref)]
     pub source: SourceFile,
+    /// The graph file's folder and the working directory (`--set` paths).
     #[returns(ref)]
-    pub base_dir: PathBuf,
+    pub dirs: PathDirs,
     #[returns(ref)]
     pub overrides: Vec<SourceFile>,
     /// Text of files the graph names (dataset split lists), or why they could not be read.
@@ -72,7 +72,7 @@ pub fn parsed(db: &dyn Db, s: Session) -> Result<GraphFile, Vec<Diagnostic>> {
 #[salsa::tracked(returns(ref))]
 pub fn needed_files(db: &dyn Db, s: Session) -> Vec<String> {
     match parsed(db, s) {
-        Ok(g) => required_files(g, s.overrides(db), s.base_dir(db)),
+        Ok(g) => required_files(g, s.overrides(db), s.dirs(db)),
         Err(_) => Vec::new(),
     }
 }
@@ -80,7 +80,7 @@ pub fn needed_files(db: &dyn Db, s: Session) -> Vec<String> {
 #[salsa::tracked(returns(ref), no_eq)]
 pub fn resolved(db: &dyn Db, s: Session) -> Result<ResolvedGraph, Vec<Diagnostic>> {
     let g = parsed(db, s).as_ref().map_err(Clone::clone)?;
-    resolve(g, s.overrides(db), s.base_dir(db), db.registry(), s.files(db))
+    resolve(g, s.overrides(db), s.dirs(db), db.registry(), s.files(db))
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -177,9 +177,11 @@ pub struct Planner {
 }
 
 impl Planner {
-    pub fn new(registry: Arc<Registry>, source: SourceFile, base_dir: PathBuf, overrides: Vec<SourceFile>, refresh: Vec<String>) -> Self {
+    /// `dirs`: the graph file's folder and the working directory, against which paths written in
+    /// the graph and paths given with `--set` resolve.
+    pub fn new(registry: Arc<Registry>, source: SourceFile, dirs: PathDirs, overrides: Vec<SourceFile>, refresh: Vec<String>) -> Self {
         let db = PlanDb { storage: salsa::Storage::default(), registry };
-        let session = Session::new(&db, source, base_dir, overrides, BTreeMap::new(), BTreeMap::new(), refresh);
+        let session = Session::new(&db, source, dirs, overrides, BTreeMap::new(), BTreeMap::new(), refresh);
         Self { db, session }
     }
 

@@ -12,9 +12,10 @@ use n2p_engine::diag::{Diagnostic, SourceFile, did_you_mean};
 use n2p_engine::events::EventSink;
 use n2p_engine::exec::{ExecOptions, execute};
 use n2p_engine::graph::ResolvedGraph;
+use n2p_engine::plan::Db as _;
 use n2p_engine::plan::{PlanState, Planner, explain};
 use n2p_engine::store::{LockMode, RunRecord, Store};
-use n2p_engine::{Digest, Registry};
+use n2p_engine::{Determinism, Digest, Registry};
 
 use super::results::print_summary;
 use super::{CANCEL, CacheSpec, exit, install_ctrlc, open_store};
@@ -104,8 +105,11 @@ fn load(args: &GraphArgs, registry: Arc<Registry>, refresh: Vec<String>) -> Resu
     };
     let source = SourceFile::new(args.file.display().to_string(), text);
     let overrides: Vec<SourceFile> = args.set.iter().map(|s| SourceFile::new("--set", s.as_str())).collect();
-    let base_dir = absolute_parent(&args.file)?;
-    let planner = Planner::new(registry, source.clone(), base_dir, overrides.clone(), refresh);
+    let dirs = n2p_engine::graph::PathDirs {
+        graph: absolute_parent(&args.file)?,
+        cwd: std::env::current_dir().context("reading the current directory")?,
+    };
+    let planner = Planner::new(registry, source.clone(), dirs, overrides.clone(), refresh);
     Ok(Ok(Loaded { source, overrides, planner }))
 }
 
@@ -239,6 +243,13 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: CacheSpec, registry: Arc<R
                     println!("  last run: {status}: {}", p.reason);
                 }
                 println!("  next run: {}", explain(&g, &plan, i, previous.as_ref()));
+                // What a reader will look for and not find, with the rule that placed it.
+                let reads = l.planner.db.registry().get(&n.kind).is_some_and(|k| k.schema().determinism == Determinism::Volatile);
+                if reads {
+                    for m in n2p_engine::paths::missing_paths(&n.path_origins, &n.params, None) {
+                        println!("  warning: {m}");
+                    }
+                }
             }
             Ok(exit::OK)
         }

@@ -69,8 +69,13 @@ fn bench_scheduler(dir: &Path) {
     let n = 1000;
     let text = chain_graph(n, 10);
     let source = SourceFile::new("g1000.ron", text);
-    let mut planner =
-        n2p_engine::plan::Planner::new(std::sync::Arc::new(registry.clone()), source, dir.to_path_buf(), Vec::new(), Vec::new());
+    let mut planner = n2p_engine::plan::Planner::new(
+        std::sync::Arc::new(registry.clone()),
+        source,
+        n2p_engine::graph::PathDirs { graph: dir.to_path_buf(), cwd: dir.to_path_buf() },
+        Vec::new(),
+        Vec::new(),
+    );
     let t = Instant::now();
     let graph = planner.resolved().expect("resolves");
     let resolve_time = t.elapsed();

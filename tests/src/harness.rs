@@ -166,6 +166,12 @@ impl TestCommand {
         self
     }
 
+    /// Runs in `dir` instead of the work dir (for paths relative to where the user stands).
+    pub fn current_dir(mut self, dir: impl AsRef<Path>) -> Self {
+        self.cmd.current_dir(dir);
+        self
+    }
+
     fn describe(&self) -> String {
         let args: Vec<String> = self.cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect();
         format!("{} {}", self.cmd.get_program().to_string_lossy(), args.join(" "))

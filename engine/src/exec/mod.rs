@@ -485,11 +485,21 @@ fn fail(
     events: &dyn EventSink,
 ) {
     let node = &graph.nodes[i];
-    let (message, help, retryable) = match &error {
+    let (message, mut help, retryable) = match &error {
         NodeError::Failed { message, help } => (message.clone(), help.clone(), false),
         NodeError::Retryable { message } => (message.clone(), None, true),
         NodeError::Cancelled => ("cancelled".to_string(), None, false),
     };
+    // A failed node's path parameters that do not exist, with the rule that resolved each: the
+    // likeliest cause, said in words (looked at only once the node has failed).
+    let missing = crate::paths::missing_paths(&node.path_origins, &node.params, Some(&message));
+    if !missing.is_empty() && !matches!(error, NodeError::Cancelled) {
+        let said = missing.join("; ");
+        help = Some(match help {
+            Some(h) => format!("{said}; {h}"),
+            None => said,
+        });
+    }
     events.event(&Event::NodeFailed {
         node: node.id.clone(),
         kind: node.kind.clone(),

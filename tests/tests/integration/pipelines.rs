@@ -41,7 +41,7 @@ fn rgbd_mass_with(d: &Dir, extra: &[&str], with_runtime: bool) -> n2p_tests::har
         "run",
         "graphs/rgbd-mass.ron",
         "--set",
-        "scene=../data/mug",
+        "scene=data/mug",
         "--set",
         "source_samples=1500",
         "--set",
@@ -239,7 +239,7 @@ fn small_run(d: &Dir, graph: &str, input: &str, extra: &[&str]) -> Ran {
 fn the_mass_pipeline_runs_end_to_end_with_provenance_and_a_cached_second_run() {
     let d = dir("mass-e2e");
     setup(&d, "mass.ron");
-    let run = |extra: &[&str]| small_run(&d, "graphs/mass.ron", "scene=../data/mug", extra);
+    let run = |extra: &[&str]| small_run(&d, "graphs/mass.ron", "scene=data/mug", extra);
     let first = run(&[]);
     let mass = output_json(&d, &first, "mass");
     let (lo, hi) = (mass["low"].as_f64().expect("low"), mass["high"].as_f64().expect("high"));
@@ -273,7 +273,7 @@ fn the_mass_pipeline_runs_end_to_end_with_provenance_and_a_cached_second_run() {
     // the volumetric mass by under 5%; the paper's cuboids are reported, not asserted.
     let mass_at = |rays: u32, method: &str| {
         let (rays, method) = (format!("dense_rays={rays}"), format!("method={method}"));
-        let r = small_run(&d, "graphs/mass.ron", "scene=../data/mug", &["--set", &rays, "--set", &method]);
+        let r = small_run(&d, "graphs/mass.ron", "scene=data/mug", &["--set", &rays, "--set", &method]);
         let m = output_json(&d, &r, "mass");
         0.5 * (m["low"].as_f64().expect("low") + m["high"].as_f64().expect("high"))
     };
@@ -295,7 +295,7 @@ fn abo500_runs_over_a_synthetic_dataset_with_a_report_per_scene() {
     args.extend(["--out", "data/synth", "--views", "8", "--size", "64"]);
     d.cmd(&args).ok().assert_stdout_has("MUG_SYN").assert_stdout_has("PLASTICBOX_SYN");
     d.create("graphs/abo500.ron", &std::fs::read_to_string(repo().join("graphs/abo500.ron")).expect("graph"));
-    let run = |extra: &[&str]| small_run(&d, "graphs/abo500.ron", "dataset=../data/synth", extra);
+    let run = |extra: &[&str]| small_run(&d, "graphs/abo500.ron", "dataset=data/synth", extra);
     let first = run(&[]);
     let metrics = output_json(&d, &first, "metrics");
     assert_eq!(metrics["count"], 2, "{metrics}");
@@ -329,7 +329,7 @@ fn abo500_runs_over_a_synthetic_dataset_with_a_report_per_scene() {
     assert_eq!(metrics["count"], 1, "{metrics}");
     assert_eq!(metrics["skipped"][0]["object"], "PLASTICBOX_SYN", "{metrics}");
     assert!(d.read("out/abo500/summary.html").contains("Not evaluated"));
-    let text = small_cmd(&d, "graphs/abo500.ron", "dataset=../data/synth", &[]).ok();
+    let text = small_cmd(&d, "graphs/abo500.ron", "dataset=data/synth", &[]).ok();
     text.assert_stdout_has("over 1 object (1 object without ground truth skipped)");
 }
 
@@ -387,7 +387,7 @@ fn editing_a_built_in_prompt_reruns_exactly_the_nodes_that_send_it() {
     let d = dir("prompt-edit");
     setup(&d, "materials.ron");
     let run = |edit: Option<&str>| {
-        let mut c = d.cmd(&["graph", "run", "graphs/materials.ron", "--json", "--set", "scene=../data/mug"]);
+        let mut c = d.cmd(&["graph", "run", "graphs/materials.ron", "--json", "--set", "scene=data/mug"]);
         if let Some(e) = edit {
             c = c.env("N2P_TEST_PROMPT_EDIT", e);
         }
@@ -400,10 +400,8 @@ fn editing_a_built_in_prompt_reruns_exactly_the_nodes_that_send_it() {
     let density = run(Some("density: Answer in kg/m^3."));
     assert_eq!(density.nodes_with("node_started"), ["density", "load"], "{}", density.dump());
     assert_eq!(density.nodes_with("node_cached"), ["caption", "thickness"], "{}", density.dump());
-    let explain = d
-        .cmd(&["graph", "explain", "graphs/materials.ron", "--set", "scene=../data/mug"])
-        .env("N2P_TEST_PROMPT_EDIT", "density: Other.")
-        .ok();
+    let explain =
+        d.cmd(&["graph", "explain", "graphs/materials.ron", "--set", "scene=data/mug"]).env("N2P_TEST_PROMPT_EDIT", "density: Other.").ok();
     assert!(explain.stdout.contains("the prompt sent changed"), "{}", explain.dump());
 
     // Back to the compiled-in density prompt (its first result is still cached), thickness edited.

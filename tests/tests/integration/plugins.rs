@@ -190,10 +190,9 @@ fn every_scaffold_builds_into_a_plugin_of_its_kind() {
     let d = dir("plugin-scaffolds");
     let sdk = repo().join("plugins/sdk").to_string_lossy().into_owned();
     let home = std::env::var("HOME").expect("HOME");
-    // The property is Young's modulus, which the offline materials base (the graph's provider
-    // here) can answer for.
-    for (kind, name) in [("property", "youngs_modulus"), ("prompt", "my_prompt"), ("provider", "my_provider")] {
-        let name = name.to_string();
+    // Names of their own: tests share the plugins' target folder (and so its output files).
+    for kind in ["property", "prompt", "provider"] {
+        let name = format!("scaffold_{kind}");
         d.cmd(&["plugin", "new", &name, "--kind", kind, "--sdk", &sdk]).ok();
         // The real toolchain, and the plugins' shared target folder so the SDK builds once.
         let built = d
