@@ -4,6 +4,7 @@
 mod captures;
 mod deploy;
 mod diagnostics;
+mod docs;
 mod fingerprints;
 mod llm;
 mod pipelines;
