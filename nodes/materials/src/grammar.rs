@@ -656,9 +656,16 @@ mod roundtrip {
     use super::*;
     use crate::properties::testing::density;
 
-    /// A name with letters, digits, spaces and punctuation (colons too), as LLMs write them.
+    /// A name with letters, digits, spaces and punctuation (colons too), as LLMs write them; a
+    /// colon is never followed by a space (that would end the name). Mapped, not filtered: a
+    /// filter's rejects abort a long run (PROPTEST_CASES=1000000 hit proptest's 65536 limit).
     fn name() -> impl Strategy<Value = String> {
-        "[A-Za-z][A-Za-z0-9 ,.'&/:-]{0,20}[A-Za-z0-9]".prop_filter("no trailing colon pairs", |s| !s.contains(": ") && !s.ends_with(':'))
+        "[A-Za-z][A-Za-z0-9 ,.'&/:-]{0,20}[A-Za-z0-9]".prop_map(|mut s| {
+            while s.contains(": ") {
+                s = s.replace(": ", ":");
+            }
+            s
+        })
     }
 
     fn dictionary() -> impl Strategy<Value = Vec<(String, f64, f64)>> {
