@@ -215,6 +215,17 @@ fn unparseable_replies_are_retried_with_the_error_fed_back() {
     let url = format!("url={}", server.url);
     let r = d.cmd(&["graph", "run", "g.ron", "--set", &url]).env("N2P_TEST_API_KEY", SECRET).expect_code(3);
     r.assert_stderr_has("no usable density reply after 3 tries").assert_stderr_has("reply 3: \"no idea\"");
+    // docs/troubleshooting.md quotes this very failure: every line it shows must be in it.
+    let doc = std::fs::read_to_string(crate::repo().join("docs/troubleshooting.md")).expect("troubleshooting.md");
+    let quote = doc
+        .split("## An LLM that returns unparseable replies")
+        .nth(1)
+        .and_then(|s| s.split("```text\n").nth(1))
+        .and_then(|s| s.split("```").next())
+        .expect("the quoted error");
+    for line in quote.lines().filter(|l| !l.trim().is_empty() && l.trim() != "...") {
+        r.assert_stderr_has(line.trim());
+    }
 }
 
 #[test]

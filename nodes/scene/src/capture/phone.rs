@@ -71,6 +71,13 @@ pub fn read_exr_depth(path: &Path) -> Result<DepthMap, CaptureError> {
     Ok(DepthMap { width, height, metres })
 }
 
+/// Frame `i` of a phone capture, named `images/frame_<i>` in the scene (the apps' own names are
+/// indices or timestamps), without a mask.
+fn frame(i: usize, image: PathBuf, camera: Camera, depth: Option<DepthMap>) -> CapturedView {
+    let ext = image.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default();
+    CapturedView { image, name: format!("images/frame_{i:05}.{ext}"), camera, mask: None, depth }
+}
+
 /// Record3D's EXR + JPG export: `metadata.json` (w, h, dw, dh, K column-major, poses as
 /// [qx, qy, qz, qw, tx, ty, tz], optional per-frame [fx, fy, cx, cy]), `rgb/<i>.jpg`,
 /// `depth/<i>.exr` (metres). Record3D writes LiDAR confidence only into `.r3d` files, which are
@@ -113,7 +120,6 @@ pub fn read_record3d(src: &Path) -> Result<(Vec<CapturedView>, Vec<String>), Cap
             .map(|ext| src.join(format!("rgb/{i}.{ext}")))
             .find(|p| p.is_file())
             .ok_or_else(|| read_error(src, format!("frame {i}: no rgb/{i}.jpg")))?;
-        let ext = image.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default();
         let depth_path = src.join(format!("depth/{i}.exr"));
         let depth = if depth_path.is_file() {
             Some(read_exr_depth(&depth_path)?)
@@ -121,13 +127,7 @@ pub fn read_record3d(src: &Path) -> Result<(Vec<CapturedView>, Vec<String>), Cap
             missing_depth += 1;
             None
         };
-        views.push(CapturedView {
-            image,
-            name: format!("images/frame_{i:05}.{ext}"),
-            camera: Camera { intrinsics, camera_to_world: c2w },
-            mask: None,
-            depth,
-        });
+        views.push(frame(i, image, Camera { intrinsics, camera_to_world: c2w }, depth));
     }
     if missing_depth > 0 {
         notes.push(format!("{missing_depth} of {} frames have no depth/<i>.exr", views.len()));
@@ -229,14 +229,7 @@ pub fn read_polycam(src: &Path, opts: &ImportOptions) -> Result<(Vec<CapturedVie
         } else {
             None
         };
-        let ext = image.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default();
-        views.push(CapturedView {
-            image,
-            name: format!("images/frame_{i:05}.{ext}"),
-            camera: Camera { intrinsics, camera_to_world: c2w },
-            mask: None,
-            depth,
-        });
+        views.push(frame(i, image, Camera { intrinsics, camera_to_world: c2w }, depth));
     }
     if measured > 0 {
         notes.push(format!(
