@@ -296,7 +296,13 @@ fn a_plugin_is_authored_in_any_folder_with_the_sdk_n2p_carries() {
         let (ok, out) = cargo(&name, &["test", "--quiet"]);
         assert!(ok, "{kind}: the filled scaffold's native tests fail:\n{out}");
         n2p(&["plugin", "build", &name]).ok().assert_stdout_has(&format!("{name} 0.1.0 ({kind} plugin"));
+        let built = repo().join(format!("target/plugins/wasm32-wasip2/release/{name}.wasm")).to_string_lossy().into_owned();
+        n2p(&["plugin", "install", &built]).ok().assert_stdout_has(&format!("data/n2p/plugins/{name}.wasm"));
     }
+    n2p(&["plugin", "list"])
+        .ok()
+        .assert_stdout_has("my_prompt.wasm: my_prompt 0.1.0")
+        .assert_stdout_has("my_provider.wasm: my_provider 0.1.0");
     let wasm = |name: &str| repo().join(format!("target/plugins/wasm32-wasip2/release/{name}.wasm")).to_string_lossy().into_owned();
     // The property: its messages, a reply parsed by the host grammar, a bad reply named.
     let prop = wasm("youngs_modulus");
@@ -308,8 +314,7 @@ fn a_plugin_is_authored_in_any_folder_with_the_sdk_n2p_carries() {
     n2p(&["plugin", "try", &prop, "--reply", "no idea"]).expect_code(1).assert_stderr_has("the reply does not parse");
     n2p(&["plugin", "try", &wasm("my_prompt")]).ok().assert_stdout_has("after the plugin's transform");
     n2p(&["plugin", "try", &wasm("my_provider")]).expect_code(1).assert_stderr_has("needs --base-url");
-    // Installed by name and used in a graph.
-    n2p(&["plugin", "install", &prop]).ok().assert_stdout_has("data/n2p/plugins/youngs_modulus.wasm");
+    // Used by its installed name in a graph.
     scene(&d);
     d.create("g.ron", &PROPERTY.replace(r#""path": "property.wasm""#, r#""name": "youngs_modulus""#));
     let run = n2p(&["graph", "run", "g.ron", "--json"]).ok();
