@@ -5,6 +5,7 @@ use rayon::prelude::*;
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
+use crate::files::failed;
 use n2p_engine::{NodeContext, Outputs};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
@@ -16,7 +17,7 @@ use n2p_nerf::net::Rng;
 use n2p_nerf::train::{Field, field_ray, render_rays};
 use n2p_nerf_gpu::GpuField;
 use n2p_scene::geometry::{PointCloud, statistical_outlier_removal, voxel_downsample};
-use n2p_scene::{Camera, Scene};
+use n2p_scene::{Camera, MaskSource, Scene};
 
 pub struct DepthExtract {
     schema: NodeSchema,
@@ -24,9 +25,15 @@ pub struct DepthExtract {
 
 impl DepthExtract {
     pub fn new() -> Self {
-        let schema = crate::nerf_device::backend_param(NodeSchema::new("depth_extract", 2, "The source point cloud: N rays from the training views, kept where opacity > 0.5, at their median depth; cropped, outliers removed, voxel down-sampled."))
+        let schema = crate::nerf_device::backend_param(NodeSchema::new("depth_extract", 2, "The source point cloud: N rays from the training views (or from their masks), kept where opacity > 0.5, at their median depth; cropped, outliers removed, voxel down-sampled."))
             .param("rays", ParamType::int_at_least(1), int(100_000), "rays sampled from the training views (the reference: 100 000)")
             .param("seed", ParamType::int_at_least(0), int(0), "which rays")
+            .param(
+                "rays_from",
+                ParamType::Choice { options: vec!["auto".into(), "views".into(), "masks".into()] },
+                Some(Value::Str("auto".into())),
+                "`views`: any pixel (a field trained on masks is empty outside them); `masks`: only pixels inside each view's mask (a field trained on whole photos holds the floor and the room too); `auto`: `masks` for the views whose mask n2p found from the object's region, `views` for the others",
+            )
             .param("opacity", ParamType::Float { min: Some(0.0), max: Some(1.0) }, float(0.5), "keep rays whose accumulated opacity exceeds this")
             .param("crop_ns", ParamType::Float { min: Some(0.0), max: None }, float(0.5), "keep points within this of the crop centre in field units (0: no crop; the reference: 0.5)")
             .param("crop_center", ParamType::Choice { options: vec!["look_at".into(), "origin".into()] }, Some(Value::Str("look_at".into())), "`origin`: the reference's [-c, c]^3; `look_at`: centred where the cameras' optical axes meet (right for hemisphere captures too)")
@@ -77,8 +84,36 @@ impl NodeKind for DepthExtract {
         let cams = scene.cameras();
         let n = ctx.i64_param("rays")? as usize;
         let mut rng = Rng::new(ctx.i64_param("seed")? as u64);
-        let sizes: Vec<usize> = cams.iter().map(|c| (c.intrinsics.width * c.intrinsics.height) as usize).collect();
+        // Each view's pixels rays may start from: all of them, or those in its mask.
+        let from = ctx.str_param("rays_from")?;
+        let from_mask = |i: usize| match from {
+            "masks" => true,
+            "auto" => scene.header.views[i].mask == MaskSource::Region,
+            _ => false,
+        };
+        let pools: Option<Vec<Vec<u32>>> = if (0..scene.len()).any(from_mask) {
+            let pool = |i: usize| -> Result<Vec<u32>, NodeError> {
+                if !from_mask(i) {
+                    return Ok((0..cams[i].intrinsics.width * cams[i].intrinsics.height).collect());
+                }
+                let m = scene.mask(i).map_err(failed)?;
+                Ok(m.pixels().enumerate().filter(|(_, p)| p.0[0] > 0).map(|(k, _)| k as u32).collect())
+            };
+            Some((0..scene.len()).map(pool).collect::<Result<_, _>>()?)
+        } else {
+            None
+        };
+        let sizes: Vec<usize> = match &pools {
+            Some(p) => p.iter().map(Vec::len).collect(),
+            None => cams.iter().map(|c| (c.intrinsics.width * c.intrinsics.height) as usize).collect(),
+        };
         let total: usize = sizes.iter().sum();
+        if total == 0 {
+            return Err(NodeError::failed_with_help(
+                "no view's mask holds a pixel to cast rays from",
+                "check the scene's masks, or use rays_from: views",
+            ));
+        }
         let picks: Vec<(usize, usize)> = (0..n)
             .map(|_| {
                 let mut k = (rng.u64() % total as u64) as usize;
@@ -87,7 +122,7 @@ impl NodeKind for DepthExtract {
                     k -= sizes[v];
                     v += 1;
                 }
-                (v, k)
+                (v, pools.as_ref().map_or(k, |p| p[v][k] as usize))
             })
             .collect();
         let threshold = ctx.f64_param("opacity")? as f32;

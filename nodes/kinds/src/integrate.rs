@@ -51,7 +51,7 @@ pub struct Integrate {
 
 impl Integrate {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("integrate", 2, "Mass [low, high] in kg, and how it is distributed. `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull, density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
+        let schema = NodeSchema::new("integrate", 3, "Mass [low, high] in kg, and how it is distributed. `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
             .param("method", ParamType::Choice { options: vec!["volumetric".into(), "cuboids".into()] }, Some(Value::Str("volumetric".into())), "`volumetric`: over the fused solid, independent of how densely the surface was sampled; `cuboids`: the paper's surface sum")
             .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(Value::Float(0.005)), "cuboids: the dense points' voxel size in field units (cuboid side d = voxel / scale)")
             .param("carve_cell_ns", ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(1.0 / 512.0)), "cuboids: carving grid cell, field units (0 disables carving)")
@@ -145,8 +145,25 @@ fn views_of<'a>(cams: &'a [n2p_scene::Camera], masks: &'a [image::GrayImage], de
         .collect()
 }
 
-fn masks_of(scene: &Scene) -> Result<Vec<image::GrayImage>, NodeError> {
-    (0..scene.len()).map(|i| scene.mask(i)).collect::<Result<_, _>>().map_err(failed)
+/// The masks carving uses. A mask n2p found from the field's depth (a capture without masks)
+/// is not a silhouette: it leaves out what lies behind the object's edge and inside its
+/// concavities (a cup seen from above). There carving uses depth alone: every pixel where the
+/// field is opaque may hold the object, and the depth maps carve the free space in front of
+/// what they observe (the floor included); only the pixels through which the field is empty
+/// (the learned background shows) carve as silhouettes do.
+fn masks_of(scene: &Scene, depths: &DepthMaps) -> Result<Vec<image::GrayImage>, NodeError> {
+    (0..scene.len())
+        .map(|i| {
+            let m = scene.mask(i).map_err(failed)?;
+            match (scene.header.views[i].mask, depths.distance.get(i)) {
+                (n2p_scene::MaskSource::Region, Some(d)) => Ok(image::GrayImage::from_fn(m.width(), m.height(), |x, y| {
+                    let seen = d.get((y * m.width() + x) as usize).is_some_and(|v| *v > 0.0);
+                    image::Luma([if seen || m.get_pixel(x, y).0[0] > 0 { 255 } else { 0 }])
+                })),
+                _ => Ok(m),
+            }
+        })
+        .collect()
 }
 
 /// The world-space bounding box of points.
@@ -175,7 +192,7 @@ fn integrate_cuboids(
         let tr = scene.header.transform;
         let (a, b) = bounds_of(&field.positions);
         let grid = Grid::covering(a, b, tr.length_to_world(cell_ns));
-        let masks = masks_of(scene)?;
+        let masks = masks_of(scene, depths)?;
         let cams = scene.cameras();
         let views = views_of(&cams, &masks, depths);
         ctx.check_cancelled()?;
@@ -203,7 +220,7 @@ fn integrate_volumetric(
     depths: &DepthMaps,
 ) -> Result<(f64, f64, MassBody), NodeError> {
     let tr = scene.header.transform;
-    let masks = masks_of(scene)?;
+    let masks = masks_of(scene, depths)?;
     let cams = scene.cameras();
     let views = views_of(&cams, &masks, depths);
     // The grid spans the surface points that every silhouette agrees with (floaters would

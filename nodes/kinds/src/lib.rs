@@ -35,6 +35,7 @@ mod integrate_tests;
 pub mod load_scene;
 pub mod measured;
 pub mod nerf_train;
+pub mod object_masks;
 pub mod physics_export;
 pub mod plugin;
 pub mod propose_materials;
@@ -79,6 +80,7 @@ pub fn register_builtins_with(r: &mut Registry, properties: language::PropertyTa
     r.register(Arc::new(load_scene::LoadScene::new()))?;
     r.register(Arc::new(measured::Measured::new()))?;
     r.register(Arc::new(nerf_train::NerfTrain::new()))?;
+    r.register(Arc::new(object_masks::ObjectMasks::new()))?;
     r.register(Arc::new(physics_export::PhysicsExport::new()))?;
     r.register(Arc::new(plugin::PluginNode::new()))?;
     r.register(Arc::new(propose_materials::ProposeMaterials::with_properties(properties.clone())))?;

@@ -125,7 +125,7 @@ fn mask_by_region(ctx: &NodeContext<'_>, scene: &mut n2p_scene::Scene, given: Op
     use n2p_scene::geometry::region::{Region, find_scene_region, mask_views};
     let with_depth = scene.header.views.iter().filter(|v| v.mask == n2p_scene::MaskSource::None && v.depth.is_some()).count();
     if with_depth == 0 && given.is_none() {
-        ctx.note("views without masks and without depth: the whole image is the object (give masks, or depth maps to find it)");
+        ctx.note("views without masks and without depth: the object is found later, in the field's depth (`object_masks`), where the graph has that node; elsewhere the whole image is the object");
         return Ok(());
     }
     let (region, how) = match given {
@@ -144,6 +144,12 @@ fn mask_by_region(ctx: &NodeContext<'_>, scene: &mut n2p_scene::Scene, given: Op
         }
     };
     let done = mask_views(scene, &region).map_err(|e| NodeError::failed(e.to_string()))?;
+    if done.without_depth > 0
+        && let Some(b) = given
+    {
+        // Kept for `object_masks`, which masks those views with a field's depth.
+        scene.header.crop_box = Some(b);
+    }
     let size = region.max - region.min;
     ctx.note(format!(
         "no masks: {} views masked by the object's box, {how}: {:.3} x {:.3} x {:.3} m at [{:.3}, {:.3}, {:.3}]{}",
@@ -154,7 +160,11 @@ fn mask_by_region(ctx: &NodeContext<'_>, scene: &mut n2p_scene::Scene, given: Op
         region.min.x,
         region.min.y,
         region.min.z,
-        if done.without_depth > 0 { format!("; {} views without depth stay whole", done.without_depth) } else { String::new() }
+        if done.without_depth > 0 {
+            format!("; {} views without depth are masked later, by the field's depth", done.without_depth)
+        } else {
+            String::new()
+        }
     ));
     if let Some(i) = scene.header.views.iter().position(|v| v.mask_area == 0) {
         return Err(NodeError::failed_with_help(

@@ -50,7 +50,7 @@ pub fn choose(ctx: &NodeContext<'_>, doing: &str) -> Result<Option<Gpu>, NodeErr
 /// notes it and runs on the CPU (`Ok`), `gpu` fails.
 pub fn unsupported(ctx: &NodeContext<'_>, doing: &str, gpu: &Gpu, e: n2p_nerf_gpu::GpuError) -> Result<(), NodeError> {
     match (ctx.str_param("backend")?, &e) {
-        ("auto", n2p_nerf_gpu::GpuError::Unsupported(_)) => {
+        ("auto", n2p_nerf_gpu::GpuError::Unsupported(_) | n2p_nerf_gpu::GpuError::NotOnGpu(_)) => {
             ctx.note(format!("backend auto: {doing} on the CPU, as `{}` cannot run this field: {e}", gpu.info.name));
             Ok(())
         }

@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use crate::artifacts::radiance_field;
 use crate::params::{float, int};
 use n2p_nerf::net::FieldConfig;
-use n2p_nerf::train::{TrainConfig, View, train};
+use n2p_nerf::train::{BackgroundMode, TrainConfig, View, train};
 use n2p_scene::{MaskSource, Scene};
 
 /// Training views from a scene: straight RGBA, alpha from the mask.
@@ -43,6 +43,16 @@ pub fn training_views(scene: &Scene) -> Result<Vec<View>, NodeError> {
         .collect()
 }
 
+/// `auto`: the learned background exactly when some view has no mask to train transparency on.
+fn background_mode(param: &str, scene: &Scene) -> BackgroundMode {
+    match param {
+        "learned" => BackgroundMode::Learned,
+        "random" => BackgroundMode::Random,
+        _ if scene.header.views.iter().any(|v| v.mask == MaskSource::None) => BackgroundMode::Learned,
+        _ => BackgroundMode::Random,
+    }
+}
+
 pub struct NerfTrain {
     schema: NodeSchema,
 }
@@ -51,7 +61,7 @@ impl NerfTrain {
     pub fn new() -> Self {
         let d = FieldConfig::default();
         let t = TrainConfig::default();
-        let schema = crate::nerf_device::backend_param(NodeSchema::new("nerf_train", 2, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds, Adam) on a scene's views."))
+        let schema = crate::nerf_device::backend_param(NodeSchema::new("nerf_train", 3, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds for masked views and a learned one for the others, Adam) on a scene's views."))
             .param("steps", ParamType::int_at_least(1), int(t.steps as i64), "training iterations (the reference: 20 000)")
             .param("rays_per_step", ParamType::int_at_least(1), int(t.rays_per_step as i64), "rays per iteration")
             .param("lr", ParamType::Float { min: Some(0.0), max: None }, float(t.lr as f64), "Adam learning rate")
@@ -67,6 +77,12 @@ impl NerfTrain {
             .param("max_res", ParamType::int_at_least(2), int(d.max_res as i64), "finest grid resolution")
             .param("hidden", ParamType::int_at_least(4), int(d.hidden as i64), "MLP width")
             .param("occupancy_res", ParamType::int_at_least(8), int(t.occupancy_res as i64), "occupancy grid resolution")
+            .param(
+                "background",
+                ParamType::Choice { options: vec!["auto".into(), "random".into(), "learned".into()] },
+                Some(Value::Str("auto".into())),
+                "what views without masks see beyond the field's box: `learned`, an environment map trained with the field (CPU backend); `random`, random colours, so the field paints the surroundings inside its box; `auto`: `learned` when some view has no mask",
+            )
             .input("scene", types::SCENE, "posed views with masks")
             .output("field", types::RADIANCE_FIELD, "weights, encoding, occupancy grid, the world-to-field transform, training cameras")
             // GPU gradient sums use atomics, so a GPU-trained field is not bit-reproducible; the
@@ -122,6 +138,7 @@ impl NodeKind for NerfTrain {
             max_samples: p("samples_per_diagonal")?,
             occupancy_res: p("occupancy_res")?,
             target_psnr: (target > 0.0).then_some(target),
+            background: background_mode(ctx.str_param("background")?, &scene),
             ..TrainConfig::default()
         };
         let steps = cfg.steps as u64;

@@ -24,6 +24,8 @@ pub enum GpuError {
         "the GPU backend supports up to 16 levels of at most 2 features and MLPs up to 64 wide with up to 15 geometry features; got {0}"
     )]
     Unsupported(String),
+    #[error("{0} is not implemented on the GPU backend (the CPU backend has it)")]
+    NotOnGpu(&'static str),
     #[error("reading back from the GPU: {0}")]
     Readback(String),
 }

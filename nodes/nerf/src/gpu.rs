@@ -9,7 +9,9 @@ use n2p_nerf_gpu::{Batch, Gpu, GpuError, GpuField, MarchParams, RenderMarch, Res
 
 use super::net::{FieldConfig, Layout};
 use super::render::{OCCUPANCY_DECAY, OCCUPANCY_THRESHOLD, Occupancy, march};
-use super::train::{Field, RayResult, StepStats, TrainConfig, View, field_ray, initial_occupancy, make_batch, reached_target, target};
+use super::train::{
+    BackgroundMode, Field, RayResult, StepStats, TrainConfig, View, field_ray, initial_occupancy, make_batch, reached_target, target,
+};
 use n2p_scene::FieldTransform;
 
 /// Marches the batch's rays and flattens their samples for the device.
@@ -124,6 +126,9 @@ pub fn train_gpu(
     cfg: &TrainConfig,
     mut on_step: impl FnMut(&StepStats) -> bool,
 ) -> Result<(Field, Vec<StepStats>), GpuError> {
+    if cfg.background == BackgroundMode::Learned {
+        return Err(GpuError::NotOnGpu("the learned background (views without masks)"));
+    }
     let layout = Layout::new(field_cfg);
     let params = layout.init(cfg.seed);
     let mut dev = GpuField::new(gpu, layout.gpu_desc(), &params)?;
@@ -190,6 +195,7 @@ pub fn train_gpu(
         occupancy: Occupancy { res: cfg.occupancy_res, density, occupied },
         transform,
         march,
+        background: None,
     };
     Ok((field, history))
 }

@@ -151,6 +151,7 @@ fn one_training_step_on_the_gpu_matches_the_cpu_step() {
         occupancy: Occupancy::full(8),
         transform: t,
         march: cfg.march(),
+        background: None,
     };
     let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
     let total = pixels.iter().sum();
@@ -188,6 +189,7 @@ fn gpu_rendering_backward_matches_finite_differences_of_the_loss() {
         occupancy: Occupancy::full(8),
         transform: t,
         march: cfg.march(),
+        background: None,
     };
     let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
     let batch = make_batch(0, &cfg, &pixels, pixels.iter().sum());
@@ -227,6 +229,7 @@ fn resident_step_matches_the_cpu(fc: FieldConfig, cfg: TrainConfig, views: &[cra
         occupancy: Occupancy::full(8),
         transform: t,
         march: cfg.march(),
+        background: None,
     };
     let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
     let batch = make_batch(0, &cfg, &pixels, pixels.iter().sum());

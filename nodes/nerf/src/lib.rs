@@ -4,6 +4,7 @@
 //! ([`train`], and [`gpu`] for the wgpu loop). The CPU backend is the reference a GPU backend is
 //! tested against, and what runs where no GPU exists.
 
+pub mod background;
 pub mod batch;
 pub mod eval;
 pub mod gpu;

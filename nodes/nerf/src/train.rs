@@ -10,6 +10,7 @@ use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::background::{DEFAULT_ROWS, EnvironmentMap, TrainedBackground};
 use super::batch::{AdamStep, BackScratch, BatchNet, GridGradient, Tape};
 use super::net::{FieldConfig, Layout, Rng, SampleCache};
 use super::render::{MarchConfig, OCCUPANCY_DECAY, OCCUPANCY_THRESHOLD, Occupancy, composite, composite_backward, march, median_depth};
@@ -32,6 +33,21 @@ pub struct TrainConfig {
     pub occupancy_warmup: usize,
     /// Stop when the training PSNR (mean of the last 10 steps) reaches this.
     pub target_psnr: Option<f32>,
+    /// What views without masks see behind the field box.
+    #[serde(default)]
+    pub background: BackgroundMode,
+}
+
+/// The background of a view without a mask (alpha 1 everywhere). Views with masks always train
+/// over random colours, which is how the field learns where the object ends.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BackgroundMode {
+    /// Random colours too: the field must paint the surroundings inside its box.
+    #[default]
+    Random,
+    /// An environment map learnt with the field ([`crate::background`]).
+    Learned,
 }
 
 impl Default for TrainConfig {
@@ -49,6 +65,7 @@ impl Default for TrainConfig {
             occupancy_every: 16,
             occupancy_warmup: 64,
             target_psnr: None,
+            background: BackgroundMode::Random,
         }
     }
 }
@@ -79,6 +96,8 @@ pub struct Field {
     pub occupancy: Occupancy,
     pub transform: FieldTransform,
     pub march: MarchConfig,
+    /// What views without masks saw beyond the box, when trained with [`BackgroundMode::Learned`].
+    pub background: Option<EnvironmentMap>,
 }
 
 /// Alpha above which a pixel counts as the object when carving the starting occupancy grid: low,
@@ -255,8 +274,12 @@ pub fn train(
         occupancy: initial_occupancy(cfg.occupancy_res, views, &transform),
         transform,
         march: cfg.march(),
+        background: None,
     };
     let hull = field.occupancy.occupied.clone();
+    let unmasked: Vec<bool> = views.iter().map(|v| v.rgba.iter().all(|p| p[3] >= 1.0)).collect();
+    let mut background = (cfg.background == BackgroundMode::Learned)
+        .then(|| TrainedBackground::new(starting_background(views, &unmasked, &field.transform)));
     let isa = Isa::detect();
     let n = field.layout.total;
     let (mut m, mut v) = (vec![0.0f32; n], vec![0.0f32; n]);
@@ -270,9 +293,10 @@ pub fn train(
         let batch = make_batch(step, cfg, &pixels, total_pixels);
         let net = BatchNet::new(&field.layout, &field.params, isa);
         let f = &field;
+        let env = background.as_ref().map(|b| Behind { map: &b.map, unmasked: &unmasked });
         let blocks: Vec<Block> = batch
             .par_chunks(RAYS_PER_BLOCK)
-            .map_init(Workspace::default, |ws, rays| train_block(f, views, &net, rays, batch.len(), ws))
+            .map_init(Workspace::default, |ws, rays| train_block(f, views, env, &net, rays, batch.len(), ws))
             .collect();
         // Sums in block order, whatever thread computed each block.
         let loss = (blocks.iter().map(|b| b.loss).sum::<f64>() / batch.len() as f64) as f32;
@@ -290,6 +314,15 @@ pub fn train(
         let (m_tables, m_layers) = m.split_at_mut(grid_len);
         let (v_tables, v_layers) = v.split_at_mut(grid_len);
         grid.adam(tables, m_tables, v_tables, &adam);
+        if let Some(bg) = background.as_mut() {
+            let mut env_grads = vec![[0.0f32; 3]; bg.map.logits.len()];
+            for b in &blocks {
+                for (acc, g) in env_grads.iter_mut().zip(&b.env_grads) {
+                    (0..3).for_each(|k| acc[k] += g[k]);
+                }
+            }
+            bg.step(&adam, &env_grads);
+        }
         for (i, &g) in layer_grad.iter().enumerate() {
             if g == 0.0 && m_layers[i] == 0.0 {
                 continue;
@@ -318,7 +351,31 @@ pub fn train(
             break;
         }
     }
+    field.background = background.map(|b| b.map);
     (field, history)
+}
+
+/// The learned background's starting map: the median colour per direction of about 200 000
+/// pixels of the views without masks ([`EnvironmentMap::from_samples`]).
+fn starting_background(views: &[View], unmasked: &[bool], transform: &FieldTransform) -> EnvironmentMap {
+    let total: usize = views.iter().zip(unmasked).filter(|(_, u)| **u).map(|(v, _)| v.rgba.len()).sum();
+    let stride = total.div_ceil(200_000).max(1);
+    let samples = views.iter().zip(unmasked).filter(|(_, u)| **u).flat_map(|(view, _)| {
+        let w = view.camera.intrinsics.width as usize;
+        (0..view.rgba.len()).step_by(stride).map(move |k| {
+            let (_, d) = field_ray(transform, &view.camera, DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5));
+            let p = view.rgba[k];
+            (d, [p[0], p[1], p[2]])
+        })
+    });
+    EnvironmentMap::from_samples(DEFAULT_ROWS, samples)
+}
+
+/// The learned background, and which views see it (those without masks).
+#[derive(Clone, Copy)]
+struct Behind<'a> {
+    map: &'a EnvironmentMap,
+    unmasked: &'a [bool],
 }
 
 /// What one block of rays contributes to a step.
@@ -330,6 +387,8 @@ struct Block {
     /// Every sample's position in [0, 1]^3 and its encoding gradient, for the table scatter.
     positions: Vec<[f32; 3]>,
     d_enc: Vec<f32>,
+    /// The learned background's gradient, one per texel (empty without one).
+    env_grads: Vec<[f32; 3]>,
 }
 
 /// Samples the network sees at once: whole rays, up to about this many, so a tile's forward
@@ -342,8 +401,8 @@ struct Workspace {
     tape: Tape,
     back: BackScratch,
     marched: Vec<(f32, f32)>,
-    /// The tile: its rays (view, pixel, background, first sample, sample count) and samples.
-    rays: Vec<(usize, usize, [f32; 3], usize, usize)>,
+    /// The tile: its rays and samples.
+    rays: Vec<TileRay>,
     positions: Vec<[f32; 3]>,
     dirs: Vec<[f32; 3]>,
     deltas: Vec<f32>,
@@ -354,18 +413,37 @@ struct Workspace {
     dc: Vec<[f32; 3]>,
 }
 
+/// A ray of a tile: its view and pixel, its background (`None`: the learned one, along `dir`),
+/// and where its samples sit in the tile.
+struct TileRay {
+    view: usize,
+    pixel: usize,
+    background: Option<[f32; 3]>,
+    dir: [f32; 3],
+    first: usize,
+    len: usize,
+}
+
 /// Marches a block's rays and trains on them tile by tile: the network over a tile's samples
 /// at once, each ray composited, the loss (MSE over the whole batch of `batch_len` rays)
 /// back-propagated into the block's gradient.
 fn train_block(
     field: &Field,
     views: &[View],
+    env: Option<Behind<'_>>,
     net: &BatchNet,
     rays: &[(usize, usize, [f32; 3])],
     batch_len: usize,
     ws: &mut Workspace,
 ) -> Block {
-    let mut block = Block { loss: 0.0, samples: 0, grads: vec![0.0; net.grad_len()], positions: Vec::new(), d_enc: Vec::new() };
+    let mut block = Block {
+        loss: 0.0,
+        samples: 0,
+        grads: vec![0.0; net.grad_len()],
+        positions: Vec::new(),
+        d_enc: Vec::new(),
+        env_grads: env.map_or_else(Vec::new, |e| vec![[0.0; 3]; e.map.logits.len()]),
+    };
     for &(vi, k, bg) in rays {
         let view = &views[vi];
         let w = view.camera.intrinsics.width as usize;
@@ -373,9 +451,17 @@ fn train_block(
         let (o, d) = field_ray(&field.transform, &view.camera, uv);
         march(o, d, &field.march, &field.occupancy, &mut ws.marched);
         if !ws.rays.is_empty() && ws.positions.len() + ws.marched.len() > TILE_SAMPLES {
-            train_tile(field, views, net, batch_len, ws, &mut block);
+            train_tile(field, views, env, net, batch_len, ws, &mut block);
         }
-        ws.rays.push((vi, k, bg, ws.positions.len(), ws.marched.len()));
+        let learned = env.is_some_and(|e| e.unmasked[vi]);
+        ws.rays.push(TileRay {
+            view: vi,
+            pixel: k,
+            background: (!learned).then_some(bg),
+            dir: d,
+            first: ws.positions.len(),
+            len: ws.marched.len(),
+        });
         for &(t, dt) in &ws.marched {
             let p = [o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t];
             ws.positions.push([(p[0] + 1.0) * 0.5, (p[1] + 1.0) * 0.5, (p[2] + 1.0) * 0.5]);
@@ -384,26 +470,45 @@ fn train_block(
         }
     }
     if !ws.rays.is_empty() {
-        train_tile(field, views, net, batch_len, ws, &mut block);
+        train_tile(field, views, env, net, batch_len, ws, &mut block);
     }
     block
 }
 
-fn train_tile(field: &Field, views: &[View], net: &BatchNet, batch_len: usize, ws: &mut Workspace, block: &mut Block) {
+fn train_tile(
+    field: &Field,
+    views: &[View],
+    env: Option<Behind<'_>>,
+    net: &BatchNet,
+    batch_len: usize,
+    ws: &mut Workspace,
+    block: &mut Block,
+) {
     let n = ws.positions.len();
     net.forward(&field.params, &ws.positions, &ws.dirs, &mut ws.tape);
     ws.d_sigma.resize(n, 0.0);
     ws.d_rgb.resize(n, [0.0; 3]);
     let scale = 2.0 / (3.0 * batch_len as f32);
-    for &(vi, k, bg, a, len) in &ws.rays {
+    for ray in &ws.rays {
+        let (a, len) = (ray.first, ray.len);
         let (sig, col, del) = (&ws.tape.sigma[a..a + len], &ws.tape.rgb[a..a + len], &ws.deltas[a..a + len]);
+        let learned = ray.background.is_none().then_some(env).flatten();
+        let bg = match (ray.background, learned) {
+            (Some(bg), _) => bg,
+            (None, Some(e)) => e.map.color(ray.dir),
+            (None, None) => [0.0; 3],
+        };
         let comp = composite(sig, col, del, bg);
-        let target = target(views[vi].rgba[k], bg);
+        let target = target(views[ray.view].rgba[ray.pixel], bg);
         let mut d_color = [0.0f32; 3];
         for c in 0..3 {
             let e = comp.color[c] - target[c];
             block.loss += (e * e) as f64 / 3.0;
             d_color[c] = scale * e;
+        }
+        if let Some(e) = learned {
+            // The background shows through what the field leaves transparent.
+            e.map.backward(ray.dir, d_color.map(|g| g * comp.t_end), &mut block.env_grads);
         }
         composite_backward(&comp, col, del, d_color, &mut ws.ds, &mut ws.dc);
         ws.d_sigma[a..a + len].copy_from_slice(&ws.ds);
@@ -572,6 +677,7 @@ pub(crate) mod tests {
             occupancy: Occupancy::full(8),
             transform: t,
             march: cfg.march(),
+            background: None,
         };
         let pixels: Vec<usize> = views.iter().map(|v| v.rgba.len()).collect();
         let flat = crate::gpu::flatten(&before, &views, &make_batch(0, &cfg, &pixels, pixels.iter().sum()));
@@ -673,6 +779,53 @@ pub(crate) mod tests {
         assert!(score.psnr > 20.0, "held-out PSNR {:.2} dB", score.psnr);
         assert!(score.depth_median_abs_error < 0.05 * size, "depth error {} m", score.depth_median_abs_error);
         assert!(score.depth_pixels > 100);
+    }
+
+    /// Photos without masks before a plain backdrop: with random backgrounds the field must
+    /// paint the backdrop inside its box (opaque floaters where the object is not); with the
+    /// learned background the backdrop is the map's, and the box stays clear around the object.
+    #[test]
+    fn a_learned_background_keeps_the_box_clear_where_photos_show_the_backdrop() {
+        let (mut views, _, _) = synthetic_views("mug.ron", 17, 40);
+        let backdrop = [0.3f32, 0.5, 0.8];
+        let truth: Vec<Vec<f32>> = views.iter().map(|v| v.rgba.iter().map(|p| p[3]).collect()).collect();
+        for v in &mut views {
+            for p in &mut v.rgba {
+                let over = |k: usize| p[k] * p[3] + backdrop[k] * (1.0 - p[3]);
+                *p = [over(0), over(1), over(2), 1.0];
+            }
+        }
+        let held = views.remove(8);
+        let held_alpha = truth[8].clone();
+        let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+        let base = TrainConfig { steps: 150, rays_per_step: 1024, samples_per_diagonal: 128, max_samples: 128, ..Default::default() };
+        let floaters = |background: BackgroundMode| {
+            let (field, _) = train(&views, t, &tiny_field(), &TrainConfig { background, ..base.clone() }, |_| true);
+            let (_, opacity, _) = render_view(&field, &held.camera, [0.0; 3]);
+            let empty: Vec<usize> = (0..opacity.len()).filter(|&k| held_alpha[k] == 0.0).collect();
+            let opaque = empty.iter().filter(|&&k| opacity[k] > 0.5).count() as f32 / empty.len() as f32;
+            let object: Vec<usize> = (0..opacity.len()).filter(|&k| held_alpha[k] == 1.0).collect();
+            let solid = object.iter().filter(|&&k| opacity[k] > 0.5).count() as f32 / object.len() as f32;
+            (opaque, solid, field)
+        };
+        let (random_floaters, _, without) = floaters(BackgroundMode::Random);
+        let (learned_floaters, learned_solid, with) = floaters(BackgroundMode::Learned);
+        eprintln!(
+            "backdrop pixels rendered opaque: {:.1}% with random backgrounds, {:.1}% with the learned one; object pixels opaque: {:.1}%",
+            random_floaters * 100.0,
+            learned_floaters * 100.0,
+            learned_solid * 100.0
+        );
+        assert!(without.background.is_none());
+        let map = with.background.expect("a learned map");
+        assert!(learned_floaters < 0.1 && learned_floaters * 3.0 < random_floaters, "{learned_floaters} against {random_floaters}");
+        assert!(learned_solid > 0.8, "the object stays solid: {learned_solid}");
+        // What the held-out view sees of the backdrop is the map's colour.
+        let w = held.camera.intrinsics.width as usize;
+        let corner = field_ray(&t, &held.camera, DVec2::new(1.5, 1.5)).1;
+        assert_eq!(held_alpha[w + 1], 0.0);
+        let c = map.color(corner);
+        assert!((0..3).all(|k| (c[k] - backdrop[k]).abs() < 0.08), "the map shows {c:?} where the backdrop is {backdrop:?}");
     }
 
     #[test]

@@ -57,6 +57,9 @@ pub enum MaskSource {
     File,
     /// No mask: the whole image.
     None,
+    /// A mask n2p made (held like a mask file): the pixels whose depth lies in the object's
+    /// region, for a capture without masks.
+    Region,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -109,6 +112,10 @@ pub struct SceneHeader {
     pub ground_truth: Option<GroundTruth>,
     /// A description of the object, when the data has one (synthetic scenes do).
     pub description: Option<String>,
+    /// The object's box in world units, [xmin, ymin, zmin, xmax, ymax, zmax], kept when it was
+    /// given but some views had no depth to be masked by it (a field's depth masks them later).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crop_box: Option<[f64; 6]>,
 }
 
 /// A loaded scene: the header and the original encoded bytes of each view's files, decoded on
@@ -167,7 +174,7 @@ impl Scene {
                 let img = image::load_from_memory(&self.images[i]).map_err(|e| ViewError(format!("decoding {}: {e}", v.name)))?.to_rgba8();
                 Ok(GrayImage::from_fn(w, h, |x, y| image::Luma([if img.get_pixel(x, y).0[3] > 0 { 255 } else { 0 }])))
             }
-            MaskSource::File => {
+            MaskSource::File | MaskSource::Region => {
                 let bytes = self.masks[i].as_ref().ok_or_else(|| ViewError(format!("the mask of {} is missing from the scene", v.name)))?;
                 let m = image::load_from_memory(bytes).map_err(|e| ViewError(format!("decoding the mask of {}: {e}", v.name)))?.to_luma8();
                 Ok(GrayImage::from_fn(w, h, |x, y| image::Luma([if m.get_pixel(x, y).0[0] > 0 { 255 } else { 0 }])))

@@ -248,6 +248,7 @@ pub fn load(dir: &Path, opts: &LoadOptions) -> Result<Scene, SceneError> {
         views: views.iter().map(|v| v.meta.clone()).collect(),
         ground_truth,
         description,
+        crop_box: None,
     };
     let mut scene = Scene { header, images: Vec::new(), masks: Vec::new(), depths: Vec::new() };
     for v in views {

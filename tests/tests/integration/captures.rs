@@ -121,6 +121,71 @@ fn a_scene_without_masks_gives_the_mass_of_the_same_scene_with_them() {
     assert!(!r.summary()["notes"].to_string().contains("no masks:"), "crop off masked the views");
 }
 
+/// The same mug on its floor as photos alone (no alpha, no depth, as a camera without LiDAR
+/// gives them) through the NeRF graph: the field learns the backdrop as its background, the
+/// object is found in the field's depth above the floor, and the mass stays within 20% of the
+/// masked scene's through the same graph.
+#[test]
+fn photos_alone_give_the_mass_of_the_same_scene_with_masks() {
+    let d = dir("photos-alone");
+    let mug = std::fs::read_to_string(repo().join("graphs/scenes/mug.ron")).expect("mug.ron");
+    let body = mug.trim_end().strip_suffix(')').expect("a RON struct").trim_end().trim_end_matches(',');
+    let surroundings = "surroundings: Some(Surroundings(floor: Some(Floor(size: 2.0, texture: Wood(light: (0.8, 0.65, 0.45), \
+                        dark: (0.5, 0.35, 0.2), ring: 0.02))), backdrop: (0.5, 0.55, 0.6)))";
+    d.create("mug_on_floor.ron", &format!("{body},\n    {surroundings},\n)\n"));
+    for (dir_name, extra) in [("masked", None), ("photos", Some("--no-alpha"))] {
+        let mut args = vec!["scene", "synth", "mug_on_floor.ron", "--out", dir_name, "--views", "24", "--size", "64"];
+        args.extend(extra);
+        d.cmd(&args).ok();
+    }
+    // Photos alone: no depth maps either.
+    let transforms = d.root.join("photos/transforms.json");
+    let mut t: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&transforms).expect("transforms")).expect("json");
+    for f in t["frames"].as_array_mut().expect("frames") {
+        f.as_object_mut().expect("frame").remove("depth_file_path");
+    }
+    std::fs::write(&transforms, t.to_string()).expect("write");
+    d.cmd(&["scene", "check", "photos"]).ok().assert_stdout_has("depth maps: 0 of 24");
+    let graph = repo().join("graphs/mass.ron").to_string_lossy().into_owned();
+    let clip = std::env::var("N2P_TEST_CLIP").expect("N2P_TEST_CLIP (scripts/setup.sh sets it)");
+    let mass = |scene: &str| -> (f64, n2p_tests::harness::Ran) {
+        let mut args = vec![
+            format!("scene={}", d.root.join(scene).display()),
+            format!("clip_model={clip}"),
+            format!("report_dir={}", d.root.join(format!("out/{scene}/report")).display()),
+            format!("export_dir={}", d.root.join(format!("out/{scene}")).display()),
+        ];
+        args.extend(
+            [
+                "steps=400",
+                "rays=1024",
+                "levels=8",
+                "log2_table=14",
+                "max_res=128",
+                "hidden=32",
+                "source_rays=4000",
+                "dense_rays=16000",
+                "patch=16",
+            ]
+            .map(String::from),
+        );
+        let mut cmd = vec!["graph", "run", &graph, "--json"];
+        for a in &args {
+            cmd.extend(["--set", a.as_str()]);
+        }
+        let r = with_clip_runtime(d.cmd(&cmd)).ok();
+        (centre(&crate::output_json(&d, &r, "mass")), r)
+    };
+    let (masked, with_masks) = mass("masked");
+    let (photos, run) = mass("photos");
+    let notes = run.summary()["notes"].to_string();
+    assert!(notes.contains("24 views masked by the object's region, found in the field's depth, above the floor"), "{notes}");
+    assert!(!with_masks.summary()["notes"].to_string().contains("masked by the object's region"), "the masked scene was re-masked");
+    let ratio = photos / masked;
+    eprintln!("mass: masked {masked:.4} kg, photos alone {photos:.4} kg (ratio {ratio:.3}; truth 0.4173 kg)");
+    assert!((ratio - 1.0).abs() <= 0.2, "photos alone {photos:.4} kg against {masked:.4} kg with masks");
+}
+
 /// The environment the CLIP nodes need (ONNX Runtime and the BPE vocabulary), from setup.sh.
 fn with_clip_runtime(c: n2p_tests::harness::TestCommand) -> n2p_tests::harness::TestCommand {
     let var = |k: &str| std::env::var(k).unwrap_or_else(|_| panic!("{k} is not set: run through scripts/test.sh (it sources setup.sh)"));

@@ -27,6 +27,7 @@ pub fn train(
         occupancy: Occupancy::full(cfg.occupancy_res),
         transform,
         march: cfg.march(),
+        background: None,
     };
     let n = field.layout.total;
     let (mut m, mut v) = (vec![0.0f32; n], vec![0.0f32; n]);

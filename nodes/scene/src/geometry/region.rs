@@ -270,8 +270,14 @@ fn next_to_object(inside: &[bool], unmeasured: &[bool], w: u32, x: u32, y: u32) 
 /// The region of a scene's object, found from its depth maps at a cell of 1/100 of the median
 /// camera distance to the point they look at.
 pub fn find_scene_region(scene: &crate::Scene) -> Result<Region, String> {
-    let cameras = scene.cameras();
-    let target = look_at_point(&cameras).ok_or("the cameras' axes are parallel: give a crop box, n2p cannot tell what they look at")?;
+    find_region_in(&scene.cameras(), |i| scene.depth(i).map_err(|e| e.to_string()))
+}
+
+/// The region of the object the cameras see, from each view's z-depth map (`depth_of(i)`:
+/// `None` for a view without one), at a cell of 1/100 of the median camera distance to the
+/// point they look at.
+pub fn find_region_in(cameras: &[Camera], mut depth_of: impl FnMut(usize) -> Result<Option<Vec<f32>>, String>) -> Result<Region, String> {
+    let target = look_at_point(cameras).ok_or("the cameras' axes are parallel: give a crop box, n2p cannot tell what they look at")?;
     let mut distances: Vec<f64> = cameras.iter().map(|c| (c.center() - target).length()).collect();
     distances.sort_by(f64::total_cmp);
     let cell = distances.get(distances.len() / 2).copied().unwrap_or(1.0) / 100.0;
@@ -280,11 +286,25 @@ pub fn find_scene_region(scene: &crate::Scene) -> Result<Region, String> {
     let stride = ((pixels as f64 / 400_000.0).sqrt().ceil() as u32).max(1);
     let mut points = Vec::new();
     for (i, c) in cameras.iter().enumerate() {
-        if let Some(d) = scene.depth(i).map_err(|e| e.to_string())? {
+        if let Some(d) = depth_of(i)? {
             points.extend(depth_points(c, &d, stride));
         }
     }
-    find_region(&cameras, &points, cell)
+    find_region(cameras, &points, cell)
+}
+
+/// A z-depth map (along the optical axis, as [`mask_from_depth`] reads) from a map of distances
+/// from the camera centre (as a field renders them); 0 stays unmeasured.
+pub fn z_depth_from_distance(camera: &Camera, distance: &[f32]) -> Vec<f32> {
+    let k = camera.intrinsics;
+    distance
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| {
+            let uv = DVec2::new((i as u32 % k.width) as f64 + 0.5, (i as u32 / k.width) as f64 + 0.5);
+            if d > 0.0 { (d as f64 / k.unproject_cv(uv).length()) as f32 } else { 0.0 }
+        })
+        .collect()
 }
 
 /// What [`mask_views`] did.
@@ -296,14 +316,24 @@ pub struct Masked {
     pub without_depth: usize,
 }
 
-/// Gives every view without a mask the mask of `region` from its depth (a PNG mask file).
+/// Gives every view without a mask the mask of `region` from its depth (a PNG mask,
+/// [`crate::MaskSource::Region`]).
 pub fn mask_views(scene: &mut crate::Scene, region: &Region) -> Result<Masked, crate::ViewError> {
+    mask_views_with(scene, region, |scene, i| scene.depth(i))
+}
+
+/// [`mask_views`] with each view's z-depth from `depth_of` (`None`: the view has none).
+pub fn mask_views_with(
+    scene: &mut crate::Scene,
+    region: &Region,
+    mut depth_of: impl FnMut(&crate::Scene, usize) -> Result<Option<Vec<f32>>, crate::ViewError>,
+) -> Result<Masked, crate::ViewError> {
     let mut done = Masked::default();
     for i in 0..scene.len() {
         if scene.header.views[i].mask != crate::MaskSource::None {
             continue;
         }
-        let Some(depth) = scene.depth(i)? else {
+        let Some(depth) = depth_of(scene, i)? else {
             done.without_depth += 1;
             continue;
         };
@@ -315,7 +345,7 @@ pub fn mask_views(scene: &mut crate::Scene, region: &Region) -> Result<Masked, c
             .map_err(|e| crate::ViewError::new(format!("encoding the mask of {}: {e}", view.name)))?;
         scene.masks[i] = Some(png.into_inner());
         let view = &mut scene.header.views[i];
-        view.mask = crate::MaskSource::File;
+        view.mask = crate::MaskSource::Region;
         view.mask_area = area;
         done.masked += 1;
     }
