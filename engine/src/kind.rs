@@ -68,6 +68,7 @@ pub struct NodeContext<'a> {
     /// A file could not be fingerprinted, or changed too recently to trust: no reuse next time.
     untracked: AtomicBool,
     memo: Option<&'a dyn DigestMemo>,
+    facts: Option<&'a dyn crate::facts::FactMemo>,
 }
 
 impl<'a> NodeContext<'a> {
@@ -89,6 +90,7 @@ impl<'a> NodeContext<'a> {
             files: std::sync::Mutex::new(Vec::new()),
             untracked: AtomicBool::new(false),
             memo: None,
+            facts: None,
         }
     }
 
@@ -96,6 +98,24 @@ impl<'a> NodeContext<'a> {
     pub fn with_memo(mut self, memo: Option<&'a dyn DigestMemo>) -> Self {
         self.memo = memo;
         self
+    }
+
+    /// Keeps facts across runs (the scheduler passes the local cache; [`crate::facts`]).
+    pub fn with_facts(mut self, facts: Option<&'a dyn crate::facts::FactMemo>) -> Self {
+        self.facts = facts;
+        self
+    }
+
+    /// A fact this kind kept on this machine under `topic` and `key`, if any.
+    pub fn recall_fact(&self, topic: &str, key: &str) -> Option<String> {
+        self.facts.and_then(|f| f.recall_fact(topic, key))
+    }
+
+    /// Keeps a fact for later runs on this machine (best effort).
+    pub fn remember_fact(&self, topic: &str, key: &str, value: &str) {
+        if let Some(f) = self.facts {
+            f.remember_fact(topic, key, value);
+        }
     }
 
     /// A file's BLAKE3 digest; a file whose fingerprint (size, modification time, inode) is

@@ -10,6 +10,7 @@ mod digest;
 pub mod dsl;
 pub mod events;
 pub mod exec;
+pub mod facts;
 pub mod files;
 pub mod graph;
 pub mod key;

@@ -33,6 +33,16 @@ impl Scripted {
         }
     }
 
+    /// An Ollama `/api/chat` reply whose message content is `content`.
+    pub fn ollama(content: &str) -> Self {
+        let body = serde_json::json!({
+            "model": "m", "created_at": "2026-12-21T00:00:00Z",
+            "message": { "role": "assistant", "content": content }, "done": true,
+            "prompt_eval_count": 10, "eval_count": 20,
+        });
+        Self::status(200, &body.to_string())
+    }
+
     /// A streamed (server-sent events) completion.
     pub fn stream(chunks: &[&str]) -> Self {
         let mut body = String::new();
@@ -60,6 +70,8 @@ impl Scripted {
 
 #[derive(Debug, Clone)]
 pub struct Recorded {
+    /// The request's path (`/v1/chat/completions`, `/api/chat`).
+    pub path: String,
     pub headers: Vec<(String, String)>,
     pub body: serde_json::Value,
 }
@@ -78,7 +90,7 @@ impl Recorded {
     }
 }
 
-type Responder = dyn Fn(&serde_json::Value) -> Scripted + Send + Sync;
+type Responder = dyn Fn(&str, &serde_json::Value) -> Scripted + Send + Sync;
 
 pub struct FakeLlm {
     pub url: String,
@@ -91,6 +103,11 @@ pub struct FakeLlm {
 impl FakeLlm {
     /// Starts on a free loopback port; requests beyond the script are answered by `responder`.
     pub fn start(responder: impl Fn(&serde_json::Value) -> Scripted + Send + Sync + 'static) -> Self {
+        Self::start_routed(move |_, body| responder(body))
+    }
+
+    /// [`FakeLlm::start`] with a responder that also sees the request's path.
+    pub fn start_routed(responder: impl Fn(&str, &serde_json::Value) -> Scripted + Send + Sync + 'static) -> Self {
         let listener = TcpListener::bind("127.0.0.1:0").expect("bind loopback");
         let addr = listener.local_addr().expect("addr");
         let script: Arc<Mutex<VecDeque<Scripted>>> = Arc::default();
@@ -144,6 +161,7 @@ fn serve(conn: TcpStream, script: &Mutex<VecDeque<Scripted>>, requests: &Mutex<V
     if reader.read_line(&mut line).unwrap_or(0) == 0 {
         return;
     }
+    let path = line.split_whitespace().nth(1).unwrap_or("/").to_string();
     loop {
         line.clear();
         if reader.read_line(&mut line).unwrap_or(0) == 0 {
@@ -164,9 +182,9 @@ fn serve(conn: TcpStream, script: &Mutex<VecDeque<Scripted>>, requests: &Mutex<V
         return;
     }
     let body: serde_json::Value = serde_json::from_slice(&body).unwrap_or(serde_json::Value::Null);
-    let reply = script.lock().ok().and_then(|mut s| s.pop_front()).unwrap_or_else(|| responder(&body));
+    let reply = script.lock().ok().and_then(|mut s| s.pop_front()).unwrap_or_else(|| responder(&path, &body));
     if let Ok(mut r) = requests.lock() {
-        r.push(Recorded { headers, body });
+        r.push(Recorded { path, headers, body });
     }
     std::thread::sleep(reply.delay);
     let mut out = format!("HTTP/1.1 {} X\r\nContent-Length: {}\r\nConnection: close\r\n", reply.status, reply.body.len());

@@ -618,7 +618,7 @@ fn run_job(
     on_start();
     let started = Instant::now();
     let memo: Option<&dyn crate::files::DigestMemo> = if job.rehash { None } else { Some(store) };
-    let ctx = NodeContext::new(&node.id, &node.params, &inputs, cancel, progress).with_memo(memo);
+    let ctx = NodeContext::new(&node.id, &node.params, &inputs, cancel, progress).with_memo(memo).with_facts(Some(store));
     let result = catch_unwind(AssertUnwindSafe(|| kind.run(&ctx)));
     let produced = match result {
         Ok(Ok(out)) => out,

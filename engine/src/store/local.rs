@@ -252,6 +252,16 @@ impl crate::files::DigestMemo for LocalStore {
     }
 }
 
+impl crate::facts::FactMemo for LocalStore {
+    fn recall_fact(&self, topic: &str, key: &str) -> Option<String> {
+        fs::read_to_string(self.root.join("facts").join(crate::facts::fact_file(topic, key))).ok()
+    }
+
+    fn remember_fact(&self, topic: &str, key: &str, value: &str) {
+        let _ = self.write(&self.root.join("facts").join(crate::facts::fact_file(topic, key)), value.as_bytes());
+    }
+}
+
 impl Store for LocalStore {
     fn get_run(&self, graph: &str) -> Result<Option<RunRecord>, StoreError> {
         let path = self.run_path(graph);

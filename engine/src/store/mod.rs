@@ -271,7 +271,7 @@ pub trait SharedStore: Send + Sync {
 
 /// The cache a run uses: the shared part plus what stays on one machine (including the memo of
 /// file digests by fingerprint).
-pub trait Store: SharedStore + crate::files::DigestMemo {
+pub trait Store: SharedStore + crate::files::DigestMemo + crate::facts::FactMemo {
     /// The action record and the tier it came from.
     fn lookup_action(&self, key: &Digest) -> Result<Option<(ActionRecord, Tier)>, StoreError> {
         Ok(self.get_action(key)?.map(|r| (r, Tier::Local)))

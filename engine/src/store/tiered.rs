@@ -77,6 +77,16 @@ impl crate::files::DigestMemo for TieredStore {
     }
 }
 
+impl crate::facts::FactMemo for TieredStore {
+    fn recall_fact(&self, topic: &str, key: &str) -> Option<String> {
+        self.local.recall_fact(topic, key)
+    }
+
+    fn remember_fact(&self, topic: &str, key: &str, value: &str) {
+        self.local.remember_fact(topic, key, value)
+    }
+}
+
 impl Store for TieredStore {
     fn lookup_action(&self, key: &Digest) -> Result<Option<(ActionRecord, Tier)>, StoreError> {
         if let Some(rec) = self.local.get_action(key)? {

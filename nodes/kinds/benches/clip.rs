@@ -165,6 +165,7 @@ fn main() {
         provider: "bench".into(),
         model: "bench".into(),
         replies: Vec::new(),
+        structured: None,
     };
     let queries: Vec<[f32; 3]> = (0..400_000).map(|_| [lcg(&mut s), lcg(&mut s), lcg(&mut s)]).collect();
     let t = Instant::now();

@@ -80,7 +80,8 @@ impl NodeKind for CaptionKind {
                     temperature: Some(0.0),
                     seed: None,
                     max_tokens: Some(ctx.i64_param("max_tokens")? as u32),
-                    json_schema: None,
+                    format: n2p_materials::structured::Form::Text,
+                    schema: None,
                     proposal: None,
                 };
                 let p = provider(ctx)?;

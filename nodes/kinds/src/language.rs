@@ -8,8 +8,10 @@ use std::time::Duration;
 use n2p_engine::{Determinism, NodeContext, NodeError, NodeSchema, ParamType, Resource, Value};
 use n2p_materials::grammar::{Entry, parse_reply};
 use n2p_materials::offline::Offline;
+use n2p_materials::ollama::Ollama;
 use n2p_materials::property::PropertyDef;
 use n2p_materials::provider::{Message, OpenAi, OpenAiConfig, Proposal, Provider, ProviderError, Request};
+use n2p_materials::structured::{Form, Structured, parse_structured, reply_schema};
 use n2p_materials::{prompt, properties};
 use n2p_plugin_host::{Parsed, Plugin, PluginKind};
 
@@ -49,12 +51,17 @@ pub(crate) fn with_provider_params(schema: NodeSchema, default_model: &str) -> N
     schema
         .param(
             "provider",
-            ParamType::Choice { options: vec!["offline".into(), "openai".into(), "plugin".into()] },
+            ParamType::Choice { options: vec!["offline".into(), "openai".into(), "ollama".into(), "plugin".into()] },
             s("offline"),
-            "`offline`: the built-in materials knowledge base (no LLM); `openai`: any OpenAI-compatible chat-completions server; `plugin`: the provider plugin wired to `provider_plugin`",
+            "`offline`: the built-in materials knowledge base (no LLM); `openai`: any OpenAI-compatible chat-completions server (OpenAI, vLLM, llama.cpp, LM Studio, Ollama's /v1); `ollama`: Ollama's native /api/chat; `plugin`: the provider plugin wired to `provider_plugin`",
         )
-        .param("base_url", ParamType::Str, s("https://api.openai.com/v1"), "the server's API root (openai provider)")
-        .param("model", ParamType::Str, s(default_model), "model name (openai provider)")
+        .param(
+            "base_url",
+            ParamType::Str,
+            s(OPENAI_URL),
+            "the server's API root (openai); for ollama its root, `http://localhost:11434` when this is left at OpenAI's",
+        )
+        .param("model", ParamType::Str, s(default_model), "model name (openai and ollama providers)")
         .param(
             "api_key_env",
             ParamType::Str,
@@ -76,8 +83,30 @@ pub(crate) fn with_provider_params(schema: NodeSchema, default_model: &str) -> N
         .resource(Resource::Network)
 }
 
+const OPENAI_URL: &str = "https://api.openai.com/v1";
+const OLLAMA_URL: &str = "http://localhost:11434";
+
+fn http_config(ctx: &NodeContext<'_>, base_url: &str) -> Result<OpenAiConfig, NodeError> {
+    Ok(OpenAiConfig {
+        base_url: base_url.to_string(),
+        api_key_env: ctx.str_param("api_key_env")?.to_string(),
+        timeout: Duration::from_secs_f64(ctx.f64_param("timeout_s")?),
+        max_retries: ctx.i64_param("http_retries")? as u32,
+        backoff: Duration::from_secs_f64(ctx.f64_param("backoff_s")?),
+        concurrency: ctx.i64_param("concurrency")? as usize,
+    })
+}
+
+/// The server a node talks to, as `base_url`, or Ollama's default root for `ollama` left at
+/// OpenAI's URL.
+fn base_url<'a>(ctx: &'a NodeContext<'_>) -> Result<&'a str, NodeError> {
+    let url = ctx.str_param("base_url")?;
+    Ok(if ctx.str_param("provider")? == "ollama" && url == OPENAI_URL { OLLAMA_URL } else { url })
+}
+
 pub(crate) fn provider(ctx: &NodeContext<'_>) -> Result<Box<dyn Provider>, NodeError> {
     Ok(match ctx.str_param("provider")? {
+        "ollama" => Box::new(Ollama::new(http_config(ctx, base_url(ctx)?)?)),
         "plugin" => {
             let loaded = required_plugin(ctx, "provider_plugin", PluginKind::Provider, "provider=plugin")?;
             Box::new(PluginProvider::new(
@@ -86,14 +115,7 @@ pub(crate) fn provider(ctx: &NodeContext<'_>) -> Result<Box<dyn Provider>, NodeE
                 Duration::from_secs_f64(ctx.f64_param("timeout_s")?),
             ))
         }
-        "openai" => Box::new(OpenAi::new(OpenAiConfig {
-            base_url: ctx.str_param("base_url")?.to_string(),
-            api_key_env: ctx.str_param("api_key_env")?.to_string(),
-            timeout: Duration::from_secs_f64(ctx.f64_param("timeout_s")?),
-            max_retries: ctx.i64_param("http_retries")? as u32,
-            backoff: Duration::from_secs_f64(ctx.f64_param("backoff_s")?),
-            concurrency: ctx.i64_param("concurrency")? as usize,
-        })),
+        "openai" => Box::new(OpenAi::new(http_config(ctx, base_url(ctx)?)?)),
         _ => Box::new(Offline),
     })
 }
@@ -125,8 +147,43 @@ pub(crate) fn provider_error(e: ProviderError, who: &str) -> NodeError {
     }
 }
 
+/// What [`ask_until_parsed`] got: the entries, every reply (the accepted one last), and the form
+/// the accepted reply was asked in.
+pub(crate) struct Answer {
+    pub entries: Vec<Entry>,
+    pub replies: Vec<String>,
+    pub form: Form,
+}
+
+/// Forms each server took in this process, by [`server_key`]; the cache keeps them across runs.
+static FORMS_TAKEN: std::sync::Mutex<BTreeMap<String, Form>> = std::sync::Mutex::new(BTreeMap::new());
+
+/// The fact topic under which the form a server took is kept.
+const FORM_TOPIC: &str = "llm-reply-form";
+
+fn server_key(ctx: &NodeContext<'_>, provider: &dyn Provider) -> Result<String, NodeError> {
+    Ok(format!("{} {} {}", provider.name(), base_url(ctx)?, ctx.str_param("model")?))
+}
+
+/// Where on the ladder to start: at the form this server took before (in this process, else
+/// as the cache remembers), or the richest.
+fn first_rung(ctx: &NodeContext<'_>, server: &str, ladder: &[Form]) -> usize {
+    let taken = FORMS_TAKEN.lock().unwrap_or_else(|p| p.into_inner()).get(server).copied();
+    let taken = taken.or_else(|| ctx.recall_fact(FORM_TOPIC, server).and_then(|f| Form::from_name(f.trim())));
+    taken.and_then(|t| ladder.iter().position(|f| *f >= t)).unwrap_or(0)
+}
+
+fn remember_form(ctx: &NodeContext<'_>, server: &str, form: Form) {
+    let mut taken = FORMS_TAKEN.lock().unwrap_or_else(|p| p.into_inner());
+    if taken.insert(server.to_string(), form) != Some(form) {
+        ctx.remember_fact(FORM_TOPIC, server, form.name());
+    }
+}
+
 /// Asks until a reply parses (and passes `check`), feeding each parse error back; the request
-/// carries `proposal`, the structured form of what the messages ask.
+/// carries `proposal`, the structured form of what the messages ask. The reply is asked for in
+/// the richest form `structured` allows that the server takes: a refusal of the form (not of
+/// the request) moves down the ladder without spending a try, and the form taken is remembered.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn ask_until_parsed(
     ctx: &NodeContext<'_>,
@@ -136,42 +193,83 @@ pub(crate) fn ask_until_parsed(
     prop: &PropertyDef,
     check: &dyn Fn(Vec<Entry>) -> Result<Vec<Entry>, String>,
     parser: Option<&Plugin>,
-) -> Result<(Vec<Entry>, Vec<String>), NodeError> {
+) -> Result<Answer, NodeError> {
     let expected = proposal.k;
     let tries = ctx.i64_param("tries")?.max(1) as usize;
-    let json = ctx.param("json")?.as_bool() == Some(true);
+    let setting = ctx.str_param("structured")?;
+    let structured = Structured::parse(setting).unwrap_or(Structured::Auto);
+    // A property plugin's parser reads the replies its own prompt asks for: prose, unless told.
+    let offered = if parser.is_some() && structured == Structured::Auto { &[Form::Text][..] } else { provider.forms() };
+    let ladder = Form::ladder(structured, offered);
+    if ladder.is_empty() {
+        let sends: Vec<&str> = provider.forms().iter().map(|f| f.name()).collect();
+        return Err(NodeError::failed_with_help(
+            format!("`structured: {setting}`: the {} provider cannot ask for that (it sends {})", provider.name(), sends.join(", ")),
+            "use `structured: auto`",
+        ));
+    }
+    let server = server_key(ctx, provider)?;
+    let mut rung = first_rung(ctx, &server, &ladder);
+    let schema = reply_schema(prop, expected, &proposal.materials);
     let seed = ctx.i64_param("seed")?;
     let mut replies = Vec::new();
     let mut errors = Vec::new();
+    let who = format!("asking {} for {}", provider.name(), prop.name);
     for attempt in 0..tries {
         ctx.check_cancelled()?;
         ctx.progress(attempt as u64, tries as u64, "asking");
-        let req = Request {
-            model: ctx.str_param("model")?.to_string(),
-            messages: messages.clone(),
-            temperature: Some(ctx.f64_param("temperature")?),
-            // The reference reseeds each try (100 + try).
-            seed: Some(seed + attempt as i64),
-            max_tokens: None,
-            json_schema: json.then(|| {
-                serde_json::json!({"type": "array", "items": {"type": "object", "properties": {"name": {"type": "string"}, "low": {"type": "number"}, "high": {"type": "number"}}, "required": ["name", "low", "high"]}})
-            }),
-            proposal: Some(proposal.clone()),
+        let reply = loop {
+            let form = ladder[rung];
+            let req = Request {
+                model: ctx.str_param("model")?.to_string(),
+                messages: messages.clone(),
+                temperature: Some(ctx.f64_param("temperature")?),
+                // The reference reseeds each try (100 + try).
+                seed: Some(seed + attempt as i64),
+                max_tokens: None,
+                format: form,
+                schema: form.has_schema().then(|| schema.clone()),
+                proposal: Some(proposal.clone()),
+            };
+            match provider.complete(&req) {
+                Ok(r) => break r,
+                Err(ProviderError::FormatRefused { message, status, .. }) if rung + 1 < ladder.len() => {
+                    ctx.note(format!(
+                        "{server}: the server refused the reply format {} (HTTP {status}: {message}); asking in {}",
+                        form.name(),
+                        ladder[rung + 1].name()
+                    ));
+                    rung += 1;
+                }
+                Err(e @ ProviderError::FormatRefused { .. }) => {
+                    return Err(NodeError::failed_with_help(
+                        format!("{who}: {e}"),
+                        if structured == Structured::Auto {
+                            "the server takes no reply format n2p knows; check `base_url` and the server's logs".to_string()
+                        } else {
+                            format!("this server does not take `structured: {setting}`: use `structured: auto`")
+                        },
+                    ));
+                }
+                Err(e) => return Err(provider_error(e, &who)),
+            }
         };
-        let reply = provider.complete(&req).map_err(|e| provider_error(e, &format!("asking {} for {}", provider.name(), prop.name)))?;
+        let form = ladder[rung];
+        remember_form(ctx, &server, form);
         replies.push(reply.text.clone());
         let host_grammar = || parse_reply(&reply.text, prop, Some(expected)).map_err(|e| e.to_string());
-        let parsed = match parser {
-            None => host_grammar(),
-            Some(p) => match p.parse(&reply.text).map_err(crate::plugin::plugin_error)? {
+        let parsed = match (form, parser) {
+            (Form::Text, None) => host_grammar(),
+            (Form::Text, Some(p)) => match p.parse(&reply.text).map_err(crate::plugin::plugin_error)? {
                 Parsed::Materials(m) => Ok(m.into_iter().map(|m| Entry { name: m.name, low: m.low, high: m.high }).collect()),
                 Parsed::UseHostGrammar => host_grammar(),
                 Parsed::Invalid(why) => Err(why),
             },
+            (form, _) => parse_structured(&reply.text, form, prop, expected, &proposal.materials),
         }
         .and_then(check);
         match parsed {
-            Ok(entries) => return Ok((entries, replies)),
+            Ok(entries) => return Ok(Answer { entries, replies, form }),
             Err(e) => {
                 tracing::warn!("reply {} of {tries} for {} could not be used: {e}", attempt + 1, prop.name);
                 errors.push(e.clone());
@@ -183,9 +281,14 @@ pub(crate) fn ask_until_parsed(
     let seen: Vec<String> =
         replies.iter().zip(&errors).enumerate().map(|(i, (r, e))| format!("  reply {}: {r:?}\n    -> {e}", i + 1)).collect();
     Err(NodeError::failed_with_help(
-        format!("no usable {} reply after {tries} tries:\n{}", prop.name, seen.join("\n")),
+        format!("no usable {} reply after {tries} tries{}:\n{}", prop.name, asked_as(ladder[rung]), seen.join("\n")),
         "raise `tries`, try another model, or adjust the prompt",
     ))
+}
+
+/// ` (asked as json_schema)` for a structured form; nothing for prose.
+fn asked_as(form: Form) -> String {
+    if form == Form::Text { String::new() } else { format!(" (asked as {})", form.name()) }
 }
 
 pub(crate) fn proposal_params(schema: NodeSchema) -> NodeSchema {
@@ -199,7 +302,12 @@ pub(crate) fn proposal_params(schema: NodeSchema) -> NodeSchema {
         )
         .param("seed", ParamType::int(), Some(Value::Int(100)), "sampling seed (try t uses seed + t, as the reference)")
         .param("tries", ParamType::int_at_least(1), Some(Value::Int(5)), "replies asked for before giving up; parse errors are fed back")
-        .param("json", ParamType::Bool, Some(Value::Bool(false)), "ask for a JSON reply (servers supporting response_format)")
+        .param(
+            "structured",
+            ParamType::Choice { options: Structured::NAMES.iter().map(|n| n.to_string()).collect() },
+            s("auto"),
+            "how replies are asked for: `auto` tries json_schema (strict), then json_object with the schema, then json_object, then prose, as far as the server refuses (docs/materials.md); `json_schema`, `json_object` or `text` asks in that form only",
+        )
 }
 
 pub(crate) fn note_offline(ctx: &NodeContext<'_>, p: &dyn Provider, what: &str) {

@@ -30,7 +30,7 @@ impl ProposeMaterials {
     pub fn with_properties(properties: PropertyTable) -> Self {
         let mut names: Vec<String> = properties::names().filter(|n| *n != "thickness").map(String::from).collect();
         names.push("plugin".into());
-        let schema = NodeSchema::new("propose_materials", 1, "Asks an LLM (or the offline knowledge base) for K candidate materials of the captioned object with their value ranges of a property.")
+        let schema = NodeSchema::new("propose_materials", 2, "Asks an LLM (or the offline knowledge base) for K candidate materials of the captioned object with their value ranges of a property.")
             .param("property", ParamType::Choice { options: names }, s("density"), "which property (its prompt, K, units and regression temperature); `plugin`: the property plugin wired to `plugin`")
             .param("k", ParamType::int_at_least(0), Some(Value::Int(0)), "how many materials; 0 takes the property's K (density 5, friction and hardness 3)")
             .input("caption", types::CAPTION, "the object's description")
@@ -107,7 +107,7 @@ impl NodeKind for ProposeMaterials {
             None => Ok(entries),
         };
         let proposal = prompt::proposal(&prop, &caption.text, fixed.as_deref().unwrap_or(&[]));
-        let (entries, replies) = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, &check, plugin.as_deref())?;
+        let answer = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, &check, plugin.as_deref())?;
         note_offline(ctx, p.as_ref(), &format!("the {} materials", prop.name));
         let dict = MaterialDict {
             format: 1,
@@ -115,10 +115,11 @@ impl NodeKind for ProposeMaterials {
             unit: prop.unit.clone(),
             temperature: prop.temperature,
             integrated: prop.integrated,
-            entries,
+            entries: answer.entries,
             provider: p.name().to_string(),
             model: if p.name() == "offline" { "knowledge-base".into() } else { ctx.str_param("model")?.to_string() },
-            replies,
+            replies: answer.replies,
+            structured: Some(answer.form.name().to_string()),
         };
         Ok(Outputs::from([("materials".to_string(), dict.to_bytes()?)]))
     }

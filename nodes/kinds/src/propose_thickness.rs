@@ -27,7 +27,7 @@ impl ProposeThickness {
     pub fn with_properties(properties: PropertyTable) -> Self {
         let schema = NodeSchema::new(
             "propose_thickness",
-            1,
+            2,
             "Asks for the thickness of each proposed material (the paper's prompt and four few-shot examples), in metres.",
         )
         .input("caption", types::CAPTION, "the object's description")
@@ -76,7 +76,7 @@ impl NodeKind for ProposeThickness {
         let messages = styled(ctx, "propose_thickness", messages)?;
         let check = |entries: Vec<Entry>| reorder(&names, entries, "thickness");
         let proposal = prompt::proposal(&prop, &caption.text, &names);
-        let (entries, replies) = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, &check, None)?;
+        let answer = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, &check, None)?;
         note_offline(ctx, p.as_ref(), "the thicknesses");
         let dict = MaterialDict {
             format: 1,
@@ -84,10 +84,11 @@ impl NodeKind for ProposeThickness {
             unit: prop.unit.clone(),
             temperature: materials.temperature,
             integrated: true,
-            entries,
+            entries: answer.entries,
             provider: p.name().to_string(),
             model: if p.name() == "offline" { "knowledge-base".into() } else { ctx.str_param("model")?.to_string() },
-            replies,
+            replies: answer.replies,
+            structured: Some(answer.form.name().to_string()),
         };
         Ok(Outputs::from([("thickness".to_string(), dict.to_bytes()?)]))
     }

@@ -55,5 +55,6 @@ pub(crate) fn dict(property: &str, entries: &[(&str, f64, f64)]) -> MaterialDict
         provider: "test".into(),
         model: "test".into(),
         replies: Vec::new(),
+        structured: None,
     }
 }

@@ -6,9 +6,11 @@
 pub mod grammar;
 pub mod kb;
 pub mod offline;
+pub mod ollama;
 pub mod prompt;
 pub mod properties;
 pub mod property;
 pub mod provider;
+pub mod structured;
 
 pub use grammar::Entry;

@@ -69,7 +69,8 @@ pub fn proposal_request(prop: &PropertyDef, caption: &str, prompt_override: Opti
         temperature: None,
         seed: None,
         max_tokens: None,
-        json_schema: None,
+        format: crate::structured::Form::Text,
+        schema: None,
         proposal: Some(proposal(prop, caption, &[])),
     }
 }

@@ -8,6 +8,8 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as J, json};
 
+use crate::structured::Form;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Content {
     Text(String),
@@ -45,8 +47,11 @@ pub struct Request {
     pub temperature: Option<f64>,
     pub seed: Option<i64>,
     pub max_tokens: Option<u32>,
-    /// Ask for a JSON reply matching this schema, where the server supports it.
-    pub json_schema: Option<J>,
+    /// How the reply is asked for: `Text` sends no `response_format`; the JSON forms send
+    /// `schema` as the form carries it ([`crate::structured`]).
+    #[serde(default = "text_form")]
+    pub format: Form,
+    pub schema: Option<J>,
     /// What a proposal asks for, in structured form beside the prose; `None` for other requests
     /// (captions). Providers that read no prose (the offline knowledge base) answer from it.
     #[serde(default)]
@@ -61,6 +66,10 @@ pub struct Proposal {
     pub k: usize,
     pub caption: String,
     pub materials: Vec<String>,
+}
+
+fn text_form() -> Form {
+    Form::Text
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -81,6 +90,10 @@ pub enum ProviderError {
     InvalidInput(String),
     #[error("provider error{}: {message}", status.map(|s| format!(" (HTTP {s})")).unwrap_or_default())]
     Provider { status: Option<u16>, message: String, retryable: bool },
+    /// The server refused the reply format asked for (not the request): the caller may ask
+    /// again in a poorer form, without counting it as a failed try.
+    #[error("the server refused response_format {form} (HTTP {status}): {message}")]
+    FormatRefused { form: &'static str, status: u16, message: String },
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -95,6 +108,11 @@ pub trait Provider: Send + Sync {
     /// `offline`, `openai`: recorded with every reply.
     fn name(&self) -> &str;
     fn complete(&self, req: &Request) -> Result<Reply, ProviderError>;
+    /// The reply forms this provider can ask its server for, richest first; the others are
+    /// sent as [`Form::Text`]. Most providers have prose only.
+    fn forms(&self) -> &'static [Form] {
+        &[Form::Text]
+    }
 }
 
 /// Settings of the OpenAI-compatible provider. The API key is read from the environment variable
@@ -122,13 +140,17 @@ impl std::fmt::Debug for OpenAiConfig {
 }
 
 /// A counting semaphore (requests in flight).
-struct Slots {
+pub(crate) struct Slots {
     free: Mutex<usize>,
     cv: Condvar,
 }
 
 impl Slots {
-    fn acquire(self: &Arc<Self>) -> SlotGuard {
+    pub(crate) fn new(n: usize) -> Arc<Self> {
+        Arc::new(Self { free: Mutex::new(n.max(1)), cv: Condvar::new() })
+    }
+
+    pub(crate) fn acquire(self: &Arc<Self>) -> SlotGuard {
         let mut free = self.free.lock().unwrap_or_else(|p| p.into_inner());
         while *free == 0 {
             free = self.cv.wait(free).unwrap_or_else(|p| p.into_inner());
@@ -138,7 +160,7 @@ impl Slots {
     }
 }
 
-struct SlotGuard(Arc<Slots>);
+pub(crate) struct SlotGuard(Arc<Slots>);
 
 impl Drop for SlotGuard {
     fn drop(&mut self) {
@@ -196,13 +218,20 @@ impl OpenAi {
         if let Some(m) = req.max_tokens {
             body["max_tokens"] = json!(m);
         }
-        if let Some(schema) = &req.json_schema {
-            body["response_format"] = json!({ "type": "json_schema", "json_schema": { "name": "materials", "schema": schema } });
+        let schema = req.schema.clone().unwrap_or_else(|| json!({ "type": "object" }));
+        match req.format {
+            Form::JsonSchema => {
+                body["response_format"] =
+                    json!({ "type": "json_schema", "json_schema": { "name": "reply", "schema": schema, "strict": true } })
+            }
+            Form::JsonObjectSchema => body["response_format"] = json!({ "type": "json_object", "schema": schema }),
+            Form::JsonObject => body["response_format"] = json!({ "type": "json_object" }),
+            Form::Text => {}
         }
         body
     }
 
-    fn once(&self, body: &str) -> Result<Reply, (ProviderError, Option<Duration>)> {
+    fn once(&self, body: &str, format: Form) -> Result<Reply, (ProviderError, Option<Duration>)> {
         let url = format!("{}/chat/completions", self.config.base_url.trim_end_matches('/'));
         let mut r = self.agent.post(&url).header("Content-Type", "application/json");
         if let Ok(key) = std::env::var(&self.config.api_key_env)
@@ -235,10 +264,10 @@ impl OpenAi {
             (ProviderError::Provider { status: Some(status), message: format!("reading the reply: {e}"), retryable: true }, None)
         })?;
         if !(200..300).contains(&status) {
-            let detail = serde_json::from_str::<J>(&text)
-                .ok()
-                .and_then(|v| v["error"]["message"].as_str().map(String::from))
-                .unwrap_or_else(|| text.chars().take(200).collect());
+            let detail = error_detail(&text);
+            if format != Form::Text && crate::structured::is_format_refusal(status, &text) {
+                return Err((ProviderError::FormatRefused { form: format.name(), status, message: detail }, None));
+            }
             let retryable = status == 429 || status >= 500;
             return Err((ProviderError::Provider { status: Some(status), message: detail, retryable }, retry_after));
         }
@@ -264,6 +293,31 @@ impl OpenAi {
         };
         Ok(Reply { text: content.to_string(), usage })
     }
+}
+
+/// What an error body says: OpenAI's and vLLM's `error.message` (or vLLM's top-level
+/// `message`), FastAPI's `detail` (llama-cpp-python), Ollama's `error`, else its start.
+pub(crate) fn error_detail(text: &str) -> String {
+    let v = serde_json::from_str::<J>(text).unwrap_or(J::Null);
+    let found =
+        v["error"]["message"].as_str().or_else(|| v["error"].as_str()).or_else(|| v["message"].as_str()).map(String::from).or_else(|| {
+            match &v["detail"] {
+                J::String(s) => Some(s.clone()),
+                J::Array(items) => Some(
+                    items
+                        .iter()
+                        .map(|d| {
+                            let loc: Vec<String> =
+                                d["loc"].as_array().map(|l| l.iter().map(|x| x.to_string().replace('"', "")).collect()).unwrap_or_default();
+                            format!("{}: {}", loc.join("."), d["msg"].as_str().unwrap_or(""))
+                        })
+                        .collect::<Vec<_>>()
+                        .join("; "),
+                ),
+                _ => None,
+            }
+        });
+    found.unwrap_or_else(|| text.chars().take(200).collect())
 }
 
 /// Server-sent events from a streamed reply: the concatenated `choices[0].delta.content`.
@@ -304,19 +358,32 @@ impl Provider for OpenAi {
         }
         let body = Self::body(req).to_string();
         let _slot = self.slots.acquire();
-        let mut attempt = 0;
-        loop {
-            match self.once(&body) {
-                Ok(r) => return Ok(r),
-                Err((e, retry_after)) if e.retryable() && attempt < self.config.max_retries => {
-                    let backoff = self.config.backoff.saturating_mul(1 << attempt.min(16)).min(Duration::from_secs(30));
-                    let wait = retry_after.unwrap_or(backoff);
-                    tracing::warn!("{e}; retrying in {:.1} s ({}/{})", wait.as_secs_f64(), attempt + 1, self.config.max_retries);
-                    std::thread::sleep(wait);
-                    attempt += 1;
-                }
-                Err((e, _)) => return Err(e),
+        with_retries(&self.config, || self.once(&body, req.format))
+    }
+
+    fn forms(&self) -> &'static [Form] {
+        &Form::ALL
+    }
+}
+
+/// Calls `once` until it succeeds, fails for good, or has failed retryably `max_retries` times
+/// more, waiting between (the server's `Retry-After`, else the doubling backoff).
+pub(crate) fn with_retries(
+    config: &OpenAiConfig,
+    mut once: impl FnMut() -> Result<Reply, (ProviderError, Option<Duration>)>,
+) -> Result<Reply, ProviderError> {
+    let mut attempt = 0;
+    loop {
+        match once() {
+            Ok(r) => return Ok(r),
+            Err((e, retry_after)) if e.retryable() && attempt < config.max_retries => {
+                let backoff = config.backoff.saturating_mul(1 << attempt.min(16)).min(Duration::from_secs(30));
+                let wait = retry_after.unwrap_or(backoff);
+                tracing::warn!("{e}; retrying in {:.1} s ({}/{})", wait.as_secs_f64(), attempt + 1, config.max_retries);
+                std::thread::sleep(wait);
+                attempt += 1;
             }
+            Err((e, _)) => return Err(e),
         }
     }
 }

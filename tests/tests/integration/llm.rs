@@ -26,7 +26,8 @@ fn request() -> Request {
         temperature: Some(0.5),
         seed: Some(7),
         max_tokens: None,
-        json_schema: None,
+        format: n2p_materials::structured::Form::Text,
+        schema: None,
         proposal: None,
     }
 }
@@ -249,15 +250,15 @@ fn the_offline_knowledge_base_answers_by_default_and_says_so() {
 }
 
 #[test]
-fn vision_captions_send_the_canonical_view_and_json_mode_asks_for_a_schema() {
+fn vision_captions_send_the_canonical_view_and_proposals_ask_for_a_strict_schema() {
     let (d, server) = llm_dir("vlm");
     d.create("v.ron", r#"Graph(name: "vlm", params: { "url": Str(default: "") }, nodes: [
         Node(id: "load", kind: "load_scene", params: { "path": "box" }),
         Node(id: "caption", kind: "caption", params: { "source": "vlm", "provider": "openai", "base_url": Param("url"), "api_key_env": "N2P_TEST_API_KEY", "model": "vision-1" }, inputs: { "scene": "load.scene" }),
-        Node(id: "materials", kind: "propose_materials", params: { "provider": "openai", "base_url": Param("url"), "api_key_env": "N2P_TEST_API_KEY", "json": true }, inputs: { "caption": "caption.caption" }),
+        Node(id: "materials", kind: "propose_materials", params: { "provider": "openai", "base_url": Param("url"), "api_key_env": "N2P_TEST_API_KEY" }, inputs: { "caption": "caption.caption" }),
     ], outputs: { "caption": "caption.caption", "materials": "materials.materials" })"#);
     server.push(Scripted::ok("a red plastic box with a lid"));
-    server.push(Scripted::ok(r#"[{"name": "polypropylene", "low": 890, "high": 920}, {"name": "ABS", "low": 1020, "high": 1080}, {"name": "PVC", "low": 1300, "high": 1450}, {"name": "steel", "low": 7850, "high": 7850}, {"name": "rubber", "low": 900, "high": 1300}]"#));
+    server.push(Scripted::ok(r#"{"materials": [{"material": "polypropylene", "low": 890, "high": 920}, {"material": "ABS", "low": 1020, "high": 1080}, {"material": "PVC", "low": 1300, "high": 1450}, {"material": "steel", "low": 7850, "high": 7850}, {"material": "rubber", "low": 900, "high": 1300}]}"#));
     let url = format!("url={}", server.url);
     let r = d.cmd(&["graph", "run", "v.ron", "--json", "--set", &url]).env("N2P_TEST_API_KEY", SECRET).ok();
     let reqs = server.requests();
@@ -265,7 +266,13 @@ fn vision_captions_send_the_canonical_view_and_json_mode_asks_for_a_schema() {
     assert_eq!(content[0]["text"], "Question: Give a detailed description of the object. Answer:");
     assert!(content[1]["image_url"]["url"].as_str().expect("url").starts_with("data:image/png;base64,"));
     assert_eq!(reqs[0].body["max_tokens"], 30);
-    assert_eq!(reqs[1].body["response_format"]["type"], "json_schema");
+    // `structured: auto` asks first for a strict schema: an object root holding exactly K.
+    let format = &reqs[1].body["response_format"];
+    assert_eq!(format["type"], "json_schema", "{format}");
+    assert_eq!(format["json_schema"]["strict"], true);
+    assert_eq!(format["json_schema"]["schema"]["type"], "object");
+    assert_eq!(format["json_schema"]["schema"]["properties"]["materials"]["minItems"], 5);
+    assert_eq!(reqs.len(), 2, "the structured reply was taken at once");
     assert!(reqs[1].text().contains("\"a red plastic box with a lid\""));
     let cap = r.summary()["outputs"]["caption"][0].as_str().expect("caption").to_string();
     let cap: serde_json::Value = serde_json::from_str(&d.cmd(&["cache", "cat", &cap]).ok().stdout).expect("json");
@@ -312,7 +319,8 @@ fn a_real_server_when_one_is_configured() {
         temperature: Some(0.0),
         seed: Some(1),
         max_tokens: Some(16),
-        json_schema: None,
+        format: n2p_materials::structured::Form::Text,
+        schema: None,
         proposal: None,
     };
     let r = p.complete(&req).expect("the configured server answers");

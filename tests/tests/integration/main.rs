@@ -13,6 +13,7 @@ mod remote;
 mod robustness;
 mod runs;
 mod shipped;
+mod structured;
 
 use std::path::PathBuf;
 

@@ -33,6 +33,10 @@ pub struct MaterialDict {
     pub model: String,
     /// Every reply received, the accepted one last.
     pub replies: Vec<String>,
+    /// The reply form the accepted reply was asked in (`json_schema`, `json_object+schema`,
+    /// `json_object`, `text`), as the server took it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub structured: Option<String>,
 }
 
 fn from_json<T: for<'de> Deserialize<'de>>(a: &Artifact, what: &str) -> Result<T, NodeError> {

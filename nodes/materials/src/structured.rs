@@ -1,0 +1,272 @@
+//! Structured replies: the schema a proposal asks for, the forms a server may accept it in, and
+//! the check of a reply given in one of them.
+//!
+//! Servers differ in what `response_format` they take: OpenAI takes `json_schema` (strict, with
+//! an object at the root), llama.cpp's servers `json_object` with a `schema` beside it, some only
+//! plain `json_object`, and a few nothing at all. The forms are tried richest first, and a
+//! server's refusal of one moves to the next ([`Form::ladder`]); which form a server took is
+//! remembered, so later requests start there.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Value as J, json};
+
+use super::grammar::{Entry, parse_reply};
+use super::property::PropertyDef;
+
+/// How a reply is asked for: the `structured` parameter of the language kinds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Structured {
+    /// The richest form the server accepts, found by trying.
+    Auto,
+    JsonSchema,
+    JsonObject,
+    Text,
+}
+
+impl Structured {
+    pub const NAMES: [&'static str; 4] = ["auto", "json_schema", "json_object", "text"];
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "auto" => Self::Auto,
+            "json_schema" => Self::JsonSchema,
+            "json_object" => Self::JsonObject,
+            "text" => Self::Text,
+            _ => return None,
+        })
+    }
+}
+
+/// One way of asking for a reply, richest first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Form {
+    /// `{"type": "json_schema", "json_schema": {"name", "schema", "strict": true}}` (OpenAI,
+    /// vLLM); Ollama's `format` set to the schema.
+    JsonSchema,
+    /// `{"type": "json_object", "schema": ...}`: llama.cpp's servers constrain decoding to it.
+    JsonObjectSchema,
+    /// `{"type": "json_object"}`: any JSON object (Ollama: `format: "json"`).
+    JsonObject,
+    /// No `response_format`: prose, read by the reply grammar.
+    Text,
+}
+
+impl Form {
+    pub const ALL: [Form; 4] = [Form::JsonSchema, Form::JsonObjectSchema, Form::JsonObject, Form::Text];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Form::JsonSchema => "json_schema",
+            Form::JsonObjectSchema => "json_object+schema",
+            Form::JsonObject => "json_object",
+            Form::Text => "text",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|f| f.name() == s)
+    }
+
+    /// Whether the server is asked to hold the reply to the schema.
+    pub fn has_schema(self) -> bool {
+        matches!(self, Form::JsonSchema | Form::JsonObjectSchema)
+    }
+
+    /// The forms `structured` allows, of those a provider can send (`offered`), richest first.
+    pub fn ladder(structured: Structured, offered: &[Form]) -> Vec<Form> {
+        let allowed: &[Form] = match structured {
+            Structured::Auto => &Form::ALL,
+            Structured::JsonSchema => &[Form::JsonSchema],
+            Structured::JsonObject => &[Form::JsonObjectSchema, Form::JsonObject],
+            Structured::Text => &[Form::Text],
+        };
+        allowed.iter().copied().filter(|f| offered.contains(f)).collect()
+    }
+}
+
+/// The schema of a proposal's reply: an object root (OpenAI's strict mode requires one) holding
+/// exactly `k` materials, each a name (one of `materials` when they are fixed), a low and a high
+/// value as numbers in the property's unit (stated in the descriptions), and the unit itself
+/// where the property needs one named (Shore A or D).
+pub fn reply_schema(prop: &PropertyDef, k: usize, materials: &[String]) -> J {
+    let unit = if prop.unit.is_empty() { "(unitless)".to_string() } else { format!("in {}", prop.unit) };
+    let mut name = json!({ "type": "string", "description": "the material's name" });
+    if !materials.is_empty() {
+        name["enum"] = json!(materials);
+    }
+    let mut properties = json!({
+        "material": name,
+        "low": { "type": "number", "description": format!("the lowest plausible {} {unit}", prop.name) },
+        "high": { "type": "number", "description": format!("the highest plausible {} {unit}", prop.name) },
+    });
+    let mut required = vec!["material", "low", "high"];
+    if prop.unit_required {
+        let names: Vec<&str> = prop.units.iter().filter_map(|u| u.names.first().map(String::as_str)).collect();
+        properties["unit"] = json!({ "type": "string", "enum": names });
+        properties["low"]["description"] = json!(format!("the lowest plausible {}, in the unit given", prop.name));
+        properties["high"]["description"] = json!(format!("the highest plausible {}, in the unit given", prop.name));
+        required.push("unit");
+    }
+    json!({
+        "type": "object",
+        "properties": {
+            "materials": {
+                "type": "array",
+                "minItems": k,
+                "maxItems": k,
+                "items": { "type": "object", "properties": properties, "required": required, "additionalProperties": false },
+            },
+        },
+        "required": ["materials"],
+        "additionalProperties": false,
+    })
+}
+
+/// A reply to a request in `form`: held to [`reply_schema`]'s shape when the form carried the
+/// schema, then read and checked as the grammar reads JSON (units, low <= high, not negative,
+/// the property's plausible limits, K materials). A reply that is not JSON at all comes from a
+/// server that ignored the format; the grammar reads it as prose, with the same checks.
+pub fn parse_structured(reply: &str, form: Form, prop: &PropertyDef, k: usize, materials: &[String]) -> Result<Vec<Entry>, String> {
+    if form.has_schema() {
+        let body = reply.trim();
+        let body = body.strip_prefix("```json").or_else(|| body.strip_prefix("```")).map_or(body, |b| b.trim_end_matches('`')).trim();
+        match serde_json::from_str::<J>(body) {
+            Ok(v) => check_shape(&v, prop, k, materials)?,
+            Err(e) => {
+                let why = if body.starts_with('{') || body.starts_with('[') { format!(" (broken JSON: {e})") } else { String::new() };
+                return parse_reply(reply, prop, Some(k))
+                    .map_err(|g| format!("the reply is not the JSON asked for{why}, and as prose: {g}"));
+            }
+        }
+    }
+    parse_reply(reply, prop, Some(k)).map_err(|e| e.to_string())
+}
+
+/// Whether a JSON reply has the shape the schema asks for; says what is not.
+fn check_shape(v: &J, prop: &PropertyDef, k: usize, materials: &[String]) -> Result<(), String> {
+    let root = v.as_object().ok_or("the reply is not a JSON object with `materials`")?;
+    if let Some(extra) = root.keys().find(|key| *key != "materials") {
+        return Err(format!("the reply has a field `{extra}` besides `materials`"));
+    }
+    let list = root.get("materials").and_then(J::as_array).ok_or("the reply has no `materials` list")?;
+    if list.len() != k {
+        return Err(format!("`materials` holds {} entries, the schema asks for {k}", list.len()));
+    }
+    for (i, item) in list.iter().enumerate() {
+        let o = item.as_object().ok_or_else(|| format!("material {} is not an object", i + 1))?;
+        let name = o.get("material").and_then(J::as_str).filter(|s| !s.trim().is_empty());
+        let name = name.ok_or_else(|| format!("material {} has no `material` name", i + 1))?;
+        if !materials.is_empty() && !materials.iter().any(|m| m == name) {
+            return Err(format!("material {} is `{name}`, not one of {}", i + 1, materials.join(", ")));
+        }
+        for field in ["low", "high"] {
+            match o.get(field) {
+                Some(J::Number(_)) => {}
+                Some(other) => return Err(format!("`{name}`: `{field}` is {other}, not a number")),
+                None => return Err(format!("`{name}` has no `{field}`")),
+            }
+        }
+        if prop.unit_required && !o.get("unit").is_some_and(J::is_string) {
+            return Err(format!("`{name}` has no `unit`"));
+        }
+        let allowed = ["material", "low", "high", "unit"];
+        if let Some(extra) = o.keys().find(|key| !allowed.contains(&key.as_str()) || (*key == "unit" && !prop.unit_required)) {
+            return Err(format!("`{name}` has a field `{extra}` the schema does not have"));
+        }
+    }
+    Ok(())
+}
+
+/// Whether an error reply refuses the reply format rather than the request: HTTP 400 or 422, or
+/// a 500 whose body names `response_format` (llama-cpp-python's validation error).
+pub fn is_format_refusal(status: u16, body: &str) -> bool {
+    matches!(status, 400 | 422) || (status == 500 && body.contains("response_format"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::properties::builtin;
+
+    fn density() -> PropertyDef {
+        builtin("density").expect("built in")
+    }
+
+    #[test]
+    fn the_schema_has_an_object_root_and_exactly_k_materials() {
+        let s = reply_schema(&density(), 3, &[]);
+        assert_eq!(s["type"], "object");
+        assert_eq!(s["properties"]["materials"]["minItems"], 3);
+        assert_eq!(s["properties"]["materials"]["maxItems"], 3);
+        assert!(s["properties"]["materials"]["items"]["properties"]["low"]["description"].as_str().expect("desc").contains("kg/m^3"));
+        let fixed = reply_schema(&density(), 2, &["oak".into(), "steel".into()]);
+        assert_eq!(fixed["properties"]["materials"]["items"]["properties"]["material"]["enum"], json!(["oak", "steel"]));
+        let hardness = builtin("hardness").expect("built in");
+        let h = reply_schema(&hardness, 2, &[]);
+        assert_eq!(h["properties"]["materials"]["items"]["required"], json!(["material", "low", "high", "unit"]));
+    }
+
+    #[test]
+    fn a_structured_reply_is_held_to_the_schema_then_to_the_grammar_checks() {
+        let d = density();
+        let good = r#"{"materials": [{"material": "oak", "low": 600, "high": 900}, {"material": "steel", "low": 7800, "high": 8000}]}"#;
+        let entries = parse_structured(good, Form::JsonSchema, &d, 2, &[]).expect("parses");
+        assert_eq!(entries[1].name, "steel");
+        assert_eq!(entries[0].low, 600.0);
+        let cases = [
+            (r#"[{"material": "oak", "low": 600, "high": 900}]"#, "not a JSON object"),
+            (r#"{"materials": [{"material": "oak", "low": 600, "high": 900}]}"#, "holds 1 entries, the schema asks for 2"),
+            (
+                r#"{"materials": [{"material": "oak", "low": "600", "high": 900}, {"material": "ash", "low": 1, "high": 2}]}"#,
+                "not a number",
+            ),
+            (
+                r#"{"materials": [{"material": "oak", "low": 900, "high": 600}, {"material": "ash", "low": 600, "high": 700}]}"#,
+                "above high",
+            ),
+            (r#"{"materials": [{"material": "oak", "low": -1, "high": 600}, {"material": "ash", "low": 600, "high": 700}]}"#, "negative"),
+            (r#"{"materials": [{"material": "oak", "low": 6e6, "high": 7e6}, {"material": "ash", "low": 600, "high": 700}]}"#, "plausible"),
+            (r#"{"materials": [{"material": "", "low": 1, "high": 2}, {"material": "ash", "low": 600, "high": 700}]}"#, "no `material`"),
+            (r#"{"materials": [], "note": "x"}"#, "besides `materials`"),
+            ("oak is about 700 kg/m^3", "not the JSON asked for"),
+            ("```json\n{\"materials\": [{\"material\": \"oak\", \"low\": 1, \"high\": 2}]}\n```", "holds 1 entries"),
+        ];
+        for (reply, want) in cases {
+            let e = parse_structured(reply, Form::JsonSchema, &d, 2, &[]).expect_err(reply);
+            assert!(e.contains(want), "{reply}: {e}");
+        }
+        // Prose from a server that ignored the format is read by the grammar.
+        assert_eq!(parse_structured("(oak: 600-900 kg/m^3); (steel: 7900 kg/m^3)", Form::JsonSchema, &d, 2, &[]).expect("prose").len(), 2);
+        // Plain json_object carries no schema: any JSON the grammar reads will do.
+        let loose = r#"{"oak": "600-900 kg/m^3", "steel": 7900}"#;
+        assert_eq!(parse_structured(loose, Form::JsonObject, &d, 2, &[]).expect("grammar").len(), 2);
+        assert!(parse_structured(loose, Form::JsonObjectSchema, &d, 2, &[]).is_err());
+        let fixed = ["oak".to_string(), "steel".to_string()];
+        let e = parse_structured(good.replace("steel", "iron").as_str(), Form::JsonSchema, &d, 2, &fixed).expect_err("not fixed");
+        assert!(e.contains("not one of oak, steel"), "{e}");
+    }
+
+    #[test]
+    fn the_ladder_keeps_the_forms_a_setting_allows_and_a_provider_sends() {
+        assert_eq!(Form::ladder(Structured::Auto, &Form::ALL), Form::ALL.to_vec());
+        assert_eq!(Form::ladder(Structured::JsonObject, &Form::ALL), [Form::JsonObjectSchema, Form::JsonObject]);
+        assert_eq!(Form::ladder(Structured::Auto, &[Form::Text]), [Form::Text]);
+        assert!(Form::ladder(Structured::JsonSchema, &[Form::JsonObject, Form::Text]).is_empty());
+        for f in Form::ALL {
+            assert_eq!(Form::from_name(f.name()), Some(f));
+        }
+    }
+
+    #[test]
+    fn refusals_of_the_format_are_told_from_other_errors() {
+        assert!(is_format_refusal(400, r#"{"error": {"message": "Invalid schema for response_format"}}"#));
+        assert!(is_format_refusal(422, "{}"));
+        assert!(is_format_refusal(
+            500,
+            r#"{"detail": [{"loc": ["body", "response_format", "type"], "msg": "Input should be 'text' or 'json_object'"}]}"#
+        ));
+        assert!(!is_format_refusal(500, "internal error"));
+        assert!(!is_format_refusal(429, "slow down"));
+    }
+}
