@@ -211,6 +211,7 @@ pub(crate) fn ask_until_parsed(
     let server = server_key(ctx, provider)?;
     let mut rung = first_rung(ctx, &server, &ladder);
     let schema = reply_schema(prop, expected, &proposal.materials);
+    let question = messages.clone();
     let seed = ctx.i64_param("seed")?;
     let mut replies = Vec::new();
     let mut errors = Vec::new();
@@ -273,6 +274,9 @@ pub(crate) fn ask_until_parsed(
             Err(e) => {
                 tracing::warn!("reply {} of {tries} for {} could not be used: {e}", attempt + 1, prop.name);
                 errors.push(e.clone());
+                // The question with the latest rejected reply and its reason only: a small
+                // local model's context (2048 tokens, often) must hold every try.
+                messages = question.clone();
                 messages.push(Message::text("assistant", reply.text));
                 messages.push(Message::text("user", prompt::retry_message(&e, expected)));
             }

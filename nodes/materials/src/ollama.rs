@@ -4,11 +4,10 @@
 //! text. Retries, timeouts and the concurrency limit are the OpenAI client's.
 
 use std::sync::Arc;
-use std::time::Duration;
 
 use serde_json::{Value as J, json};
 
-use crate::provider::{Content, OpenAiConfig, Provider, ProviderError, Reply, Request, Slots, Usage, error_detail, with_retries};
+use crate::provider::{Attempt, Content, OpenAiConfig, Provider, ProviderError, Reply, Request, Slots, Usage, error_detail, send};
 use crate::structured::Form;
 
 pub struct Ollama {
@@ -65,7 +64,7 @@ impl Ollama {
         body
     }
 
-    fn once(&self, body: &str, format: Form) -> Result<Reply, (ProviderError, Option<Duration>)> {
+    fn once(&self, body: &str, format: Form) -> Attempt {
         let url = self.url();
         let resp = self.agent.post(&url).header("Content-Type", "application/json").send(body).map_err(|e| {
             let message = if matches!(e, ureq::Error::Timeout(_)) {
@@ -105,12 +104,7 @@ impl Provider for Ollama {
     }
 
     fn complete(&self, req: &Request) -> Result<Reply, ProviderError> {
-        if req.messages.is_empty() {
-            return Err(ProviderError::InvalidInput("no messages".into()));
-        }
-        let body = Self::body(req).to_string();
-        let _slot = self.slots.acquire();
-        with_retries(&self.config, || self.once(&body, req.format))
+        send(req, Self::body, &self.slots, &self.config, |body, format| self.once(body, format))
     }
 
     /// Ollama's `format` takes a schema or `"json"`: there is no separate `json_object` schema.
@@ -123,6 +117,7 @@ impl Provider for Ollama {
 mod tests {
     use super::*;
     use crate::provider::Message;
+    use std::time::Duration;
 
     #[test]
     fn the_body_is_ollamas_with_the_schema_as_format() {

@@ -231,7 +231,7 @@ impl OpenAi {
         body
     }
 
-    fn once(&self, body: &str, format: Form) -> Result<Reply, (ProviderError, Option<Duration>)> {
+    fn once(&self, body: &str, format: Form) -> Attempt {
         let url = format!("{}/chat/completions", self.config.base_url.trim_end_matches('/'));
         let mut r = self.agent.post(&url).header("Content-Type", "application/json");
         if let Ok(key) = std::env::var(&self.config.api_key_env)
@@ -353,12 +353,7 @@ impl Provider for OpenAi {
     }
 
     fn complete(&self, req: &Request) -> Result<Reply, ProviderError> {
-        if req.messages.is_empty() {
-            return Err(ProviderError::InvalidInput("no messages".into()));
-        }
-        let body = Self::body(req).to_string();
-        let _slot = self.slots.acquire();
-        with_retries(&self.config, || self.once(&body, req.format))
+        send(req, Self::body, &self.slots, &self.config, |body, format| self.once(body, format))
     }
 
     fn forms(&self) -> &'static [Form] {
@@ -366,12 +361,29 @@ impl Provider for OpenAi {
     }
 }
 
+/// What an HTTP provider's answer attempt returns: the reply, or the error and the server's
+/// `Retry-After`.
+pub(crate) type Attempt = Result<Reply, (ProviderError, Option<Duration>)>;
+
+/// Sends a request's body (`body_of`) by `once` under the concurrency limit, with retries.
+pub(crate) fn send(
+    req: &Request,
+    body_of: fn(&Request) -> J,
+    slots: &Arc<Slots>,
+    config: &OpenAiConfig,
+    once: impl Fn(&str, Form) -> Attempt,
+) -> Result<Reply, ProviderError> {
+    if req.messages.is_empty() {
+        return Err(ProviderError::InvalidInput("no messages".into()));
+    }
+    let body = body_of(req).to_string();
+    let _slot = slots.acquire();
+    with_retries(config, || once(&body, req.format))
+}
+
 /// Calls `once` until it succeeds, fails for good, or has failed retryably `max_retries` times
 /// more, waiting between (the server's `Retry-After`, else the doubling backoff).
-pub(crate) fn with_retries(
-    config: &OpenAiConfig,
-    mut once: impl FnMut() -> Result<Reply, (ProviderError, Option<Duration>)>,
-) -> Result<Reply, ProviderError> {
+pub(crate) fn with_retries(config: &OpenAiConfig, mut once: impl FnMut() -> Attempt) -> Result<Reply, ProviderError> {
     let mut attempt = 0;
     loop {
         match once() {

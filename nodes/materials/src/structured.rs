@@ -128,6 +128,10 @@ pub fn reply_schema(prop: &PropertyDef, k: usize, materials: &[String]) -> J {
 /// the property's plausible limits, K materials). A reply that is not JSON at all comes from a
 /// server that ignored the format; the grammar reads it as prose, with the same checks.
 pub fn parse_structured(reply: &str, form: Form, prop: &PropertyDef, k: usize, materials: &[String]) -> Result<Vec<Entry>, String> {
+    // Only what looks like JSON: prose's quotes need not pair.
+    let looks_like_json = matches!(reply.trim_start().chars().next(), Some('{' | '[' | '`'));
+    let escaped = if looks_like_json { escape_controls_in_strings(reply) } else { reply.to_string() };
+    let reply = escaped.as_str();
     if form.has_schema() {
         let body = reply.trim();
         let body = body.strip_prefix("```json").or_else(|| body.strip_prefix("```")).map_or(body, |b| b.trim_end_matches('`')).trim();
@@ -141,6 +145,38 @@ pub fn parse_structured(reply: &str, form: Form, prop: &PropertyDef, k: usize, m
         }
     }
     parse_reply(reply, prop, Some(k)).map_err(|e| e.to_string())
+}
+
+/// The reply with raw control characters inside JSON strings escaped (`\n` for a newline):
+/// some constrained decoders let a model break a line inside a name, which strict JSON refuses.
+/// Text outside strings is left as it is.
+fn escape_controls_in_strings(reply: &str) -> String {
+    let mut out = String::with_capacity(reply.len());
+    let (mut in_string, mut escaped) = (false, false);
+    for c in reply.chars() {
+        if in_string && !escaped && (c as u32) < 0x20 {
+            match c {
+                '\n' => out.push_str("\\n"),
+                '\r' => out.push_str("\\r"),
+                '\t' => out.push_str("\\t"),
+                other => out.push_str(&format!("\\u{:04x}", other as u32)),
+            }
+            continue;
+        }
+        out.push(c);
+        if in_string {
+            if escaped {
+                escaped = false;
+            } else if c == '\\' {
+                escaped = true;
+            } else if c == '"' {
+                in_string = false;
+            }
+        } else if c == '"' {
+            in_string = true;
+        }
+    }
+    out
 }
 
 /// Whether a JSON reply has the shape the schema asks for; says what is not.
@@ -245,6 +281,14 @@ mod tests {
         let fixed = ["oak".to_string(), "steel".to_string()];
         let e = parse_structured(good.replace("steel", "iron").as_str(), Form::JsonSchema, &d, 2, &fixed).expect_err("not fixed");
         assert!(e.contains("not one of oak, steel"), "{e}");
+    }
+
+    #[test]
+    fn a_line_break_inside_a_name_is_escaped_not_refused() {
+        let reply = "{\"materials\": [{\"material\": \"oak\nwood\", \"low\": 600, \"high\": 900}]}\n";
+        let entries = parse_structured(reply, Form::JsonSchema, &density(), 1, &[]).expect("parses");
+        assert_eq!(entries[0].name, "oak\nwood");
+        assert_eq!(escape_controls_in_strings("{\"a\": \"x\\\"\ty\"}\n"), "{\"a\": \"x\\\"\\ty\"}\n");
     }
 
     #[test]

@@ -59,11 +59,7 @@ fn a_depth_map_smaller_than_its_image_runs_through_the_rgbd_graph() {
 #[test]
 fn a_scene_without_masks_gives_the_mass_of_the_same_scene_with_them() {
     let d = dir("no-masks");
-    let mug = std::fs::read_to_string(repo().join("graphs/scenes/mug.ron")).expect("mug.ron");
-    let body = mug.trim_end().strip_suffix(')').expect("a RON struct").trim_end().trim_end_matches(',');
-    let surroundings = "surroundings: Some(Surroundings(floor: Some(Floor(size: 2.0, texture: Wood(light: (0.8, 0.65, 0.45), \
-                        dark: (0.5, 0.35, 0.2), ring: 0.02))), backdrop: (0.5, 0.55, 0.6)))";
-    d.create("mug_on_floor.ron", &format!("{body},\n    {surroundings},\n)\n"));
+    write_mug_on_floor(&d);
     for (dir_name, extra) in [("masked", None), ("plain", Some("--no-alpha"))] {
         let mut args = vec!["scene", "synth", "mug_on_floor.ron", "--out", dir_name, "--views", "20", "--size", "96"];
         args.extend(extra);
@@ -128,11 +124,7 @@ fn a_scene_without_masks_gives_the_mass_of_the_same_scene_with_them() {
 #[test]
 fn photos_alone_give_the_mass_of_the_same_scene_with_masks() {
     let d = dir("photos-alone");
-    let mug = std::fs::read_to_string(repo().join("graphs/scenes/mug.ron")).expect("mug.ron");
-    let body = mug.trim_end().strip_suffix(')').expect("a RON struct").trim_end().trim_end_matches(',');
-    let surroundings = "surroundings: Some(Surroundings(floor: Some(Floor(size: 2.0, texture: Wood(light: (0.8, 0.65, 0.45), \
-                        dark: (0.5, 0.35, 0.2), ring: 0.02))), backdrop: (0.5, 0.55, 0.6)))";
-    d.create("mug_on_floor.ron", &format!("{body},\n    {surroundings},\n)\n"));
+    write_mug_on_floor(&d);
     for (dir_name, extra) in [("masked", None), ("photos", Some("--no-alpha"))] {
         let mut args = vec!["scene", "synth", "mug_on_floor.ron", "--out", dir_name, "--views", "24", "--size", "64"];
         args.extend(extra);
@@ -184,6 +176,15 @@ fn photos_alone_give_the_mass_of_the_same_scene_with_masks() {
     let ratio = photos / masked;
     eprintln!("mass: masked {masked:.4} kg, photos alone {photos:.4} kg (ratio {ratio:.3}; truth 0.4173 kg)");
     assert!((ratio - 1.0).abs() <= 0.2, "photos alone {photos:.4} kg against {masked:.4} kg with masks");
+}
+
+/// `mug_on_floor.ron`: the mug on a wooden floor before a backdrop.
+fn write_mug_on_floor(d: &n2p_tests::harness::Dir) {
+    let mug = std::fs::read_to_string(repo().join("graphs/scenes/mug.ron")).expect("mug.ron");
+    let body = mug.trim_end().strip_suffix(')').expect("a RON struct").trim_end().trim_end_matches(',');
+    let surroundings = "surroundings: Some(Surroundings(floor: Some(Floor(size: 2.0, texture: Wood(light: (0.8, 0.65, 0.45), \
+                        dark: (0.5, 0.35, 0.2), ring: 0.02))), backdrop: (0.5, 0.55, 0.6)))";
+    d.create("mug_on_floor.ron", &format!("{body},\n    {surroundings},\n)\n"));
 }
 
 /// The environment the CLIP nodes need (ONNX Runtime and the BPE vocabulary), from setup.sh.
