@@ -9,9 +9,8 @@ use n2p_nerf_gpu::{Batch, Gpu, GpuError, GpuField, MarchParams, RenderMarch, Res
 
 use super::net::{FieldConfig, Layout};
 use super::render::{OCCUPANCY_DECAY, OCCUPANCY_THRESHOLD, Occupancy, march};
-use super::train::{
-    BackgroundMode, Field, RayResult, StepStats, TrainConfig, View, field_ray, initial_occupancy, make_batch, reached_target, target,
-};
+use super::train::{BackgroundMode, Field, RayResult, StepStats, TrainConfig, View, field_ray, make_batch, reached_target, target};
+use super::views::initial_occupancy;
 use n2p_scene::FieldTransform;
 
 /// Marches the batch's rays and flattens their samples for the device.

@@ -306,7 +306,7 @@ fn a_resident_run_lowers_the_loss_and_updates_the_occupancy_on_the_device() {
     let early = history[..4].iter().map(|s| s.loss).sum::<f32>();
     let late = history[16..].iter().map(|s| s.loss).sum::<f32>();
     assert!(late < early, "loss {early} -> {late}");
-    let hull = crate::train::initial_occupancy(8, &views, &t);
+    let hull = crate::views::initial_occupancy(8, &views, &t);
     for (i, o) in field.occupancy.occupied.iter().enumerate() {
         assert!(!*o || hull.occupied[i], "cell {i} occupied outside the carved hull");
     }
