@@ -1,5 +1,6 @@
-//! `n2p scene synth|dataset|check|import|export`: synthetic scenes with exact ground truth,
-//! checking captured ones, and converting captures from and to other tools.
+//! `n2p scene synth|dataset|generate|check|import|export`: synthetic scenes with exact ground
+//! truth, a procedural benchmark of them, checking captured ones, and converting captures from
+//! and to other tools.
 
 use std::path::{Path, PathBuf};
 
@@ -32,6 +33,22 @@ pub(crate) enum SceneCommand {
         /// The split of splits.json the scenes go in.
         #[arg(long, default_value = "test", value_parser = ["train", "val", "test"])]
         split: String,
+        #[command(flatten)]
+        render: RenderArgs,
+    },
+    /// Generate and render a procedural benchmark: objects of eleven families with sizes, walls
+    /// and materials drawn from sourced tables, each object in its own split (60/20/20), as an
+    /// ABO-500-style dataset with benchmark.json (docs/scenes.md).
+    Generate {
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        /// How many objects.
+        #[arg(long, default_value_t = 240, value_parser = clap::value_parser!(u64).range(1..))]
+        count: u64,
+        /// Seeds the objects (shapes, materials, splits); `--seed` seeds the rendering apart from it.
+        #[arg(long, default_value_t = 1)]
+        object_seed: u64,
         #[command(flatten)]
         render: RenderArgs,
     },
@@ -88,7 +105,7 @@ pub(crate) enum ExportFormat {
     Colmap,
 }
 
-/// How synthetic scenes are rendered (`scene synth`, `scene dataset`).
+/// How synthetic scenes are rendered (`scene synth`, `scene dataset`, `scene generate`).
 #[derive(clap::Args, Clone, Copy)]
 pub(crate) struct RenderArgs {
     #[arg(long, default_value_t = 30)]
@@ -172,6 +189,40 @@ pub(crate) fn scene_command(cmd: SceneCommand) -> Result<u8> {
             println!(
                 "wrote {} scenes ({} views of {s}x{s}) in split `{split}` to {} in {:.1} s",
                 written.len(),
+                render.views,
+                out.display(),
+                started.elapsed().as_secs_f64(),
+                s = render.size
+            );
+            Ok(exit::OK)
+        }
+        SceneCommand::Generate { out, count, object_seed, render } => {
+            use n2p_scene::synth::generate::{Split, generate, write_generated};
+            let mut objects = Vec::new();
+            for g in generate(object_seed, usize::try_from(count).context("--count is too large")?) {
+                let name = g.desc.name.clone();
+                let object = n2p_scene::synth::Object::build(g.desc, Path::new("."))
+                    .with_context(|| format!("building the generated object {name}"))?;
+                objects.push((object, g.split, g.family));
+            }
+            let bar = output::stderr_bar(objects.len() as u64);
+            let started = std::time::Instant::now();
+            let written = write_generated(&objects, object_seed, &out, &render.options(), |i, name| {
+                bar.set_position(i as u64);
+                bar.set_message(format!("rendering {name}"));
+            })
+            .with_context(|| format!("writing the benchmark to {}", out.display()))?;
+            bar.finish_and_clear();
+            for (w, (_, split, family)) in written.iter().zip(&objects) {
+                println!("  {} [{}] {family}: {} ({:.4} kg)", w.scene, split.as_str(), w.truth.description, w.truth.mass_kg);
+            }
+            let n = |s: Split| objects.iter().filter(|o| o.1 == s).count();
+            println!(
+                "wrote {} scenes (train {}, val {}, test {}; object seed {object_seed}; {} views of {s}x{s}) to {} in {:.1} s",
+                written.len(),
+                n(Split::Train),
+                n(Split::Val),
+                n(Split::Test),
                 render.views,
                 out.display(),
                 started.elapsed().as_secs_f64(),

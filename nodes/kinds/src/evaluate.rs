@@ -6,8 +6,8 @@ use crate::artifacts::types;
 use n2p_engine::{NodeContext, Outputs};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
-use crate::artifacts::ScalarRange;
-use crate::metrics::{metrics, metrics_csv};
+use crate::artifacts::{Geometry, ScalarRange};
+use crate::metrics::{MetricOptions, metrics_csv, metrics_with};
 
 pub struct Evaluate {
     schema: NodeSchema,
@@ -17,8 +17,8 @@ impl Evaluate {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "evaluate",
-            2,
-            "ADE, ALDE, APE and MnRE of predictions against true values (the paper's metrics); objects without a true value are skipped and listed.",
+            3,
+            "ADE, ALDE, APE and MnRE of predictions against true values (the paper's metrics), the ranges' coverage, mean log10 width and interval score, and, where geometries are wired, the geometry errors (surface area, enclosed and material volume, and the mass the measured geometry gives with the true materials); objects without a true value are skipped and listed.",
         )
             .param(
                 "clamp_low",
@@ -32,8 +32,16 @@ impl Evaluate {
                 Some(Value::Float(100.0)),
                 "predictions above this are lowered to it (mass: 100 kg)",
             )
+            .param(
+                "interval_alpha",
+                ParamType::Float { min: Some(0.001), max: Some(0.999) },
+                Some(Value::Float(crate::metrics::INTERVAL_ALPHA)),
+                "the interval score scores each range as meant to hold the truth with probability 1 - alpha (0.2: 80%)",
+            )
             .many_input("predictions", types::SCALAR_RANGE, "predicted values, one per object")
             .many_input("truths", types::SCALAR_RANGE, "true values, in the same order")
+            .many_input("geometry", types::GEOMETRY, "optional: the geometry each prediction measured (integrate's `geometry`), in the same order")
+            .many_input("truth_geometry", types::GEOMETRY, "optional: the true geometry (ground_truth's `geometry`), in the same order")
             .output("metrics", types::METRICS, "per-object and mean metrics (JSON)")
             .output("table", types::TEXT, "the same as CSV: one row per object and the means");
         Self { schema }
@@ -77,7 +85,21 @@ impl NodeKind for Evaluate {
         if lo > hi {
             return Err(NodeError::failed(format!("clamp_low {lo} is above clamp_high {hi}")));
         }
-        let m = metrics(&pairs, lo, hi).map_err(NodeError::failed)?;
+        let measured = ctx.inputs_of("geometry");
+        let true_geometry = ctx.inputs_of("truth_geometry");
+        if measured.len() != true_geometry.len() || (!measured.is_empty() && measured.len() != pairs.len()) {
+            return Err(NodeError::failed_with_help(
+                format!("{} measured and {} true geometries for {} predictions", measured.len(), true_geometry.len(), pairs.len()),
+                "wire both `geometry` and `truth_geometry`, one per prediction in the same order, or neither",
+            ));
+        }
+        let mut geometry = Vec::with_capacity(measured.len());
+        for (k, (g, t)) in measured.iter().zip(true_geometry.iter()).enumerate() {
+            geometry
+                .push((Geometry::from_artifact(g, &format!("geometry {k}"))?, Geometry::from_artifact(t, &format!("true geometry {k}"))?));
+        }
+        let options = MetricOptions { clamp_low: lo, clamp_high: hi, alpha: ctx.f64_param("interval_alpha")? };
+        let m = metrics_with(&pairs, &geometry, options).map_err(NodeError::failed)?;
         for s in &m.skipped {
             ctx.note(format!("{}: not evaluated ({})", s.object.as_deref().unwrap_or("an object"), s.reason));
         }

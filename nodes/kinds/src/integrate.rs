@@ -13,7 +13,7 @@ use n2p_engine::{NodeContext, Outputs};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::MaterialDict;
-use crate::artifacts::{DepthMaps, MassBody, PropertyField, ScalarRange, Space};
+use crate::artifacts::{DepthMaps, Geometry, MassBody, MaterialVolume, PropertyField, ScalarRange, Space};
 use crate::volumetric::volumetric_mass;
 use n2p_scene::Scene;
 use n2p_scene::geometry::solid::inside_silhouettes;
@@ -42,6 +42,17 @@ pub const CUBOIDS_C: f64 = 0.6;
 /// A physical integral needs no fudge factor.
 pub const VOLUMETRIC_C: f64 = 1.0;
 
+/// The mass range's widening about its centre, chosen on the mass benchmark's train and val
+/// splits (from exact depth) as the smallest that holds the truth for 80% of the objects.
+pub const RANGE_WIDEN: f64 = 1.35;
+
+/// `[low, high]` widened about its centre by `w`, the low end never below `low / w` (a range
+/// much wider than its centre would otherwise reach zero).
+pub fn widen_range(low: f64, high: f64, w: f64) -> (f64, f64) {
+    let centre = 0.5 * (low + high);
+    ((centre - w * (centre - low)).max(low / w), centre + w * (high - centre))
+}
+
 /// Grids beyond this many cells are coarsened (with a note) so memory stays bounded.
 const MAX_CELLS: usize = 64 << 20;
 
@@ -51,7 +62,7 @@ pub struct Integrate {
 
 impl Integrate {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("integrate", 3, "Mass [low, high] in kg, and how it is distributed. `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
+        let schema = NodeSchema::new("integrate", 5, "Mass [low, high] in kg, how it is distributed, and the geometry it measured (enclosed volume, surface area, material volume per material). `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
             .param("method", ParamType::Choice { options: vec!["volumetric".into(), "cuboids".into()] }, Some(Value::Str("volumetric".into())), "`volumetric`: over the fused solid, independent of how densely the surface was sampled; `cuboids`: the paper's surface sum")
             .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(Value::Float(0.005)), "cuboids: the dense points' voxel size in field units (cuboid side d = voxel / scale)")
             .param("carve_cell_ns", ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(1.0 / 512.0)), "cuboids: carving grid cell, field units (0 disables carving)")
@@ -59,12 +70,14 @@ impl Integrate {
             .param("truncation_cells", ParamType::Float { min: Some(0.5), max: None }, Some(Value::Float(3.0)), "volumetric: a view votes on a cell at most this many cells behind the surface it sees")
             .param("carve_tolerance_ns", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.05)), "a cell survives unless it is in front of the observed depth by more than this")
             .param("c", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "the final scale factor; 0: the method's own (0.6 for cuboids, the paper's c; 1 for volumetric)")
+            .param("range_widen", ParamType::Float { min: Some(1.0), max: Some(10.0) }, Some(Value::Float(RANGE_WIDEN)), "widens the mass range about its centre by this factor (the centre, the point estimate, stays): the materials' ranges alone held the truth for 67% of the benchmark's train and val objects; 1.35 holds it for 80% (docs/pipelines.md, \"The mass benchmark\"); 1: the materials' range alone")
             .input("density", types::PROPERTY_FIELD, "density at the dense surface points")
             .input("thickness", types::MATERIAL_DICT, "thickness of the same materials")
             .input("scene", types::SCENE, "masks and cameras for carving")
             .input("depths", types::DEPTH_MAPS, "per-view depth for carving and fusion")
             .output("mass", types::SCALAR_RANGE, "the predicted mass range")
-            .output("body", types::MASS_BODY, "the mass's centre and inertia, over the same cells or cuboids (for physics_export)");
+            .output("body", types::MASS_BODY, "the mass's centre and inertia, over the same cells or cuboids (for physics_export)")
+            .output("geometry", types::GEOMETRY, "what the integral measured: the reconstructed solid's enclosed volume and surface area (volumetric: the fused solid and its surface mesh; cuboids: the carved volume and the cuboids' total face d^2 per point), and the material volume counted per material");
         Self { schema }
     }
 }
@@ -112,7 +125,7 @@ impl NodeKind for Integrate {
             t.push((e.low, e.high));
         }
         let method = ctx.str_param("method")?;
-        let (lo, hi, body) = if method == "cuboids" {
+        let (lo, hi, body, mut geometry) = if method == "cuboids" {
             integrate_cuboids(ctx, &field, &t, &scene, &depths)?
         } else {
             integrate_volumetric(ctx, &field, &t, &scene, &depths)?
@@ -122,17 +135,30 @@ impl NodeKind for Integrate {
             0.0 => VOLUMETRIC_C,
             c => c,
         };
+        let (low, high) = widen_range(lo * c, hi * c, ctx.f64_param("range_widen")?);
         let out = ScalarRange {
             format: ScalarRange::FORMAT,
             property: "mass".into(),
             unit: "kg".into(),
-            low: lo * c,
-            high: hi * c,
+            low,
+            high,
             object: Some(scene.header.name.clone()),
             method: Some(field.method.clone()),
             absent: None,
         };
-        Ok(Outputs::from([("mass".to_string(), out.to_bytes()), ("body".to_string(), body.to_bytes())]))
+        geometry.object = Some(scene.header.name.clone());
+        // `c` scales the mass as if it scaled the material: the counted volume says so too.
+        for m in &mut geometry.materials {
+            m.low_m3 *= c;
+            m.mid_m3 *= c;
+            m.high_m3 *= c;
+        }
+        geometry.material_volume_m3 *= c;
+        Ok(Outputs::from([
+            ("mass".to_string(), out.to_bytes()),
+            ("body".to_string(), body.to_bytes()),
+            ("geometry".to_string(), geometry.to_bytes()),
+        ]))
     }
 }
 
@@ -177,6 +203,45 @@ fn bounds_of(points: &[[f32; 3]]) -> (DVec3, DVec3) {
     (a, b)
 }
 
+/// What one method measured: its low and high mass, the mass body and the geometry.
+type Integrated = (f64, f64, MassBody, Geometry);
+
+/// The measured geometry, with per-material volumes `(low, mid, high)` in the field's order.
+fn measured(field: &PropertyField, source: &str, enclosed: f64, area: f64, volumes: &[[f64; 3]]) -> Geometry {
+    let materials: Vec<MaterialVolume> = field
+        .materials
+        .iter()
+        .zip(volumes)
+        .map(|(m, v)| MaterialVolume { material: m.name.clone(), low_m3: v[0], mid_m3: v[1], high_m3: v[2] })
+        .collect();
+    Geometry {
+        format: Geometry::FORMAT,
+        object: None,
+        source: source.into(),
+        enclosed_volume_m3: enclosed,
+        surface_area_m2: area,
+        material_volume_m3: materials.iter().map(|m| m.mid_m3).sum(),
+        materials,
+        shell_mass_kg: None,
+        solid_mass_kg: None,
+        absent: None,
+    }
+}
+
+/// Per material, the cuboids' volume `sum_i p_ik t_k d^2` at the low, middle and high thickness.
+fn cuboid_volumes(field: &PropertyField, t: &[(f64, f64)], d: f64) -> Vec<[f64; 3]> {
+    let mut v = vec![[0.0; 3]; field.materials.len()];
+    for i in 0..field.positions.len() {
+        for (k, &p) in field.probs(i).iter().enumerate() {
+            let w = p as f64 * d * d;
+            v[k][0] += w * t[k].0;
+            v[k][1] += w * 0.5 * (t[k].0 + t[k].1);
+            v[k][2] += w * t[k].1;
+        }
+    }
+    v
+}
+
 /// The paper's method, unchanged: cuboids at the points, clamped by the carved volume.
 fn integrate_cuboids(
     ctx: &NodeContext<'_>,
@@ -184,9 +249,12 @@ fn integrate_cuboids(
     t: &[(f64, f64)],
     scene: &Scene,
     depths: &DepthMaps,
-) -> Result<(f64, f64, MassBody), NodeError> {
+) -> Result<Integrated, NodeError> {
     let d = scene.header.transform.length_to_world(ctx.f64_param("voxel_ns")?);
     let ((mut lo, mut hi), (vlo, vhi)) = cuboid_mass(field, t, d);
+    let mut volumes = cuboid_volumes(field, t, d);
+    // Without carving the cuboids' own volume stands for the enclosed one.
+    let mut enclosed = 0.5 * (vlo + vhi);
     let cell_ns = ctx.f64_param("carve_cell_ns")?;
     if cell_ns > 0.0 {
         let tr = scene.header.transform;
@@ -197,18 +265,29 @@ fn integrate_cuboids(
         let views = views_of(&cams, &masks, depths);
         ctx.check_cancelled()?;
         let carved = carve(grid, &views, tr.length_to_world(ctx.f64_param("carve_tolerance_ns")?)).volume();
+        enclosed = carved;
+        // The counted volumes follow the mass down to the carved bound.
+        let (mut s_lo, mut s_hi) = (1.0, 1.0);
         if vlo > carved && vlo > 0.0 {
-            lo *= carved / vlo;
+            s_lo = carved / vlo;
+            lo *= s_lo;
         }
         if vhi > carved && vhi > 0.0 {
-            hi *= carved / vhi;
+            s_hi = carved / vhi;
+            hi *= s_hi;
+        }
+        for v in volumes.iter_mut() {
+            v[0] *= s_lo;
+            v[1] *= 0.5 * (s_lo + s_hi);
+            v[2] *= s_hi;
         }
         ctx.note(format!("carved volume {carved:.3e} m^3; cuboid volume {vlo:.3e}..{vhi:.3e} m^3"));
     }
     let inertial = crate::physics_export::inertial(field, t, d, 0.5 * (lo + hi)).map_err(NodeError::failed)?;
     let body =
         MassBody { format: MassBody::FORMAT, method: "cuboids".into(), mass: inertial.mass, com: inertial.com, inertia: inertial.inertia };
-    Ok((lo, hi, body))
+    let area = field.positions.len() as f64 * d * d;
+    Ok((lo, hi, body, measured(field, "cuboids", enclosed, area, &volumes)))
 }
 
 /// The fused solid, integrated within each material's thickness of the surface.
@@ -218,7 +297,7 @@ fn integrate_volumetric(
     t: &[(f64, f64)],
     scene: &Scene,
     depths: &DepthMaps,
-) -> Result<(f64, f64, MassBody), NodeError> {
+) -> Result<Integrated, NodeError> {
     let tr = scene.header.transform;
     let masks = masks_of(scene, depths)?;
     let cams = scene.cameras();
@@ -256,9 +335,9 @@ fn integrate_volumetric(
     let m = volumetric_mass(field, t, &solid).map_err(|e| {
         NodeError::failed_with_help(e, "the depth maps and masks carve nothing solid: check the scene's masks and the depth maps upstream")
     })?;
+    let (enclosed, area) = (solid.volume(), solid.surface_area());
     ctx.note(format!(
-        "solid volume {:.3e} m^3 ({} cells of {cell:.2e} m, {dropped} floating points outside a silhouette left out of its bounds); counted within the thickness {:.3e}..{:.3e} m^3",
-        solid.volume(),
+        "solid volume {enclosed:.3e} m^3, surface {area:.3e} m^2 ({} cells of {cell:.2e} m, {dropped} floating points outside a silhouette left out of its bounds); counted within the thickness {:.3e}..{:.3e} m^3",
         solid.count(),
         m.volume.0,
         m.volume.1
@@ -271,7 +350,8 @@ fn integrate_volumetric(
         com: m.moments.com.to_array(),
         inertia: rows(m.moments.inertia),
     };
-    Ok((m.mass.0, m.mass.1, body))
+    let geometry = measured(field, "volumetric", enclosed, area, &m.material_volumes);
+    Ok((m.mass.0, m.mass.1, body, geometry))
 }
 
 #[cfg(test)]
@@ -326,7 +406,12 @@ mod tests {
         let tb = t.to_bytes().expect("bytes");
         let out = run(
             &Integrate::new(),
-            &[("method", Value::Str("cuboids".into())), ("c", Value::Float(1.0)), ("carve_cell_ns", Value::Float(1.0 / 128.0))],
+            &[
+                ("method", Value::Str("cuboids".into())),
+                ("c", Value::Float(1.0)),
+                ("carve_cell_ns", Value::Float(1.0 / 128.0)),
+                ("range_widen", Value::Float(1.0)),
+            ],
             vec![
                 ("density", artifact(types::PROPERTY_FIELD, fb)),
                 ("thickness", artifact(types::MATERIAL_DICT, tb)),
@@ -337,6 +422,19 @@ mod tests {
         .expect("integrates");
         let m = ScalarRange::from_artifact(&artifact(types::SCALAR_RANGE, out["mass"].clone()), "mass").expect("mass");
         (m.low, m.high)
+    }
+
+    #[test]
+    fn the_range_widens_about_its_centre() {
+        let (lo, hi) = widen_range(2.0, 4.0, 1.5);
+        assert!((lo - 1.5).abs() < 1e-12 && (hi - 4.5).abs() < 1e-12, "{lo} {hi}");
+        // Where the widened low end would fall below low / w, it stops there.
+        let (lo, _) = widen_range(1.0, 3.0, 1.5);
+        assert!((lo - 1.0 / 1.5).abs() < 1e-12, "{lo}");
+        assert_eq!(widen_range(1.0, 3.0, 1.0), (1.0, 3.0));
+        // A range much wider than its centre keeps a positive low end.
+        let (lo, hi) = widen_range(0.1, 10.0, 2.0);
+        assert!((lo - 0.05).abs() < 1e-12 && (hi - 14.95).abs() < 1e-12, "{lo} {hi}");
     }
 
     #[test]

@@ -17,11 +17,12 @@ impl LoadScene {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "load_scene",
-            3,
+            4,
             "Loads a nerfstudio scene (transforms.json + images, masks from alpha or mask_path, optional depth) and checks it. \
              Views without a mask get one from their depth: the object is what lies in the crop box (`crop_box`, else the scene's \
              own `crop_box`, else found around the point the cameras look at, above the floor). \
-             Ground truth comes from the scene's ground_truth.json or, for <dataset>/scenes/<name>, the dataset's filtered_product_weights.json.",
+             Ground truth comes from the scene's ground_truth.json or, for <dataset>/scenes/<name>, the dataset's filtered_product_weights.json \
+             (a generated dataset's geometry truth from the scene's synth_truth.json).",
         )
         .param("path", ParamType::Path, None, "the scene directory (holding transforms.json)")
         .param(

@@ -27,7 +27,7 @@ impl ProposeThickness {
     pub fn with_properties(properties: PropertyTable) -> Self {
         let schema = NodeSchema::new(
             "propose_thickness",
-            2,
+            3,
             "Asks for the thickness of each proposed material (the paper's prompt and four few-shot examples), in metres.",
         )
         .input("caption", types::CAPTION, "the object's description")
@@ -78,6 +78,10 @@ impl NodeKind for ProposeThickness {
         let proposal = prompt::proposal(&prop, &caption.text, &names);
         let answer = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, &check, None)?;
         note_offline(ctx, p.as_ref(), "the thicknesses");
+        if p.name() == "offline" {
+            // Which kind-of-object entry narrowed each thickness, or that none did.
+            ctx.note(n2p_materials::kb::thickness_note(&caption.text, &names));
+        }
         let dict = MaterialDict {
             format: 1,
             property: prop.name.clone(),

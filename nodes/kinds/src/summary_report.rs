@@ -39,13 +39,29 @@ pub fn summary_html(m: &crate::artifacts::Metrics, link: &str) -> String {
     );
     let _ = write!(
         h,
-        "<table><tr><th>metric</th><th>value</th></tr><tr><td>ADE</td><td>{} {}</td></tr><tr><td>ALDE</td><td>{}</td></tr><tr><td>APE</td><td>{}</td></tr><tr><td>MnRE</td><td>{}</td></tr></table>",
+        "<table><tr><th>metric</th><th>value</th></tr><tr><td>ADE</td><td>{} {}</td></tr><tr><td>ALDE</td><td>{}</td></tr><tr><td>APE</td><td>{}</td></tr><tr><td>MnRE</td><td>{}</td></tr><tr><td>coverage (truth in range)</td><td>{}</td></tr><tr><td>mean log10 width</td><td>{}</td></tr><tr><td>interval score (log10, alpha {})</td><td>{}</td></tr>",
         num(m.ade, 4),
         esc(&m.unit),
         num(m.alde, 4),
         num(m.ape, 4),
-        num(m.mnre, 4)
+        num(m.mnre, 4),
+        num(m.coverage, 3),
+        num(m.log10_width, 3),
+        m.interval_alpha,
+        num(m.interval_score, 3)
     );
+    if let Some(g) = m.geometry {
+        let _ = write!(
+            h,
+            "<tr><td>median |area error| ({n} objects)</td><td>{}</td></tr><tr><td>median |enclosed volume error|</td><td>{}</td></tr><tr><td>median |material volume error|</td><td>{}</td></tr><tr><td>geometry's share of the ALDE</td><td>{}</td></tr>",
+            num(g.median_abs_area_error, 3),
+            num(g.median_abs_enclosed_volume_error, 3),
+            num(g.median_abs_material_volume_error, 3),
+            num(g.geometry_alde, 4),
+            n = g.count
+        );
+    }
+    h.push_str("</table>");
     let object_cell = |o: Option<&str>| match (o, link.is_empty()) {
         (Some(name), false) => {
             let segment = percent_encoding::utf8_percent_encode(name, URL_SEGMENT).to_string();
@@ -54,11 +70,12 @@ pub fn summary_html(m: &crate::artifacts::Metrics, link: &str) -> String {
         (o, _) => esc(o.unwrap_or("-")),
     };
     h.push_str(&scatter_svg(m));
-    h.push_str("<h2>Objects</h2><table><tr><th>object</th><th>truth</th><th>predicted</th><th>low</th><th>high</th><th>ADE</th><th>ALDE</th><th>APE</th><th>MnRE</th></tr>");
+    h.push_str("<h2>Objects</h2><table><tr><th>object</th><th>truth</th><th>predicted</th><th>low</th><th>high</th><th>ADE</th><th>ALDE</th><th>APE</th><th>MnRE</th><th>in range</th><th>area error</th><th>enclosed error</th><th>geometry mass ratio</th></tr>");
     for o in &m.objects {
+        let g = |f: fn(&crate::artifacts::GeometryErrors) -> f64| o.geometry.map_or("-".to_string(), |g| format!("{:.3}", f(&g)));
         let _ = write!(
             h,
-            "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td><td>{:.3}</td><td>{:.3}</td><td>{:.3}</td></tr>",
+            "<tr><td>{}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td><td>{:.4}</td><td>{:.3}</td><td>{:.3}</td><td>{:.3}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             object_cell(o.object.as_deref()),
             o.truth,
             o.predicted,
@@ -67,7 +84,11 @@ pub fn summary_html(m: &crate::artifacts::Metrics, link: &str) -> String {
             o.ade,
             o.alde,
             o.ape,
-            o.mnre
+            o.mnre,
+            if o.covered { "yes" } else { "no" },
+            g(|g| g.area_error),
+            g(|g| g.enclosed_volume_error),
+            g(|g| g.geometry_mass_ratio)
         );
     }
     h.push_str("</table>");
@@ -148,7 +169,7 @@ impl Summary {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "summary_report",
-            2,
+            3,
             "Writes a batch's summary page (HTML): the metrics table, every object's row, and predicted against true values on log axes.",
         )
         .param("dir", ParamType::Path, None, "the directory to write (created)")

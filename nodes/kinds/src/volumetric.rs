@@ -11,11 +11,13 @@ use n2p_scene::geometry::{CellSpan, Knn, Solid};
 
 /// Low and high mass (kg) and volume (m^3) of the counted cells, and the mass distribution at
 /// the centres of the ranges.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct VolumetricMass {
     pub mass: (f64, f64),
     pub volume: (f64, f64),
     pub moments: Moments,
+    /// Per material of the field: the volume counted at its low, middle and high thickness.
+    pub material_volumes: Vec<[f64; 3]>,
 }
 
 /// Mass, centre of mass and inertia about it (world axes).
@@ -28,7 +30,7 @@ pub struct Moments {
 
 /// Running sums over cells: low/high mass and volume, and the mid mass's first and second
 /// moments.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Sums {
     m_lo: f64,
     m_hi: f64,
@@ -37,17 +39,30 @@ struct Sums {
     m_mid: f64,
     first: DVec3,
     second: DMat3,
-}
-
-impl Default for Sums {
-    // Not derived: glam's matrices default to the identity.
-    fn default() -> Self {
-        Self { m_lo: 0.0, m_hi: 0.0, v_lo: 0.0, v_hi: 0.0, m_mid: 0.0, first: DVec3::ZERO, second: DMat3::ZERO }
-    }
+    per_material: Vec<[f64; 3]>,
 }
 
 impl Sums {
+    // Not `Default`: glam's matrices default to the identity, and the materials need a count.
+    fn zero(materials: usize) -> Self {
+        Self {
+            m_lo: 0.0,
+            m_hi: 0.0,
+            v_lo: 0.0,
+            v_hi: 0.0,
+            m_mid: 0.0,
+            first: DVec3::ZERO,
+            second: DMat3::ZERO,
+            per_material: vec![[0.0; 3]; materials],
+        }
+    }
+
     fn add(mut self, o: Sums) -> Sums {
+        for (a, b) in self.per_material.iter_mut().zip(&o.per_material) {
+            for i in 0..3 {
+                a[i] += b[i];
+            }
+        }
         self.m_lo += o.m_lo;
         self.m_hi += o.m_hi;
         self.v_lo += o.v_lo;
@@ -85,7 +100,7 @@ pub fn volumetric_mass(field: &PropertyField, thickness: &[(f64, f64)], solid: &
     let partials: Vec<Sums> = cells
         .par_chunks(CELLS_PER_TASK)
         .map(|chunk| {
-            let mut s = Sums::default();
+            let mut s = Sums::zero(rho.len());
             for span in chunk {
                 let p = span.centre;
                 let q = [p.x as f32, p.y as f32, p.z as f32];
@@ -106,6 +121,10 @@ pub fn volumetric_mass(field: &PropertyField, thickness: &[(f64, f64)], solid: &
                     s.v_hi += prob * w_hi * cell_volume;
                     let w_mid = within_thickness(span, h, 0.5 * (t_lo + t_hi));
                     mid += prob * 0.5 * (rho[k].0 + rho[k].1) * w_mid * cell_volume;
+                    let per = &mut s.per_material[k];
+                    per[0] += prob * w_lo * cell_volume;
+                    per[1] += prob * w_mid * cell_volume;
+                    per[2] += prob * w_hi * cell_volume;
                 }
                 s.m_mid += mid;
                 s.first += p * mid;
@@ -114,7 +133,7 @@ pub fn volumetric_mass(field: &PropertyField, thickness: &[(f64, f64)], solid: &
             s
         })
         .collect();
-    let s = partials.into_iter().fold(Sums::default(), Sums::add);
+    let s = partials.into_iter().fold(Sums::zero(rho.len()), Sums::add);
     if !s.m_mid.is_finite() || s.m_mid <= 0.0 {
         return Err(format!("no mass inside the fused volume ({} inside cells of {:.2e} m)", solid.count(), h));
     }
@@ -123,7 +142,12 @@ pub fn volumetric_mass(field: &PropertyField, thickness: &[(f64, f64)], solid: &
     let centred = s.second - outer(com, com) * s.m_mid;
     let trace = centred.x_axis.x + centred.y_axis.y + centred.z_axis.z;
     let inertia = DMat3::IDENTITY * (trace + s.m_mid * h * h / 6.0) - centred;
-    Ok(VolumetricMass { mass: (s.m_lo, s.m_hi), volume: (s.v_lo, s.v_hi), moments: Moments { mass: s.m_mid, com, inertia } })
+    Ok(VolumetricMass {
+        mass: (s.m_lo, s.m_hi),
+        volume: (s.v_lo, s.v_hi),
+        moments: Moments { mass: s.m_mid, com, inertia },
+        material_volumes: s.per_material,
+    })
 }
 
 fn outer(a: DVec3, b: DVec3) -> DMat3 {

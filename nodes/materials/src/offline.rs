@@ -40,10 +40,23 @@ fn answer(p: &Proposal) -> Result<String, ProviderError> {
         // Named materials (thickness, fixed materials): answer for exactly those, in their order.
         p.materials
             .iter()
-            .map(|n| kb::find(n).and_then(|m| values.entry(m, n)).unwrap_or_else(|| unknown_material(&p.property, n)))
+            .map(|n| kb::find(n).and_then(|m| entry(p, &values, m, n)).unwrap_or_else(|| unknown_material(&p.property, n)))
             .collect()
     };
     Ok(entries.join(";"))
+}
+
+/// A known material's entry, written as `written`: a thickness narrowed to the caption's kind of
+/// object where the knowledge base has an entry for it (a solid as [`kb::SOLID_CM`]), else the
+/// property's value of the material.
+fn entry(p: &Proposal, values: &properties::KbValues, m: &kb::Known, written: &str) -> Option<String> {
+    if p.property == "thickness"
+        && let Some((_, t)) = kb::kind_thickness(&p.caption, m.name)
+    {
+        let (lo, hi) = t.wall.cm();
+        return Some(format!("({written}: {lo}-{hi} cm)"));
+    }
+    values.entry(m, written)
 }
 
 /// A material the knowledge base does not know: a wide guess for thickness (every object has
@@ -78,7 +91,8 @@ mod tests {
         };
         let parsed = parse_reply(&Offline.complete(&req).expect("answers").text, &thickness(), Some(2)).expect("parses");
         assert_eq!(parsed.iter().map(|e| e.name.clone()).collect::<Vec<_>>(), names);
-        assert!((parsed[0].low - 0.015).abs() < 1e-12);
+        // A chair's wood: the chair entry (1.8-3.5 cm), not the household 1.5-3 cm.
+        assert!((parsed[0].low - 0.018).abs() < 1e-12);
     }
 
     /// Regression: the offline provider once guessed the property and K from the prompt's prose,
@@ -106,6 +120,60 @@ mod tests {
             let reply = Offline.complete(&req).expect("answers").text;
             let parsed = parse_reply(&reply, &def, Some(names.len())).unwrap_or_else(|e| panic!("{}: {e}", b.name));
             assert_eq!(parsed.iter().map(|e| e.name.clone()).collect::<Vec<_>>(), names, "{}", b.name);
+        }
+    }
+
+    /// A thickness request for a caption naming a kind of object is answered with that kind's
+    /// entry; a caption naming none keeps the household range.
+    #[test]
+    fn the_thickness_is_narrowed_to_the_captions_kind_of_object() {
+        let reply = |caption: &str, names: &[&str]| {
+            let names: Vec<String> = names.iter().map(|n| n.to_string()).collect();
+            let mut t = thickness();
+            t.k = names.len();
+            let req = Request { proposal: Some(proposal(&t, caption, &names)), ..proposal_request(&t, caption, None) };
+            let text = Offline.complete(&req).expect("answers").text;
+            let parsed = parse_reply(&text, &t, Some(names.len())).unwrap_or_else(|e| panic!("{text}: {e}"));
+            (text, parsed.iter().map(|e| (e.low, e.high)).collect::<Vec<_>>())
+        };
+        let (text, v) = reply("a 1 L stainless steel water bottle", &["stainless steel"]);
+        assert_eq!(text, "(stainless steel: 0.04-0.1 cm)");
+        assert!(v[0].0 < 0.001 && (v[0].1 - 0.001).abs() < 1e-12, "sub-millimetre to 1 mm: {v:?}");
+        let (text, v) = reply("a 12 kg cast iron kettlebell", &["cast iron"]);
+        assert_eq!(text, "(cast iron: 20-50 cm)");
+        assert!(v[0].0 >= 0.2, "a solid: {v:?}");
+        let (text, _) = reply("a thing", &["cast iron", "stainless steel"]);
+        assert_eq!(text, "(cast iron: 0.3-1 cm);(stainless steel: 0.1-0.3 cm)", "the household ranges");
+        // A material the kind has no entry for keeps its range beside the one that has.
+        let (text, _) = reply("a grey fabric ottoman with wooden legs", &["fabric", "bamboo"]);
+        assert_eq!(text, "(fabric: 0.05-0.15 cm);(bamboo: 0.5-1.5 cm)");
+        let (text, _) = reply("a wooden chair with a cushioned seat", &["wood", "foam"]);
+        assert_eq!(text, "(wood: 1.8-3.5 cm);(foam: 3-10 cm)");
+    }
+
+    /// Every kind of object's entries parse back inside the thickness property's limits, at
+    /// the values the table holds (a solid as the solid range).
+    #[test]
+    fn every_kind_entry_parses_inside_the_thickness_limits() {
+        let def = thickness();
+        let (lo_limit, hi_limit) = def.limits.expect("limits");
+        for cat in kb::CATEGORIES {
+            if cat.thickness.is_empty() {
+                continue;
+            }
+            let caption = format!("a {}", cat.words[0]);
+            let names: Vec<String> = cat.thickness.iter().map(|t| t.material.to_string()).collect();
+            let mut t = def.clone();
+            t.k = names.len();
+            let req = Request { proposal: Some(proposal(&t, &caption, &names)), ..proposal_request(&t, &caption, None) };
+            let reply = Offline.complete(&req).expect("answers").text;
+            let parsed = parse_reply(&reply, &t, Some(names.len())).unwrap_or_else(|e| panic!("{}: {e}", cat.name));
+            for (e, row) in parsed.iter().zip(cat.thickness) {
+                let (lo, hi) = row.wall.cm();
+                assert_eq!(e.name, row.material, "{}", cat.name);
+                assert!((e.low - lo / 100.0).abs() < 1e-12 && (e.high - hi / 100.0).abs() < 1e-12, "{}: {e:?} vs {row:?}", cat.name);
+                assert!(e.low >= lo_limit && e.high <= hi_limit, "{}: {e:?}", cat.name);
+            }
         }
     }
 

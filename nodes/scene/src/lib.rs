@@ -91,6 +91,24 @@ pub struct GroundTruth {
     /// Surface points with their true property values (synthetic scenes), in world space.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub points: Vec<TruthPoint>,
+    /// The object's true geometry, where known (synthetic scenes), for the geometry errors.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub geometry: Option<TruthGeometry>,
+}
+
+/// What a synthetic object's geometry truly is (docs/scenes.md, "Enclosed volume and surface
+/// area"), in world units after the scene's scale.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TruthGeometry {
+    /// The volume the outer surface encloses (a closed shell's cavity counts, an open bowl not).
+    pub enclosed_volume_m3: f64,
+    /// The area of that surface (both faces of an open thin wall; no face two parts share).
+    pub surface_area_m2: f64,
+    /// The volume of material.
+    pub material_volume_m3: f64,
+    /// The mass held in shells (follows the area) and in solid parts (follows the volume).
+    pub shell_mass_kg: f64,
+    pub solid_mass_kg: f64,
 }
 
 /// A surface point and its true values by property name (`density`, `friction`, `hardness`).

@@ -295,6 +295,31 @@ fn truth_points(v: &Json, scale: f64) -> Vec<crate::TruthPoint> {
         .collect()
 }
 
+/// The geometry of a synthetic object's truth file (`enclosed_volume_m3`, `surface_area_m2`,
+/// `volume_m3`, and each part's `mass_kg` and `shell`), scaled like the poses (`scale` metres
+/// per unit); `None` for files written before these fields existed.
+fn truth_geometry(v: &Json, scale: f64) -> Option<crate::TruthGeometry> {
+    let f = |k: &str| v.get(k).and_then(Json::as_f64);
+    let (enclosed, area, material) = (f("enclosed_volume_m3")?, f("surface_area_m2")?, f("volume_m3")?);
+    let (mut shell, mut solid) = (0.0, 0.0);
+    for p in v.get("parts").and_then(Json::as_array).into_iter().flatten() {
+        let m = p.get("mass_kg").and_then(Json::as_f64).unwrap_or(0.0);
+        if p.get("shell").and_then(Json::as_bool).unwrap_or(false) {
+            shell += m;
+        } else {
+            solid += m;
+        }
+    }
+    let s3 = scale.powi(3);
+    Some(crate::TruthGeometry {
+        enclosed_volume_m3: enclosed * s3,
+        surface_area_m2: area * scale * scale,
+        material_volume_m3: material * s3,
+        shell_mass_kg: shell,
+        solid_mass_kg: solid,
+    })
+}
+
 /// `ground_truth.json` in the scene (synthetic scenes) or the ABO weights table.
 fn ground_truth(dir: &Path, name: &str, opts: &LoadOptions) -> Result<(Option<GroundTruth>, Option<String>), SceneError> {
     let gt_path = dir.join("ground_truth.json");
@@ -304,7 +329,8 @@ fn ground_truth(dir: &Path, name: &str, opts: &LoadOptions) -> Result<(Option<Gr
         let mass = v.get("mass_kg").and_then(Json::as_f64);
         let description = v.get("description").and_then(Json::as_str).map(String::from);
         let points = truth_points(&v, opts.scale.unwrap_or(1.0));
-        return Ok((Some(GroundTruth { mass_kg: mass, source: "ground_truth.json".into(), points }), description));
+        let geometry = truth_geometry(&v, opts.scale.unwrap_or(1.0));
+        return Ok((Some(GroundTruth { mass_kg: mass, source: "ground_truth.json".into(), points, geometry }), description));
     }
     // Product metadata (an ABO listing's name, a capture app's note): `metadata.json` with a
     // `description` or `name`.
@@ -325,8 +351,18 @@ fn ground_truth(dir: &Path, name: &str, opts: &LoadOptions) -> Result<(Option<Gr
         }
     };
     if let Some(m) = weights.and_then(|w| w.get(super::dataset::asin(name))) {
+        // A generated dataset keeps each object's full truth beside it (`synth_truth.json`); the
+        // mass still comes from the weights table, as for ABO.
+        let synth_path = dir.join("synth_truth.json");
+        let geometry = if synth_path.is_file() {
+            let text = std::fs::read_to_string(&synth_path).map_err(|e| file_err(&synth_path, format!("cannot read: {e}")))?;
+            let v: Json = serde_json::from_str(&text).map_err(|e| file_err(&synth_path, format!("not valid JSON: {e}")))?;
+            truth_geometry(&v, opts.scale.unwrap_or(1.0))
+        } else {
+            None
+        };
         return Ok((
-            Some(GroundTruth { mass_kg: Some(*m), source: "filtered_product_weights.json".into(), points: Vec::new() }),
+            Some(GroundTruth { mass_kg: Some(*m), source: "filtered_product_weights.json".into(), points: Vec::new(), geometry }),
             description,
         ));
     }

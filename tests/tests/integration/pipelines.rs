@@ -410,3 +410,37 @@ fn editing_a_built_in_prompt_reruns_exactly_the_nodes_that_send_it() {
     // The friction prompt is sent by no node of this graph: nothing but the volatile load re-runs.
     assert_eq!(run(Some("friction: Be brief.")).nodes_with("node_started"), ["load"]);
 }
+
+/// The mass benchmark in miniature (issue 27): generated objects, each in its own split, through
+/// the exact-depth batch graph; the metrics carry the ranges' coverage and interval score, and
+/// each object's geometry errors against the generator's truth.
+#[test]
+fn generated_objects_are_scored_with_their_geometry_errors() {
+    let d = dir("generated-benchmark");
+    d.cmd(&["scene", "generate", "--out", "data/gen", "--count", "4", "--object-seed", "7", "--views", "10", "--size", "64"])
+        .ok()
+        .assert_stdout_has("wrote 4 scenes");
+    let splits: serde_json::Value = serde_json::from_str(&d.read("data/gen/splits.json")).expect("splits.json");
+    let split = ["train", "val", "test"].into_iter().max_by_key(|s| splits[*s].as_array().map_or(0, Vec::len)).expect("a split");
+    let n = splits[split].as_array().map_or(0, Vec::len);
+    d.create("graphs/abo500-rgbd-offline.ron", &std::fs::read_to_string(repo().join("graphs/abo500-rgbd-offline.ron")).expect("graph"));
+    let run = d
+        .cmd(&["graph", "run", "graphs/abo500-rgbd-offline.ron", "--json", "--set", "dataset=data/gen", "--set", &format!("split={split}")])
+        .ok();
+    let metrics = output_json(&d, &run, "metrics");
+    assert_eq!(metrics["count"], n, "{metrics}");
+    assert!(metrics["coverage"].as_f64().is_some_and(|c| (0.0..=1.0).contains(&c)), "{metrics}");
+    assert!(metrics["interval_score"].as_f64().is_some_and(|s| s >= metrics["log10_width"].as_f64().expect("width")), "{metrics}");
+    assert_eq!(metrics["geometry"]["count"], n, "every generated object has its geometry truth: {metrics}");
+    for o in metrics["objects"].as_array().expect("objects") {
+        let g = &o["geometry"];
+        // From exact depth at 64 px the measured surface and enclosed volume are near the truth.
+        for key in ["area_error", "enclosed_volume_error"] {
+            let e = g[key].as_f64().unwrap_or(f64::NAN);
+            assert!(e.abs() < 0.5, "{key} of {}: {e} ({o})", o["object"]);
+        }
+        assert!(g["geometry_mass_ratio"].as_f64().is_some_and(|r| r > 0.0), "{o}");
+    }
+    let table = d.cmd(&["cache", "cat", run.summary()["outputs"]["table"][0].as_str().expect("table")]).ok().stdout;
+    assert!(table.lines().next().is_some_and(|h| h.contains("covered") && h.contains("geometry_mass_ratio")), "{table}");
+}

@@ -7,6 +7,7 @@
 pub mod bundle;
 pub mod depth_maps;
 pub mod features;
+pub mod geometry;
 pub mod mass_body;
 pub mod materials;
 pub mod metrics;
@@ -23,9 +24,10 @@ use n2p_engine::ArtifactType;
 pub use bundle::{Bundle, bytes_to_f32s, f32s_to_bytes};
 pub use depth_maps::DepthMaps;
 pub use features::Features;
+pub use geometry::{Geometry, MaterialVolume};
 pub use mass_body::MassBody;
 pub use materials::{Caption, MaterialDict};
-pub use metrics::{Metrics, ObjectMetrics, PointMetrics, SkippedObject};
+pub use metrics::{GeometryErrors, GeometrySummary, Metrics, ObjectMetrics, PointMetrics, SkippedObject};
 pub use models::{FileDigest, ModelManifest, TextModelManifest};
 pub use plugin::PluginHeader;
 pub use point_cloud::{Space, point_cloud_from_artifact, point_cloud_to_bytes};
@@ -47,6 +49,7 @@ pub mod types {
     pub const PROPERTY_FIELD: ArtifactType = ArtifactType::known("property_field");
     pub const SCALAR_RANGE: ArtifactType = ArtifactType::known("scalar_range");
     pub const MASS_BODY: ArtifactType = ArtifactType::known("mass_body");
+    pub const GEOMETRY: ArtifactType = ArtifactType::known("geometry");
     pub const METRICS: ArtifactType = ArtifactType::known("metrics");
     pub const POINT_METRICS: ArtifactType = ArtifactType::known("point_metrics");
     pub const REPORT: ArtifactType = ArtifactType::known("report");

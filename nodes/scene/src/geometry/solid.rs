@@ -108,6 +108,46 @@ impl Solid {
         })
     }
 
+    /// The area of the solid's surface (grid units squared): a surface-nets mesh of the fused
+    /// signed distance where views voted on a cell, of the occupancy elsewhere, so a surface
+    /// seen by the views sits at its sub-cell position and a filled cavity's at the midpoint of
+    /// its cells. A staircase of cells would overcount a slanted face by up to sqrt(3); the mesh
+    /// does not. Both faces of a wall one cell thin count.
+    pub fn surface_area(&self) -> f64 {
+        use fast_surface_nets::ndshape::RuntimeShape;
+        use fast_surface_nets::{SurfaceNetsBuffer, surface_nets};
+        let [nx, ny, nz] = self.grid.dims;
+        if nx < 2 || ny < 2 || nz < 2 {
+            return 0.0;
+        }
+        let h = self.grid.cell;
+        // Negative inside, in cells, within [-1, 1]: where the fused distance disagrees with the
+        // final occupancy (a filled pocket), the occupancy wins.
+        let field: Vec<f32> = self
+            .inside
+            .iter()
+            .zip(&self.sdf)
+            .map(|(&inside, &sdf)| {
+                let s = (sdf as f64 / h).clamp(-1.0, 1.0) as f32;
+                match (inside, sdf.is_finite()) {
+                    (true, true) if s < 0.0 => s,
+                    (false, true) if s > 0.0 => s,
+                    (true, _) => -1.0,
+                    (false, _) => 1.0,
+                }
+            })
+            .collect();
+        let shape = RuntimeShape::<u32, 3>::new([nx as u32, ny as u32, nz as u32]);
+        let mut mesh = SurfaceNetsBuffer::default();
+        surface_nets(&field, &shape, [0; 3], [nx as u32 - 1, ny as u32 - 1, nz as u32 - 1], &mut mesh);
+        let at = |i: u32| {
+            let p = mesh.positions[i as usize];
+            DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+        };
+        let cells2: f64 = mesh.indices.chunks_exact(3).map(|t| 0.5 * (at(t[1]) - at(t[0])).cross(at(t[2]) - at(t[0])).length()).sum();
+        cells2 * h * h
+    }
+
     pub fn count(&self) -> usize {
         self.inside.iter().filter(|i| **i).count()
     }
@@ -384,6 +424,26 @@ mod tests {
         assert!(inside[at(3, 3, 3)] && sdf[at(3, 3, 3)].is_nan(), "the enclosed pocket is filled");
         assert!(!inside[at(1, 3, 3)] && sdf[at(1, 3, 3)] == 0.5, "the notch reaches the border");
         assert!(!inside[at(0, 0, 0)]);
+    }
+
+    #[test]
+    fn the_surface_area_of_a_ball_of_cells_is_the_spheres() {
+        // A ball of radius 12 cells with its exact signed distance near the surface, and the
+        // same ball as occupancy alone: within 3% of 4 pi r^2 either way (a staircase would give
+        // about 1.5 times that).
+        let n = 32usize;
+        let grid = Grid { min: DVec3::ZERO, cell: 0.01, dims: [n; 3] };
+        let c = DVec3::splat(0.16);
+        let r = 0.12;
+        let dist: Vec<f64> = (0..n * n * n).map(|i| (grid.centre(i % n, (i / n) % n, i / (n * n)) - c).length() - r).collect();
+        let inside: Vec<bool> = dist.iter().map(|d| *d <= 0.0).collect();
+        let want = 4.0 * std::f64::consts::PI * r * r;
+        let mut solid = Solid::from_occupancy(grid, inside);
+        let binary = solid.surface_area();
+        assert!((binary - want).abs() < 0.03 * want, "occupancy alone: {binary} vs {want}");
+        solid.sdf = dist.iter().map(|d| if d.abs() < 0.02 { *d as f32 } else { f32::NAN }).collect();
+        let fused = solid.surface_area();
+        assert!((fused - want).abs() < 0.02 * want, "with the signed distance: {fused} vs {want}");
     }
 
     #[test]

@@ -5,6 +5,7 @@
 //! frame in `transforms.json`.
 
 pub mod desc;
+pub mod generate;
 pub mod shapes;
 mod surroundings;
 
@@ -60,6 +61,7 @@ struct Placed {
     material: String,
     texture: Tex,
     volume: f64,
+    wall: Option<f64>,
 }
 
 pub(crate) enum Tex {
@@ -136,6 +138,7 @@ impl Object {
                 material: p.material.clone(),
                 texture,
                 volume,
+                wall: p.wall,
             });
         }
         let mut obj = Self { desc, parts, surroundings: None };
@@ -176,6 +179,55 @@ impl Object {
 
     pub fn mass(&self) -> f64 {
         self.parts.iter().map(|p| p.volume * self.desc.materials[&p.material].density).sum()
+    }
+
+    /// The enclosed volume and surface area of the whole object (docs/scenes.md, "Enclosed
+    /// volume and surface area"): the union of the parts' enclosed solids, so a face where two
+    /// parts touch is no one's surface and a part inside another's cavity adds no volume. Exact
+    /// where parts neither touch nor overlap; elsewhere measured over 40 000 low-discrepancy
+    /// samples per part (about 0.5% of the touching share).
+    pub fn geometry(&self) -> ObjectGeometry {
+        const SAMPLES: usize = 40_000;
+        let inside_other = |i: usize, world: DVec3, eps: f64, only_before: bool| {
+            self.parts
+                .iter()
+                .enumerate()
+                .any(|(j, q)| j != i && (!only_before || j < i) && q.solid.contains(q.rotation.transpose() * (world - q.position), eps))
+        };
+        let mut parts = Vec::with_capacity(self.parts.len());
+        for (i, p) in self.parts.iter().enumerate() {
+            // Area: samples on the part's boundary that no other part covers (touching counts).
+            let samples = p.solid.surface_samples(SAMPLES);
+            let exposed: f64 =
+                samples.iter().filter(|(q, _)| !inside_other(i, p.rotation * *q + p.position, 1e-7, false)).map(|(_, w)| w).sum();
+            // Volume: the share of the part's enclosed solid not inside an earlier part (strictly).
+            let own = p.solid.enclosed_volume();
+            let (lo, hi) = p.solid.bounds();
+            let (mut kept, mut total) = (0usize, 0usize);
+            let (g1, g2, g3) = (0.819_172_513_396_164_4, 0.671_043_606_703_789_2, 0.549_700_477_901_970_4);
+            for k in 0..SAMPLES {
+                let u = DVec3::new((0.5 + g1 * k as f64).fract(), (0.5 + g2 * k as f64).fract(), (0.5 + g3 * k as f64).fract());
+                let q = lo + (hi - lo) * u;
+                if !p.solid.contains(q, 0.0) {
+                    continue;
+                }
+                total += 1;
+                kept += usize::from(!inside_other(i, p.rotation * q + p.position, -1e-9, true));
+            }
+            let enclosed = if total == 0 || kept == total { own } else { own * kept as f64 / total as f64 };
+            parts.push(PartGeometry {
+                enclosed_volume_m3: own,
+                surface_area_m2: p.solid.surface_area(),
+                exposed_area_m2: exposed,
+                counted_volume_m3: enclosed,
+                shell: p.solid.is_shell(p.wall),
+            });
+        }
+        ObjectGeometry {
+            enclosed_volume_m3: parts.iter().map(|p| p.counted_volume_m3).sum(),
+            surface_area_m2: parts.iter().map(|p| p.exposed_area_m2).sum(),
+            parts,
+        }
     }
 
     /// The nearest hit of a world ray: distance, world normal, part index.
@@ -382,15 +434,43 @@ pub fn render_view(obj: &Object, camera: Camera, seed: u64) -> RenderedView {
     RenderedView { camera, rgba, depth_z, hits }
 }
 
+/// A part's share of [`Object::geometry`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PartGeometry {
+    /// The part's own enclosed volume and boundary area, as if it stood alone.
+    pub enclosed_volume_m3: f64,
+    pub surface_area_m2: f64,
+    /// Its boundary that no other part covers, and its enclosed volume outside earlier parts.
+    pub exposed_area_m2: f64,
+    pub counted_volume_m3: f64,
+    /// Its mass sits in a shell (a closed hollow shape or an open cup): it follows the area.
+    pub shell: bool,
+}
+
+/// The whole object's enclosed volume and surface area, with each part's share.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectGeometry {
+    pub enclosed_volume_m3: f64,
+    pub surface_area_m2: f64,
+    pub parts: Vec<PartGeometry>,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PartTruth {
     pub name: String,
     pub material: String,
     pub density: f64,
+    /// Material volume.
     pub volume_m3: f64,
     pub mass_kg: f64,
     pub friction: Option<f64>,
     pub shore: Option<f64>,
+    /// The part's own enclosed volume and surface area, and its surface no other part covers.
+    pub enclosed_volume_m3: f64,
+    pub surface_area_m2: f64,
+    pub exposed_area_m2: f64,
+    /// A shell (closed hollow shape or open cup): its mass follows its area, not its volume.
+    pub shell: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -410,7 +490,12 @@ pub struct GroundTruthFile {
     pub description: String,
     pub seed: u64,
     pub mass_kg: f64,
+    /// Material volume (what the mass is made of).
     pub volume_m3: f64,
+    /// The volume the object's outer surface encloses, and that surface's area
+    /// (docs/scenes.md, "Enclosed volume and surface area").
+    pub enclosed_volume_m3: f64,
+    pub surface_area_m2: f64,
     pub parts: Vec<PartTruth>,
     pub points: Vec<PointTruth>,
 }
@@ -488,9 +573,11 @@ pub fn write_scene(
             }
         })
         .collect();
+    let geometry = obj.geometry();
     let parts = (0..obj.parts.len())
         .map(|i| {
             let (p, m) = truth_of(i);
+            let g = geometry.parts[i];
             PartTruth {
                 name: p.name.clone(),
                 material: p.material.clone(),
@@ -499,6 +586,10 @@ pub fn write_scene(
                 mass_kg: p.volume * m.density,
                 friction: m.friction,
                 shore: m.shore,
+                enclosed_volume_m3: g.enclosed_volume_m3,
+                surface_area_m2: g.surface_area_m2,
+                exposed_area_m2: g.exposed_area_m2,
+                shell: g.shell,
             }
         })
         .collect();
@@ -509,6 +600,8 @@ pub fn write_scene(
         seed: opts.seed,
         mass_kg: obj.mass(),
         volume_m3: obj.volume(),
+        enclosed_volume_m3: geometry.enclosed_volume_m3,
+        surface_area_m2: geometry.surface_area_m2,
         parts,
         points,
     };
@@ -540,14 +633,26 @@ pub fn write_dataset(
     root: &Path,
     opts: &SynthOptions,
     split: &str,
+    on_scene: impl FnMut(usize, &str),
+) -> Result<Vec<DatasetScene>, SynthError> {
+    let placed: Vec<(&Object, &str)> = objects.iter().map(|o| (o, split)).collect();
+    write_abo_dataset(&placed, root, opts, on_scene)
+}
+
+/// The one ABO-500 writer, of [`write_dataset`] and [`generate::write_generated`]: each object
+/// goes in the split named beside it.
+pub(crate) fn write_abo_dataset(
+    objects: &[(&Object, &str)],
+    root: &Path,
+    opts: &SynthOptions,
     mut on_scene: impl FnMut(usize, &str),
 ) -> Result<Vec<DatasetScene>, SynthError> {
     let werr = |path: &Path, e: String| SynthError::Write { path: path.display().to_string(), problem: e };
-    let names: Vec<String> = objects.iter().map(|o| dataset_scene_name(&o.desc.name)).collect();
+    let names: Vec<String> = objects.iter().map(|(o, _)| dataset_scene_name(&o.desc.name)).collect();
     // Checked before rendering anything, so a clash costs nothing.
     for (i, n) in names.iter().enumerate() {
         if n == "_SYN" {
-            return Err(werr(root, format!("object `{}` needs a name with ASCII letters or digits for its ASIN", objects[i].desc.name)));
+            return Err(werr(root, format!("object `{}` needs a name with ASCII letters or digits for its ASIN", objects[i].0.desc.name)));
         }
         if names[..i].contains(n) {
             return Err(werr(root, format!("two objects map to the scene name {n}: give them distinct names")));
@@ -555,7 +660,8 @@ pub fn write_dataset(
     }
     let mut written = Vec::new();
     let mut weights = BTreeMap::new();
-    for (i, (obj, scene)) in objects.iter().zip(names).enumerate() {
+    let mut splits: BTreeMap<&str, Vec<String>> = ["train", "val", "test"].into_iter().map(|s| (s, Vec::new())).collect();
+    for (i, (&(obj, split), scene)) in objects.iter().zip(names).enumerate() {
         on_scene(i, &scene);
         let dir = root.join("scenes").join(&scene);
         let truth = write_scene(obj, &dir, opts, |_, _| {})?;
@@ -565,10 +671,9 @@ pub fn write_dataset(
         let text = serde_json::to_vec_pretty(&serde_json::json!({ "name": truth.description })).map_err(|e| werr(&meta, e.to_string()))?;
         std::fs::write(&meta, text).map_err(|e| werr(&meta, e.to_string()))?;
         weights.insert(crate::dataset::asin(&scene).to_string(), truth.mass_kg);
+        splits.entry(split).or_default().push(scene.clone());
         written.push(DatasetScene { scene, truth });
     }
-    let mut splits: BTreeMap<&str, Vec<&str>> = ["train", "val", "test"].into_iter().map(|s| (s, Vec::new())).collect();
-    splits.insert(split, written.iter().map(|w| w.scene.as_str()).collect());
     for (name, value) in [("filtered_product_weights.json", serde_json::json!(weights)), ("splits.json", serde_json::json!(splits))] {
         let p = root.join(name);
         let text = serde_json::to_vec_pretty(&value).map_err(|e| werr(&p, e.to_string()))?;
@@ -638,6 +743,54 @@ mod tests {
         let gt = write_scene(&obj, &d.path().join("out"), &opts, |_, _| {}).expect("writes");
         assert!(gt.points.iter().any(|p| p.part == "cube") && gt.points.iter().any(|p| p.part == "ball"));
         assert!(gt.points.iter().filter(|p| p.part == "ball").all(|p| p.shore == Some(195.0)));
+    }
+
+    #[test]
+    fn touching_parts_hide_each_others_faces_and_cavities_add_no_volume() {
+        let part = |name: &str, shape: Shape, z: f64, wall: Option<f64>| Part {
+            name: name.into(),
+            shape,
+            position: (0.0, 0.0, z),
+            rotation_deg: (0.0, 0.0, 0.0),
+            material: "oak".into(),
+            texture: Texture::Default,
+            wall,
+        };
+        let desc = |parts| SynthScene {
+            name: "t".into(),
+            description: String::new(),
+            materials: [("oak".to_string(), Material { density: 700.0, friction: None, shore: None })].into(),
+            parts,
+            surroundings: None,
+        };
+        // A 0.1 m cube on a 0.3 x 0.3 x 0.02 m board: the cube's bottom and the board's top
+        // under it are hidden.
+        let obj = Object::build(
+            desc(vec![
+                part("board", Shape::Box { size: (0.3, 0.3, 0.02) }, 0.01, None),
+                part("cube", Shape::Box { size: (0.1, 0.1, 0.1) }, 0.07, None),
+            ]),
+            Path::new("."),
+        )
+        .expect("builds");
+        let g = obj.geometry();
+        let board = 2.0 * (0.09 + 0.3 * 0.02 * 2.0);
+        let want = board + 6.0 * 0.01 - 2.0 * 0.01;
+        assert!((g.surface_area_m2 - want).abs() < 0.002 * want, "{} vs {want}", g.surface_area_m2);
+        assert!((g.enclosed_volume_m3 - (0.3 * 0.3 * 0.02 + 0.001)).abs() < 1e-12, "exact without overlap");
+        // A ball inside a closed box shell adds neither volume nor area.
+        let obj = Object::build(
+            desc(vec![
+                part("case", Shape::Box { size: (0.2, 0.2, 0.2) }, 0.1, Some(0.002)),
+                part("ball", Shape::Sphere { radius: 0.05 }, 0.1, None),
+            ]),
+            Path::new("."),
+        )
+        .expect("builds");
+        let g = obj.geometry();
+        assert!((g.enclosed_volume_m3 - 0.008).abs() < 1e-12, "{}", g.enclosed_volume_m3);
+        assert!((g.surface_area_m2 - 0.24).abs() < 1e-12, "{}", g.surface_area_m2);
+        assert!(g.parts[0].shell && !g.parts[1].shell);
     }
 
     #[test]

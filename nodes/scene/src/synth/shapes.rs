@@ -177,6 +177,157 @@ impl Solid {
         }
     }
 
+    /// Whether the shell of a hollow shape is what holds its mass: closed shells (`wall`) and
+    /// open cups. Their mass follows their surface area, a solid's its enclosed volume.
+    pub fn is_shell(&self, wall: Option<f64>) -> bool {
+        matches!(self, Solid::Cup { .. }) || (wall.is_some() && !matches!(self, Solid::Mesh { .. }))
+    }
+
+    /// The volume the shape's outer surface encloses (m^3): a closed shell's cavity counts (no
+    /// view can see into it), an open cup's bowl does not (views see into it). See
+    /// docs/scenes.md, "Enclosed volume and surface area".
+    pub fn enclosed_volume(&self) -> f64 {
+        // `volume(None)` is already that: a cup's material alone, a shell's full outline.
+        self.volume(None).unwrap_or(0.0)
+    }
+
+    /// The area of the enclosed solid's boundary (m^2): a closed shell's outer faces; an open
+    /// cup's outside, rim, inside wall and inside bottom (both faces of a thin open wall).
+    pub fn surface_area(&self) -> f64 {
+        use std::f64::consts::PI;
+        match self {
+            Solid::Box { half } => 8.0 * (half.x * half.y + half.y * half.z + half.z * half.x),
+            Solid::Cylinder { radius, half_height } => 2.0 * PI * radius * radius + 4.0 * PI * radius * half_height,
+            Solid::Sphere { radius } => 4.0 * PI * radius * radius,
+            Solid::Cup { radius, half_height, wall, bottom } => {
+                let (r, h, ri) = (*radius, 2.0 * half_height, radius - wall);
+                2.0 * PI * r * h + PI * r * r + PI * (r * r - ri * ri) + 2.0 * PI * ri * (h - bottom) + PI * ri * ri
+            }
+            Solid::Mesh { triangles, .. } => triangles.iter().map(|[a, b, c]| 0.5 * (*b - *a).cross(*c - *a).length()).sum(),
+        }
+    }
+
+    /// Whether a local point lies in the enclosed solid or within `eps` of its boundary (so two
+    /// parts that touch face to face each hide the other's touching face).
+    pub fn contains(&self, p: DVec3, eps: f64) -> bool {
+        match self {
+            Solid::Box { half } => (p.abs() - *half).max_element() <= eps,
+            Solid::Cylinder { radius, half_height } => p.z.abs() <= half_height + eps && p.truncate().length() <= radius + eps,
+            Solid::Sphere { radius } => p.length() <= radius + eps,
+            Solid::Cup { radius, half_height, wall, bottom } => {
+                let r = p.truncate().length();
+                let in_outer = p.z.abs() <= half_height + eps && r <= radius + eps;
+                let in_bowl = r < radius - wall - eps && p.z > -half_height + bottom + eps;
+                in_outer && !in_bowl
+            }
+            Solid::Mesh { triangles, lo, hi } => {
+                if (p - *hi).max_element() > eps || (*lo - p).max_element() > eps {
+                    return false;
+                }
+                // Parity of crossings along an irrational direction (no edge-on hits).
+                let d = DVec3::new(1.0, 0.000_123_7, 0.000_071_3).normalize();
+                triangles.iter().filter(|[a, b, c]| ray_triangle(p, d, *a, *b, *c).is_some_and(|t| t > 0.0)).count() % 2 == 1
+            }
+        }
+    }
+
+    /// About `n` points spread uniformly over the enclosed solid's boundary (local frame), each
+    /// with the area it stands for, from a low-discrepancy sequence (deterministic); the weights
+    /// add up to [`Solid::surface_area`].
+    pub fn surface_samples(&self, n: usize) -> Vec<(DVec3, f64)> {
+        use std::f64::consts::PI;
+        // (area, point at (u, v) in [0, 1)^2) per piece of the boundary.
+        type Piece<'a> = (f64, Box<dyn Fn(f64, f64) -> DVec3 + 'a>);
+        let disc = |r0: f64, r1: f64, z: f64| -> Piece<'_> {
+            (
+                PI * (r1 * r1 - r0 * r0),
+                Box::new(move |u, v| {
+                    let r = (r0 * r0 + u * (r1 * r1 - r0 * r0)).sqrt();
+                    let a = 2.0 * PI * v;
+                    DVec3::new(r * a.cos(), r * a.sin(), z)
+                }),
+            )
+        };
+        let side = |r: f64, z0: f64, z1: f64| -> Piece<'_> {
+            (
+                2.0 * PI * r * (z1 - z0),
+                Box::new(move |u, v| {
+                    let a = 2.0 * PI * v;
+                    DVec3::new(r * a.cos(), r * a.sin(), z0 + u * (z1 - z0))
+                }),
+            )
+        };
+        let pieces: Vec<Piece<'_>> = match self {
+            Solid::Box { half } => {
+                let h = *half;
+                let mut v: Vec<Piece<'_>> = Vec::new();
+                for axis in 0..3 {
+                    let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+                    for sign in [-1.0, 1.0] {
+                        v.push((
+                            4.0 * h[a] * h[b],
+                            Box::new(move |u, w| {
+                                let mut p = DVec3::ZERO;
+                                p[axis] = sign * h[axis];
+                                p[a] = (2.0 * u - 1.0) * h[a];
+                                p[b] = (2.0 * w - 1.0) * h[b];
+                                p
+                            }),
+                        ));
+                    }
+                }
+                v
+            }
+            Solid::Cylinder { radius, half_height } => {
+                vec![disc(0.0, *radius, -half_height), disc(0.0, *radius, *half_height), side(*radius, -half_height, *half_height)]
+            }
+            Solid::Sphere { radius } => {
+                let r = *radius;
+                vec![(
+                    4.0 * PI * r * r,
+                    Box::new(move |u, v| {
+                        let z = 2.0 * u - 1.0;
+                        let s = (1.0 - z * z).max(0.0).sqrt();
+                        let a = 2.0 * PI * v;
+                        DVec3::new(r * s * a.cos(), r * s * a.sin(), r * z)
+                    }),
+                )]
+            }
+            Solid::Cup { radius, half_height, wall, bottom } => {
+                let (r, hh, ri) = (*radius, *half_height, radius - wall);
+                vec![side(r, -hh, hh), disc(0.0, r, -hh), disc(ri, r, hh), side(ri, -hh + bottom, hh), disc(0.0, ri, -hh + bottom)]
+            }
+            Solid::Mesh { triangles, .. } => triangles
+                .iter()
+                .map(|[a, b, c]| -> Piece<'_> {
+                    let (a, b, c) = (*a, *b, *c);
+                    (
+                        0.5 * (b - a).cross(c - a).length(),
+                        Box::new(move |u, v| {
+                            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+                            a + (b - a) * u + (c - a) * v
+                        }),
+                    )
+                })
+                .collect(),
+        };
+        let total: f64 = pieces.iter().map(|p| p.0).sum();
+        if total <= 0.0 || n == 0 {
+            return Vec::new();
+        }
+        // Each piece gets its area's share of the points (at least one), on an R2 sequence.
+        let (g1, g2) = (0.754_877_666_246_692_8, 0.569_840_290_998_053_3);
+        let mut out = Vec::with_capacity(n + pieces.len());
+        for (area, at) in &pieces {
+            let m = ((area / total) * n as f64).round().max(1.0) as usize;
+            for i in 0..m {
+                let (u, v) = ((0.5 + g1 * i as f64).fract(), (0.5 + g2 * i as f64).fract());
+                out.push((at(u, v), area / m as f64));
+            }
+        }
+        out
+    }
+
     /// Local-frame bounds.
     pub fn bounds(&self) -> (DVec3, DVec3) {
         match self {
@@ -327,6 +478,37 @@ mod tests {
         let cube = parse_obj("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nf 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n").expect("obj");
         let m = Solid::Mesh { lo: DVec3::ZERO, hi: DVec3::ONE, triangles: cube };
         assert!((m.volume(None).expect("v") - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn enclosed_volumes_and_areas_match_closed_forms() {
+        use std::f64::consts::PI;
+        // A closed box shell encloses its whole outline; its area is the outer faces.
+        let b = Solid::Box { half: DVec3::new(0.2, 0.15, 0.1) };
+        assert!(b.is_shell(Some(0.002)) && !b.is_shell(None));
+        assert!((b.enclosed_volume() - 0.4 * 0.3 * 0.2).abs() < 1e-15);
+        assert!((b.surface_area() - 2.0 * (0.4 * 0.3 + 0.3 * 0.2 + 0.2 * 0.4)).abs() < 1e-15);
+        // An open cylinder (a cup): the material alone, and both faces of its wall.
+        let (r, h, w, bottom) = (0.05, 0.1, 0.004, 0.006);
+        let cup = Solid::Cup { radius: r, half_height: h / 2.0, wall: w, bottom };
+        let ri = r - w;
+        assert!(cup.is_shell(None));
+        assert!((cup.enclosed_volume() - PI * (r * r * h - ri * ri * (h - bottom))).abs() < 1e-15);
+        let area = 2.0 * PI * r * h + PI * r * r + PI * (r * r - ri * ri) + 2.0 * PI * ri * (h - bottom) + PI * ri * ri;
+        assert!((cup.surface_area() - area).abs() < 1e-15);
+        let s = Solid::Sphere { radius: 0.07 };
+        assert!((s.enclosed_volume() - 4.0 / 3.0 * PI * 0.07f64.powi(3)).abs() < 1e-15);
+        assert!((s.surface_area() - 4.0 * PI * 0.0049).abs() < 1e-15);
+        // The samples stand for the whole boundary and lie on it.
+        for solid in [b, cup.clone(), s, Solid::Cylinder { radius: 0.03, half_height: 0.2 }] {
+            let samples = solid.surface_samples(5000);
+            let total: f64 = samples.iter().map(|(_, w)| w).sum();
+            assert!((total - solid.surface_area()).abs() < 1e-9 * solid.surface_area(), "{solid:?}");
+            assert!(samples.iter().all(|(p, _)| solid.contains(*p, 1e-9)), "{solid:?}");
+        }
+        // The cup's bowl is outside it, its wall inside.
+        assert!(!cup.contains(DVec3::new(0.0, 0.0, 0.0), 0.0));
+        assert!(cup.contains(DVec3::new(r - w / 2.0, 0.0, 0.0), 0.0));
     }
 
     #[test]

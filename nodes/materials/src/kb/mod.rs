@@ -1,5 +1,6 @@
 //! The offline materials knowledge base: common materials, the words captions use for them, and
-//! object-category rules that map caption words to likely materials. Each built-in property keeps
+//! kinds of object that map caption words to likely materials and to each material's thickness
+//! in that kind (or that it is solid). Each built-in property keeps
 //! its own values of these materials in its file under `properties/`; the example plugin
 //! properties' values are here. The offline provider answers from them in the reply format the
 //! prompts ask for, so a pipeline runs end to end with no LLM configured.
@@ -8,6 +9,14 @@
 //! standard engineering references (density and modulus tables of engineering handbooks, the
 //! USDA Wood Handbook FPL-GTR-190 for woods, manufacturers' datasheets for polymers and foams);
 //! friction is the kinetic coefficient against fabric, the least certain column.
+
+mod caption;
+mod kinds;
+
+pub use caption::{KindMatch, kind_of, kind_thickness, thickness_note};
+pub use kinds::{CATEGORIES, Category, SOLID_CM, Thick, Wall};
+
+use caption::{occurrences, tokens};
 
 /// A material the knowledge base knows.
 #[derive(Debug, Clone, PartialEq)]
@@ -131,30 +140,6 @@ const THERMAL_CONDUCTIVITY: &[(&str, f64, f64)] = &[
     ("wax", 0.2, 0.25),
 ];
 
-/// Object categories and the materials such objects are usually made of, most likely first.
-pub const CATEGORIES: &[(&[&str], &[&str])] = &[
-    (&["chair", "armchair"], &["oak wood", "steel", "fabric", "foam", "polypropylene"]),
-    (&["table", "desk"], &["oak wood", "steel", "glass", "MDF", "aluminum"]),
-    (&["sofa", "couch", "ottoman", "pouf", "footstool", "loveseat"], &["fabric", "foam", "pine wood", "steel", "leather"]),
-    (&["bed", "mattress", "headboard"], &["pine wood", "fabric", "foam", "steel", "MDF"]),
-    (&["stool", "bench"], &["oak wood", "steel", "polypropylene", "leather", "foam"]),
-    (&["shelf", "shelves", "rack", "bookcase", "bookshelf"], &["MDF", "steel", "oak wood", "aluminum", "polypropylene"]),
-    (&["cabinet", "dresser", "drawer", "drawers", "nightstand", "wardrobe"], &["MDF", "oak wood", "steel", "glass", "polypropylene"]),
-    (&["mug", "cup", "teacup"], &["ceramic", "glass", "stainless steel", "polypropylene", "silicone"]),
-    (&["bowl", "plate", "dish", "vase", "jar", "pot"], &["ceramic", "glass", "polypropylene", "stainless steel", "marble"]),
-    (&["pan", "skillet", "kettle", "saucepan"], &["stainless steel", "aluminum", "cast iron", "polypropylene", "copper"]),
-    (&["bottle"], &["glass", "polyethylene", "aluminum", "stainless steel", "polypropylene"]),
-    (&["lamp", "light", "lantern"], &["steel", "glass", "polypropylene", "fabric", "ceramic"]),
-    (&["box", "container", "bin", "crate", "case", "storage"], &["polypropylene", "cardboard", "pine wood", "steel", "ABS plastic"]),
-    (&["frame", "mirror"], &["oak wood", "aluminum", "polypropylene", "glass", "MDF"]),
-    (&["pillow", "cushion"], &["fabric", "foam", "polypropylene", "leather", "rubber"]),
-    (&["rug", "carpet", "mat"], &["fabric", "rubber", "polypropylene", "foam", "leather"]),
-    (&["basket"], &["wicker", "polypropylene", "fabric", "steel", "bamboo"]),
-    (&["fan", "speaker", "clock", "phone", "remote", "keyboard", "monitor"], &["ABS plastic", "aluminum", "steel", "glass", "rubber"]),
-    (&["planter", "flowerpot"], &["ceramic", "polypropylene", "concrete", "terracotta", "steel"]),
-    (&["candle"], &["wax", "glass", "ceramic", "steel", "aluminum"]),
-];
-
 const FALLBACK: &[&str] = &["polypropylene", "oak wood", "steel", "fabric", "glass"];
 
 pub fn find(name: &str) -> Option<&'static Known> {
@@ -196,9 +181,10 @@ pub fn materials_for(caption: &str, k: usize) -> Vec<&'static Known> {
     for (_, m) in named {
         push(m, &mut out);
     }
-    for (cat_words, mats) in CATEGORIES {
-        if cat_words.iter().any(|c| ws.iter().any(|w| w == c || w.trim_end_matches('s') == *c)) {
-            for name in mats.iter() {
+    let toks = tokens(caption);
+    for cat in CATEGORIES {
+        if cat.words.iter().any(|w| !occurrences(&toks, w).is_empty()) {
+            for name in cat.materials {
                 if let Some(m) = find(name) {
                     push(m, &mut out);
                 }
@@ -236,11 +222,6 @@ mod tests {
             for (property, _, values) in PLUGIN_PROPERTIES {
                 let v = values.iter().find(|v| v.0 == m.name).unwrap_or_else(|| panic!("{} has no {property}", m.name));
                 assert!(v.1 > 0.0 && v.1 <= v.2, "{}: {property} {v:?}", m.name);
-            }
-        }
-        for (_, mats) in CATEGORIES {
-            for name in mats.iter() {
-                assert!(find(name).is_some(), "category material {name} is not in the table");
             }
         }
     }
