@@ -133,3 +133,40 @@ fn the_volumetric_mass_does_not_depend_on_how_densely_the_surface_was_sampled() 
         assert!((x / v[1] - 1.0).abs() < 0.05, "volumetric changed by {:+.1}% ({})", (x / v[1] - 1.0) * 100.0, ["half", "double"][k]);
     }
 }
+
+/// Halving the default grid cell from exact depth (1/256 to 1/512 field units) moves the
+/// measured surface area and enclosed volume by under 5%, and both are within 5% of the box's
+/// true 0.52 m^2 and 0.024 m^3 (issue 27). The mass of this 4 mm wall is not yet invariant: the
+/// views' projective distances overstate a cell's depth below an obliquely seen face, so the
+/// coarser grid counts less of a wall thinner than a cell (printed, not asserted; docs/pipelines.md).
+#[test]
+fn the_measured_geometry_does_not_depend_on_the_grid_cell_from_exact_depth() {
+    let part = "Part(name: \"p\", shape: Box(size: (0.4, 0.3, 0.2)), position: (0.0, 0.0, 0.1), rotation_deg: (0.0, 0.0, 25.0), material: \"m\", wall: Some(0.004))";
+    let r = render(part, 20_000);
+    let at = |cell: f64| {
+        let n = r.points.len();
+        let field = PropertyField::single_material("density", "kg/m^3", "m", r.points.clone(), vec![WATER as f32; n]);
+        let out = run(
+            &Integrate::new(),
+            &[("c", Value::Float(1.0)), ("grid_cell_ns", Value::Float(cell))],
+            vec![
+                ("density", artifact(types::PROPERTY_FIELD, field.to_bytes().expect("bytes"))),
+                ("thickness", artifact(types::MATERIAL_DICT, dict("thickness", &[("m", 0.004, 0.004)]).to_bytes().expect("bytes"))),
+                ("scene", r.scene.clone()),
+                ("depths", r.depths.clone()),
+            ],
+        )
+        .expect("integrates");
+        let m = ScalarRange::from_artifact(&artifact(types::SCALAR_RANGE, out["mass"].clone()), "mass").expect("mass");
+        let g = crate::artifacts::Geometry::from_artifact(&artifact(types::GEOMETRY, out["geometry"].clone()), "geometry").expect("geometry");
+        (m.low, g.surface_area_m2, g.enclosed_volume_m3)
+    };
+    let (coarse, fine) = (at(1.0 / 256.0), at(1.0 / 512.0));
+    eprintln!("cell 1/256: {coarse:?}; 1/512: {fine:?} (mass kg, area m^2, enclosed m^3)");
+    eprintln!("the 4 mm wall's mass: {:.3} kg at 1/256, {:.3} kg at 1/512 (true 2.023 kg)", coarse.0, fine.0);
+    for (what, a, b) in [("area", coarse.1, fine.1), ("enclosed volume", coarse.2, fine.2)] {
+        assert!((a / b - 1.0).abs() < 0.05, "{what} moved by {:+.1}% when the cell was halved", (a / b - 1.0) * 100.0);
+    }
+    assert_close("surface area at 1/256", coarse.1, 0.52, 0.05);
+    assert_close("enclosed volume at 1/256", coarse.2, 0.024, 0.05);
+}
