@@ -158,7 +158,8 @@ fn the_measured_geometry_does_not_depend_on_the_grid_cell_from_exact_depth() {
         )
         .expect("integrates");
         let m = ScalarRange::from_artifact(&artifact(types::SCALAR_RANGE, out["mass"].clone()), "mass").expect("mass");
-        let g = crate::artifacts::Geometry::from_artifact(&artifact(types::GEOMETRY, out["geometry"].clone()), "geometry").expect("geometry");
+        let g =
+            crate::artifacts::Geometry::from_artifact(&artifact(types::GEOMETRY, out["geometry"].clone()), "geometry").expect("geometry");
         (m.low, g.surface_area_m2, g.enclosed_volume_m3)
     };
     let (coarse, fine) = (at(1.0 / 256.0), at(1.0 / 512.0));
