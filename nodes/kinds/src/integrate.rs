@@ -22,17 +22,18 @@ use n2p_scene::geometry::{CarveView, DepthConvention, FusionOptions, Grid, Solid
 /// Mass of the surface cuboids: per point `sum_k p_k rho_k t_k d^2` (low and high separately),
 /// and their volume `sum_k p_k t_k d^2`; `rho` are the field's material ranges.
 pub fn cuboid_mass(field: &PropertyField, thickness: &[(f64, f64)], d: f64) -> ((f64, f64), (f64, f64)) {
-    let rho: Vec<(f64, f64)> = field.materials.iter().map(|e| (e.low, e.high)).collect();
+    cuboid_totals(field, &cuboid_volumes(field, thickness, d))
+}
+
+/// The cuboids' low and high mass and volume from their per-material volumes (each material's
+/// low density with its low-thickness volume, high with high).
+fn cuboid_totals(field: &PropertyField, volumes: &[[f64; 3]]) -> ((f64, f64), (f64, f64)) {
     let (mut m, mut v) = ((0.0, 0.0), (0.0, 0.0));
-    let area = d * d;
-    for i in 0..field.positions.len() {
-        for (k, &p) in field.probs(i).iter().enumerate() {
-            let p = p as f64;
-            m.0 += p * rho[k].0 * thickness[k].0 * area;
-            m.1 += p * rho[k].1 * thickness[k].1 * area;
-            v.0 += p * thickness[k].0 * area;
-            v.1 += p * thickness[k].1 * area;
-        }
+    for (e, vol) in field.materials.iter().zip(volumes) {
+        m.0 += e.low * vol[0];
+        m.1 += e.high * vol[2];
+        v.0 += vol[0];
+        v.1 += vol[2];
     }
     (m, v)
 }
@@ -251,8 +252,9 @@ fn integrate_cuboids(
     depths: &DepthMaps,
 ) -> Result<Integrated, NodeError> {
     let d = scene.header.transform.length_to_world(ctx.f64_param("voxel_ns")?);
-    let ((mut lo, mut hi), (vlo, vhi)) = cuboid_mass(field, t, d);
+    // One pass over the points; the mass and total volume follow from the per-material volumes.
     let mut volumes = cuboid_volumes(field, t, d);
+    let ((mut lo, mut hi), (vlo, vhi)) = cuboid_totals(field, &volumes);
     // Without carving the cuboids' own volume stands for the enclosed one.
     let mut enclosed = 0.5 * (vlo + vhi);
     let cell_ns = ctx.f64_param("carve_cell_ns")?;

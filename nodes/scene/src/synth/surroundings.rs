@@ -4,7 +4,8 @@
 
 use glam::{DVec2, DVec3};
 
-use super::{Tex, albedo, lit};
+use super::Tex;
+use super::shading::{albedo, lit};
 
 pub(super) struct Floor {
     pub texture: Tex,
