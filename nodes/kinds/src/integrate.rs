@@ -44,7 +44,7 @@ pub const CUBOIDS_C: f64 = 0.6;
 pub const VOLUMETRIC_C: f64 = 1.0;
 
 /// The mass range's widening about its centre, chosen on the mass benchmark's train and val
-/// splits (from exact depth) as the smallest that holds the truth for 80% of the objects.
+/// splits from exact depth (the NeRF graphs set 1.5, chosen on the NeRF val split).
 pub const RANGE_WIDEN: f64 = 1.35;
 
 /// `[low, high]` widened about its centre by `w`, the low end never below `low / w` (a range
@@ -52,6 +52,19 @@ pub const RANGE_WIDEN: f64 = 1.35;
 pub fn widen_range(low: f64, high: f64, w: f64) -> (f64, f64) {
     let centre = 0.5 * (low + high);
     ((centre - w * (centre - low)).max(low / w), centre + w * (high - centre))
+}
+
+/// The least half-width of the mass range, as a share of the point estimate, chosen with
+/// [`RANGE_WIDEN`] on the mass benchmark's train and val splits.
+pub const RANGE_MIN_HALF: f64 = 0.2;
+
+/// `[low, high]` grown, about its centre, to at least `centre * (1 -+ share)`: a material with a
+/// narrow range (granite, cast iron) says nothing of the reconstruction's own error, which a
+/// range people act on must hold too.
+pub fn floor_range(low: f64, high: f64, share: f64) -> (f64, f64) {
+    let centre = 0.5 * (low + high);
+    let half = (0.5 * (high - low)).max(share * centre);
+    (centre - half, centre + half)
 }
 
 /// Grids beyond this many cells are coarsened (with a note) so memory stays bounded.
@@ -63,7 +76,7 @@ pub struct Integrate {
 
 impl Integrate {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("integrate", 5, "Mass [low, high] in kg, how it is distributed, and the geometry it measured (enclosed volume, surface area, material volume per material). `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
+        let schema = NodeSchema::new("integrate", 7, "Mass [low, high] in kg, how it is distributed, and the geometry it measured (enclosed volume, surface area, material volume per material). `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
             .param("method", ParamType::Choice { options: vec!["volumetric".into(), "cuboids".into()] }, Some(Value::Str("volumetric".into())), "`volumetric`: over the fused solid, independent of how densely the surface was sampled; `cuboids`: the paper's surface sum")
             .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(Value::Float(0.005)), "cuboids: the dense points' voxel size in field units (cuboid side d = voxel / scale)")
             .param("carve_cell_ns", ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(1.0 / 512.0)), "cuboids: carving grid cell, field units (0 disables carving)")
@@ -71,7 +84,8 @@ impl Integrate {
             .param("truncation_cells", ParamType::Float { min: Some(0.5), max: None }, Some(Value::Float(3.0)), "volumetric: a view votes on a cell at most this many cells behind the surface it sees")
             .param("carve_tolerance_ns", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.05)), "a cell survives unless it is in front of the observed depth by more than this")
             .param("c", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "the final scale factor; 0: the method's own (0.6 for cuboids, the paper's c; 1 for volumetric)")
-            .param("range_widen", ParamType::Float { min: Some(1.0), max: Some(10.0) }, Some(Value::Float(RANGE_WIDEN)), "widens the mass range about its centre by this factor (the centre, the point estimate, stays): the materials' ranges alone held the truth for 67% of the benchmark's train and val objects; 1.35 holds it for 80% (docs/pipelines.md, \"The mass benchmark\"); 1: the materials' range alone")
+            .param("range_widen", ParamType::Float { min: Some(1.0), max: Some(10.0) }, Some(Value::Float(RANGE_WIDEN)), "widens the mass range about its centre by this factor (the centre, the point estimate, stays): the materials' ranges alone held the truth for 67% of the benchmark's train and val objects from exact depth; 1.35, with range_min_half 0.2, holds it for 83% (docs/pipelines.md, \"The mass benchmark\"; the NeRF graphs widen by 1.5); 1: the materials' range alone")
+            .param("range_min_half", ParamType::Float { min: Some(0.0), max: Some(0.9) }, Some(Value::Float(RANGE_MIN_HALF)), "after widening, the mass range reaches at least this share of the point estimate either side (0.2: [0.8, 1.2] times it): a material with a narrow density range says nothing of the reconstruction's own error (docs/pipelines.md, \"The mass benchmark\"); 0: none")
             .input("density", types::PROPERTY_FIELD, "density at the dense surface points")
             .input("thickness", types::MATERIAL_DICT, "thickness of the same materials")
             .input("scene", types::SCENE, "masks and cameras for carving")
@@ -137,6 +151,7 @@ impl NodeKind for Integrate {
             c => c,
         };
         let (low, high) = widen_range(lo * c, hi * c, ctx.f64_param("range_widen")?);
+        let (low, high) = floor_range(low, high, ctx.f64_param("range_min_half")?);
         let out = ScalarRange {
             format: ScalarRange::FORMAT,
             property: "mass".into(),
@@ -413,6 +428,7 @@ mod tests {
                 ("c", Value::Float(1.0)),
                 ("carve_cell_ns", Value::Float(1.0 / 128.0)),
                 ("range_widen", Value::Float(1.0)),
+                ("range_min_half", Value::Float(0.0)),
             ],
             vec![
                 ("density", artifact(types::PROPERTY_FIELD, fb)),
@@ -437,6 +453,15 @@ mod tests {
         // A range much wider than its centre keeps a positive low end.
         let (lo, hi) = widen_range(0.1, 10.0, 2.0);
         assert!((lo - 0.05).abs() < 1e-12 && (hi - 14.95).abs() < 1e-12, "{lo} {hi}");
+    }
+
+    #[test]
+    fn a_narrow_range_grows_to_the_least_half_width_about_its_centre() {
+        let (lo, hi) = floor_range(9.9, 10.1, 0.2);
+        assert!((lo - 8.0).abs() < 1e-12 && (hi - 12.0).abs() < 1e-12, "{lo} {hi}");
+        // A range already wider keeps its ends; 0 keeps every range.
+        assert_eq!(floor_range(5.0, 15.0, 0.2), (5.0, 15.0));
+        assert_eq!(floor_range(9.9, 10.1, 0.0), (9.9, 10.1));
     }
 
     #[test]

@@ -47,7 +47,8 @@ fn render(part: &str, dense_samples: i64) -> Rendered {
 fn integrate(r: &Rendered, t: f64, set: &[(&str, Value)]) -> f64 {
     let n = r.points.len();
     let field = PropertyField::single_material("density", "kg/m^3", "m", r.points.clone(), vec![WATER as f32; n]);
-    let mut params = vec![("c", Value::Float(1.0))];
+    // The range is the materials' alone: one thickness and one density make it a point.
+    let mut params = vec![("c", Value::Float(1.0)), ("range_min_half", Value::Float(0.0))];
     params.extend(set.iter().cloned());
     let out = run(
         &Integrate::new(),

@@ -123,23 +123,31 @@ impl Solid {
         let h = self.grid.cell;
         // Negative inside, in cells, within [-1, 1]: where the fused distance disagrees with the
         // final occupancy (a filled pocket), the occupancy wins.
-        let field: Vec<f32> = self
-            .inside
-            .iter()
-            .zip(&self.sdf)
-            .map(|(&inside, &sdf)| {
-                let s = (sdf as f64 / h).clamp(-1.0, 1.0) as f32;
-                match (inside, sdf.is_finite()) {
-                    (true, true) if s < 0.0 => s,
-                    (false, true) if s > 0.0 => s,
-                    (true, _) => -1.0,
-                    (false, _) => 1.0,
+        let value = |idx: usize| -> f32 {
+            let (inside, sdf) = (self.inside[idx], self.sdf[idx]);
+            let s = (sdf as f64 / h).clamp(-1.0, 1.0) as f32;
+            match (inside, sdf.is_finite()) {
+                (true, true) if s < 0.0 => s,
+                (false, true) if s > 0.0 => s,
+                (true, _) => -1.0,
+                (false, _) => 1.0,
+            }
+        };
+        // One outside layer around the grid: surface nets makes no faces on an extent's positive
+        // boundary (chunks are meant to tile), so a face in the grid's last inside layer would
+        // be dropped without it.
+        let [px, py, pz] = [nx + 2, ny + 2, nz + 2];
+        let mut field = vec![1.0f32; px * py * pz];
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    field[((z + 1) * py + y + 1) * px + x + 1] = value((z * ny + y) * nx + x);
                 }
-            })
-            .collect();
-        let shape = RuntimeShape::<u32, 3>::new([nx as u32, ny as u32, nz as u32]);
+            }
+        }
+        let shape = RuntimeShape::<u32, 3>::new([px as u32, py as u32, pz as u32]);
         let mut mesh = SurfaceNetsBuffer::default();
-        surface_nets(&field, &shape, [0; 3], [nx as u32 - 1, ny as u32 - 1, nz as u32 - 1], &mut mesh);
+        surface_nets(&field, &shape, [0; 3], [px as u32 - 1, py as u32 - 1, pz as u32 - 1], &mut mesh);
         let at = |i: u32| {
             let p = mesh.positions[i as usize];
             DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
@@ -444,6 +452,30 @@ mod tests {
         solid.sdf = dist.iter().map(|d| if d.abs() < 0.02 { *d as f32 } else { f32::NAN }).collect();
         let fused = solid.surface_area();
         assert!((fused - want).abs() < 0.02 * want, "with the signed distance: {fused} vs {want}");
+    }
+
+    #[test]
+    fn a_box_filling_the_grid_to_its_border_layer_keeps_every_face() {
+        // Regression: surface nets makes no faces on an extent's positive boundary, so the
+        // faces of a box in the last inside layer (the grid is the bounds grown by one cell)
+        // went missing and a box measured about a third too little area. The same 10 x 8 x 6
+        // cell box with one outside layer around it and with three measures the same.
+        let area_with_margin = |margin: usize| {
+            let dims = [10 + 2 * margin, 8 + 2 * margin, 6 + 2 * margin];
+            let inside: Vec<bool> = (0..dims.iter().product::<usize>())
+                .map(|i| {
+                    let (x, y, z) = (i % dims[0], (i / dims[0]) % dims[1], i / (dims[0] * dims[1]));
+                    [x, y, z].iter().zip(dims).all(|(&c, n)| c >= margin && c + margin < n)
+                })
+                .collect();
+            Solid::from_occupancy(Grid { min: DVec3::ZERO, cell: 0.01, dims }, inside).surface_area()
+        };
+        let (tight, loose) = (area_with_margin(1), area_with_margin(3));
+        assert!((tight - loose).abs() < 1e-6 * loose, "{tight} vs {loose}");
+        // Vertices sit midway between inside and outside centres; the edges are chamfered by
+        // about half a cell, which costs a box this small some 11%.
+        let want = 2.0 * (10.0 * 8.0 + 8.0 * 6.0 + 10.0 * 6.0) * 1e-4;
+        assert!(tight < want && tight > 0.85 * want, "{tight} vs {want}");
     }
 
     #[test]
