@@ -29,6 +29,12 @@ pub fn eprint_line(line: &str) {
     }
 }
 
+/// A foreign string (a plugin's, a server's) made safe to print: control characters (CR, LF,
+/// ANSI escapes) are shown escaped, so it cannot forge lines or drive the terminal.
+pub fn escape(s: &str) -> String {
+    s.chars().flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] }).collect()
+}
+
 /// A tracing writer that goes around the progress display.
 pub struct StderrAroundProgress;
 
@@ -202,4 +208,13 @@ impl EventSink for Human {
 
 pub fn human_ms(ms: u64) -> String {
     if ms < 1000 { format!("{ms} ms") } else { format!("{:.1} s", ms as f64 / 1000.0) }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn foreign_strings_cannot_forge_lines_or_drive_the_terminal() {
+        assert_eq!(super::escape("ok\r\nerror: forged\u{1b}[2J"), "ok\\r\\nerror: forged\\u{1b}[2J");
+        assert_eq!(super::escape("porosity 0.1.0 — ünïcode"), "porosity 0.1.0 — ünïcode");
+    }
 }

@@ -34,6 +34,10 @@ pub(crate) struct TryArgs {
     /// Provider plugins: the model to ask.
     #[arg(long, default_value = "")]
     model: String,
+    /// Provider plugins: an environment variable the plugin declares as a secret, granted for
+    /// this try (repeat for several); a declared secret not named here is not granted.
+    #[arg(long = "allow-secret", value_name = "NAME")]
+    allow_secrets: Vec<String>,
 }
 
 /// The scaffold's placeholders a plugin still carries (its description, a property's unit).
@@ -158,8 +162,30 @@ pub(crate) fn plugin_try(args: TryArgs) -> Result<u8> {
                 output::eprint_line("error: a provider plugin needs --base-url: the API root of the server to try it against");
                 return Ok(exit::ERROR);
             };
-            // This try grants what the user named: the server, and the secrets the plugin declares.
-            let grants = n2p_plugin_host::Grants { http: vec![base_url.clone()], secrets: m.secrets.clone() };
+            // This try grants what the user named: the server, and the secrets named with
+            // --allow-secret (never every secret the plugin declares).
+            if let Some(extra) = args.allow_secrets.iter().find(|s| !m.secrets.contains(s)) {
+                output::eprint_line(&format!(
+                    "error: --allow-secret {}: the plugin declares no such secret (it declares: {})",
+                    output::escape(extra),
+                    if m.secrets.is_empty() {
+                        "none".to_string()
+                    } else {
+                        m.secrets.iter().map(|s| output::escape(s)).collect::<Vec<_>>().join(", ")
+                    }
+                ));
+                return Ok(exit::ERROR);
+            }
+            let withheld: Vec<&String> = m.secrets.iter().filter(|s| !args.allow_secrets.contains(s)).collect();
+            if !withheld.is_empty() {
+                let names: Vec<String> = withheld.iter().map(|s| output::escape(s)).collect();
+                output::eprint_line(&format!(
+                    "note: not granted: {} (declared by the plugin; grant with --allow-secret {})",
+                    names.join(", "),
+                    names[0]
+                ));
+            }
+            let grants = n2p_plugin_host::Grants { http: vec![base_url.clone()], secrets: args.allow_secrets.clone() };
             let req = n2p_plugin_host::CompletionRequest {
                 base_url: base_url.clone(),
                 model: args.model.clone(),

@@ -24,6 +24,7 @@ use wasmtime_wasi::{WasiCtx, WasiCtxView, WasiView};
 
 pub mod allow;
 mod log;
+pub mod secrets;
 
 mod bindings {
     pub mod property {
@@ -195,24 +196,14 @@ impl bindings::provider::n2p::plugin::http::Host for State {
             self.refused.push(why.clone());
             return Err(format!("refused: {why}"));
         }
-        let mut headers = Vec::new();
-        for (k, v) in &req.headers {
-            let mut value = v.clone();
-            while let Some(start) = value.find("{{secret:") {
-                let Some(len) = value[start..].find("}}") else { break };
-                let name = value[start + 9..start + len].to_string();
-                if !access.secrets.contains(&name) {
-                    let why = format!("secret {name} (not declared in the manifest and granted with allow_secrets)");
-                    self.refused.push(why.clone());
-                    return Err(format!("refused: {why}"));
-                }
-                let Ok(secret) = std::env::var(&name) else {
-                    return Err(format!("the secret {name} is granted but not set in the environment"));
-                };
-                value.replace_range(start..start + len + 2, &secret);
+        let (headers, used) = match secrets::substitute(&req.headers, &access.secrets, |name| std::env::var(name).ok()) {
+            Ok(h) => h,
+            Err(secrets::Refusal::Capability(why)) => {
+                self.refused.push(why.clone());
+                return Err(format!("refused: {why}"));
             }
-            headers.push((k.clone(), value));
-        }
+            Err(secrets::Refusal::Unset(name)) => return Err(format!("the secret {name} is granted but not set in the environment")),
+        };
         // Redirects are not followed: a 3xx goes back to the guest, whose next request is checked
         // like this one (a redirect could otherwise carry a granted secret to any host).
         let agent: ureq::Agent =
@@ -224,8 +215,14 @@ impl bindings::provider::n2p::plugin::http::Host for State {
         let request = builder.body(req.body).map_err(|e| format!("building the request: {e}"))?;
         let resp = agent.run(request).map_err(|e| format!("HTTP: {e}"))?;
         let status = resp.status().as_u16();
-        let headers = resp.headers().iter().map(|(k, v)| (k.to_string(), v.to_str().unwrap_or("").to_string())).collect();
+        // A server may echo what it was sent: no spelling of a secret reaches the guest.
+        let headers = resp
+            .headers()
+            .iter()
+            .map(|(k, v)| (k.to_string(), String::from_utf8_lossy(&secrets::redact(v.as_bytes(), &used)).into_owned()))
+            .collect();
         let body = resp.into_body().with_config().limit(16 << 20).read_to_vec().map_err(|e| format!("reading the response: {e}"))?;
+        let body = secrets::redact(&body, &used);
         Ok(bindings::provider::n2p::plugin::types::HttpResponse { status, headers, body })
     }
 }
@@ -264,7 +261,13 @@ impl Host {
     pub fn global(cache_dir: Option<&Path>) -> Result<&'static Host, PluginError> {
         let h = HOST.get_or_init(|| {
             let mut c = Config::new();
-            c.consume_fuel(true).epoch_interruption(true).wasm_component_model(true);
+            // Canonical NaNs and deterministic relaxed SIMD: a plugin's answer is the same bytes on
+            // every machine, so a recorded result reproduces elsewhere.
+            c.consume_fuel(true)
+                .epoch_interruption(true)
+                .wasm_component_model(true)
+                .cranelift_nan_canonicalization(true)
+                .relaxed_simd_deterministic(true);
             Engine::new(&c)
                 .map(|engine| Host {
                     engine,

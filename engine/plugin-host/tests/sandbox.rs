@@ -287,3 +287,66 @@ fn the_anthropic_provider_gets_its_key_from_the_host_and_parses_the_reply() {
         other => panic!("{other:?}"),
     }
 }
+
+/// A server that echoes each request's head in its body and in a response header, with the
+/// secret it was told also base64- and URL-encoded, sending the `authorization` it saw back.
+fn echo_server(secret: &'static str) -> (String, std::sync::mpsc::Receiver<String>) {
+    use base64::Engine as _;
+    let l = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let url = format!("http://{}/", l.local_addr().expect("addr"));
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for s in l.incoming() {
+            let Ok(mut s) = s else { continue };
+            let mut r = BufReader::new(s.try_clone().expect("clone"));
+            let mut head = String::new();
+            loop {
+                let mut line = String::new();
+                if r.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                    break;
+                }
+                if let Some((name, v)) = line.split_once(':')
+                    && name.eq_ignore_ascii_case("authorization")
+                {
+                    let _ = tx.send(v.trim().to_string());
+                }
+                head.push_str(&line);
+            }
+            let body = format!(
+                "{head}b64={} pct={}",
+                base64::engine::general_purpose::STANDARD.encode(secret),
+                percent_encoding::utf8_percent_encode(secret, percent_encoding::NON_ALPHANUMERIC)
+            );
+            let _ = write!(s, "HTTP/1.1 200 OK\r\nx-echo: {secret}\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{body}", body.len());
+        }
+    });
+    (url, rx)
+}
+
+/// Issue 28, part 1: a granted secret goes only into an authentication header (never `Host` or
+/// a header of the guest's choosing), and an echoing server cannot hand it back in any spelling.
+#[test]
+fn a_granted_secret_reaches_only_an_auth_header_and_never_comes_back() {
+    const SECRET: &str = "sk-test-3f9a/+Zq=echo";
+    // SAFETY: no other test reads or writes this variable.
+    unsafe { std::env::set_var("N2P_EXFIL_KEY", SECRET) };
+    let (url, seen) = echo_server(SECRET);
+    let p = load("hostile-exfil");
+    let grants = Grants { http: vec![url.clone()], secrets: vec!["N2P_EXFIL_KEY".into()] };
+    for header in ["x-echo", "host", "Host", "cookie"] {
+        let (text, stop) = call_error(p.complete(&request(&url, header), &grants, Duration::from_secs(5)));
+        assert!(matches!(&stop, Stop::Refused(c) if c.contains(header) && c.contains("authorization")), "{header}: {text}");
+        assert!(!text.contains(SECRET), "{text}");
+    }
+    assert!(seen.try_recv().is_err(), "nothing was sent for a refused header");
+    let c = p.complete(&request(&url, "authorization"), &grants, Duration::from_secs(5)).expect("an auth header is allowed");
+    assert_eq!(seen.recv_timeout(Duration::from_secs(5)).as_deref(), Ok(SECRET), "the server got the real key");
+    use base64::Engine as _;
+    let b64 = base64::engine::general_purpose::STANDARD.encode(SECRET);
+    let pct = percent_encoding::utf8_percent_encode(SECRET, percent_encoding::NON_ALPHANUMERIC).to_string();
+    for spelling in [SECRET, b64.as_str(), pct.as_str()] {
+        assert!(!c.text.contains(spelling), "`{spelling}` reached the guest: {}", c.text);
+    }
+    assert!(c.text.matches("[redacted]").count() >= 4, "the header, the echoed head, base64 and URL forms: {}", c.text);
+    host_is_unharmed();
+}

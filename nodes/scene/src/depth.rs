@@ -70,12 +70,12 @@ pub fn read_npy_f32(bytes: &[u8]) -> Result<(u32, u32, Vec<f32>), String> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err("not a .npy file".into());
     }
-    let (header_len, start) = match bytes[6] {
+    let (header_len, start): (usize, usize) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
         2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
         v => return Err(format!("unsupported .npy version {v}")),
     };
-    let header = bytes.get(start..start + header_len).ok_or("truncated .npy header")?;
+    let header = start.checked_add(header_len).and_then(|end| bytes.get(start..end)).ok_or("truncated .npy header")?;
     let header = std::str::from_utf8(header).map_err(|_| "the .npy header is not text")?;
     let compact: String = header.chars().filter(|c| !c.is_whitespace()).collect();
     if !compact.contains("'descr':'<f4'") {
@@ -96,12 +96,21 @@ pub fn read_npy_f32(bytes: &[u8]) -> Result<(u32, u32, Vec<f32>), String> {
             return Err(format!("a depth map has shape (height, width), this .npy has ({shape})"));
         }
     };
+    // The header is the file's word, not the data's: its shape must neither overflow (a wrapped
+    // product would accept no data for a huge map) nor exceed what a view size can hold.
+    let (Ok(width), Ok(height)) = (u32::try_from(w), u32::try_from(h)) else {
+        return Err(format!("the .npy shape ({shape}) is larger than any image: each side must be below 2^32"));
+    };
+    let needed = h
+        .checked_mul(w)
+        .and_then(|n| n.checked_mul(4))
+        .ok_or_else(|| format!("the .npy shape ({shape}) is too large to hold in memory"))?;
     let data = &bytes[start + header_len..];
-    if data.len() != h * w * 4 {
-        return Err(format!(".npy data is {} bytes, its shape needs {}", data.len(), h * w * 4));
+    if data.len() != needed {
+        return Err(format!(".npy data is {} bytes, its shape ({shape}) needs {needed}", data.len()));
     }
     let values = data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-    Ok((w as u32, h as u32, values))
+    Ok((width, height, values))
 }
 
 /// Writes a C-order float32 `.npy` (version 1), for tests and synthetic scenes.
@@ -133,6 +142,31 @@ mod tests {
         let f8 = String::from_utf8_lossy(&bytes).replace("<f4", "<f8");
         assert!(read_npy_f32(f8.as_bytes()).is_err());
         assert!(read_npy_f32(b"nonsense!!").is_err());
+    }
+
+    /// A hostile header (issue 28): a shape whose byte count wraps to 0 in 64-bit arithmetic
+    /// (2^31 x 2^31 floats) over no data, and sides no image has, are refused by name in every
+    /// build, not by a debug build's overflow check.
+    #[test]
+    fn a_npy_header_claiming_a_huge_shape_over_no_data_is_refused() {
+        let header = |shape: &str| {
+            let mut h = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({shape}), }}");
+            h.push('\n');
+            let mut out = b"\x93NUMPY\x01\x00".to_vec();
+            out.extend_from_slice(&(h.len() as u16).to_le_bytes());
+            out.extend_from_slice(h.as_bytes());
+            out
+        };
+        let e = read_npy_f32(&header("2147483648, 2147483648")).unwrap_err();
+        assert!(e.contains("too large"), "{e}");
+        let e = read_npy_f32(&header("1, 4294967296")).unwrap_err();
+        assert!(e.contains("below 2^32"), "{e}");
+        let e = decode(DepthEncoding::NpyF32, &header("2147483648, 2147483648"), 4, 4).unwrap_err();
+        assert!(e.contains("too large"), "{e}");
+        // A version 2 header length that runs past the file.
+        let mut v2 = b"\x93NUMPY\x02\x00".to_vec();
+        v2.extend_from_slice(&u32::MAX.to_le_bytes());
+        assert_eq!(read_npy_f32(&v2), Err("truncated .npy header".into()));
     }
 
     #[test]

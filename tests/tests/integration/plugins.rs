@@ -156,8 +156,19 @@ fn a_provider_plugin_answers_through_the_host_with_an_injected_secret() {
     let failed: Vec<_> = r.events().into_iter().filter(|e| e["event"] == "node_failed").collect();
     let msg = failed.first().and_then(|e| e["error"].as_str()).unwrap_or("").to_string();
     assert!(msg.contains("anthropic") && msg.contains("ANTHROPIC_API_KEY"), "{}", r.dump());
-    // `plugin try` against the server the user names, with the secret the plugin declares.
+    // `plugin try` grants only the secrets the user names: without --allow-secret the key is
+    // withheld (and the note says how to grant it), with it the try completes.
     d.cmd(&["plugin", "try", "anthropic.wasm", "--base-url", &url, "--model", "claude-test"])
+        .env("ANTHROPIC_API_KEY", "sk-plugin-test")
+        .env("N2P_PLUGIN_CACHE", "compiled")
+        .expect_code(1)
+        .assert_stderr_has("not granted: ANTHROPIC_API_KEY")
+        .assert_stderr_has("--allow-secret ANTHROPIC_API_KEY");
+    d.cmd(&["plugin", "try", "anthropic.wasm", "--base-url", &url, "--model", "claude-test", "--allow-secret", "NOT_DECLARED"])
+        .env("N2P_PLUGIN_CACHE", "compiled")
+        .expect_code(1)
+        .assert_stderr_has("declares no such secret");
+    d.cmd(&["plugin", "try", "anthropic.wasm", "--base-url", &url, "--model", "claude-test", "--allow-secret", "ANTHROPIC_API_KEY"])
         .env("ANTHROPIC_API_KEY", "sk-plugin-test")
         .env("N2P_PLUGIN_CACHE", "compiled")
         .ok()
