@@ -32,7 +32,15 @@ pub fn eprint_line(line: &str) {
 /// A foreign string (a plugin's, a server's) made safe to print: control characters (CR, LF,
 /// ANSI escapes) are shown escaped, so it cannot forge lines or drive the terminal.
 pub fn escape(s: &str) -> String {
-    s.chars().flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] }).collect()
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
 
 /// A tracing writer that goes around the progress display.

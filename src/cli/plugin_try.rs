@@ -164,25 +164,21 @@ pub(crate) fn plugin_try(args: TryArgs) -> Result<u8> {
             };
             // This try grants what the user named: the server, and the secrets named with
             // --allow-secret (never every secret the plugin declares).
+            let names = |secrets: &mut dyn Iterator<Item = &String>| secrets.map(|s| output::escape(s)).collect::<Vec<_>>();
             if let Some(extra) = args.allow_secrets.iter().find(|s| !m.secrets.contains(s)) {
+                let declared = names(&mut m.secrets.iter());
                 output::eprint_line(&format!(
                     "error: --allow-secret {}: the plugin declares no such secret (it declares: {})",
                     output::escape(extra),
-                    if m.secrets.is_empty() {
-                        "none".to_string()
-                    } else {
-                        m.secrets.iter().map(|s| output::escape(s)).collect::<Vec<_>>().join(", ")
-                    }
+                    if declared.is_empty() { "none".to_string() } else { declared.join(", ") }
                 ));
                 return Ok(exit::ERROR);
             }
-            let withheld: Vec<&String> = m.secrets.iter().filter(|s| !args.allow_secrets.contains(s)).collect();
-            if !withheld.is_empty() {
-                let names: Vec<String> = withheld.iter().map(|s| output::escape(s)).collect();
+            let withheld = names(&mut m.secrets.iter().filter(|s| !args.allow_secrets.contains(s)));
+            if let Some(first) = withheld.first() {
                 output::eprint_line(&format!(
-                    "note: not granted: {} (declared by the plugin; grant with --allow-secret {})",
-                    names.join(", "),
-                    names[0]
+                    "note: not granted: {} (declared by the plugin; grant with --allow-secret {first})",
+                    withheld.join(", ")
                 ));
             }
             let grants = n2p_plugin_host::Grants { http: vec![base_url.clone()], secrets: args.allow_secrets.clone() };

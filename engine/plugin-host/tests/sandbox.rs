@@ -162,6 +162,18 @@ fn an_endless_provider_is_stopped_by_its_deadline() {
     host_is_unharmed();
 }
 
+/// The lines of a request's head (each with its CRLF), up to the blank line.
+fn request_head(r: &mut BufReader<std::net::TcpStream>) -> Vec<String> {
+    let mut head = Vec::new();
+    loop {
+        let mut line = String::new();
+        if r.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+            return head;
+        }
+        head.push(line);
+    }
+}
+
 /// A server that answers every request with `status` and `location`, counting requests.
 fn redirector(location: Option<String>) -> (String, Arc<std::sync::atomic::AtomicUsize>) {
     let l = TcpListener::bind("127.0.0.1:0").expect("bind");
@@ -172,13 +184,7 @@ fn redirector(location: Option<String>) -> (String, Arc<std::sync::atomic::Atomi
         for s in l.incoming() {
             let Ok(mut s) = s else { continue };
             counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-            let mut r = BufReader::new(s.try_clone().expect("clone"));
-            loop {
-                let mut line = String::new();
-                if r.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
-                    break;
-                }
-            }
+            request_head(&mut BufReader::new(s.try_clone().expect("clone")));
             let head = match &location {
                 Some(to) => format!("HTTP/1.1 302 Found\r\nlocation: {to}\r\n"),
                 None => "HTTP/1.1 200 OK\r\n".to_string(),
@@ -225,11 +231,7 @@ fn fake_anthropic(key: &'static str) -> (String, std::sync::mpsc::Receiver<Strin
             let Ok(mut s) = s else { continue };
             let mut r = BufReader::new(s.try_clone().expect("clone"));
             let (mut len, mut authorised) = (0usize, false);
-            loop {
-                let mut line = String::new();
-                if r.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
-                    break;
-                }
+            for line in request_head(&mut r) {
                 let lower = line.to_ascii_lowercase();
                 if let Some(v) = lower.strip_prefix("content-length:") {
                     len = v.trim().parse().unwrap_or(0);
@@ -298,20 +300,15 @@ fn echo_server(secret: &'static str) -> (String, std::sync::mpsc::Receiver<Strin
     std::thread::spawn(move || {
         for s in l.incoming() {
             let Ok(mut s) = s else { continue };
-            let mut r = BufReader::new(s.try_clone().expect("clone"));
-            let mut head = String::new();
-            loop {
-                let mut line = String::new();
-                if r.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
-                    break;
-                }
+            let head = request_head(&mut BufReader::new(s.try_clone().expect("clone")));
+            for line in &head {
                 if let Some((name, v)) = line.split_once(':')
                     && name.eq_ignore_ascii_case("authorization")
                 {
                     let _ = tx.send(v.trim().to_string());
                 }
-                head.push_str(&line);
             }
+            let head = head.concat();
             let body = format!(
                 "{head}b64={} pct={}",
                 base64::engine::general_purpose::STANDARD.encode(secret),

@@ -22,16 +22,18 @@ impl MassBody {
     pub const FORMAT: u32 = 1;
 
     pub fn to_bytes(&self) -> Vec<u8> {
-        // Serialising plain numbers and strings cannot fail.
-        serde_json::to_vec_pretty(self).unwrap_or_default()
+        super::versioned_to_bytes(self)
     }
 
     pub fn from_artifact(a: &Artifact) -> Result<Self, NodeError> {
-        let v: Self = serde_json::from_slice(&a.bytes)
-            .map_err(|e| NodeError::failed(format!("the mass body ({}) is not a mass_body artifact: {e}", a.digest.short())))?;
-        if v.format != Self::FORMAT {
-            return Err(NodeError::failed(format!("the mass body has mass_body format {}, this n2p reads {}", v.format, Self::FORMAT)));
-        }
-        Ok(v)
+        super::versioned_from_artifact(a, "the mass body")
+    }
+}
+
+impl super::VersionedJson for MassBody {
+    const TYPE: &'static str = "mass_body";
+    const FORMAT: u32 = MassBody::FORMAT;
+    fn format(&self) -> u32 {
+        self.format
     }
 }

@@ -35,6 +35,31 @@ pub use property_field::PropertyField;
 pub use scalar_range::ScalarRange;
 pub use scene::SceneArtifact;
 
+/// A JSON artifact whose `format` field versions it.
+pub(crate) trait VersionedJson: serde::Serialize + serde::de::DeserializeOwned {
+    /// The artifact type's name, for errors.
+    const TYPE: &'static str;
+    /// The format this n2p writes and reads.
+    const FORMAT: u32;
+    fn format(&self) -> u32;
+}
+
+/// `v` as pretty JSON; serialising plain numbers and strings cannot fail.
+pub(crate) fn versioned_to_bytes<T: VersionedJson>(v: &T) -> Vec<u8> {
+    serde_json::to_vec_pretty(v).unwrap_or_default()
+}
+
+/// Reads a [`VersionedJson`] artifact; the errors name `what`, the type and both formats.
+pub(crate) fn versioned_from_artifact<T: VersionedJson>(a: &n2p_engine::Artifact, what: &str) -> Result<T, n2p_engine::NodeError> {
+    use n2p_engine::NodeError;
+    let v: T = serde_json::from_slice(&a.bytes)
+        .map_err(|e| NodeError::failed(format!("{what} ({}) is not a {} artifact: {e}", a.digest.short(), T::TYPE)))?;
+    if v.format() != T::FORMAT {
+        return Err(NodeError::failed(format!("{what} has {} format {}, this n2p reads {}", T::TYPE, v.format(), T::FORMAT)));
+    }
+    Ok(v)
+}
+
 /// The artifact type names of the built-in kinds. Plugins and tests may add their own.
 pub mod types {
     use super::ArtifactType;

@@ -49,16 +49,18 @@ impl ScalarRange {
     }
 
     pub fn to_bytes(&self) -> Vec<u8> {
-        // Serialising plain numbers and strings cannot fail.
-        serde_json::to_vec_pretty(self).unwrap_or_default()
+        super::versioned_to_bytes(self)
     }
 
     pub fn from_artifact(a: &Artifact, what: &str) -> Result<Self, NodeError> {
-        let v: Self = serde_json::from_slice(&a.bytes)
-            .map_err(|e| NodeError::failed(format!("{what} ({}) is not a scalar_range artifact: {e}", a.digest.short())))?;
-        if v.format != Self::FORMAT {
-            return Err(NodeError::failed(format!("{what} has scalar_range format {}, this n2p reads {}", v.format, Self::FORMAT)));
-        }
-        Ok(v)
+        super::versioned_from_artifact(a, what)
+    }
+}
+
+impl super::VersionedJson for ScalarRange {
+    const TYPE: &'static str = "scalar_range";
+    const FORMAT: u32 = ScalarRange::FORMAT;
+    fn format(&self) -> u32 {
+        self.format
     }
 }
