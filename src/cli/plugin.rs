@@ -58,8 +58,16 @@ fn describe_plugin(path: &Path) -> std::result::Result<String, String> {
     }
     let m = &p.manifest;
     let caps = |v: &[String]| if v.is_empty() { "none".to_string() } else { v.join(", ") };
+    // A property's unit, read as the grammar will read its replies.
+    let unit = match p.kind {
+        n2p_plugin_host::PluginKind::Property => match p.definition() {
+            Ok(d) => format!("\n  unit {}", n2p_materials::reply_units::describe_declared(&d.unit)),
+            Err(e) => return Err(e.to_string()),
+        },
+        _ => String::new(),
+    };
     Ok(format!(
-        "{} {} ({} plugin, world {}-plugin of {})\n  {}\n  digest {}\n  http: {}\n  secrets: {}",
+        "{} {} ({} plugin, world {}-plugin of {})\n  {}\n  digest {}\n  http: {}\n  secrets: {}{unit}",
         m.name,
         m.version,
         p.kind.as_str(),
@@ -162,6 +170,8 @@ pub(crate) fn plugin_command(cmd: PluginCommand) -> Result<u8> {
             }
         },
         PluginCommand::New { name, kind, sdk } => {
+            // The name becomes the manifest's, which load holds to an identifier.
+            n2p_plugin_host::manifest::check_name(&name).map_err(|e| anyhow::anyhow!("the plugin name {e}"))?;
             let dir = PathBuf::from(&name);
             if dir.exists() {
                 bail!("{} exists already", dir.display());

@@ -97,6 +97,7 @@ pub(crate) fn plugin_try(args: TryArgs) -> Result<u8> {
                 def.temperature,
                 if def.integrated { "integrated" } else { "per point" }
             );
+            println!("unit {}", n2p_materials::reply_units::describe_declared(&def.unit));
             for warning in placeholders_left(&plugin) {
                 output::eprint_line(&format!("warning: {warning}"));
             }
@@ -121,10 +122,13 @@ pub(crate) fn plugin_try(args: TryArgs) -> Result<u8> {
                 }
                 Parsed::UseHostGrammar => {
                     let prop = n2p_kinds::plugin_adapters::property_def(&plugin, k as usize).map_err(|e| anyhow::anyhow!("{e}"))?;
-                    match n2p_materials::grammar::parse_reply(&reply, &prop, Some(k as usize)) {
-                        Ok(list) => {
+                    match n2p_materials::grammar::parse_reply_noted(&reply, &prop, Some(k as usize)) {
+                        Ok(r) => {
                             println!("parsed by n2p's reply grammar:");
-                            list.into_iter().map(|e| (e.name, e.low, e.high)).collect()
+                            for note in n2p_materials::reply_units::notes(&prop, &r.conversions) {
+                                println!("note: {note}");
+                            }
+                            r.entries.into_iter().map(|e| (e.name, e.low, e.high)).collect()
                         }
                         Err(e) => {
                             output::eprint_line(&format!("error: the reply does not parse: {e}"));
@@ -138,7 +142,8 @@ pub(crate) fn plugin_try(args: TryArgs) -> Result<u8> {
                 }
             };
             for (name, low, high) in entries {
-                println!("  {name}: {low}-{high} {}", def.unit);
+                let r = n2p_materials::reply_units::round;
+                println!("  {name}: {}-{} {}", r(low), r(high), def.unit);
             }
             Ok(exit::OK)
         }

@@ -24,6 +24,7 @@ use wasmtime_wasi::{WasiCtx, WasiCtxView, WasiView};
 
 pub mod allow;
 mod log;
+pub mod manifest;
 pub mod secrets;
 
 mod bindings {
@@ -172,6 +173,8 @@ struct State {
     /// error `send` returns; the host reports it anyway).
     http: Option<HttpAccess>,
     refused: Vec<String>,
+    /// What this call may still log.
+    log: log::Budget,
 }
 
 struct HttpAccess {
@@ -398,6 +401,7 @@ impl Host {
             from_cache,
         };
         plugin.manifest = plugin.call_manifest()?;
+        manifest::validate(&plugin.manifest).map_err(|message| PluginError::Load { origin: origin.into(), message })?;
         for prefix in &plugin.manifest.http {
             allow::UrlPrefix::parse(prefix).map_err(|why| PluginError::Load {
                 origin: origin.into(),
@@ -455,6 +459,7 @@ impl Plugin {
                 plugin: self.manifest.name.clone(),
                 http,
                 refused: Vec::new(),
+                log: log::Budget::default(),
             },
         );
         store.limiter(|s| &mut s.limits);

@@ -84,6 +84,39 @@ pub(crate) fn log_line(plugin: &str, level: u8, target: &str, message: &str) {
     tracing::Event::dispatch(meta, &fields.value_set(&values));
 }
 
+/// Bytes of log text one call may write: a guest that logs in a loop fills no disk.
+pub(crate) const LOG_BYTES_PER_CALL: usize = 64 * 1024;
+
+/// What one call has logged, and whether its log was cut.
+#[derive(Debug, Default)]
+pub(crate) struct Budget {
+    used: usize,
+    cut: bool,
+}
+
+/// What to do with a line.
+#[derive(Debug, PartialEq, Eq)]
+pub(crate) enum Admit {
+    Line,
+    /// Over the budget, for the first time: say so, once.
+    CutNow,
+    Drop,
+}
+
+impl Budget {
+    pub(crate) fn admit(&mut self, bytes: usize) -> Admit {
+        if self.cut {
+            return Admit::Drop;
+        }
+        self.used = self.used.saturating_add(bytes);
+        if self.used <= LOG_BYTES_PER_CALL {
+            return Admit::Line;
+        }
+        self.cut = true;
+        Admit::CutNow
+    }
+}
+
 macro_rules! log_host {
     ($m:ident) => {
         impl crate::bindings::$m::n2p::plugin::log::Host for crate::State {
@@ -96,7 +129,16 @@ macro_rules! log_host {
                     L::Warn => 3,
                     L::Error => 4,
                 };
-                log_line(&self.plugin, l, &target, &message);
+                match self.log.admit(target.len() + message.len()) {
+                    Admit::Line => log_line(&self.plugin, l, &crate::manifest::printable(&target), &crate::manifest::printable(&message)),
+                    Admit::CutNow => log_line(
+                        &self.plugin,
+                        3,
+                        "n2p",
+                        &format!("this call logged over {} KiB: the rest of its lines are dropped", LOG_BYTES_PER_CALL / 1024),
+                    ),
+                    Admit::Drop => {}
+                }
             }
         }
         impl crate::bindings::$m::n2p::plugin::types::Host for crate::State {}
@@ -105,3 +147,18 @@ macro_rules! log_host {
 log_host!(property);
 log_host!(prompt);
 log_host!(provider);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_call_logs_up_to_its_budget_then_says_so_once() {
+        let mut b = Budget::default();
+        assert_eq!(b.admit(LOG_BYTES_PER_CALL - 10), Admit::Line);
+        assert_eq!(b.admit(10), Admit::Line);
+        assert_eq!(b.admit(1), Admit::CutNow);
+        assert_eq!(b.admit(1), Admit::Drop);
+        assert_eq!(b.admit(0), Admit::Drop);
+    }
+}

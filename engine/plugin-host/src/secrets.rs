@@ -30,13 +30,16 @@ pub const REDACTED: &str = "[redacted]";
 
 const PLACEHOLDER: &str = "{{secret:";
 
+/// Headers as name and value.
+pub type Headers = Vec<(String, String)>;
+
 /// The guest's headers with granted secrets substituted, and the values substituted (for
 /// [`redact`]); an error names the refusal.
 pub fn substitute(
     headers: &[(String, String)],
     granted: &[String],
     lookup: impl Fn(&str) -> Option<String>,
-) -> Result<(Vec<(String, String)>, Vec<String>), Refusal> {
+) -> Result<(Headers, Vec<String>), Refusal> {
     let mut out = Vec::with_capacity(headers.len());
     let mut used = Vec::new();
     for (name, value) in headers {

@@ -6,11 +6,12 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use n2p_engine::{Determinism, NodeContext, NodeError, NodeSchema, ParamType, Resource, Value};
-use n2p_materials::grammar::{Entry, parse_reply};
+use n2p_materials::grammar::{Entry, ParsedReply, parse_reply_noted};
 use n2p_materials::offline::Offline;
 use n2p_materials::ollama::Ollama;
 use n2p_materials::property::PropertyDef;
 use n2p_materials::provider::{Message, OpenAi, OpenAiConfig, Proposal, Provider, ProviderError, Request};
+use n2p_materials::reply_units;
 use n2p_materials::structured::{Form, Structured, parse_structured, reply_schema};
 use n2p_materials::{prompt, properties};
 use n2p_plugin_host::{Parsed, Plugin, PluginKind};
@@ -256,21 +257,33 @@ pub(crate) fn ask_until_parsed(
             }
         };
         let form = ladder[rung];
-        remember_form(ctx, &server, form);
+        // Only a form found under `auto` says what the server takes: one a setting forced
+        // (`structured: text`) says nothing of what it would take.
+        if structured == Structured::Auto {
+            remember_form(ctx, &server, form);
+        }
         replies.push(reply.text.clone());
-        let host_grammar = || parse_reply(&reply.text, prop, Some(expected)).map_err(|e| e.to_string());
+        let host_grammar = || parse_reply_noted(&reply.text, prop, Some(expected)).map_err(|e| e.to_string());
         let parsed = match (form, parser) {
             (Form::Text, None) => host_grammar(),
             (Form::Text, Some(p)) => match p.parse(&reply.text).map_err(crate::plugin::plugin_error)? {
-                Parsed::Materials(m) => Ok(m.into_iter().map(|m| Entry { name: m.name, low: m.low, high: m.high }).collect()),
+                Parsed::Materials(m) => Ok(ParsedReply {
+                    entries: m.into_iter().map(|m| Entry { name: m.name, low: m.low, high: m.high }).collect(),
+                    conversions: Vec::new(),
+                }),
                 Parsed::UseHostGrammar => host_grammar(),
                 Parsed::Invalid(why) => Err(why),
             },
             (form, _) => parse_structured(&reply.text, form, prop, expected, &proposal.materials),
         }
-        .and_then(check);
+        .and_then(|r| Ok(ParsedReply { entries: check(r.entries)?, conversions: r.conversions }));
         match parsed {
-            Ok(entries) => return Ok(Answer { entries, replies, form }),
+            Ok(r) => {
+                for note in reply_units::notes(prop, &r.conversions) {
+                    ctx.note(note);
+                }
+                return Ok(Answer { entries: r.entries, replies, form });
+            }
             Err(e) => {
                 tracing::warn!("reply {} of {tries} for {} could not be used: {e}", attempt + 1, prop.name);
                 errors.push(e.clone());

@@ -17,7 +17,7 @@ impl LoadScene {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "load_scene",
-            4,
+            5,
             "Loads a nerfstudio scene (transforms.json + images, masks from alpha or mask_path, optional depth) and checks it. \
              Views without a mask get one from their depth: the object is what lies in the crop box (`crop_box`, else the scene's \
              own `crop_box`, else found around the point the cameras look at, above the floor). \
@@ -167,11 +167,5 @@ fn mask_by_region(ctx: &NodeContext<'_>, scene: &mut n2p_scene::Scene, given: Op
             String::new()
         }
     ));
-    if let Some(i) = scene.header.views.iter().position(|v| v.mask_area == 0) {
-        return Err(NodeError::failed_with_help(
-            format!("view {} ({}) sees nothing of the object's region", i, scene.header.views[i].name),
-            "check `crop_box` (world metres, after `scale`), or remove the view",
-        ));
-    }
-    Ok(())
+    crate::object_masks::drop_views_seeing_nothing(ctx, scene, "in its depth", "check `crop_box` (world metres, after `scale`)")
 }

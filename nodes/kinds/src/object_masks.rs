@@ -10,7 +10,7 @@ use glam::DVec3;
 use crate::artifacts::{DepthMaps, SceneArtifact, types};
 use n2p_engine::{NodeContext, NodeError, NodeKind, NodeSchema, Outputs, ParamType, Value};
 use n2p_scene::geometry::region::{Region, find_region_in, mask_views_with, z_depth_from_distance};
-use n2p_scene::{MaskSource, Scene, ViewError};
+use n2p_scene::{MaskSource, Scene, ViewError, ViewMeta};
 
 pub struct ObjectMasks {
     schema: NodeSchema,
@@ -20,7 +20,7 @@ impl ObjectMasks {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "object_masks",
-            1,
+            2,
             "Masks the views without one (a capture of photos alone) by the object's region in a field's depth: the scene's crop box \
              when it was given, else found around the point the cameras look at, above the floor, as load_scene does with sensor depth. \
              A scene whose views all have masks passes through unchanged.",
@@ -99,16 +99,88 @@ impl NodeKind for ObjectMasks {
         let done = mask_views_with(&mut scene, &region, |_, i| Ok::<_, ViewError>(Some(std::mem::take(&mut z[i]))))
             .map_err(|e| NodeError::failed(e.to_string()))?;
         let size = region.max - region.min;
-        ctx.note(format!(
-            "{} views masked by the object's region, {how}: {:.3} x {:.3} x {:.3} at [{:.3}, {:.3}, {:.3}]",
-            done.masked, size.x, size.y, size.z, region.min.x, region.min.y, region.min.z
-        ));
-        if let Some(i) = scene.header.views.iter().position(|v| v.mask_area == 0) {
-            return Err(NodeError::failed_with_help(
-                format!("view {} ({}) sees nothing of the object's region in the field's depth", i, scene.header.views[i].name),
-                "train the field longer, give `crop_box`, or remove the view",
-            ));
-        }
+        let found = format!(
+            "{how}: {:.3} x {:.3} x {:.3} at [{:.3}, {:.3}, {:.3}]",
+            size.x, size.y, size.z, region.min.x, region.min.y, region.min.z
+        );
+        ctx.note(format!("{} views masked by the object's region, {found}", done.masked));
+        // A failure says which region missed the views: a failed node's notes are not shown.
+        drop_views_seeing_nothing(
+            ctx,
+            &scene,
+            "in the field's depth",
+            &format!("the region was {found}; train the field longer, or give `crop_box`"),
+        )?;
         Ok(Outputs::from([("scene".to_string(), scene.to_bytes()?)]))
+    }
+}
+
+/// The fewest views that must see the object's region, as a share of all (and at least 3).
+const MIN_SEEING_SHARE: f64 = 0.25;
+
+/// Views whose mask from the object's region came out empty see only floor and background there
+/// (an edge view, a field still blurred in it). They are dropped from the object: their empty
+/// mask gives no point, and their depth only carves free space. The run says which, and fails
+/// only when too few views see the object, saying how many. `where_` says whose depth (`in the
+/// field's depth`); `help` what to try.
+pub(crate) fn drop_views_seeing_nothing(ctx: &NodeContext<'_>, scene: &Scene, where_: &str, help: &str) -> Result<(), NodeError> {
+    if let Some(note) = views_seeing_nothing(&scene.header.views, where_, help)? {
+        ctx.note(note);
+    }
+    Ok(())
+}
+
+/// [`drop_views_seeing_nothing`]'s decision: the note to make, if any, or the failure.
+fn views_seeing_nothing(views: &[ViewMeta], where_: &str, help: &str) -> Result<Option<String>, NodeError> {
+    let blind: Vec<usize> = (0..views.len()).filter(|&i| views[i].mask == MaskSource::Region && views[i].mask_area == 0).collect();
+    if blind.is_empty() {
+        return Ok(None);
+    }
+    let seeing = views.len() - blind.len();
+    let needed = ((views.len() as f64 * MIN_SEEING_SHARE).ceil() as usize).max(3).min(views.len());
+    let first = format!("view {} ({})", blind[0], views[blind[0]].name);
+    let (which, verb) = if blind.len() == 1 { (first, "sees") } else { (format!("{first} and {} others", blind.len() - 1), "see") };
+    if seeing < needed {
+        return Err(NodeError::failed_with_help(
+            format!(
+                "{which} {verb} nothing of the object's region {where_}: {seeing} of {} views see it, and at least {needed} must",
+                views.len()
+            ),
+            format!("{help}, or remove the views that miss the object"),
+        ));
+    }
+    Ok(Some(format!(
+        "{which} {verb} nothing of the object's region {where_}: dropped from the object (no points; their depth only carves free space); {seeing} of {} views see it",
+        views.len()
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn views(areas: &[u64]) -> Vec<ViewMeta> {
+        let k = n2p_scene::Intrinsics { fx: 30.0, fy: 30.0, cx: 16.0, cy: 16.0, width: 32, height: 32, distortion: Default::default() };
+        let camera = n2p_scene::Camera::look_at(k, glam::DVec3::new(0.0, 0.0, 2.0), glam::DVec3::ZERO);
+        areas
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| ViewMeta { name: format!("images/{i}.png"), camera, mask: MaskSource::Region, mask_area: a, depth: None })
+            .collect()
+    }
+
+    #[test]
+    fn a_view_that_misses_the_region_is_dropped_with_a_note_and_too_few_fail() {
+        assert_eq!(views_seeing_nothing(&views(&[10, 20, 30, 40]), "here", "h").expect("fine"), None);
+        let note = views_seeing_nothing(&views(&[0, 20, 30, 40, 50, 60, 70, 80]), "in the field's depth", "h").expect("one dropped");
+        assert_eq!(
+            note.as_deref(),
+            Some(
+                "view 0 (images/0.png) sees nothing of the object's region in the field's depth: dropped from the object (no points; their depth only carves free space); 7 of 8 views see it"
+            )
+        );
+        let e = views_seeing_nothing(&views(&[0, 0, 0, 0, 0, 0, 40, 50]), "in the field's depth", "train longer").expect_err("too few");
+        assert!(e.to_string().contains("view 0 (images/0.png) and 5 others see nothing"), "{e}");
+        assert!(e.to_string().contains("2 of 8 views see it, and at least 3 must"), "{e}");
     }
 }

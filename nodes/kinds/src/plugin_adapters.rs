@@ -7,7 +7,7 @@ use n2p_engine::NodeError;
 use n2p_plugin_host::{Plugin, PluginError};
 
 use crate::plugin::{LoadedPlugin, plugin_error};
-use n2p_materials::property::{PropertyDef, UnitSpec};
+use n2p_materials::property::PropertyDef;
 use n2p_materials::provider::{Content, Message, Provider, ProviderError, Reply, Request, Usage};
 
 /// A property plugin as a property definition (its prompts rendered by the plugin).
@@ -15,6 +15,15 @@ pub fn property_def(p: &Plugin, k_override: usize) -> Result<PropertyDef, NodeEr
     let d = p.definition().map_err(plugin_error)?;
     let k = if k_override > 0 { k_override } else { d.k as usize };
     let prompt = p.system_prompt(k as u32).map_err(plugin_error)?;
+    if n2p_materials::units::declared(&d.unit) == n2p_materials::units::Declared::Opaque
+        && let Some(near) = n2p_materials::reply_units::suggestion(&d.unit, "")
+    {
+        tracing::warn!(
+            "plugin {}: its unit `{}` is not in n2p's unit table, so replies must write it as declared; did you mean `{near}`?",
+            p.manifest.name,
+            d.unit
+        );
+    }
     Ok(PropertyDef {
         name: d.name,
         unit: d.unit.clone(),
@@ -22,8 +31,11 @@ pub fn property_def(p: &Plugin, k_override: usize) -> Result<PropertyDef, NodeEr
         k,
         temperature: d.temperature as f64,
         integrated: d.integrated,
-        units: vec![UnitSpec::new(&[d.unit.as_str()], 1.0, 0.0)],
+        // The declared unit converts by dimension (docs/units.md); an opaque one is matched as
+        // written.
+        units: Vec::new(),
         unit_required: false,
+        bare_unit: String::new(),
         // The WIT 0.1.0 definition has neither; a plugin's own grammar may check values.
         examples: Vec::new(),
         limits: None,

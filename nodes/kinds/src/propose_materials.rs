@@ -30,7 +30,7 @@ impl ProposeMaterials {
     pub fn with_properties(properties: PropertyTable) -> Self {
         let mut names: Vec<String> = properties::names().filter(|n| *n != "thickness").map(String::from).collect();
         names.push("plugin".into());
-        let schema = NodeSchema::new("propose_materials", 3, "Asks an LLM (or the offline knowledge base) for K candidate materials of the captioned object with their value ranges of a property.")
+        let schema = NodeSchema::new("propose_materials", 4, "Asks an LLM (or the offline knowledge base) for K candidate materials of the captioned object with their value ranges of a property.")
             .param("property", ParamType::Choice { options: names }, s("density"), "which property (its prompt, K, units and regression temperature); `plugin`: the property plugin wired to `plugin`")
             .param("k", ParamType::int_at_least(0), Some(Value::Int(0)), "how many materials; 0 takes the property's K (density 5, friction and hardness 3)")
             .input("caption", types::CAPTION, "the object's description")

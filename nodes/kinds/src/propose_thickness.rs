@@ -27,7 +27,7 @@ impl ProposeThickness {
     pub fn with_properties(properties: PropertyTable) -> Self {
         let schema = NodeSchema::new(
             "propose_thickness",
-            3,
+            4,
             "Asks for the thickness of each proposed material (the paper's prompt and four few-shot examples), in metres.",
         )
         .input("caption", types::CAPTION, "the object's description")

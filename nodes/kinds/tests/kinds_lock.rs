@@ -24,7 +24,8 @@ const DOMAIN: &[(&str, &str, &[&str])] = &[
     ("n2p_nerf_gpu", "../nerf-gpu/src", &[]),
     ("n2p_nerf", "../nerf/src", &["n2p_scene", "n2p_nerf_gpu"]),
     ("n2p_clip", "../clip/src", &["n2p_scene"]),
-    ("n2p_materials", "../materials/src", &[]),
+    ("n2p_units", "../units/src", &[]),
+    ("n2p_materials", "../materials/src", &["n2p_units"]),
     ("n2p_plugin_host", "../../engine/plugin-host/src", &[]),
 ];
 

@@ -11,6 +11,9 @@ pub mod prompt;
 pub mod properties;
 pub mod property;
 pub mod provider;
+pub mod reply_units;
 pub mod structured;
 
 pub use grammar::Entry;
+/// The unit table replies and plugins' units are read with.
+pub use n2p_units as units;

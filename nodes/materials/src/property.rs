@@ -4,12 +4,12 @@
 
 use serde::{Deserialize, Serialize};
 
-/// A unit a reply may use, and how it converts to the property's canonical unit:
-/// `canonical = value * factor + offset`.
+/// A scale of the property's own that the unit table does not read (Shore A and D), and how it
+/// converts to the property's canonical unit: `canonical = value * factor + offset`. Units of
+/// the table (`g/cm³`, `lb/ft³`, `mm`, `%`) need none: they convert by dimension (docs/units.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct UnitSpec {
-    /// Spellings, compared case-insensitively after removing spaces, `^`, `·`, `*` and brackets
-    /// (so `kg/m^3`, `kg/m³`, `kg / m3` and `kg m^-3` are all one unit).
+    /// Spellings, compared case-insensitively after removing spaces, `^`, `·`, `*` and brackets.
     pub names: Vec<String>,
     pub factor: f64,
     pub offset: f64,
@@ -32,7 +32,8 @@ pub struct Example {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PropertyDef {
     pub name: String,
-    /// The canonical unit values are normalised to (`kg/m^3`, `m`, `` for unitless).
+    /// The canonical unit values are normalised to (`kg/m^3`, `m`, `` for unitless), read by the
+    /// unit table (n2p-units); a unit outside it is opaque and matched as written.
     pub unit: String,
     /// The system prompt; `{k}` stands for K (see `prompt::system_prompt`).
     pub prompt: String,
@@ -42,10 +43,15 @@ pub struct PropertyDef {
     pub temperature: f64,
     /// Whether the property is integrated over the object (mass density) or reported per point.
     pub integrated: bool,
-    /// Units replies may use. Empty: the value is unitless.
+    /// Scales of the property's own beyond the unit table (hardness's Shore A and D); usually
+    /// empty.
     pub units: Vec<UnitSpec>,
     /// Whether a reply must name a unit (hardness must say Shore A or D).
     pub unit_required: bool,
+    /// The unit a number written without one is read in: the one the prompt asks for (thickness
+    /// asks in cm). Empty: the canonical unit.
+    #[serde(default)]
+    pub bare_unit: String,
     /// Few-shot examples sent before the question (thickness has the paper's four).
     #[serde(default)]
     pub examples: Vec<Example>,

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Value as J, json};
 
-use super::grammar::{Entry, parse_reply};
+use super::grammar::{ParsedReply, parse_reply_noted};
 use super::property::PropertyDef;
 
 /// How a reply is asked for: the `structured` parameter of the language kinds.
@@ -86,38 +86,46 @@ impl Form {
 }
 
 /// The schema of a proposal's reply: an object root (OpenAI's strict mode requires one) holding
-/// exactly `k` materials, each a name (one of `materials` when they are fixed), a low and a high
-/// value as numbers in the property's unit (stated in the descriptions), and the unit itself
-/// where the property needs one named (Shore A or D).
+/// exactly `k` materials, each a name, a low and a high value as numbers in the property's unit
+/// (stated in the descriptions), and the unit itself where the property needs one named (Shore
+/// A or D). Where the names are fixed (`materials`: thickness), `materials` is an object whose
+/// required keys are the names, so each appears exactly once: a list whose names come from an
+/// `enum` let a constrained decoder repeat one name and skip another.
 pub fn reply_schema(prop: &PropertyDef, k: usize, materials: &[String]) -> J {
     let unit = if prop.unit.is_empty() { "(unitless)".to_string() } else { format!("in {}", prop.unit) };
-    let mut name = json!({ "type": "string", "description": "the material's name" });
-    if !materials.is_empty() {
-        name["enum"] = json!(materials);
-    }
-    let mut properties = json!({
-        "material": name,
+    let mut value = json!({
         "low": { "type": "number", "description": format!("the lowest plausible {} {unit}", prop.name) },
         "high": { "type": "number", "description": format!("the highest plausible {} {unit}", prop.name) },
     });
-    let mut required = vec!["material", "low", "high"];
+    let mut value_required = vec!["low", "high"];
     if prop.unit_required {
         let names: Vec<&str> = prop.units.iter().filter_map(|u| u.names.first().map(String::as_str)).collect();
-        properties["unit"] = json!({ "type": "string", "enum": names });
-        properties["low"]["description"] = json!(format!("the lowest plausible {}, in the unit given", prop.name));
-        properties["high"]["description"] = json!(format!("the highest plausible {}, in the unit given", prop.name));
-        required.push("unit");
+        value["unit"] = json!({ "type": "string", "enum": names });
+        value["low"]["description"] = json!(format!("the lowest plausible {}, in the unit given", prop.name));
+        value["high"]["description"] = json!(format!("the highest plausible {}, in the unit given", prop.name));
+        value_required.push("unit");
     }
+    let materials_schema = if materials.is_empty() {
+        let mut properties = json!({ "material": { "type": "string", "description": "the material's name" } });
+        let mut required = vec!["material"];
+        for key in &value_required {
+            properties[*key] = value[*key].clone();
+            required.push(key);
+        }
+        json!({
+            "type": "array",
+            "minItems": k,
+            "maxItems": k,
+            "items": { "type": "object", "properties": properties, "required": required, "additionalProperties": false },
+        })
+    } else {
+        let one = json!({ "type": "object", "properties": value, "required": value_required, "additionalProperties": false });
+        let by_name: serde_json::Map<String, J> = materials.iter().map(|m| (m.clone(), one.clone())).collect();
+        json!({ "type": "object", "properties": by_name, "required": materials, "additionalProperties": false })
+    };
     json!({
         "type": "object",
-        "properties": {
-            "materials": {
-                "type": "array",
-                "minItems": k,
-                "maxItems": k,
-                "items": { "type": "object", "properties": properties, "required": required, "additionalProperties": false },
-            },
-        },
+        "properties": { "materials": materials_schema },
         "required": ["materials"],
         "additionalProperties": false,
     })
@@ -127,7 +135,7 @@ pub fn reply_schema(prop: &PropertyDef, k: usize, materials: &[String]) -> J {
 /// schema, then read and checked as the grammar reads JSON (units, low <= high, not negative,
 /// the property's plausible limits, K materials). A reply that is not JSON at all comes from a
 /// server that ignored the format; the grammar reads it as prose, with the same checks.
-pub fn parse_structured(reply: &str, form: Form, prop: &PropertyDef, k: usize, materials: &[String]) -> Result<Vec<Entry>, String> {
+pub fn parse_structured(reply: &str, form: Form, prop: &PropertyDef, k: usize, materials: &[String]) -> Result<ParsedReply, String> {
     // Only what looks like JSON: prose's quotes need not pair.
     let looks_like_json = matches!(reply.trim_start().chars().next(), Some('{' | '[' | '`'));
     let escaped = if looks_like_json { escape_controls_in_strings(reply) } else { reply.to_string() };
@@ -139,12 +147,12 @@ pub fn parse_structured(reply: &str, form: Form, prop: &PropertyDef, k: usize, m
             Ok(v) => check_shape(&v, prop, k, materials)?,
             Err(e) => {
                 let why = if body.starts_with('{') || body.starts_with('[') { format!(" (broken JSON: {e})") } else { String::new() };
-                return parse_reply(reply, prop, Some(k))
+                return parse_reply_noted(reply, prop, Some(k))
                     .map_err(|g| format!("the reply is not the JSON asked for{why}, and as prose: {g}"));
             }
         }
     }
-    parse_reply(reply, prop, Some(k)).map_err(|e| e.to_string())
+    parse_reply_noted(reply, prop, Some(k)).map_err(|e| e.to_string())
 }
 
 /// The reply with raw control characters inside JSON strings escaped (`\n` for a newline):
@@ -185,6 +193,17 @@ fn check_shape(v: &J, prop: &PropertyDef, k: usize, materials: &[String]) -> Res
     if let Some(extra) = root.keys().find(|key| *key != "materials") {
         return Err(format!("the reply has a field `{extra}` besides `materials`"));
     }
+    if !materials.is_empty() {
+        let by_name = root.get("materials").and_then(J::as_object).ok_or("the reply has no `materials` object of the names")?;
+        if let Some(extra) = by_name.keys().find(|key| !materials.contains(key)) {
+            return Err(format!("`materials` names `{extra}`, not one of {}", materials.join(", ")));
+        }
+        for name in materials {
+            let value = by_name.get(name).ok_or_else(|| format!("`materials` gives nothing for `{name}`"))?;
+            check_value(value, name, prop, &["low", "high", "unit"])?;
+        }
+        return Ok(());
+    }
     let list = root.get("materials").and_then(J::as_array).ok_or("the reply has no `materials` list")?;
     if list.len() != k {
         return Err(format!("`materials` holds {} entries, the schema asks for {k}", list.len()));
@@ -193,23 +212,27 @@ fn check_shape(v: &J, prop: &PropertyDef, k: usize, materials: &[String]) -> Res
         let o = item.as_object().ok_or_else(|| format!("material {} is not an object", i + 1))?;
         let name = o.get("material").and_then(J::as_str).filter(|s| !s.trim().is_empty());
         let name = name.ok_or_else(|| format!("material {} has no `material` name", i + 1))?;
-        if !materials.is_empty() && !materials.iter().any(|m| m == name) {
-            return Err(format!("material {} is `{name}`, not one of {}", i + 1, materials.join(", ")));
+        check_value(item, name, prop, &["material", "low", "high", "unit"])?;
+    }
+    Ok(())
+}
+
+/// One material's value as the schema has it: numbers `low` and `high`, a `unit` exactly where
+/// the property needs one, and no field outside `allowed`.
+fn check_value(v: &J, name: &str, prop: &PropertyDef, allowed: &[&str]) -> Result<(), String> {
+    let o = v.as_object().ok_or_else(|| format!("`{name}` is not an object"))?;
+    for field in ["low", "high"] {
+        match o.get(field) {
+            Some(J::Number(_)) => {}
+            Some(other) => return Err(format!("`{name}`: `{field}` is {other}, not a number")),
+            None => return Err(format!("`{name}` has no `{field}`")),
         }
-        for field in ["low", "high"] {
-            match o.get(field) {
-                Some(J::Number(_)) => {}
-                Some(other) => return Err(format!("`{name}`: `{field}` is {other}, not a number")),
-                None => return Err(format!("`{name}` has no `{field}`")),
-            }
-        }
-        if prop.unit_required && !o.get("unit").is_some_and(J::is_string) {
-            return Err(format!("`{name}` has no `unit`"));
-        }
-        let allowed = ["material", "low", "high", "unit"];
-        if let Some(extra) = o.keys().find(|key| !allowed.contains(&key.as_str()) || (*key == "unit" && !prop.unit_required)) {
-            return Err(format!("`{name}` has a field `{extra}` the schema does not have"));
-        }
+    }
+    if prop.unit_required && !o.get("unit").is_some_and(J::is_string) {
+        return Err(format!("`{name}` has no `unit`"));
+    }
+    if let Some(extra) = o.keys().find(|key| !allowed.contains(&key.as_str()) || (*key == "unit" && !prop.unit_required)) {
+        return Err(format!("`{name}` has a field `{extra}` the schema does not have"));
     }
     Ok(())
 }
@@ -236,8 +259,16 @@ mod tests {
         assert_eq!(s["properties"]["materials"]["minItems"], 3);
         assert_eq!(s["properties"]["materials"]["maxItems"], 3);
         assert!(s["properties"]["materials"]["items"]["properties"]["low"]["description"].as_str().expect("desc").contains("kg/m^3"));
+        // Fixed names: each a required key, so each appears exactly once.
         let fixed = reply_schema(&density(), 2, &["oak".into(), "steel".into()]);
-        assert_eq!(fixed["properties"]["materials"]["items"]["properties"]["material"]["enum"], json!(["oak", "steel"]));
+        let m = &fixed["properties"]["materials"];
+        assert_eq!(
+            (m["type"].clone(), m["required"].clone(), m["additionalProperties"].clone()),
+            (json!("object"), json!(["oak", "steel"]), json!(false))
+        );
+        assert_eq!(m["properties"]["steel"]["required"], json!(["low", "high"]));
+        let keys: Vec<&String> = m["properties"]["steel"]["properties"].as_object().expect("value").keys().collect();
+        assert_eq!(keys, ["low", "high"], "low before high, as a constrained decoder writes them");
         let hardness = builtin("hardness").expect("built in");
         let h = reply_schema(&hardness, 2, &[]);
         assert_eq!(h["properties"]["materials"]["items"]["required"], json!(["material", "low", "high", "unit"]));
@@ -247,7 +278,7 @@ mod tests {
     fn a_structured_reply_is_held_to_the_schema_then_to_the_grammar_checks() {
         let d = density();
         let good = r#"{"materials": [{"material": "oak", "low": 600, "high": 900}, {"material": "steel", "low": 7800, "high": 8000}]}"#;
-        let entries = parse_structured(good, Form::JsonSchema, &d, 2, &[]).expect("parses");
+        let entries = parse_structured(good, Form::JsonSchema, &d, 2, &[]).expect("parses").entries;
         assert_eq!(entries[1].name, "steel");
         assert_eq!(entries[0].low, 600.0);
         let cases = [
@@ -273,20 +304,33 @@ mod tests {
             assert!(e.contains(want), "{reply}: {e}");
         }
         // Prose from a server that ignored the format is read by the grammar.
-        assert_eq!(parse_structured("(oak: 600-900 kg/m^3); (steel: 7900 kg/m^3)", Form::JsonSchema, &d, 2, &[]).expect("prose").len(), 2);
+        assert_eq!(
+            parse_structured("(oak: 600-900 kg/m^3); (steel: 7900 kg/m^3)", Form::JsonSchema, &d, 2, &[]).expect("prose").entries.len(),
+            2
+        );
         // Plain json_object carries no schema: any JSON the grammar reads will do.
         let loose = r#"{"oak": "600-900 kg/m^3", "steel": 7900}"#;
-        assert_eq!(parse_structured(loose, Form::JsonObject, &d, 2, &[]).expect("grammar").len(), 2);
+        assert_eq!(parse_structured(loose, Form::JsonObject, &d, 2, &[]).expect("grammar").entries.len(), 2);
         assert!(parse_structured(loose, Form::JsonObjectSchema, &d, 2, &[]).is_err());
         let fixed = ["oak".to_string(), "steel".to_string()];
-        let e = parse_structured(good.replace("steel", "iron").as_str(), Form::JsonSchema, &d, 2, &fixed).expect_err("not fixed");
-        assert!(e.contains("not one of oak, steel"), "{e}");
+        let named = r#"{"materials": {"oak": {"low": 600, "high": 900}, "steel": {"low": 7800, "high": 8000}}}"#;
+        let r = parse_structured(named, Form::JsonSchema, &d, 2, &fixed).expect("named");
+        assert_eq!(r.entries.iter().map(|e| (e.name.as_str(), e.low)).collect::<Vec<_>>(), [("oak", 600.0), ("steel", 7800.0)]);
+        for (reply, want) in [
+            (named.replace("steel", "iron"), "names `iron`, not one of oak, steel"),
+            (r#"{"materials": {"oak": {"low": 600, "high": 900}}}"#.to_string(), "gives nothing for `steel`"),
+            (good.to_string(), "no `materials` object of the names"),
+            (named.replace("900", "500"), "`oak`: low 600 is above high 500"),
+        ] {
+            let e = parse_structured(&reply, Form::JsonSchema, &d, 2, &fixed).expect_err(&reply);
+            assert!(e.contains(want), "{reply}: {e}");
+        }
     }
 
     #[test]
     fn a_line_break_inside_a_name_is_escaped_not_refused() {
         let reply = "{\"materials\": [{\"material\": \"oak\nwood\", \"low\": 600, \"high\": 900}]}\n";
-        let entries = parse_structured(reply, Form::JsonSchema, &density(), 1, &[]).expect("parses");
+        let entries = parse_structured(reply, Form::JsonSchema, &density(), 1, &[]).expect("parses").entries;
         assert_eq!(entries[0].name, "oak\nwood");
         assert_eq!(escape_controls_in_strings("{\"a\": \"x\\\"\ty\"}\n"), "{\"a\": \"x\\\"\\ty\"}\n");
     }

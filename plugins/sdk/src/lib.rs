@@ -8,6 +8,11 @@ extern crate self as n2p_plugin_sdk;
 
 pub use wit_bindgen;
 
+/// The unit table n2p reads declared units and replies with: the host's own source, so a
+/// plugin's tests see its unit exactly as n2p will (`units::declared(def.unit)`; docs/units.md).
+#[path = "../../../nodes/units/src/lib.rs"]
+pub mod units;
+
 /// Bindings of the `property-plugin` world.
 #[cfg(feature = "property")]
 pub mod property {

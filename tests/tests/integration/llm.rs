@@ -230,6 +230,26 @@ fn unparseable_replies_are_retried_with_the_error_fed_back() {
 }
 
 #[test]
+fn replies_in_other_units_are_converted_and_the_notes_say_so() {
+    let (d, server) = llm_dir("llmunits");
+    server.push(Scripted::ok(
+        "(polypropylene: 0.89-0.92 g/cm³);(ABS plastic: 63.7-67.4 lb/ft³);(cardboard: 600 - 800 kg/m³);(steel: 7.85 × 10^3 kg/m^3);(pine wood: 500 ± 100 kg/m^3)",
+    ));
+    let r = run(&d, &server, &[]);
+    let digest = r.summary()["outputs"]["materials"][0].as_str().expect("digest").to_string();
+    let dict: serde_json::Value = serde_json::from_str(&d.cmd(&["cache", "cat", &digest]).ok().stdout).expect("json");
+    let range = |i: usize| (dict["entries"][i]["low"].as_f64().expect("low"), dict["entries"][i]["high"].as_f64().expect("high"));
+    assert_eq!(range(0), (890.0, 920.0));
+    let (abs_low, _) = range(1);
+    assert!((abs_low - 63.7 * 16.018_463_373_960_14).abs() < 1e-6, "{abs_low}");
+    assert_eq!((range(3), range(4)), ((7850.0, 7850.0), (400.0, 600.0)));
+    let notes = r.summary()["notes"].to_string();
+    assert!(notes.contains("density: `g/cm³` converted to kg/m^3 (× 1000) for polypropylene"), "{notes}");
+    assert!(notes.contains("density: `lb/ft³` converted to kg/m^3 (× 16.0185) for ABS plastic"), "{notes}");
+    assert!(!notes.contains("thickness: `cm`"), "the unit the prompt asks in needs no note: {notes}");
+}
+
+#[test]
 fn the_offline_knowledge_base_answers_by_default_and_says_so() {
     let d = dir("offline");
     let desc = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../graphs/scenes/table.ron");

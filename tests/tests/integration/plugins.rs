@@ -182,13 +182,18 @@ fn plugin_check_prints_the_manifest_and_refuses_what_is_not_a_plugin() {
     copy_plugin(&d, "youngs-modulus", "ym.wasm");
     copy_plugin(&d, "hostile-other-world", "other.wasm");
     let ok = d.cmd(&["plugin", "check", "ym.wasm"]).env("N2P_PLUGIN_CACHE", "compiled").ok();
-    ok.assert_stdout_has("youngs_modulus 0.1.0 (property plugin").assert_stdout_has("digest ");
+    ok.assert_stdout_has("youngs_modulus 0.1.0 (property plugin")
+        .assert_stdout_has("digest ")
+        .assert_stdout_has("unit `GPa`: a pressure or stress (1 GPa = 1000000000 kg/(m·s^2))");
     d.cmd(&["plugin", "check", "other.wasm"])
         .env("N2P_PLUGIN_CACHE", "compiled")
         .expect_code(1)
         .assert_stderr_has("does not implement a world");
     d.create("broken.wasm", "\0asm broken");
     d.cmd(&["plugin", "check", "broken.wasm"]).env("N2P_PLUGIN_CACHE", "compiled").expect_code(1).assert_stderr_has("broken.wasm");
+    // A name a manifest may not carry is refused before anything is written.
+    d.cmd(&["plugin", "new", "My Prop", "--kind", "property"]).expect_code(1).assert_stderr_has("`My Prop` is not an identifier");
+    assert!(!d.root.join("My Prop").exists());
     let scaffold = d.cmd(&["plugin", "new", "my_prop", "--kind", "property"]).ok();
     scaffold.assert_stdout_has("property plugin");
     assert!(d.read("my_prop/src/lib.rs").contains("simple_property!"));
@@ -288,7 +293,10 @@ fn a_plugin_is_authored_in_any_folder_with_the_sdk_n2p_carries() {
     };
     // The property is Young's modulus, which the offline materials base (the graph's provider
     // here) can answer for.
-    for (kind, name) in [("property", "youngs_modulus"), ("prompt", "my_prompt"), ("provider", "my_provider")] {
+    // Porosity is a percentage, as the issue that taught n2p `%` tried it (docs/plugins.md's
+    // five minutes).
+    let units = [("youngs_modulus", "GPa"), ("porosity", "%")];
+    for (kind, name) in [("property", "youngs_modulus"), ("property", "porosity"), ("prompt", "my_prompt"), ("provider", "my_provider")] {
         let name = name.to_string();
         n2p(&["plugin", "new", &name, "--kind", kind]).ok().assert_stdout_has("n2p:plugin@0.1.0").assert_stdout_has("data/n2p/sdk/0.1.0");
         let toml = std::fs::read_to_string(d.root.join(&name).join("Cargo.toml")).expect("Cargo.toml");
@@ -299,7 +307,7 @@ fn a_plugin_is_authored_in_any_folder_with_the_sdk_n2p_carries() {
         let lib = d.root.join(&name).join("src/lib.rs");
         let text = std::fs::read_to_string(&lib).expect("lib.rs");
         let filled = text
-            .replace("<unit, e.g. GPa>", "GPa")
+            .replace("<unit, e.g. GPa>", units.iter().find(|(n, _)| *n == name).map_or("GPa", |(_, u)| u))
             .replace(&format!("<what {name} is, in one sentence>"), "the strength of it")
             .replace("<what it changes in the prompts>", "asks in French")
             .replace("<which API it speaks>", "an echo API");
@@ -322,7 +330,28 @@ fn a_plugin_is_authored_in_any_folder_with_the_sdk_n2p_carries() {
         .assert_stdout_has("give me 2 materials")
         .assert_stdout_has("a steel bolt")
         .assert_stdout_has("steel: 190-210 GPa");
+    // Replies in another unit of the declared one's dimension convert, and say so.
+    n2p(&["plugin", "try", &prop, "--k", "2", "--reply", "(steel: 190000-210000 MPa);(brass: 14.5 Msi)"])
+        .ok()
+        .assert_stdout_has("steel: 190-210 GPa")
+        .assert_stdout_has("note: youngs_modulus: `MPa` converted to GPa (× 0.001) for steel");
+    n2p(&["plugin", "try", &prop, "--k", "1", "--reply", "(steel: 200 GPaa)"]).expect_code(1).assert_stderr_has("did you mean `GPa`?");
     n2p(&["plugin", "try", &prop, "--reply", "no idea"]).expect_code(1).assert_stderr_has("the reply does not parse");
+    n2p(&[
+        "plugin",
+        "try",
+        &wasm("porosity"),
+        "--caption",
+        "a clay flower pot",
+        "--k",
+        "2",
+        "--reply",
+        "(terracotta: 20-30%);(glaze: 1-2 %)",
+    ])
+    .ok()
+    .assert_stdout_has("unit `%`: a pure number")
+    .assert_stdout_has("terracotta: 20-30 %")
+    .assert_stdout_has("glaze: 1-2 %");
     n2p(&["plugin", "try", &wasm("my_prompt")]).ok().assert_stdout_has("after the plugin's transform");
     n2p(&["plugin", "try", &wasm("my_provider")]).expect_code(1).assert_stderr_has("needs --base-url");
     // Used by its installed name in a graph.

@@ -1,7 +1,7 @@
 //! Mass density: the paper's prompt (REFERENCE section 3), integrated over the object for mass.
 
 use super::{Builtin, KbValues};
-use crate::property::{PropertyDef, UnitSpec};
+use crate::property::PropertyDef;
 
 pub const PROPERTY: Builtin = Builtin { name: "density", definition, knowledge: KbValues::Ranges { values: KB, unit: "kg/m^3" } };
 
@@ -13,12 +13,9 @@ fn definition() -> PropertyDef {
         k: 5,
         temperature: 0.1,
         integrated: true,
-        units: vec![
-            UnitSpec::new(&["kg/m3", "kgm-3", "kg/cubicmeter", "kg/cubicmetre"], 1.0, 0.0),
-            UnitSpec::new(&["g/cm3", "gcm-3", "g/cc", "g/ml"], 1000.0, 0.0),
-            UnitSpec::new(&["t/m3"], 1000.0, 0.0),
-        ],
+        units: Vec::new(),
         unit_required: false,
+        bare_unit: String::new(),
         examples: Vec::new(),
         // Osmium, the densest element, is 22,590 kg/m^3: anything denser is a misread unit.
         limits: Some((0.0, 25_000.0)),

@@ -15,6 +15,7 @@ fn definition() -> PropertyDef {
         integrated: false,
         units: Vec::new(),
         unit_required: false,
+        bare_unit: String::new(),
         examples: Vec::new(),
         // Coefficients above ~2 occur only for adhesive contacts, not sliding on fabric.
         limits: Some((0.0, 5.0)),

@@ -16,6 +16,7 @@ fn definition() -> PropertyDef {
         integrated: false,
         units: vec![UnitSpec::new(&["shorea", "a"], 1.0, 0.0), UnitSpec::new(&["shored", "d"], 1.0, 100.0)],
         unit_required: true,
+        bare_unit: String::new(),
         examples: Vec::new(),
         limits: Some((0.0, 200.0)),
     }

@@ -2,7 +2,7 @@
 //! examples; mass integrates density times thickness.
 
 use super::{Builtin, KbValues};
-use crate::property::{Example, PropertyDef, UnitSpec};
+use crate::property::{Example, PropertyDef};
 
 pub const PROPERTY: Builtin = Builtin { name: "thickness", definition, knowledge: KbValues::Ranges { values: KB, unit: "cm" } };
 
@@ -14,14 +14,10 @@ fn definition() -> PropertyDef {
         k: 5,
         temperature: 0.1,
         integrated: true,
-        units: vec![
-            UnitSpec::new(&["cm"], 0.01, 0.0),
-            UnitSpec::new(&["mm"], 0.001, 0.0),
-            UnitSpec::new(&["m"], 1.0, 0.0),
-            UnitSpec::new(&["in", "inch", "inches"], 0.0254, 0.0),
-        ],
-        // The prompt asks for cm; a bare number is read as cm (the first unit).
+        units: Vec::new(),
         unit_required: false,
+        // The prompt asks for cm.
+        bare_unit: "cm".into(),
         examples: EXAMPLES
             .iter()
             .map(|(caption, materials, reply)| Example {

@@ -2,10 +2,15 @@
 //! is one) and the masks it gives each view with depth.
 //!
 //! Found from the depth maps alone: the point the cameras look at (nearest, in least squares,
-//! to every optical axis), the floor as the dominant plane below it (RANSAC), and the object as
-//! the connected cluster of the remaining points nearest that point. A view's mask is then the
+//! to every optical axis), the floor as the dominant plane below it (RANSAC, facing the way the
+//! cameras hold up, with a band as wide as the depth's own scatter of it), and the object as the
+//! connected cluster of the remaining points with the most points near that point, reaching down
+//! to the floor.
+//! Without a floor only what every view sees can be the object. A view's mask is then the
 //! pixels whose depth lands inside the region, with enclosed unmeasured holes filled (a LiDAR
 //! dropout on the object is not a view through it).
+
+use std::collections::{HashMap, HashSet};
 
 use glam::{DMat3, DVec2, DVec3};
 use image::GrayImage;
@@ -92,16 +97,21 @@ impl SplitMix {
     }
 }
 
-/// The dominant plane below `target` (the floor): the plane with the most points within
-/// `tolerance`, among those with the target above them and the cameras on the same side;
-/// `None` unless it holds at least 15% of the points.
-fn find_floor(points: &[DVec3], target: DVec3, eye: DVec3, tolerance: f64) -> Option<Plane> {
+/// The dominant plane below `target` (the floor), with the band of heights its points scatter
+/// in: among planes with the target above them, the cameras on the same side and (where the
+/// cameras agree on which way is up) a normal within 37° of up, the one with the most points
+/// within `tolerance`; `None` unless it holds at least 15% of the points. The band is three
+/// robust standard deviations of the heights near it (a field's depth scatters a floor by a few
+/// percent of the distance), at least `tolerance`.
+fn find_floor(points: &[DVec3], target: DVec3, eye: DVec3, up: Option<DVec3>, tolerance: f64) -> Option<(Plane, f64)> {
     if points.len() < 50 {
         return None;
     }
     let mut rng = SplitMix(points.len() as u64);
     let mut best: Option<(usize, Plane)> = None;
-    for _ in 0..400 {
+    // Scored at twice the tolerance: noisy depth leaves few points within a narrow band.
+    let score_band = 2.0 * tolerance;
+    for _ in 0..600 {
         let (a, b, c) = (points[rng.below(points.len())], points[rng.below(points.len())], points[rng.below(points.len())]);
         let n = (b - a).cross(c - a);
         if n.length_squared() < 1e-18 {
@@ -111,11 +121,14 @@ fn find_floor(points: &[DVec3], target: DVec3, eye: DVec3, tolerance: f64) -> Op
         if normal.dot(eye - a) < 0.0 {
             normal = -normal;
         }
-        let plane = Plane { normal, offset: normal.dot(a) };
-        if plane.height(target) <= tolerance {
+        if up.is_some_and(|u| normal.dot(u) < 0.8) {
             continue;
         }
-        let inliers = points.iter().filter(|p| plane.height(**p).abs() <= tolerance).count();
+        let plane = Plane { normal, offset: normal.dot(a) };
+        if plane.height(target) <= score_band {
+            continue;
+        }
+        let inliers = points.iter().filter(|p| plane.height(**p).abs() <= score_band).count();
         if best.is_none_or(|(n, _)| inliers > n) {
             best = Some((inliers, plane));
         }
@@ -126,7 +139,7 @@ fn find_floor(points: &[DVec3], target: DVec3, eye: DVec3, tolerance: f64) -> Op
     }
     // Refit to the inliers (least squares through their centroid) for a floor that is exact to
     // the depth's noise, not to three samples.
-    let inliers: Vec<DVec3> = points.iter().copied().filter(|p| plane.height(*p).abs() <= tolerance).collect();
+    let inliers: Vec<DVec3> = points.iter().copied().filter(|p| plane.height(*p).abs() <= score_band).collect();
     let centroid = inliers.iter().copied().sum::<DVec3>() / inliers.len() as f64;
     let mut cov = DMat3::ZERO;
     for p in &inliers {
@@ -135,7 +148,25 @@ fn find_floor(points: &[DVec3], target: DVec3, eye: DVec3, tolerance: f64) -> Op
     }
     let normal = smallest_eigenvector(cov).unwrap_or(plane.normal);
     let normal = if normal.dot(plane.normal) < 0.0 { -normal } else { normal };
-    Some(Plane { normal, offset: normal.dot(centroid) })
+    let floor = Plane { normal, offset: normal.dot(centroid) };
+    // The floor's own scatter: the median absolute height of the points near it, as a standard
+    // deviation (1.4826 MAD).
+    let mut heights: Vec<f64> = points.iter().map(|p| floor.height(*p).abs()).filter(|h| *h <= 3.0 * score_band).collect();
+    heights.sort_by(f64::total_cmp);
+    let sigma = 1.4826 * heights.get(heights.len() / 2).copied().unwrap_or(0.0);
+    Some((floor, (3.0 * sigma).max(tolerance)))
+}
+
+/// The way the cameras agree is up (their mean up vector), where they do.
+fn cameras_up(cameras: &[Camera]) -> Option<DVec3> {
+    let sum: DVec3 = cameras.iter().map(|c| c.camera_to_world.y_axis.truncate().normalize_or_zero()).sum();
+    let mean = sum / cameras.len().max(1) as f64;
+    (mean.length() > 0.5).then(|| mean.normalize())
+}
+
+/// Whether `p` lies in front of every camera and inside its image.
+fn seen_by_all(cameras: &[Camera], p: DVec3) -> bool {
+    cameras.iter().all(|c| c.project(p).is_some_and(|uv| c.intrinsics.contains(uv)))
 }
 
 /// The eigenvector of a symmetric 3x3 matrix with the smallest eigenvalue, by inverse iteration.
@@ -160,44 +191,100 @@ pub fn find_region(cameras: &[Camera], points: &[DVec3], cell: f64) -> Result<Re
     }
     let target = look_at_point(cameras).ok_or("the cameras' axes are parallel: give a crop box, n2p cannot tell what they look at")?;
     let eye = cameras.iter().map(Camera::center).sum::<DVec3>() / cameras.len().max(1) as f64;
-    let tolerance = 1.5 * cell;
-    let floor = find_floor(points, target, eye, tolerance);
-    let above: Vec<DVec3> = points.iter().copied().filter(|p| floor.is_none_or(|f| f.height(*p) > tolerance)).collect();
+    let found = find_floor(points, target, eye, cameras_up(cameras), 1.5 * cell);
+    let (floor, tolerance) = match found {
+        Some((f, band)) => (Some(f), band),
+        None => (None, 1.5 * cell),
+    };
+    // Without a floor, only what every view sees can be the object: never the whole field.
+    let above: Vec<DVec3> = points
+        .iter()
+        .copied()
+        .filter(|p| match floor {
+            Some(f) => f.height(*p) > tolerance,
+            None => seen_by_all(cameras, *p),
+        })
+        .collect();
     // Occupied cells and their connected components (26-neighbourhood).
     let key = |p: DVec3| ((p / cell).floor().as_i64vec3()).to_array();
-    let mut cells: std::collections::HashMap<[i64; 3], usize> = std::collections::HashMap::new();
+    let mut cells: HashMap<[i64; 3], usize> = HashMap::new();
     for p in &above {
         *cells.entry(key(*p)).or_default() += 1;
     }
-    let seed = *cells
-        .keys()
-        .min_by(|a, b| {
-            let da = (DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64) + 0.5) * cell - target;
-            let db = (DVec3::new(b[0] as f64, b[1] as f64, b[2] as f64) + 0.5) * cell - target;
-            da.length_squared().total_cmp(&db.length_squared()).then(a.cmp(b))
-        })
-        .ok_or("every measured point lies on the floor: there is no object above it")?;
-    let mut component = std::collections::HashSet::from([seed]);
-    let mut stack = vec![seed];
-    while let Some(c) = stack.pop() {
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let n = [c[0] + dx, c[1] + dy, c[2] + dz];
-                    if cells.contains_key(&n) && component.insert(n) {
-                        stack.push(n);
-                    }
-                }
-            }
-        }
+    if cells.is_empty() {
+        return Err("every measured point lies on the floor: there is no object above it".into());
     }
+    let radius = 0.25 * (cameras.iter().map(|c| (c.center() - target).length()).sum::<f64>() / cameras.len().max(1) as f64);
+    let component =
+        object_cluster(&cells, cell, target, radius).ok_or("every measured point lies on the floor: there is no object above it")?;
     let (mut min, mut max) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
     for p in above.iter().filter(|p| component.contains(&key(**p))) {
         min = min.min(*p);
         max = max.max(*p);
     }
     // A margin of a cell, so points on the box's faces are inside.
-    Ok(Region { min: min - cell, max: max + cell, floor, floor_tolerance: tolerance })
+    let (mut min, mut max) = (min - cell, max + cell);
+    if let Some(f) = floor {
+        // The object stands on the floor: the box reaches down to it (the band above the floor
+        // held the object's foot too), along the world axis nearest the floor's normal.
+        let axis = (0..3).max_by(|&a, &b| f.normal[a].abs().total_cmp(&f.normal[b].abs())).unwrap_or(2);
+        let centre = (min + max) * 0.5;
+        let rest: f64 = (0..3).filter(|&a| a != axis).map(|a| f.normal[a] * centre[a]).sum();
+        let on_floor = (f.offset - rest) / f.normal[axis];
+        if f.normal[axis] > 0.0 {
+            min[axis] = min[axis].min(on_floor);
+        } else {
+            max[axis] = max[axis].max(on_floor);
+        }
+    }
+    // Inside the box, the floor is what lies within a cell and a half of it, however wide the
+    // band its search needed.
+    Ok(Region { min, max, floor, floor_tolerance: 1.5 * cell })
+}
+
+/// The object's cluster among occupied cells (`cells`: cell to point count, cells of side
+/// `cell`): of the connected components (26-neighbourhood) coming within `radius` of `target`,
+/// the one holding the most points (a floater in front of the object can lie nearer the point
+/// the cameras look at, but holds few); the nearest where none comes that close.
+fn object_cluster(cells: &HashMap<[i64; 3], usize>, cell: f64, target: DVec3, radius: f64) -> Option<HashSet<[i64; 3]>> {
+    let mut order: Vec<[i64; 3]> = cells.keys().copied().collect();
+    order.sort();
+    let centre_of = |c: [i64; 3]| (DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) + 0.5) * cell;
+    let mut label: HashMap<[i64; 3], usize> = HashMap::new();
+    // Per component: its points and its nearest distance to the target.
+    let mut components: Vec<(usize, f64)> = Vec::new();
+    for &start in &order {
+        if label.contains_key(&start) {
+            continue;
+        }
+        let id = components.len();
+        let (mut points, mut nearest) = (0usize, f64::INFINITY);
+        label.insert(start, id);
+        let mut stack = vec![start];
+        while let Some(c) = stack.pop() {
+            points += cells[&c];
+            nearest = nearest.min((centre_of(c) - target).length());
+            for dz in -1..=1 {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let n = [c[0] + dx, c[1] + dy, c[2] + dz];
+                        if cells.contains_key(&n) && !label.contains_key(&n) {
+                            label.insert(n, id);
+                            stack.push(n);
+                        }
+                    }
+                }
+            }
+        }
+        components.push((points, nearest));
+    }
+    let near: Vec<usize> = (0..components.len()).filter(|&i| components[i].1 <= radius.max(2.0 * cell)).collect();
+    let chosen = if near.is_empty() {
+        (0..components.len()).min_by(|&a, &b| components[a].1.total_cmp(&components[b].1))
+    } else {
+        near.into_iter().max_by_key(|&i| components[i].0)
+    }?;
+    Some(label.into_iter().filter(|(_, id)| *id == chosen).map(|(c, _)| c).collect())
 }
 
 /// A view's mask from its depth: pixels whose point lies in the region, plus enclosed pixels
@@ -375,6 +462,20 @@ mod tests {
         (cameras, rendered.into_iter().map(|v| v.depth_z).collect(), masks, obj.bounds())
     }
 
+    /// The intersection over union, over all views, of the masks `region` gives each view's
+    /// depth and the true silhouettes.
+    fn masks_iou(cameras: &[Camera], depths: &[Vec<f32>], silhouettes: &[GrayImage], region: &Region) -> f64 {
+        let (mut both, mut either) = (0u64, 0u64);
+        for ((c, d), t) in cameras.iter().zip(depths).zip(silhouettes) {
+            let m = mask_from_depth(c, d, region);
+            for (a, b) in m.pixels().zip(t.pixels()) {
+                both += (a.0[0] > 0 && b.0[0] > 0) as u64;
+                either += (a.0[0] > 0 || b.0[0] > 0) as u64;
+            }
+        }
+        both as f64 / either as f64
+    }
+
     #[test]
     fn the_object_is_found_above_the_floor_and_its_masks_match_the_true_silhouettes() {
         let (cameras, depths, truth, (lo, hi)) = mug_on_floor(16, 96);
@@ -392,15 +493,7 @@ mod tests {
             assert!(off < 2.5 * cell, "{side}: {got} against {want} ({off:.4} m off, cell {cell:.4})");
         }
         // Derived masks against the true silhouettes.
-        let (mut both, mut either) = (0u64, 0u64);
-        for ((c, d), t) in cameras.iter().zip(&depths).zip(&truth) {
-            let m = mask_from_depth(c, d, &region);
-            for (a, b) in m.pixels().zip(t.pixels()) {
-                both += (a.0[0] > 0 && b.0[0] > 0) as u64;
-                either += (a.0[0] > 0 || b.0[0] > 0) as u64;
-            }
-        }
-        let iou = both as f64 / either as f64;
+        let iou = masks_iou(&cameras, &depths, &truth, &region);
         assert!(iou > 0.97, "intersection over union {iou:.4}");
     }
 
@@ -433,6 +526,56 @@ mod tests {
         let m = mask_from_depth(&cameras[0], &depths[0], &region);
         assert_eq!(m.get_pixel(a as u32 % w, a as u32 / w).0[0], 255, "a hole on the object is object");
         assert_eq!(m.get_pixel(b as u32 % w, b as u32 / w).0[0], 0, "a hole in the floor is background");
+    }
+
+    /// Depth as a field renders it: every distance off by a few percent, and a share of
+    /// floaters well in front of the surface (deterministic).
+    fn as_a_field_renders(depths: &mut [Vec<f32>], noise: f64, floaters: f64) {
+        let mut rng = SplitMix(7);
+        let mut uniform = || (rng.below(1 << 24) as f64 + 0.5) / (1u64 << 24) as f64;
+        for d in depths.iter_mut().flat_map(|d| d.iter_mut()).filter(|d| **d > 0.0) {
+            let gauss = (-2.0 * uniform().ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos();
+            let scale = if uniform() < floaters { 0.3 + 0.6 * uniform() } else { 1.0 + noise * gauss };
+            *d = (*d as f64 * scale) as f32;
+        }
+    }
+
+    #[test]
+    fn the_floor_is_found_in_a_fields_noisy_depth_and_the_object_stays_small() {
+        let (cameras, mut depths, silhouettes, (lo, hi)) = mug_on_floor(16, 64);
+        as_a_field_renders(&mut depths, 0.02, 0.01);
+        let region = find_region_in(&cameras, |i| Ok(Some(depths[i].clone()))).expect("found");
+        let floor = region.floor.expect("the floor is found through the noise");
+        assert!(floor.normal.dot(DVec3::Z) > 0.98, "{floor:?}");
+        let (size, truth) = (region.max - region.min, hi - lo);
+        let distance = (cameras[0].center() - look_at_point(&cameras).expect("target")).length();
+        for a in 0..3 {
+            assert!(size[a] < 1.3 * truth[a] + 0.08 * distance, "axis {a}: the region is {size} for an object of {truth}");
+        }
+        assert!(region.min.z < lo.z + 0.03 * distance, "the region reaches down to the floor: {} against {}", region.min.z, lo.z);
+        let iou = masks_iou(&cameras, &depths, &silhouettes, &region);
+        assert!(iou > 0.9, "intersection over union {iou:.4} from noisy depth");
+    }
+
+    #[test]
+    fn the_object_is_the_cluster_with_the_most_points_near_the_target_not_the_nearest_speck() {
+        let mut cells = HashMap::new();
+        // A floater of two cells right by the target, and the object: a 4x4x4 block of cells a
+        // few cells off, ten points a cell.
+        cells.insert([0, 0, 1], 3);
+        cells.insert([0, 0, 2], 3);
+        for x in 4..8 {
+            for y in 0..4 {
+                for z in 0..4 {
+                    cells.insert([x, y, z], 10);
+                }
+            }
+        }
+        let chosen = object_cluster(&cells, 0.01, DVec3::ZERO, 0.1).expect("a cluster");
+        assert_eq!(chosen.len(), 64, "the block, not the floater");
+        // Beyond the radius, the nearest is all there is to go by.
+        let far = object_cluster(&cells, 0.01, DVec3::splat(-1.0), 0.1).expect("a cluster");
+        assert_eq!(far.len(), 2);
     }
 
     #[test]

@@ -2,13 +2,18 @@
 //! `(name: 650-900 kg/m^3)` lists separated by `;` or lines, spaces around the dash, en and em
 //! dashes, `to`, single values, thousands separators, scientific notation, units with or without
 //! `^`, Shore A/D tags, names with punctuation or digits (even `:`), surrounding prose, markdown,
-//! and JSON. Rejects with the exact offending text and its position.
+//! and JSON. Values and their units are read by `value`; rejects with the exact offending text
+//! and its position.
+
+mod value;
 
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use super::property::{PropertyDef, UnitSpec};
+use super::property::PropertyDef;
+use crate::reply_units::{Conv, Conversion};
+use value::{bare_unit, parse_value};
 
 /// One material and its value range, in the property's canonical unit.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -34,26 +39,45 @@ impl fmt::Display for ReplyError {
 
 impl std::error::Error for ReplyError {}
 
-fn err(message: impl Into<String>, offset: usize, text: &str) -> ReplyError {
+pub(crate) fn err(message: impl Into<String>, offset: usize, text: &str) -> ReplyError {
     let text: String = text.chars().take(80).collect();
     ReplyError { message: message.into(), offset, text }
 }
 
+/// A reply's entries, and the unit conversions made reading them (for the node's notes:
+/// `reply_units::notes`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParsedReply {
+    pub entries: Vec<Entry>,
+    pub conversions: Vec<Conversion>,
+}
+
 /// Parses a reply into entries, checking the count when `expected` is given.
 pub fn parse_reply(reply: &str, prop: &PropertyDef, expected: Option<usize>) -> Result<Vec<Entry>, ReplyError> {
+    parse_reply_noted(reply, prop, expected).map(|r| r.entries)
+}
+
+/// [`parse_reply`], with the conversions from the units the reply wrote.
+pub fn parse_reply_noted(reply: &str, prop: &PropertyDef, expected: Option<usize>) -> Result<ParsedReply, ReplyError> {
     let (body, base) = strip_fences(reply);
     let trimmed = body.trim_start();
     let lead = body.len() - trimmed.len();
+    let mut conversions = Vec::new();
     let entries = if trimmed.starts_with('[') || trimmed.starts_with('{') {
         match serde_json::from_str::<serde_json::Value>(trimmed.trim_end()) {
-            Ok(v) => from_json(&v, prop, base + lead)?,
-            Err(_) => from_text(body, base, prop)?,
+            Ok(v) => from_json(&v, prop, base + lead, &mut conversions)?,
+            Err(_) => from_text(body, base, prop, &mut conversions)?,
         }
     } else {
-        from_text(body, base, prop)?
+        from_text(body, base, prop, &mut conversions)?
     };
     if entries.is_empty() {
         return Err(err(format!("no `(material: value)` pairs found for {}", prop.name), 0, reply.trim()));
+    }
+    // A material named twice (a constrained decoder's loop) leaves another unnamed.
+    let mut seen = std::collections::HashSet::new();
+    if let Some(twice) = entries.iter().find(|e| !seen.insert(e.name.trim().to_lowercase())) {
+        return Err(err(format!("`{}` is named twice: name each material once", twice.name), 0, reply.trim()));
     }
     if let Some(k) = expected
         && entries.len() != k
@@ -70,7 +94,7 @@ pub fn parse_reply(reply: &str, prop: &PropertyDef, expected: Option<usize>) -> 
             reply.trim(),
         ));
     }
-    Ok(entries)
+    Ok(ParsedReply { entries, conversions })
 }
 
 /// The inside of the first markdown code fence, if any, and its offset.
@@ -145,7 +169,7 @@ fn clean_name(raw: &str) -> String {
     s.trim_matches(|c: char| c == '*' || c == '_' || c == '"' || c == '\'' || c == '`' || c.is_whitespace()).to_string()
 }
 
-fn from_text(body: &str, base: usize, prop: &PropertyDef) -> Result<Vec<Entry>, ReplyError> {
+fn from_text(body: &str, base: usize, prop: &PropertyDef, conversions: &mut Vec<Conversion>) -> Result<Vec<Entry>, ReplyError> {
     let mut out = Vec::new();
     let (found, grouped) = items(body);
     for (off, item) in found {
@@ -170,14 +194,17 @@ fn from_text(body: &str, base: usize, prop: &PropertyDef) -> Result<Vec<Entry>, 
                 }
             }
         }
-        let Some((c, (low, high))) = parsed else {
+        let Some((c, v)) = parsed else {
             return Err(last_err.unwrap_or_else(|| err("no value after `:`", base + off, item)));
         };
         let name = clean_name(&item[..c]);
         if name.is_empty() {
             return Err(err("a material has no name", base + off, item));
         }
-        out.push(check(Entry { name, low, high }, base + off, item)?);
+        for (written, conv) in v.written {
+            conversions.push(Conversion { material: name.clone(), written, conv });
+        }
+        out.push(check(Entry { name, low: v.low, high: v.high }, base + off, item)?);
     }
     Ok(out)
 }
@@ -190,28 +217,38 @@ fn check(e: Entry, offset: usize, text: &str) -> Result<Entry, ReplyError> {
         return Err(err(format!("`{}` has a negative value", e.name), offset, text));
     }
     if e.low > e.high {
-        return Err(err(format!("`{}`: low {} is above high {}", e.name, e.low, e.high), offset, text));
+        return Err(err(format!("`{}`: low {} is above high {} (the lower value comes first)", e.name, e.low, e.high), offset, text));
     }
     Ok(e)
 }
 
-fn from_json(v: &serde_json::Value, prop: &PropertyDef, offset: usize) -> Result<Vec<Entry>, ReplyError> {
+fn from_json(
+    v: &serde_json::Value,
+    prop: &PropertyDef,
+    offset: usize,
+    conversions: &mut Vec<Conversion>,
+) -> Result<Vec<Entry>, ReplyError> {
     use serde_json::Value as J;
     let text = v.to_string();
     let bad = |m: &str| err(m, offset, &text);
+    let mut entry = |name: &str, val: &J| -> Result<Entry, ReplyError> {
+        let name = name.trim().to_string();
+        let (low, high, written) = json_value(&name, val, None, prop, offset, &text)?;
+        for (written, conv) in written {
+            conversions.push(Conversion { material: name.clone(), written, conv });
+        }
+        check(Entry { name, low, high }, offset, &text)
+    };
     let list = match v {
+        // Names as keys: the schema of a proposal whose names are fixed.
+        J::Object(o) if o.get("materials").is_some_and(J::is_object) => {
+            return o.get("materials").and_then(J::as_object).into_iter().flatten().map(|(name, val)| entry(name, val)).collect();
+        }
         J::Object(o) if o.get("materials").is_some_and(J::is_array) => {
             o.get("materials").and_then(J::as_array).cloned().unwrap_or_default()
         }
         J::Array(a) => a.clone(),
-        J::Object(o) => {
-            let mut out = Vec::new();
-            for (name, val) in o {
-                let (low, high) = json_value(name, val, None, prop, offset, &text)?;
-                out.push(check(Entry { name: name.trim().to_string(), low, high }, offset, &text)?);
-            }
-            return Ok(out);
-        }
+        J::Object(o) => return o.iter().map(|(name, val)| entry(name, val)).collect(),
         _ => {
             return Err(bad("a JSON reply is a list of materials or an object of them"));
         }
@@ -222,11 +259,13 @@ fn from_json(v: &serde_json::Value, prop: &PropertyDef, offset: usize) -> Result
             return Err(bad("each material is an object with a name"));
         };
         let name = o.get("name").or_else(|| o.get("material")).and_then(J::as_str).ok_or_else(|| bad("a material has no `name`"))?;
-        let (low, high) = json_value(name, item, None, prop, offset, &text)?;
-        out.push(check(Entry { name: name.trim().to_string(), low, high }, offset, &text)?);
+        out.push(entry(name, item)?);
     }
     Ok(out)
 }
+
+/// A range in the property's unit, and the units written.
+type JsonRange = (f64, f64, Vec<(String, Conv)>);
 
 /// A JSON value as a range: a number, a string such as `"650-900 kg/m^3"`, `[low, high]`, or an
 /// object with `low`/`high` (or `min`/`max`) or `value`/`range`, and an optional `unit`.
@@ -237,29 +276,34 @@ fn json_value(
     prop: &PropertyDef,
     offset: usize,
     text: &str,
-) -> Result<(f64, f64), ReplyError> {
+) -> Result<JsonRange, ReplyError> {
     use serde_json::Value as J;
-    let conv = |unit: Option<&str>| -> Result<Conv, ReplyError> {
+    let range = |l: f64, h: f64, unit: Option<&str>| -> Result<JsonRange, ReplyError> {
         match unit {
-            Some(u) => find_unit(prop, u).ok_or_else(|| err(format!("unknown unit `{u}` for {}", prop.name), offset, text)),
-            None => default_unit(prop).map_err(|m| err(format!("`{name}`: {m}"), offset, text)),
+            Some(u) => {
+                let c = crate::reply_units::resolve(prop, u).map_err(|m| err(format!("`{name}`: {m}"), offset, text))?;
+                Ok((c.apply(l), c.apply(h), vec![(u.to_string(), c)]))
+            }
+            None => {
+                let c = bare_unit(prop).map_err(|m| err(format!("`{name}`: {m}"), offset, text))?;
+                Ok((c.apply(l), c.apply(h), Vec::new()))
+            }
         }
     };
     match v {
         J::Number(n) => {
             let x = n.as_f64().unwrap_or(f64::NAN);
-            let c = conv(unit)?;
-            Ok((apply(x, c), apply(x, c)))
+            range(x, x, unit)
         }
-        J::String(s) => match unit {
-            Some(u) => parse_value(&format!("{s} {u}"), offset, prop),
-            None => parse_value(s, offset, prop),
-        },
+        J::String(s) => {
+            let v = match unit {
+                Some(u) => parse_value(&format!("{s} {u}"), offset, prop)?,
+                None => parse_value(s, offset, prop)?,
+            };
+            Ok((v.low, v.high, v.written))
+        }
         J::Array(a) if a.len() == 2 => match (a[0].as_f64(), a[1].as_f64()) {
-            (Some(l), Some(h)) => {
-                let c = conv(unit)?;
-                Ok((apply(l, c), apply(h, c)))
-            }
+            (Some(l), Some(h)) => range(l, h, unit),
             _ => Err(err(format!("`{name}`: a range is two numbers"), offset, text)),
         },
         J::Object(o) => {
@@ -267,8 +311,7 @@ fn json_value(
             let lo = o.get("low").or_else(|| o.get("min")).and_then(J::as_f64);
             let hi = o.get("high").or_else(|| o.get("max")).and_then(J::as_f64);
             if let (Some(l), Some(h)) = (lo, hi) {
-                let c = conv(unit)?;
-                return Ok((apply(l, c), apply(h, c)));
+                return range(l, h, unit);
             }
             match o.get("value").or_else(|| o.get("range")) {
                 Some(inner) if !inner.is_object() => json_value(name, inner, unit, prop, offset, text),
@@ -276,269 +319,6 @@ fn json_value(
             }
         }
         _ => Err(err(format!("`{name}` has no value"), offset, text)),
-    }
-}
-
-/// Unit conversion for values given without a unit.
-#[derive(Debug, Clone, Copy)]
-struct Conv {
-    factor: f64,
-    offset: f64,
-}
-
-fn apply(x: f64, c: Conv) -> f64 {
-    x * c.factor + c.offset
-}
-
-fn default_unit(prop: &PropertyDef) -> Result<Conv, String> {
-    if prop.unit_required {
-        let names: Vec<&str> = prop.units.iter().filter_map(|u| u.names.first().map(String::as_str)).collect();
-        return Err(format!("no unit given; {} needs one of: {}", prop.name, names.join(", ")));
-    }
-    Ok(prop.units.first().map_or(Conv { factor: 1.0, offset: 0.0 }, |u: &UnitSpec| Conv { factor: u.factor, offset: u.offset }))
-}
-
-fn normalise_unit(u: &str) -> String {
-    u.chars()
-        .filter(|c| !matches!(c, ' ' | '^' | '·' | '*' | '(' | ')' | '.' | '°' | '⋅'))
-        .map(|c| match c {
-            '³' => '3',
-            '²' => '2',
-            '⁻' => '-',
-            '¹' => '1',
-            other => other,
-        })
-        .collect::<String>()
-        .to_lowercase()
-}
-
-fn find_unit(prop: &PropertyDef, raw: &str) -> Option<Conv> {
-    let n = normalise_unit(raw);
-    prop.units.iter().find(|u| u.names.iter().any(|name| normalise_unit(name) == n)).map(|u| Conv { factor: u.factor, offset: u.offset })
-}
-
-const HEDGES: [&str; 8] = ["approximately", "approx.", "approx", "about", "around", "roughly", "~", "≈"];
-
-/// Parses `650-900 kg/m^3`, `650 – 900`, `7,850 kg/m³`, `2.7e3 to 2.8e3 kg/m3`, `60-80, Shore A`,
-/// `Shore D 70`, `0.3`. `offset` is the byte offset of `s` in the reply, for errors.
-pub fn parse_value(s: &str, offset: usize, prop: &PropertyDef) -> Result<(f64, f64), ReplyError> {
-    let mut p = Scan { s, pos: 0 };
-    p.ws();
-    loop {
-        let before = p.pos;
-        for h in HEDGES {
-            if starts_with_ci(p.rest(), h) {
-                p.pos += h.len();
-                p.ws();
-            }
-        }
-        if p.pos == before {
-            break;
-        }
-    }
-    let mut units: Vec<(usize, String)> = Vec::new();
-    if p.rest().starts_with(|c: char| c.is_alphabetic()) {
-        let at = p.pos;
-        let u = p.unit();
-        if !u.is_empty() {
-            units.push((at, u));
-        }
-        p.ws();
-    }
-    let at = p.pos;
-    let Some(lo) = p.number() else {
-        return Err(err(format!("missing value for {}", prop.name), offset + at, s.trim()));
-    };
-    p.ws();
-    let at = p.pos;
-    let u = p.unit();
-    if !u.is_empty() {
-        units.push((at, u));
-    }
-    p.ws();
-    let mut hi = lo;
-    if p.sep() {
-        p.ws();
-        let at = p.pos;
-        hi = p.number().ok_or_else(|| err("missing the upper value of a range", offset + at, s.trim()))?;
-        p.ws();
-        let at = p.pos;
-        let u = p.unit();
-        if !u.is_empty() {
-            units.push((at, u));
-        }
-    }
-    p.ws();
-    if p.rest().starts_with(',') {
-        p.pos += 1;
-        p.ws();
-        let at = p.pos;
-        let u = p.unit();
-        if !u.is_empty() {
-            units.push((at, u));
-        }
-    }
-    p.ws();
-    let rest = p.rest().trim_end_matches(|c: char| c.is_whitespace() || matches!(c, '.' | ',' | ';'));
-    if !rest.is_empty() {
-        return Err(err(format!("unexpected text after the {} value", prop.name), offset + p.pos, rest));
-    }
-    let mut conv: Option<Conv> = None;
-    for (at, u) in &units {
-        match find_unit(prop, u) {
-            Some(c) => {
-                if let Some(prev) = conv
-                    && (prev.factor != c.factor || prev.offset != c.offset)
-                {
-                    return Err(err("the two ends of the range are in different units", offset + at, u));
-                }
-                conv = Some(c);
-            }
-            None => {
-                let known: Vec<&str> = prop.units.iter().filter_map(|u| u.names.first().map(String::as_str)).collect();
-                let expect = if known.is_empty() { "it takes no unit".to_string() } else { format!("expected {}", known.join(", ")) };
-                return Err(err(format!("unknown unit `{u}` for {} ({expect})", prop.name), offset + at, u));
-            }
-        }
-    }
-    let conv = match conv {
-        Some(c) => c,
-        None => default_unit(prop).map_err(|m| err(m, offset, s.trim()))?,
-    };
-    Ok((apply(lo, conv), apply(hi, conv)))
-}
-
-/// ASCII case-insensitive prefix test that never slices inside a character.
-fn starts_with_ci(s: &str, prefix: &str) -> bool {
-    s.get(..prefix.len()).is_some_and(|p| p.eq_ignore_ascii_case(prefix))
-}
-
-struct Scan<'a> {
-    s: &'a str,
-    pos: usize,
-}
-
-impl<'a> Scan<'a> {
-    fn rest(&self) -> &'a str {
-        &self.s[self.pos..]
-    }
-
-    fn ws(&mut self) {
-        let r = self.rest();
-        self.pos += r.len() - r.trim_start().len();
-    }
-
-    /// A number with optional sign, thousands separators, decimals and exponent.
-    fn number(&mut self) -> Option<f64> {
-        let b = self.s.as_bytes();
-        let start = self.pos;
-        let mut i = self.pos;
-        if i < b.len() && (b[i] == b'+' || b[i] == b'-') {
-            i += 1;
-        }
-        let int_start = i;
-        let mut text = String::new();
-        if start < i {
-            text.push(b[start] as char);
-        }
-        while i < b.len() && b[i].is_ascii_digit() {
-            text.push(b[i] as char);
-            i += 1;
-            // Thousands separators: a comma followed by exactly three digits.
-            if i + 3 < b.len() + 1
-                && i < b.len()
-                && b[i] == b','
-                && b.get(i + 1..i + 4).is_some_and(|d| d.iter().all(u8::is_ascii_digit))
-                && !b.get(i + 4).is_some_and(u8::is_ascii_digit)
-            {
-                i += 1;
-            }
-        }
-        if i < b.len() && b[i] == b'.' && b.get(i + 1).is_some_and(u8::is_ascii_digit) {
-            text.push('.');
-            i += 1;
-            while i < b.len() && b[i].is_ascii_digit() {
-                text.push(b[i] as char);
-                i += 1;
-            }
-        }
-        if i == int_start {
-            return None;
-        }
-        if i < b.len() && (b[i] == b'e' || b[i] == b'E') {
-            let mut j = i + 1;
-            if j < b.len() && (b[j] == b'+' || b[j] == b'-') {
-                j += 1;
-            }
-            if j < b.len() && b[j].is_ascii_digit() {
-                text.push_str(&self.s[i..j]);
-                i = j;
-                while i < b.len() && b[i].is_ascii_digit() {
-                    text.push(b[i] as char);
-                    i += 1;
-                }
-            }
-        }
-        let v = text.parse().ok()?;
-        self.pos = i;
-        Some(v)
-    }
-
-    /// A range separator: `-`, `–`, `—`, `~`, `to`.
-    fn sep(&mut self) -> bool {
-        let r = self.rest();
-        for s in ["-", "–", "—", "~", "−"] {
-            if r.starts_with(s) {
-                self.pos += s.len();
-                return true;
-            }
-        }
-        if starts_with_ci(r, "to") && r[2..].starts_with(|c: char| c.is_whitespace() || c.is_ascii_digit()) {
-            self.pos += 2;
-            return true;
-        }
-        false
-    }
-
-    /// Unit text: letters, `/`, `^`, superscripts, digits after a letter or `^`, `·`, and
-    /// Shore tags with their letter (`Shore A`); stops at separators and numbers that start a range.
-    fn unit(&mut self) -> String {
-        let r = self.rest();
-        // `to` between two numbers is a range, not a unit.
-        if starts_with_ci(r, "to") && r[2..].starts_with(|c: char| c.is_whitespace() || c.is_ascii_digit()) {
-            return String::new();
-        }
-        if starts_with_ci(r, "shore") {
-            let after = r[5..].trim_start();
-            let consumed = r.len() - after.len();
-            if let Some(c) = after.chars().next()
-                && matches!(c, 'A' | 'a' | 'D' | 'd')
-                && !after[1..].starts_with(|c: char| c.is_alphabetic())
-            {
-                self.pos += consumed + 1;
-                return format!("shore{}", c.to_ascii_lowercase());
-            }
-        }
-        let mut end = 0;
-        let mut prev_unitish = false;
-        for (i, c) in r.char_indices() {
-            let ok = c.is_alphabetic()
-                || matches!(c, '/' | '^' | '³' | '²' | '⁻' | '¹' | '·' | '⋅' | '°')
-                || (c.is_ascii_digit() && prev_unitish)
-                || (c == '-' && prev_unitish && r[i + 1..].starts_with(|d: char| d.is_ascii_digit()) && r[..i].ends_with(['^', 'm']))
-                || (c == ' '
-                    && prev_unitish
-                    && r[i + 1..].starts_with(|d: char| d == '/' || d.is_alphabetic())
-                    && !r[i + 1..].to_lowercase().starts_with("to "));
-            if !ok {
-                break;
-            }
-            prev_unitish = c.is_alphabetic() || matches!(c, '^' | '³' | '²' | '/' | '-' | '⁻');
-            end = i + c.len_utf8();
-        }
-        let u = r[..end].trim_end().to_string();
-        self.pos += u.len();
-        u
     }
 }
 
@@ -634,18 +414,25 @@ mod tests {
         assert!(e.message.contains("low 900 is above high 600"), "{e}");
         let e = parse_reply("(oak: heavy)", &d, None).expect_err("no value");
         assert!(e.message.contains("missing value"), "{e}");
-        let reply = "(oak: 600-900 kg/m^3);(lead: 11 lb/ft^3)";
+        let reply = "(oak: 600-900 kg/m^3);(lead: 11 stone/ft^3)";
         let e = parse_reply(reply, &d, None).expect_err("unit");
-        assert!(e.message.contains("unknown unit `lb/ft^3`"), "{e}");
-        assert_eq!(&reply[e.offset..e.offset + e.text.len()], "lb/ft^3", "the offset points at the unit");
+        assert!(e.message.contains("unknown unit `stone/ft^3`"), "{e}");
+        assert_eq!(&reply[e.offset..e.offset + e.text.len()], "stone/ft^3", "the offset points at the unit");
+        let e = parse_reply("(oak: 600 N/m^3)", &d, None).expect_err("dimension");
+        assert!(e.message.contains("`N/m^3` is a quantity in kg/(m^2·s^2), not a density like kg/m^3"), "{e}");
+        let e = parse_reply("(Oak: 600 kg/m^3);(steel: 7850 kg/m^3);(oak: 700 kg/m^3)", &d, Some(3)).expect_err("twice");
+        assert!(e.message.contains("`oak` is named twice: name each material once"), "{e}");
         let e = parse_reply("(oak: -5 kg/m^3)", &d, None).expect_err("negative");
         assert!(e.message.contains("negative"), "{e}");
         let e = parse_reply("I cannot answer that.", &d, None).expect_err("nothing");
         assert!(e.message.contains("no `(material: value)` pairs"), "{e}");
         let e = parse_reply("(oak: 600-)", &d, None).expect_err("half range");
         assert!(e.message.contains("upper value"), "{e}");
-        let e = parse_reply("(oak: 600 kg/m^3 - 0.9 g/cm^3)", &d, None).expect_err("mixed");
+        let e = parse_reply("(oak: Shore A 60-70, Shore D)", &hardness(), None).expect_err("mixed");
         assert!(e.message.contains("different units"), "{e}");
+        // Each end in its own unit is no ambiguity.
+        let r = parse_reply("(oak: 600 kg/m^3 - 0.9 g/cm^3)", &d, None).expect("each end converts");
+        assert_eq!((r[0].low, r[0].high), (600.0, 900.0));
     }
 }
 
@@ -666,6 +453,10 @@ mod roundtrip {
             }
             s
         })
+    }
+
+    fn any_spelling() -> impl Strategy<Value = (usize, usize)> {
+        (0..n2p_units::TABLE.len()).prop_flat_map(|i| (Just(i), 0..n2p_units::TABLE[i].spellings().len()))
     }
 
     fn dictionary() -> impl Strategy<Value = Vec<(String, f64, f64)>> {
@@ -725,6 +516,21 @@ mod roundtrip {
             prop_assert_eq!(parsed.iter().map(|e| e.name.clone()).collect::<Vec<_>>(), d.iter().map(|x| x.0.clone()).collect::<Vec<_>>());
         }
 
+        /// Every unit of the table in each of its spellings, inside a reply, at values across
+        /// magnitudes, reads back to the same SI value (the property's unit is the SI one).
+        #[test]
+        fn every_unit_spelling_in_a_reply_reads_back_in_si((i, j) in any_spelling(), mantissa in 1.0f64..10.0, exp in -6i32..7, sci in any::<bool>()) {
+            let d = &n2p_units::TABLE[i];
+            let (spelling, prefix) = d.spellings().swap_remove(j);
+            let value = mantissa * 10f64.powi(exp);
+            let written = if sci { format!("{value:e}") } else { format!("{value}") };
+            let prop = PropertyDef { unit: d.dimension.si_unit(), name: "p".into(), limits: None, bare_unit: String::new(), ..density() };
+            let text = format!("(sample: {written} {spelling})");
+            let parsed = parse_reply(&text, &prop, Some(1)).map_err(|e| TestCaseError::fail(format!("{e}\n{text}")))?;
+            let want = value * d.factor * prefix + d.offset;
+            prop_assert!((parsed[0].low - want).abs() <= 1e-9 * want.abs(), "{} -> {} against {}", text, parsed[0].low, want);
+        }
+
         #[test]
         fn arbitrary_text_never_panics(s in "\\PC{0,200}") {
             let _ = parse_reply(&s, &density(), None);
@@ -775,5 +581,152 @@ mod corpus {
         assert!(e.message.contains("takes no unit"), "{e}");
         let e = parse_reply("(steel: 5.5 Mohs)", &hardness(), None).expect_err("Mohs");
         assert!(e.message.contains("unknown unit `Mohs`"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod units {
+    use super::*;
+    use crate::properties::testing::{density, friction};
+    use crate::reply_units::notes;
+
+    /// A plugin's property: only its unit matters here.
+    fn declared(unit: &str) -> PropertyDef {
+        PropertyDef { unit: unit.into(), name: "p".into(), units: Vec::new(), bare_unit: String::new(), limits: None, ..friction() }
+    }
+
+    fn values(reply: &str, prop: &PropertyDef) -> Vec<(f64, f64)> {
+        let r = parse_reply(reply, prop, None).unwrap_or_else(|e| panic!("{reply}: {e}"));
+        r.iter().map(|e| (e.low, e.high)).collect()
+    }
+
+    fn near(got: &[(f64, f64)], want: &[(f64, f64)]) -> bool {
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1e-12);
+        got.len() == want.len() && got.iter().zip(want).all(|(g, w)| close(g.0, w.0) && close(g.1, w.1))
+    }
+
+    #[test]
+    fn a_percent_property_reads_percent_signs_and_words() {
+        let p = declared("%");
+        let got = values("(terracotta: 20-30%);(glaze: 1-2 %);(clay: 25 ± 5 %);(slip: 250 ‰);(grog: 2000 ppm);(fill: 12 percent)", &p);
+        assert!(near(&got, &[(20.0, 30.0), (1.0, 2.0), (20.0, 30.0), (25.0, 25.0), (0.2, 0.2), (12.0, 12.0)]), "{got:?}");
+    }
+
+    #[test]
+    fn a_gpa_property_reads_every_pressure_unit_and_minds_case() {
+        let p = declared("GPa");
+        let got = values("(steel: 190-210 GPa);(oak: 11,000 MPa);(ABS: 300 ksi);(glass: 7e10 Pa);(gel: 200 mPa);(nylon: 400,000 psi)", &p);
+        let psi = 6_894.757_293_168_361e-9;
+        assert!(
+            near(&got, &[(190.0, 210.0), (11.0, 11.0), (300e3 * psi, 300e3 * psi), (70.0, 70.0), (2e-10, 2e-10), (4e5 * psi, 4e5 * psi)]),
+            "{got:?}"
+        );
+    }
+
+    #[test]
+    fn thermal_conductivity_in_datasheet_spellings() {
+        let p = declared("W/(m·K)");
+        let got =
+            values("(steel: 16 W/m-K);(oak: 0.17 W/mK);(glass: 1.0 W m^-1 K^-1);(air: 0.024 W/(m·°C));(brick: 5 BTU·in/(hr·ft²·°F))", &p);
+        let btu = 0.144_227_889_9;
+        assert!((got[4].0 - 5.0 * btu).abs() < 1e-6, "{got:?}");
+        assert!(near(&got[..4], &[(16.0, 16.0), (0.17, 0.17), (1.0, 1.0), (0.024, 0.024)]), "{got:?}");
+    }
+
+    #[test]
+    fn temperatures_convert_with_their_offsets() {
+        let p = declared("°C");
+        let got = values("(steel: 1700 K);(water: 212 °F);(wax: 25 ± 5 °C);(tin: 449.47 degrees Fahrenheit)", &p);
+        assert!(
+            near(&got, &[(1426.85, 1426.85), (100.0, 100.0), (20.0, 30.0), ((449.47 - 32.0) * 5.0 / 9.0, (449.47 - 32.0) * 5.0 / 9.0)]),
+            "{got:?}"
+        );
+    }
+
+    #[test]
+    fn densities_in_imperial_units_and_powers_of_ten() {
+        let got = values(
+            "(lead: 708 lb/ft³);(ABS: 1.2 × 10^3 kg/m^3);(PVC: 1.4 x 10^3 kg/m³);(steel: 7.85×10³ kg/m³);(aluminium: 2700 ± 5%);(foam: 3 × 10^1)",
+            &density(),
+        );
+        let lb_ft3 = 16.018_463_373_960_14;
+        assert!(
+            near(
+                &got,
+                &[(708.0 * lb_ft3, 708.0 * lb_ft3), (1200.0, 1200.0), (1400.0, 1400.0), (7850.0, 7850.0), (2565.0, 2835.0), (30.0, 30.0)]
+            ),
+            "{got:?}"
+        );
+    }
+
+    #[test]
+    fn a_unitless_property_reads_percentages_and_relative_spreads() {
+        let got = values("(rubber: 0.5 ± 10%);(felt: 30%);(wood: 0.3 +/- 0.05)", &friction());
+        assert!(near(&got, &[(0.45, 0.55), (0.3, 0.3), (0.25, 0.35)]), "{got:?}");
+    }
+
+    #[test]
+    fn an_opaque_unit_is_matched_as_written_and_nothing_else_passes() {
+        let p = declared("Mohs");
+        assert!(near(&values("(quartz: 7 Mohs);(talc: 1)", &p), &[(7.0, 7.0), (1.0, 1.0)]));
+        let e = parse_reply("(quartz: 7 GPa)", &p, None).expect_err("GPa is not Mohs");
+        assert!(e.message.contains("unknown unit `GPa` for p (expected Mohs)"), "{e}");
+    }
+
+    #[test]
+    fn near_misses_are_refused_with_a_did_you_mean() {
+        let e = parse_reply("(steel: 200 GPaa)", &declared("GPa"), None).expect_err("typo");
+        assert!(e.message.contains("did you mean `GPa`?"), "{e}");
+        // Case folded, `Gpa` can only be a gigapascal.
+        assert!(near(&values("(steel: 200 Gpa)", &declared("GPa")), &[(200.0, 200.0)]));
+    }
+
+    #[test]
+    fn range_ends_split_where_a_unit_ends() {
+        let p = declared("kg");
+        assert!(near(&values("(block: 5 kg-6 kg);(brick: 2kg-3kg)", &p), &[(5.0, 6.0), (2.0, 3.0)]));
+        assert!(near(&values("(board: 20 mm - 3 cm);(sheet: 0.5 in)", &declared("mm")), &[(20.0, 30.0), (12.7, 12.7)]));
+    }
+
+    /// Regressions from review: each of these once read as a wrong number, or not at all.
+    #[test]
+    fn ratios_spreads_and_powers_of_ten_read_as_meant() {
+        let p = declared("%");
+        assert!(near(&values("(clay: 20%-30%);(glaze: 5 ppm-10 ppm)", &p), &[(20.0, 30.0), (5e-4, 1e-3)]));
+        let got = values("(steel: 2700 ± 5 % kg/m³);(ABS: 1.2-1.5 × 10³ kg/m³);(oak: **700 kg/m^3**)", &density());
+        assert!(near(&got, &[(2565.0, 2835.0), (1200.0, 1500.0), (700.0, 700.0)]), "{got:?}");
+        // A power on the low end is that end's alone.
+        let e = parse_reply("(x: 1.2 × 10^3-1.5 kg/m^3)", &density(), None).expect_err("1200 to 1.5");
+        assert!(e.message.contains("low 1200 is above high 1.5"), "{e}");
+        let expansion = declared("1/K");
+        assert!(near(
+            &values("(steel: 12e-6 /K);(glass: 9e-6 1/K);(oak: 5e-6 per K)", &expansion),
+            &[(12e-6, 12e-6), (9e-6, 9e-6), (5e-6, 5e-6)]
+        ));
+    }
+
+    #[test]
+    fn capitals_are_read_where_they_can_mean_one_thing_only() {
+        assert!(near(&values("(oak: 700 Kg/m³);(pine: 500 KG/M3)", &density()), &[(700.0, 700.0), (500.0, 500.0)]));
+        let t = crate::properties::testing::thickness();
+        assert!(near(&values("(wood: 2 CM)", &t), &[(0.02, 0.02)]));
+        let e = parse_reply("(steel: 200 MPA)", &declared("GPa"), None).expect_err("mega or milli");
+        assert!(e.message.contains("did you mean `MPa` or `mPa`?"), "{e}");
+    }
+
+    #[test]
+    fn conversions_are_noted_once_per_unit() {
+        let r = parse_reply_noted("(glass: 2.4-2.8 g/cm³);(steel: 7.85 g/cm^3);(oak: 700 kg/m^3);(lead: 708 lb/ft3)", &density(), None)
+            .expect("parses");
+        let n = notes(&density(), &r.conversions);
+        assert_eq!(
+            n,
+            vec![
+                "density: `g/cm³`, `g/cm^3` converted to kg/m^3 (× 1000) for glass, steel".to_string(),
+                "density: `lb/ft3` converted to kg/m^3 (× 16.0185) for lead".to_string(),
+            ]
+        );
+        let c = parse_reply_noted("(steel: 1700 K)", &declared("°C"), None).expect("parses");
+        assert_eq!(notes(&declared("°C"), &c.conversions), vec!["p: `K` converted to °C (× 1, -273.15) for steel".to_string()]);
     }
 }
