@@ -196,9 +196,12 @@ impl EventSink for Human {
                 self.line(&format!("  done     {node} in {}", human_ms(*duration_ms)));
                 self.settle(node);
             }
-            Event::NodeFailed { node, error, help, retryable, .. } => {
+            Event::NodeFailed { node, message, causes, help, retryable, .. } => {
                 let tag = if *retryable { "retryable" } else { "FAILED" };
-                self.line(&format!("  {tag:<8} {node}: {error}"));
+                self.line(&format!("  {tag:<8} {node}: {message}"));
+                for cause in causes {
+                    self.line(&format!("           caused by: {cause}"));
+                }
                 if let Some(h) = help {
                     self.line(&format!("           help: {h}"));
                 }

@@ -13,16 +13,59 @@ pub const EVENT_SCHEMA_VERSION: u32 = 1;
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
-    RunStarted { graph: String, nodes: usize },
-    NodeCached { node: String, kind: String, key: Digest, tier: Tier },
-    NodeStarted { node: String, kind: String, key: Digest, reason: String },
-    NodeProgress { node: String, done: u64, total: u64, message: String },
-    NodeFinished { node: String, kind: String, duration_ms: u64, outputs: BTreeMap<String, Digest> },
-    NodeFailed { node: String, kind: String, error: String, help: Option<String>, retryable: bool },
-    NodeSkipped { node: String, because: String },
-    NodeNote { node: String, message: String },
-    Warning { message: String },
-    RunFinished { summary: Summary },
+    RunStarted {
+        graph: String,
+        nodes: usize,
+    },
+    NodeCached {
+        node: String,
+        kind: String,
+        key: Digest,
+        tier: Tier,
+    },
+    NodeStarted {
+        node: String,
+        kind: String,
+        key: Digest,
+        reason: String,
+    },
+    NodeProgress {
+        node: String,
+        done: u64,
+        total: u64,
+        message: String,
+    },
+    NodeFinished {
+        node: String,
+        kind: String,
+        duration_ms: u64,
+        outputs: BTreeMap<String, Digest>,
+    },
+    /// `error`: the whole chain on one line (`message: cause: cause`); `message`: the node's own
+    /// words; `causes`: what caused it, outermost first (empty when the node kept none).
+    NodeFailed {
+        node: String,
+        kind: String,
+        error: String,
+        message: String,
+        causes: Vec<String>,
+        help: Option<String>,
+        retryable: bool,
+    },
+    NodeSkipped {
+        node: String,
+        because: String,
+    },
+    NodeNote {
+        node: String,
+        message: String,
+    },
+    Warning {
+        message: String,
+    },
+    RunFinished {
+        summary: Summary,
+    },
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]

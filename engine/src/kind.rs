@@ -18,28 +18,113 @@ pub struct Artifact {
     pub bytes: Arc<[u8]>,
 }
 
+/// What caused a node's failure, kept whole (not flattened into the message) so the CLI can
+/// print the chain and retryability can be read from it.
+pub type Cause = Arc<dyn std::error::Error + Send + Sync + 'static>;
+
 /// Why a node failed. Retryable failures (network, out of memory) give exit code 4.
-#[derive(Debug, Clone, thiserror::Error, PartialEq)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum NodeError {
     #[error("{message}")]
-    Failed { message: String, help: Option<String> },
+    Failed {
+        message: String,
+        help: Option<String>,
+        #[source]
+        source: Option<Cause>,
+    },
     #[error("{message} (retryable)")]
-    Retryable { message: String },
+    Retryable {
+        message: String,
+        #[source]
+        source: Option<Cause>,
+    },
     #[error("cancelled")]
     Cancelled,
 }
 
+/// I/O error kinds that a later try may not meet (a timeout, a dropped connection).
+const TRANSIENT_IO: [std::io::ErrorKind; 7] = [
+    std::io::ErrorKind::TimedOut,
+    std::io::ErrorKind::Interrupted,
+    std::io::ErrorKind::WouldBlock,
+    std::io::ErrorKind::ConnectionReset,
+    std::io::ErrorKind::ConnectionAborted,
+    std::io::ErrorKind::ConnectionRefused,
+    std::io::ErrorKind::BrokenPipe,
+];
+
+/// Whether anything in `error`'s chain is an I/O error of a transient kind.
+fn transient(error: &(dyn std::error::Error + 'static)) -> bool {
+    let mut next = Some(error);
+    while let Some(e) = next {
+        if e.downcast_ref::<std::io::Error>().is_some_and(|io| TRANSIENT_IO.contains(&io.kind())) {
+            return true;
+        }
+        next = e.source();
+    }
+    false
+}
+
 impl NodeError {
     pub fn failed(message: impl Into<String>) -> Self {
-        NodeError::Failed { message: message.into(), help: None }
+        NodeError::Failed { message: message.into(), help: None, source: None }
     }
 
     pub fn failed_with_help(message: impl Into<String>, help: impl Into<String>) -> Self {
-        NodeError::Failed { message: message.into(), help: Some(help.into()) }
+        NodeError::Failed { message: message.into(), help: Some(help.into()), source: None }
     }
 
     pub fn retryable(message: impl Into<String>) -> Self {
-        NodeError::Retryable { message: message.into() }
+        NodeError::Retryable { message: message.into(), source: None }
+    }
+
+    /// `context` (what the node was doing), caused by `cause`, which is kept; retryable when
+    /// the cause's chain holds a transient I/O error (a timeout, a reset connection).
+    pub fn caused_by<E: std::error::Error + Send + Sync + 'static>(context: impl Into<String>, cause: E) -> Self {
+        let retry = transient(&cause);
+        Self::caused_by_with(context, cause, retry)
+    }
+
+    /// As [`NodeError::caused_by`], with the cause's own word on trying again (an error type
+    /// that knows, such as an HTTP status).
+    pub fn caused_by_with<E: std::error::Error + Send + Sync + 'static>(context: impl Into<String>, cause: E, retryable: bool) -> Self {
+        let source: Option<Cause> = Some(Arc::new(cause));
+        if retryable {
+            NodeError::Retryable { message: context.into(), source }
+        } else {
+            NodeError::Failed { message: context.into(), help: None, source }
+        }
+    }
+
+    /// Adds help to a failure (a retryable failure keeps its own words).
+    pub fn with_help(self, help: impl Into<String>) -> Self {
+        match self {
+            NodeError::Failed { message, source, .. } => NodeError::Failed { message, help: Some(help.into()), source },
+            other => other,
+        }
+    }
+
+    /// The causes, outermost first, each as its own message.
+    pub fn causes(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut next = std::error::Error::source(self);
+        while let Some(e) = next {
+            out.push(e.to_string());
+            next = e.source();
+        }
+        out
+    }
+}
+
+/// Equal when they say the same: message, help, retryability and every cause's words.
+impl PartialEq for NodeError {
+    fn eq(&self, other: &Self) -> bool {
+        let parts = |e: &NodeError| match e {
+            NodeError::Failed { message, help, .. } => (0, message.clone(), help.clone()),
+            NodeError::Retryable { message, .. } => (1, message.clone(), None),
+            NodeError::Cancelled => (2, String::new(), None),
+        };
+        parts(self) == parts(other) && self.causes() == other.causes()
     }
 }
 
@@ -230,5 +315,40 @@ pub trait NodeKind: Send + Sync {
     /// while planning, never for a cached node), so an answer may probe the hardware.
     fn resource(&self, _params: &BTreeMap<String, Value>) -> Resource {
         self.schema().resource
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An error with a cause of its own, as a library's would be.
+    #[derive(Debug, thiserror::Error)]
+    #[error("the request failed")]
+    struct Request(#[source] std::io::Error);
+
+    #[test]
+    fn a_cause_is_kept_and_decides_whether_to_retry() {
+        let timeout = NodeError::caused_by("asking the model", Request(std::io::Error::new(std::io::ErrorKind::TimedOut, "timed out")));
+        assert!(matches!(timeout, NodeError::Retryable { .. }), "a timeout deep in the chain: retryable");
+        assert_eq!(timeout.causes(), ["the request failed", "timed out"]);
+        assert_eq!(timeout.to_string(), "asking the model (retryable)", "the message does not repeat its causes");
+        let missing = NodeError::caused_by("reading a.png", std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"));
+        assert!(matches!(missing, NodeError::Failed { .. }), "a missing file is not transient");
+        assert_eq!(missing.causes(), ["no such file"]);
+        let said = NodeError::caused_by_with("asking", std::io::Error::other("HTTP 503"), true);
+        assert!(matches!(said, NodeError::Retryable { .. }), "the cause's own word");
+        assert!(NodeError::failed("plain").causes().is_empty());
+    }
+
+    #[test]
+    fn help_joins_a_failure_and_equality_reads_the_causes() {
+        let e = NodeError::caused_by("reading", std::io::Error::other("disk")).with_help("check the disk");
+        assert!(matches!(&e, NodeError::Failed { help: Some(h), .. } if h == "check the disk"));
+        assert_eq!(e.clone(), e);
+        assert_ne!(
+            NodeError::caused_by("reading", std::io::Error::other("disk")),
+            NodeError::caused_by("reading", std::io::Error::other("net"))
+        );
     }
 }

@@ -19,6 +19,7 @@ mod overrides;
 pub mod paths;
 pub mod plan;
 pub mod registry;
+mod reuse;
 pub mod schema;
 pub mod shard;
 pub mod store;

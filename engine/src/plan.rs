@@ -16,7 +16,8 @@ use crate::dsl::{GraphFile, parse_graph};
 use crate::graph::{PathDirs, ResolvedGraph, required_files, resolve};
 use crate::key::{self, KeyComponents, describe_changes};
 use crate::registry::Registry;
-use crate::schema::Determinism;
+use crate::reuse::complete_and_present;
+use crate::schema::{Determinism, NodeSchema};
 use crate::store::{NodeStatus, RunRecord, Store, StoreError, Tier};
 
 #[salsa::db]
@@ -104,8 +105,8 @@ pub enum PlanReason {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
     pub states: Vec<PlanState>,
-    /// Keys the plan needs looked up before it is final.
-    pub unknown: Vec<Digest>,
+    /// Keys the plan needs looked up before it is final, with their node's index.
+    pub unknown: Vec<(Digest, usize)>,
 }
 
 #[salsa::tracked(returns(ref), no_eq)]
@@ -158,7 +159,7 @@ pub fn plan(db: &dyn Db, s: Session) -> Result<Plan, Vec<Diagnostic>> {
                     Some(Some((outputs, tier))) => PlanState::Cached { key, outputs: outputs.clone(), tier: *tier },
                     Some(None) => PlanState::Run { key: Some((key, comps)), reason: PlanReason::NotCached },
                     None => {
-                        unknown.push(key);
+                        unknown.push((key, i));
                         PlanState::Run { key: Some((key, comps)), reason: PlanReason::NotCached }
                     }
                 }
@@ -240,17 +241,21 @@ impl Planner {
                 Ok(p) if !p.unknown.is_empty() => p.unknown.clone(),
                 _ => return Ok(p),
             };
+            // A plan with keys resolved its graph: the nodes' schemas say what a hit must hold.
+            let schemas: Vec<Option<NodeSchema>> = match resolved(&self.db, self.session) {
+                Ok(graph) => {
+                    unknown.iter().map(|(_, i)| self.db.registry().get(&graph.nodes[*i].kind).map(|k| k.schema().clone())).collect()
+                }
+                Err(_) => return Ok(p),
+            };
             let mut known = self.session.known(&self.db).clone();
-            for key in unknown {
-                let outputs = match store.lookup_action(&key)? {
-                    Some((rec, tier)) => {
-                        let mut present = true;
-                        for o in rec.outputs.values() {
-                            present &= store.has_blob(&o.digest)?;
-                        }
-                        present.then(|| (rec.outputs.into_iter().map(|(k, o)| (k, o.digest)).collect(), tier))
+            for ((key, _), schema) in unknown.into_iter().zip(schemas) {
+                let outputs = match (store.lookup_action(&key)?, schema) {
+                    // The executor's rule (crate::reuse), so "cached" here is a hit there.
+                    (Some((rec, tier)), Some(schema)) if complete_and_present(store, &schema, &rec.outputs)? => {
+                        Some((rec.outputs.into_iter().map(|(k, o)| (k, o.digest)).collect(), tier))
                     }
-                    None => None,
+                    _ => None,
                 };
                 known.insert(key, outputs);
             }

@@ -131,10 +131,15 @@ pub fn registry() -> Result<Registry, RegistryError> {
         NodeSchema::new("fail", 1, "Always fails.")
             .param("message", ParamType::Str, Some(Value::Str("it failed".into())), "the error")
             .param("retryable", ParamType::Bool, Some(Value::Bool(false)), "fail as retryable")
+            .param("timed_out", ParamType::Bool, Some(Value::Bool(false)), "fail caused by a timed-out connection (retryable by its cause)")
             .optional_input("text", text.clone(), "ignored")
             .output("text", text.clone(), "never produced"),
         |ctx| {
             let msg = ctx.str_param("message")?.to_string();
+            if ctx.param("timed_out")?.as_bool() == Some(true) {
+                let io = std::io::Error::new(std::io::ErrorKind::TimedOut, "the connection timed out");
+                return Err(NodeError::caused_by(msg, io));
+            }
             if ctx.param("retryable")?.as_bool() == Some(true) {
                 Err(NodeError::retryable(msg))
             } else {
@@ -153,7 +158,7 @@ pub fn registry() -> Result<Registry, RegistryError> {
         |ctx| {
             let p = ctx.str_param("path")?;
             ctx.track_file(std::path::Path::new(p));
-            std::fs::read_to_string(p).map(text_out).map_err(|e| NodeError::failed(format!("cannot read {p}: {e}")))
+            std::fs::read_to_string(p).map(text_out).map_err(|e| NodeError::caused_by(format!("cannot read {p}"), e))
         },
     ))?;
     r.register(kind(

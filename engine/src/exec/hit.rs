@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use crate::Digest;
 use crate::files::FileStamp;
 use crate::key;
+use crate::reuse::complete_and_present;
 use crate::schema::{Determinism, NodeSchema};
 use crate::store::{OutputRecord, Store, StoreError, Tier};
 use crate::value::Value;
@@ -30,18 +31,6 @@ pub(super) struct Ask<'a> {
     pub looked_up: bool,
     /// `--rehash`: do not trust file fingerprints.
     pub rehash: bool,
-}
-
-fn complete_and_present(store: &dyn Store, schema: &NodeSchema, outputs: &BTreeMap<String, OutputRecord>) -> Result<bool, StoreError> {
-    if !schema.outputs.iter().all(|o| outputs.contains_key(&o.name)) {
-        return Ok(false);
-    }
-    for o in outputs.values() {
-        if !store.has_blob(&o.digest)? {
-            return Ok(false);
-        }
-    }
-    Ok(true)
 }
 
 pub(super) fn reusable(store: &dyn Store, ask: &Ask<'_>) -> Result<Option<Hit>, StoreError> {

@@ -4,24 +4,26 @@
 //! pools, one pool per resource class.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
-use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 mod hit;
+mod job;
+
+use job::{Job, JobResult, run_job};
 
 use crossbeam_channel::{Receiver, Sender, unbounded};
-use tracing::{info_span, warn};
+use tracing::warn;
 
 use crate::Digest;
 use crate::events::{Event, EventSink, Failure, Summary};
 use crate::graph::ResolvedGraph;
 use crate::key::{self, Change, KeyComponents, describe_changes};
-use crate::kind::{Artifact, NodeContext, NodeError, ProgressSink};
+use crate::kind::{NodeError, ProgressSink};
 use crate::registry::Registry;
 use crate::schema::{Determinism, Resource};
 use crate::shard::ShardSelection;
-use crate::store::{ActionRecord, NodeRunRecord, NodeStatus, OutputRecord, RunRecord, StampRecord, Store, StoreError, Tier};
+use crate::store::{NodeRunRecord, NodeStatus, OutputRecord, RunRecord, Store, StoreError, Tier};
 
 #[derive(Debug, Clone)]
 pub struct ExecOptions {
@@ -63,45 +65,6 @@ enum State {
     Done { outputs: BTreeMap<String, OutputRecord>, ran: bool },
     Failed,
     Skipped(String),
-}
-
-struct Job {
-    node: usize,
-    key: Digest,
-    components: KeyComponents,
-    /// Look the key up again after taking its lock: another process may have just computed it.
-    recheck: bool,
-    /// `--rehash`: hash every file again.
-    rehash: bool,
-    inputs: BTreeMap<String, Vec<(usize, OutputRecord)>>,
-}
-
-enum JobResult {
-    /// Inputs are loaded and verified; the node is computing.
-    Started {
-        node: usize,
-    },
-    Done {
-        node: usize,
-        outputs: BTreeMap<String, OutputRecord>,
-        duration_ms: u64,
-        from_cache: bool,
-        notes: Vec<String>,
-        /// Another worker's record was already standing (a recorded reply); its outputs won.
-        adopted: bool,
-    },
-    Failed {
-        node: usize,
-        error: NodeError,
-    },
-    InputMissing {
-        node: usize,
-        producer: usize,
-    },
-    Store {
-        node: usize,
-        error: StoreError,
-    },
 }
 
 struct Forward<'a>(&'a dyn EventSink);
@@ -215,6 +178,12 @@ pub fn execute(
                     skip(&mut state, i, "unknown node kind", events, &node.id);
                     continue;
                 };
+                // A producer sent back to run again (its output vanished from the cache) leaves
+                // its other dependents ready with an input that is not there: they wait for it.
+                if !node.inputs.values().flatten().all(|r| matches!(state[r.node], State::Done { .. })) {
+                    state[i] = State::Waiting;
+                    continue;
+                }
                 let schema = kind.schema();
                 let mut input_digests = BTreeMap::new();
                 let mut inputs = BTreeMap::new();
@@ -486,10 +455,12 @@ fn fail(
 ) {
     let node = &graph.nodes[i];
     let (message, mut help, retryable) = match &error {
-        NodeError::Failed { message, help } => (message.clone(), help.clone(), false),
-        NodeError::Retryable { message } => (message.clone(), None, true),
+        NodeError::Failed { message, help, .. } => (message.clone(), help.clone(), false),
+        NodeError::Retryable { message, .. } => (message.clone(), None, true),
         NodeError::Cancelled => ("cancelled".to_string(), None, false),
     };
+    let causes = error.causes();
+    let chain = std::iter::once(message.clone()).chain(causes.iter().cloned()).collect::<Vec<_>>().join(": ");
     // A failed node's path parameters that do not exist, with the rule that resolved each: the
     // likeliest cause, said in words (looked at only once the node has failed).
     let missing = crate::paths::missing_paths(&node.path_origins, &node.params, Some(&message));
@@ -503,11 +474,13 @@ fn fail(
     events.event(&Event::NodeFailed {
         node: node.id.clone(),
         kind: node.kind.clone(),
-        error: message.clone(),
+        error: chain.clone(),
+        message,
+        causes,
         help: help.clone(),
         retryable,
     });
-    failures.push(Failure { node: node.id.clone(), error: message, help, retryable });
+    failures.push(Failure { node: node.id.clone(), error: chain, help, retryable });
     state[i] = State::Failed;
     let mut stack = dependents[i].clone();
     while let Some(d) = stack.pop() {
@@ -556,142 +529,4 @@ fn explain_run(
         }
     };
     (reason, changes.unwrap_or_default())
-}
-
-fn run_job(
-    registry: &Registry,
-    store: &dyn Store,
-    graph: &ResolvedGraph,
-    job: Job,
-    cancel: &AtomicBool,
-    progress: &dyn ProgressSink,
-    on_start: &dyn Fn(),
-) -> JobResult {
-    let node = &graph.nodes[job.node];
-    let i = job.node;
-    let _span = info_span!("node", id = %node.id, kind = %node.kind).entered();
-    let Some(kind) = registry.get(&node.kind) else {
-        return JobResult::Failed { node: i, error: NodeError::failed(format!("unknown node kind `{}`", node.kind)) };
-    };
-    let schema = kind.schema();
-    // Serialise cacheable work across processes; volatile nodes and sinks are not looked up by
-    // key, and their keys leave out paths (so every foreach item's loader shares one), so they
-    // take no lock.
-    let _lock = if matches!(schema.determinism, Determinism::Volatile | Determinism::Sink) {
-        None
-    } else {
-        match store.lock_key(&job.key) {
-            Ok(l) => Some(l),
-            Err(error) => return JobResult::Store { node: i, error },
-        }
-    };
-    if job.recheck {
-        match store.get_action(&job.key) {
-            Ok(Some(rec)) if rec.outputs.values().all(|o| store.has_blob(&o.digest).unwrap_or(false)) => {
-                return JobResult::Done {
-                    node: i,
-                    outputs: rec.outputs,
-                    duration_ms: 0,
-                    from_cache: true,
-                    notes: rec.notes,
-                    adopted: false,
-                };
-            }
-            Ok(_) => {}
-            Err(error) => return JobResult::Store { node: i, error },
-        }
-    }
-    let mut inputs: BTreeMap<String, Vec<Artifact>> = BTreeMap::new();
-    for (port, recs) in &job.inputs {
-        let mut arts = Vec::with_capacity(recs.len());
-        for (producer, rec) in recs {
-            match store.get_blob(&rec.digest) {
-                Ok(Some(bytes)) => arts.push(Artifact { ty: rec.ty.clone(), digest: rec.digest, bytes: bytes.into() }),
-                Ok(None) => {
-                    return JobResult::InputMissing { node: i, producer: *producer };
-                }
-                Err(error) => return JobResult::Store { node: i, error },
-            }
-        }
-        inputs.insert(port.clone(), arts);
-    }
-    on_start();
-    let started = Instant::now();
-    let memo: Option<&dyn crate::files::DigestMemo> = if job.rehash { None } else { Some(store) };
-    let ctx = NodeContext::new(&node.id, &node.params, &inputs, cancel, progress).with_memo(memo).with_facts(Some(store));
-    let result = catch_unwind(AssertUnwindSafe(|| kind.run(&ctx)));
-    let produced = match result {
-        Ok(Ok(out)) => out,
-        Ok(Err(error)) => return JobResult::Failed { node: i, error },
-        Err(panic) => {
-            let msg = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".into());
-            return JobResult::Failed {
-                node: i,
-                error: NodeError::failed_with_help(
-                    format!("node kind `{}` panicked: {msg}", node.kind),
-                    "this is a bug in the node kind; please report it",
-                ),
-            };
-        }
-    };
-    let duration_ms = started.elapsed().as_millis() as u64;
-    for name in produced.keys() {
-        if schema.find_output(name).is_none() {
-            return JobResult::Failed {
-                node: i,
-                error: NodeError::failed(format!("node kind `{}` produced output `{name}`, which it does not declare", node.kind)),
-            };
-        }
-    }
-    let mut outputs = BTreeMap::new();
-    for spec in &schema.outputs {
-        let Some(bytes) = produced.get(&spec.name) else {
-            return JobResult::Failed {
-                node: i,
-                error: NodeError::failed(format!("node kind `{}` did not produce its output `{}`", node.kind, spec.name)),
-            };
-        };
-        match store.put_blob(bytes) {
-            Ok(digest) => {
-                outputs.insert(spec.name.clone(), OutputRecord { digest, ty: spec.ty.clone(), size: bytes.len() as u64 });
-            }
-            Err(error) => return JobResult::Store { node: i, error },
-        }
-    }
-    let notes = ctx.take_notes();
-    if matches!(schema.determinism, Determinism::Volatile | Determinism::Sink) {
-        // What it touched, so the next run here can skip it while the files stay as they are. A
-        // failure to save it only costs that shortcut.
-        if let Some(files) = ctx.take_files() {
-            let key = key::stamp_key(&job.key, schema, &node.params);
-            let stamps = StampRecord { key, files, outputs: outputs.clone(), notes: notes.clone() };
-            if let Err(e) = store.put_stamps(&stamps) {
-                warn!("could not save the file fingerprints of `{}`: {e}", node.id);
-            }
-        }
-        // A sink's effect is files on this machine: nothing to share.
-        if schema.determinism == Determinism::Sink {
-            return JobResult::Done { node: i, outputs, duration_ms, from_cache: false, notes, adopted: false };
-        }
-    }
-    let record = ActionRecord {
-        key: job.key,
-        components: job.components,
-        determinism: schema.determinism,
-        outputs: outputs.clone(),
-        duration_ms,
-        notes: notes.clone(),
-    };
-    // A forced run (--refresh, or a lost output) replaces a recorded reply; otherwise the first stands.
-    match store.put_action(&record, !job.recheck) {
-        Ok(standing) if standing.outputs != record.outputs => {
-            JobResult::Done { node: i, outputs: standing.outputs, duration_ms, from_cache: false, notes: standing.notes, adopted: true }
-        }
-        Ok(_) => JobResult::Done { node: i, outputs, duration_ms, from_cache: false, notes, adopted: false },
-        Err(error) => JobResult::Store { node: i, error },
-    }
 }

@@ -35,9 +35,9 @@ pub(crate) fn shared<K: std::hash::Hash + Eq, V>(
 pub(crate) fn digest_file(path: &std::path::Path, ctx: Option<&n2p_engine::NodeContext<'_>>) -> Result<FileDigest, NodeError> {
     let digest = match ctx {
         Some(ctx) => ctx.file_digest(path)?,
-        None => n2p_engine::files::digest_file(path, None).map_err(|e| NodeError::failed(format!("reading {}: {e}", path.display())))?,
+        None => n2p_engine::files::digest_file(path, None).map_err(|e| NodeError::caused_by(format!("reading {}", path.display()), e))?,
     };
-    let size = std::fs::metadata(path).map_err(|e| NodeError::failed(format!("{}: {e}", path.display())))?.len();
+    let size = std::fs::metadata(path).map_err(|e| NodeError::caused_by(path.display().to_string(), e))?.len();
     let d = digest.hex();
     if let Ok(mut m) = FILES.lock() {
         m.insert(d.clone(), path.to_path_buf());

@@ -321,7 +321,7 @@ impl NodeKind for PhysicsExport {
             inert.inertia = body.inertia.map(|row| row.map(|v| v * scale));
         }
         let dir = Path::new(ctx.str_param("dir")?);
-        std::fs::create_dir_all(dir).map_err(|e| NodeError::failed(format!("creating {}: {e}", dir.display())))?;
+        std::fs::create_dir_all(dir).map_err(|e| NodeError::caused_by(format!("creating {}", dir.display()), e))?;
         let name: String = scene.header.name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }).collect();
         let points_file = format!("{name}.ply");
         let mean = field.centres();

@@ -115,7 +115,7 @@ impl NodeKind for Report {
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
         let dir = Path::new(ctx.str_param("dir")?);
-        std::fs::create_dir_all(dir).map_err(|e| NodeError::failed(format!("creating {}: {e}", dir.display())))?;
+        std::fs::create_dir_all(dir).map_err(|e| NodeError::caused_by(format!("creating {}", dir.display()), e))?;
         let size = ctx.i64_param("size")? as u32;
         let n_views = (ctx.i64_param("views")? as usize).min(scene.len());
         let cams = scene.cameras();

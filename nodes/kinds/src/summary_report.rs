@@ -202,7 +202,7 @@ impl NodeKind for Summary {
         let m: crate::artifacts::Metrics =
             serde_json::from_slice(&a.bytes).map_err(|e| NodeError::failed(format!("metrics {}: {e}", a.digest.short())))?;
         let dir = Path::new(ctx.str_param("dir")?);
-        std::fs::create_dir_all(dir).map_err(|e| NodeError::failed(format!("creating {}: {e}", dir.display())))?;
+        std::fs::create_dir_all(dir).map_err(|e| NodeError::caused_by(format!("creating {}", dir.display()), e))?;
         let h = summary_html(&m, ctx.str_param("links")?);
         let path = dir.join("summary.html");
         ctx.write_file(&path, h.as_bytes())?;

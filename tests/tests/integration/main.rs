@@ -6,6 +6,7 @@ mod deploy;
 mod diagnostics;
 mod docs;
 mod fingerprints;
+mod hit_rule;
 mod llm;
 mod pipelines;
 mod plugins;

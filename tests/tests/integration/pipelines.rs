@@ -451,7 +451,7 @@ fn generated_objects_are_scored_with_their_geometry_errors() {
     let median = area[area.len() / 2];
     assert!(median < 0.25, "median |area error| {median} over {area:?}");
     assert!(
-        (metrics["geometry"]["median_abs_area_error"].as_f64().expect("median") - median).abs() < 1e-12 || area.len() % 2 == 0,
+        (metrics["geometry"]["median_abs_area_error"].as_f64().expect("median") - median).abs() < 1e-12 || area.len().is_multiple_of(2),
         "{metrics}"
     );
     let table = d.cmd(&["cache", "cat", run.summary()["outputs"]["table"][0].as_str().expect("table")]).ok().stdout;

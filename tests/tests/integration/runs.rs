@@ -189,6 +189,30 @@ fn exit_codes_distinguish_retryable_failures_and_panics() {
     d.cmd(&["graph", "run", "p.ron"]).expect_code(3).assert_stderr_has("panicked: deliberate test panic");
 }
 
+/// Issue 29: a failure keeps its cause, which decides whether it is retryable, and the CLI
+/// prints the chain (`caused by:`), in NDJSON too.
+#[test]
+fn a_failure_keeps_its_causes_and_a_transient_one_is_retryable() {
+    let d = dir("causes");
+    d.create(
+        "t.ron",
+        r#"Graph(name: "t", nodes: [Node(id: "net", kind: "fail", params: { "message": "asking the model", "timed_out": true })])"#,
+    );
+    d.cmd(&["graph", "run", "t.ron"])
+        .expect_code(4)
+        .assert_stderr_has("retryable net: asking the model")
+        .assert_stderr_has("caused by: the connection timed out");
+    d.create("m.ron", r#"Graph(name: "m", nodes: [Node(id: "load", kind: "read_file", params: { "path": "missing.txt" })])"#);
+    let r = d.cmd(&["graph", "run", "m.ron", "--json"]).expect_code(3);
+    let failed: Vec<serde_json::Value> = r.events().into_iter().filter(|e| e["event"] == "node_failed").collect();
+    assert_eq!(failed.len(), 1, "{}", r.dump());
+    assert!(failed[0]["message"].as_str().is_some_and(|e| e.starts_with("cannot read") && !e.contains("os error")), "{}", r.dump());
+    assert!(failed[0]["causes"][0].as_str().is_some_and(|c| c.contains("No such file")), "{}", r.dump());
+    let chain = failed[0]["error"].as_str().unwrap_or_default();
+    assert!(chain.starts_with("cannot read") && chain.contains("No such file"), "`error` holds the whole chain: {chain}");
+    assert_eq!(failed[0]["retryable"], false, "a missing file is not transient");
+}
+
 #[test]
 fn recorded_nodes_keep_their_first_result_until_refreshed() {
     let d = dir("recorded");
@@ -275,4 +299,35 @@ fn json_events_report_progress_and_a_summary() {
     let s = r.summary();
     assert_eq!((s["ran"].as_u64(), s["cached"].as_u64(), s["failed"].as_u64()), (Some(1), Some(0), Some(0)));
     assert!(r.stderr.is_empty(), "--json keeps stderr quiet{}", r.dump());
+}
+
+/// Regression (issue 29): the planner counted a node cached when every blob its record names
+/// was present, the executor also wanted every declared output, so `graph plan` said "cached"
+/// for a node `graph run` then ran. One rule (engine/src/reuse.rs) now decides both.
+#[test]
+fn a_record_missing_a_declared_output_is_neither_planned_nor_run_as_cached() {
+    use n2p_engine::store::ActionRecord;
+    use n2p_engine::{Digest, Value};
+    let d = dir("incomplete-record");
+    d.create("g.ron", CHAIN);
+    d.cmd(&["graph", "run", "g.ron"]).ok();
+    // Every record of `side` (kind `text`, one output) loses its output, the seal re-made.
+    let mut emptied = 0;
+    for shard in std::fs::read_dir(d.cache.join("actions")).expect("actions") {
+        for file in std::fs::read_dir(shard.expect("shard").path()).expect("shard dir") {
+            let path = file.expect("record").path();
+            let key: Digest = path.file_stem().and_then(|s| s.to_str()).expect("name").parse().expect("digest");
+            let mut rec = ActionRecord::decode(&std::fs::read(&path).expect("reads"), &key).expect("decodes");
+            if matches!(rec.components.params.get("text"), Some(Value::Str(s)) if s == "independent") {
+                rec.outputs.clear();
+                std::fs::write(&path, rec.encode().expect("encodes")).expect("writes");
+                emptied += 1;
+            }
+        }
+    }
+    assert_eq!(emptied, 1, "one record of `side`");
+    let plan = d.cmd(&["graph", "plan", "g.ron"]).ok();
+    plan.assert_stdout_has("1 of 5 nodes to run");
+    let r = d.cmd(&["graph", "run", "g.ron", "--json"]).ok();
+    assert_eq!(r.nodes_with("node_started"), ["side"]);
 }
