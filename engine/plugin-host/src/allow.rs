@@ -6,7 +6,10 @@
 //! IDNA first), and the path as a prefix on a segment boundary, so `https://api.example.com/v1`
 //! admits `/v1/messages` but not `/v10`, and no prefix admits `api.example.com.evil.example` or
 //! `127.0.0.1:1@evil.example`. A port written `*` (`http://127.0.0.1:*/`) admits any port, for
-//! local test servers. Requests with credentials in the URL, or another scheme, are refused.
+//! local test servers; `:*` anywhere else is not a wildcard. Requests with credentials in the
+//! URL, or another scheme, are refused, and so are paths a server might read otherwise than the
+//! check did: a percent-encoded `/`, `\` or `.`, a `;` segment parameter on a dot segment
+//! (`..;/admin`), an empty segment inside the path (`//v1/x`). The URL sent is the one checked.
 
 use url::{Host, Url};
 
@@ -51,9 +54,11 @@ impl UrlPrefix {
         if authority_end.is_some_and(|e| text[..e].ends_with(':')) {
             return Err(fail("an empty port: write the port, or :* for any port".into()));
         }
-        let (spelled, any_port) = match text.find(":*") {
-            Some(i) if text[i + 2..].is_empty() || text[i + 2..].starts_with('/') => (format!("{}{}", &text[..i], &text[i + 2..]), true),
-            _ => (text.to_string(), false),
+        // Only as the port: right after the host, at the end of the authority.
+        let (spelled, any_port) = match (text.find(":*"), authority_end) {
+            (Some(i), Some(end)) if i + 2 == end => (format!("{}{}", &text[..i], &text[i + 2..]), true),
+            (Some(_), _) => return Err(fail("`:*` means any port, right after the host, and nowhere else".into())),
+            (None, _) => (text.to_string(), false),
         };
         let url = Url::parse(&spelled).map_err(|e| fail(e.to_string()))?;
         http_scheme(&url).map_err(fail)?;
@@ -112,11 +117,32 @@ pub fn allowed(declared: &[String], granted: &[String]) -> Result<Vec<UrlPrefix>
     Ok(out)
 }
 
-/// Whether a request to `url` may leave; `Err` says why not.
+/// A path a server could resolve otherwise than the parsed segments say.
+fn ambiguous_path(url: &Url) -> Option<&'static str> {
+    let path = url.path().to_ascii_lowercase();
+    if ["%2f", "%5c", "%2e"].iter().any(|e| path.contains(e)) {
+        return Some("a percent-encoded `/`, `\\` or `.` in the path");
+    }
+    let segments: Vec<&str> = url.path_segments().map(|s| s.collect()).unwrap_or_default();
+    if segments.iter().any(|s| s.split(';').next().is_some_and(|head| head == "." || head == "..") && s.contains(';')) {
+        return Some("a `;` parameter on a dot segment (`..;`)");
+    }
+    // The last segment may be empty: that is a trailing slash.
+    if segments.len() > 1 && segments[..segments.len() - 1].iter().any(|s| s.is_empty()) {
+        return Some("an empty segment inside the path (`//`)");
+    }
+    None
+}
+
+/// Whether a request to `url` may leave; `Err` says why not. `Ok` holds the URL to send: the
+/// parsed and normalised one the check compared, never the guest's spelling.
 pub fn check_request(url: &str, allowed: &[UrlPrefix]) -> Result<Url, String> {
     let parsed = Url::parse(url).map_err(|e| format!("`{url}` is not a URL ({e})"))?;
     http_scheme(&parsed)?;
     no_userinfo(&parsed)?;
+    if let Some(why) = ambiguous_path(&parsed) {
+        return Err(format!("http to {url} ({why})"));
+    }
     if allowed.iter().any(|p| p.admits(&parsed)) {
         Ok(parsed)
     } else {
@@ -181,6 +207,38 @@ mod tests {
         assert!(admitted(&p, "HTTPS://Api.Example.Com/v1/x"));
         assert!(admitted(&p, "https://api%2Eexample%2Ecom/v1/x"), "a percent-encoded dot is a dot");
         assert!(!admitted(&p, "https://api%2Eexample%2Ecom%2Eevil%2Eexample/v1/x"));
+    }
+
+    /// Regression (issue 28): the check parsed the URL but the raw `req.url` was sent, so a
+    /// server could resolve `%2f`, `..;` or `//` past the prefix the check compared.
+    #[test]
+    fn paths_a_server_could_read_another_way_are_refused() {
+        let p = allow(&["https://api.example.com/v1"], &["https://api.example.com/"]);
+        for url in [
+            "https://api.example.com/v1/..%2fadmin",
+            "https://api.example.com/v1/%2e%2e/admin",
+            "https://api.example.com/v1/..%5cadmin",
+            "https://api.example.com/v1/..;/admin",
+            "https://api.example.com/v1/.;/x",
+            "https://api.example.com//v1/x",
+            "https://api.example.com/v1//x",
+        ] {
+            assert!(!admitted(&p, url), "{url}");
+        }
+        assert!(admitted(&p, "https://api.example.com/v1/"), "a trailing slash is not an empty segment");
+        assert!(admitted(&p, "https://api.example.com/v1/x;v=2"), "a parameter on an ordinary segment is the server's business");
+        // What is sent is what was checked: normalised, dot segments resolved.
+        let sent = check_request("HTTPS://API.example.com:443/v1/a/../b", &p).expect("admitted");
+        assert_eq!(sent.as_str(), "https://api.example.com/v1/b");
+    }
+
+    #[test]
+    fn any_port_is_only_a_port() {
+        assert!(UrlPrefix::parse("http://127.0.0.1:*/").is_ok());
+        assert!(UrlPrefix::parse("http://127.0.0.1:*").is_ok());
+        for text in ["http://127.0.0.1/:*/", "http://127.0.0.1/v1:*", "http://a:*.example/"] {
+            assert!(UrlPrefix::parse(text).expect_err(text).contains("any port"), "{text}");
+        }
     }
 
     #[test]

@@ -2,7 +2,8 @@
 //!
 //! One shared [`Engine`] per process, compiled components cached on disk by content digest and
 //! engine configuration, and every call in a fresh store under limits: fuel for property and
-//! prompt plugins (deterministic), an epoch deadline for providers (wall clock), a memory limit,
+//! prompt plugins (deterministic), an epoch deadline for providers (wall clock), one memory budget
+//! for all of a call's memories and tables, sleeps that cannot outlast the call (`limits`),
 //! WASI with no files, no environment, and, for property and prompt plugins, a frozen clock and a
 //! fixed-seed random source, so their outputs are pure. Providers may send HTTP only to URL
 //! prefixes their manifest declares *and* the user grants; secrets are substituted by the host
@@ -16,15 +17,19 @@ use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use wasmtime::component::{Component, HasSelf, Linker, ResourceTable};
-use wasmtime::{Config, Engine, Store, StoreLimits, StoreLimitsBuilder, Trap};
+use wasmtime::{Config, Engine, Store, Trap};
 use wasmtime_wasi::{WasiCtx, WasiCtxView, WasiView};
 
 pub mod allow;
+mod compiled;
+mod limits;
+pub use limits::MAX_RUNNING;
 mod log;
 pub mod manifest;
+mod resolve;
 pub mod secrets;
 
 mod bindings {
@@ -44,7 +49,7 @@ pub const WIT_PACKAGE: &str = "n2p:plugin@0.1.0";
 
 /// Instructions a property or prompt call may execute (deterministic; well under a second of work).
 pub const DEFAULT_FUEL: u64 = 500_000_000;
-/// Linear memory a plugin may grow to.
+/// Memory a plugin call may hold: its linear memories and tables together.
 pub const DEFAULT_MEMORY: usize = 64 << 20;
 const EPOCH_TICK: Duration = Duration::from_millis(10);
 
@@ -144,7 +149,9 @@ impl std::fmt::Display for Stop {
         match self {
             Stop::OutOfFuel => f.write_str("it ran out of fuel (an endless loop, or far more work than a call needs)"),
             Stop::Deadline(d) => write!(f, "it ran past its {:.1} s deadline", d.as_secs_f64()),
-            Stop::Memory => write!(f, "it tried to grow its memory past {} MiB", DEFAULT_MEMORY >> 20),
+            Stop::Memory => {
+                write!(f, "it tried to grow its memory past {} MiB (its linear memories and tables together)", DEFAULT_MEMORY >> 20)
+            }
             Stop::Trap(t) => write!(f, "it trapped: {t}"),
             Stop::Refused(c) => write!(f, "refused capability: {c}"),
         }
@@ -167,7 +174,9 @@ pub enum PluginError {
 struct State {
     wasi: WasiCtx,
     table: ResourceTable,
-    limits: StoreLimits,
+    limits: limits::CallLimits,
+    /// When a provider's call must end; `None` for pure plugins (their clock is frozen).
+    deadline: Option<Instant>,
     plugin: String,
     /// For providers: what requests may reach, and the refusals seen (a guest may swallow the
     /// error `send` returns; the host reports it anyway).
@@ -175,6 +184,8 @@ struct State {
     refused: Vec<String>,
     /// What this call may still log.
     log: log::Budget,
+    /// This call's place among the calls running at once.
+    _slot: limits::Slot<'static>,
 }
 
 struct HttpAccess {
@@ -195,10 +206,13 @@ impl bindings::provider::n2p::plugin::http::Host for State {
         req: bindings::provider::n2p::plugin::types::HttpRequest,
     ) -> Result<bindings::provider::n2p::plugin::types::HttpResponse, String> {
         let Some(access) = &self.http else { return Err("this plugin may not send HTTP requests".into()) };
-        if let Err(why) = allow::check_request(&req.url, &access.prefixes) {
-            self.refused.push(why.clone());
-            return Err(format!("refused: {why}"));
-        }
+        let url = match allow::check_request(&req.url, &access.prefixes) {
+            Ok(url) => url,
+            Err(why) => {
+                self.refused.push(why.clone());
+                return Err(format!("refused: {why}"));
+            }
+        };
         let (headers, used) = match secrets::substitute(&req.headers, &access.secrets, |name| std::env::var(name).ok()) {
             Ok(h) => h,
             Err(secrets::Refusal::Capability(why)) => {
@@ -209,14 +223,32 @@ impl bindings::provider::n2p::plugin::http::Host for State {
         };
         // Redirects are not followed: a 3xx goes back to the guest, whose next request is checked
         // like this one (a redirect could otherwise carry a granted secret to any host).
-        let agent: ureq::Agent =
-            ureq::Agent::config_builder().timeout_global(Some(access.timeout)).http_status_as_error(false).max_redirects(0).build().into();
-        let mut builder = ureq::http::Request::builder().method(req.method.as_str()).uri(req.url.as_str());
+        // No proxy from the environment: the connection goes to the address the resolver checked.
+        let config = ureq::Agent::config_builder()
+            .timeout_global(Some(access.timeout))
+            .http_status_as_error(false)
+            .max_redirects(0)
+            .proxy(None)
+            .build();
+        let Some(host) = url.host().map(|h| h.to_owned()) else { return Err(format!("refused: {url} has no host")) };
+        let refusal = Arc::new(Mutex::new(None));
+        let resolver = resolve::CheckedResolver { host, refusal: refusal.clone() };
+        let agent = ureq::Agent::with_parts(config, ureq::unversioned::transport::DefaultConnector::default(), resolver);
+        let mut builder = ureq::http::Request::builder().method(req.method.as_str()).uri(url.as_str());
         for (k, v) in &headers {
             builder = builder.header(k.as_str(), v.as_str());
         }
         let request = builder.body(req.body).map_err(|e| format!("building the request: {e}"))?;
-        let resp = agent.run(request).map_err(|e| format!("HTTP: {e}"))?;
+        let resp = match agent.run(request) {
+            Ok(resp) => resp,
+            Err(e) => {
+                if let Some(why) = refusal.lock().ok().and_then(|r| r.clone()) {
+                    self.refused.push(why.clone());
+                    return Err(format!("refused: {why}"));
+                }
+                return Err(format!("HTTP: {e}"));
+            }
+        };
         let status = resp.status().as_u16();
         // A server may echo what it was sent: no spelling of a secret reaches the guest.
         let headers = resp
@@ -255,6 +287,7 @@ pub struct Host {
     cache_dir: Mutex<Option<PathBuf>>,
     loaded: Mutex<HashMap<String, Arc<Plugin>>>,
     ticker: AtomicBool,
+    running: limits::Running,
 }
 
 static HOST: OnceLock<Result<Host, String>> = OnceLock::new();
@@ -277,6 +310,7 @@ impl Host {
                     cache_dir: Mutex::new(None),
                     loaded: Mutex::new(HashMap::new()),
                     ticker: AtomicBool::new(false),
+                    running: limits::Running::default(),
                 })
                 .map_err(|e| e.to_string())
         });
@@ -317,12 +351,15 @@ impl Host {
         let load = |m: String| PluginError::Load { origin: origin.into(), message: m };
         let dir = self.cache_dir.lock().ok().and_then(|d| d.clone());
         let cached = dir.as_ref().map(|d| d.join(format!("{digest}-{}.cwasm", self.compat())));
-        if let Some(p) = &cached
-            && p.is_file()
+        // The folder's key: without one (an unwritable folder) nothing is read from it or kept.
+        let signed = cached.and_then(|p| p.parent().and_then(|d| compiled::key(d).ok()).map(|k| (p, k)));
+        if let Some((p, k)) = &signed
+            && let Some(ser) = compiled::read(p, k)
         {
-            // SAFETY: the file was written by `Component::serialize` of this host (its name holds
-            // the source digest and the engine's compatibility hash); wasmtime checks the rest.
-            if let Ok(c) = unsafe { Component::deserialize_file(&self.engine, p) } {
+            // SAFETY: the bytes carry a MAC under this machine's key, so this host's
+            // `Component::serialize` wrote them (the name holds the source digest and the engine's
+            // compatibility hash); wasmtime checks the rest.
+            if let Ok(c) = unsafe { Component::deserialize(&self.engine, &ser) } {
                 return Ok((c, true));
             }
         }
@@ -330,14 +367,11 @@ impl Host {
             return Err(load("not a WebAssembly component (bad magic); rebuild it with `n2p plugin build`".into()));
         }
         let c = Component::new(&self.engine, bytes).map_err(|e| load(format!("not a valid component: {e:#}")))?;
-        if let Some(p) = cached
+        if let Some((p, k)) = signed
             && let Ok(ser) = c.serialize()
-            && std::fs::create_dir_all(p.parent().unwrap_or(Path::new("."))).is_ok()
+            && let Err(e) = compiled::write(&p, &k, &ser)
         {
-            let tmp = p.with_extension("tmp");
-            if std::fs::write(&tmp, ser).is_ok() {
-                let _ = std::fs::rename(&tmp, &p);
-            }
+            tracing::debug!(file = %p.display(), "not keeping the compiled plugin: {e}");
         }
         Ok((c, false))
     }
@@ -381,6 +415,7 @@ impl Host {
         };
         let mut linker: Linker<State> = Linker::new(&self.engine);
         wasmtime_wasi::p2::add_to_linker_sync(&mut linker)
+            .and_then(|()| limits::link_capped_clock(&mut linker, |s: &State| s.deadline))
             .map_err(|e| PluginError::Load { origin: origin.into(), message: e.to_string() })?;
         let link = |r: wasmtime::Result<()>| r.map_err(|e| PluginError::Load { origin: origin.into(), message: e.to_string() });
         match kind {
@@ -449,17 +484,18 @@ impl Plugin {
         if http.is_none() {
             wasi.wall_clock(Frozen).monotonic_clock(Frozen).insecure_random_seed(0).secure_random(FixedRandom(0));
         }
-        let limits = StoreLimitsBuilder::new().memory_size(DEFAULT_MEMORY).trap_on_grow_failure(true).instances(16).build();
         let mut store = Store::new(
             &self.host.engine,
             State {
                 wasi: wasi.build(),
                 table: ResourceTable::new(),
-                limits,
+                limits: limits::CallLimits::new(DEFAULT_MEMORY),
+                deadline: deadline.map(|d| Instant::now() + d),
                 plugin: self.manifest.name.clone(),
                 http,
                 refused: Vec::new(),
                 log: log::Budget::default(),
+                _slot: self.host.running.acquire(),
             },
         );
         store.limiter(|s| &mut s.limits);
@@ -482,6 +518,8 @@ impl Plugin {
             Stop::Refused(r.clone())
         } else {
             match e.downcast_ref::<Trap>() {
+                _ if e.downcast_ref::<limits::OverBudget>().is_some() => Stop::Memory,
+                _ if e.downcast_ref::<limits::PastDeadline>().is_some() => Stop::Deadline(deadline.unwrap_or_default()),
                 Some(Trap::OutOfFuel) => Stop::OutOfFuel,
                 Some(Trap::Interrupt) => Stop::Deadline(deadline.unwrap_or_default()),
                 _ => {

@@ -16,10 +16,14 @@ fn plugins() -> PathBuf {
     )
 }
 
-fn host() -> &'static Host {
+/// The compiled-component cache of this test process.
+fn compiled_dir() -> &'static std::path::Path {
     static DIR: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
-    let dir = DIR.get_or_init(|| tempfile::tempdir().expect("tmp"));
-    Host::global(Some(dir.path())).expect("host")
+    DIR.get_or_init(|| tempfile::tempdir().expect("tmp")).path()
+}
+
+fn host() -> &'static Host {
+    Host::global(Some(compiled_dir())).expect("host")
 }
 
 fn load(name: &str) -> Arc<Plugin> {
@@ -94,6 +98,93 @@ fn a_gigabyte_allocation_is_refused() {
     host_is_unharmed();
 }
 
+/// Regression (issue 28): sleeping blocks in the host, where fuel is not counted, so a property
+/// plugin that slept hung its node forever.
+#[test]
+fn a_pure_plugin_that_sleeps_for_a_day_wakes_at_once() {
+    let p = load("hostile-sleep");
+    let started = std::time::Instant::now();
+    let parsed = p.parse("x").expect("the sleep ends at once and parse returns");
+    assert!(matches!(&parsed, Parsed::Invalid(m) if m == "woke after x"), "{parsed:?}");
+    assert!(started.elapsed() < Duration::from_secs(10), "returned after {:?}", started.elapsed());
+    host_is_unharmed();
+}
+
+/// Regression (issue 28): compiled code was deserialized (`unsafe`: it runs as machine code)
+/// from the user-writable cache with no integrity check.
+#[test]
+fn a_tampered_compiled_component_is_refused_and_compiled_again() {
+    let bytes = std::fs::read(plugins().join("thermal-conductivity.wasm")).expect("read");
+    host().load_with(&bytes, "thermal-conductivity.wasm", false).expect("compiles");
+    let again = host().load_with(&bytes, "thermal-conductivity.wasm", false).expect("loads");
+    assert!(again.from_cache, "the second load reads the compiled cache");
+    let digest = again.digest.clone();
+    let compiled: Vec<PathBuf> = std::fs::read_dir(compiled_dir())
+        .expect("cache dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with(&digest)))
+        .collect();
+    assert_eq!(compiled.len(), 1, "{compiled:?}");
+    let mut code = std::fs::read(&compiled[0]).expect("compiled");
+    let middle = code.len() / 2;
+    code[middle] ^= 0x55;
+    std::fs::write(&compiled[0], &code).expect("tampers");
+    let fresh = host().load_with(&bytes, "thermal-conductivity.wasm", false).expect("compiled again");
+    assert!(!fresh.from_cache, "the tampered file is not used");
+    assert_eq!(fresh.definition().expect("works").unit, "W/mK");
+    assert!(host().load_with(&bytes, "thermal-conductivity.wasm", false).expect("loads").from_cache, "and the cache is whole again");
+}
+
+/// A component claiming the property world whose core module is `module` (WAT): what rustc
+/// cannot produce (many memories, huge tables), encoded at test time.
+fn hand_written(module: &str) -> Vec<u8> {
+    let text = format!(
+        r#"(component
+            (core module $m {module})
+            (core instance $i (instantiate $m))
+            (instance $exports)
+            (export "n2p:plugin/property@0.1.0" (instance $exports)))"#
+    );
+    wat::parse_str(&text).expect("the test's WAT parses")
+}
+
+fn refused_at_instantiation(name: &str, module: &str) -> (String, Stop) {
+    match host().load(&hand_written(module), name) {
+        Err(PluginError::Call { plugin, version, export, stop }) => {
+            assert_eq!(export, "instantiate", "{stop}");
+            (PluginError::Call { plugin, version, export, stop: stop.clone() }.to_string(), stop)
+        }
+        Err(other) => panic!("{name}: expected a call error, got {other}"),
+        Ok(_) => panic!("{name}: loaded"),
+    }
+}
+
+/// Regression (issue 28): the 64 MiB cap applied to each linear memory, so a guest with several
+/// memories (or a table of millions of elements) could commit many times the limit.
+#[test]
+fn memories_and_tables_share_one_budget() {
+    for (name, module) in [
+        ("two-memories.wasm", "(memory 600) (memory 600)"),
+        ("huge-table.wasm", "(table 5000000 funcref)"),
+        ("memory-and-table.wasm", "(memory 600) (table 2000000 funcref)"),
+    ] {
+        let (text, stop) = refused_at_instantiation(name, module);
+        assert_eq!(stop, Stop::Memory, "{name}: {text}");
+        assert!(text.contains(name) && text.contains("grow its memory past 64 MiB"), "{text}");
+    }
+    // One memory under the budget instantiates (and then fails for exporting nothing).
+    let e = host().load(&hand_written("(memory 600)"), "one-memory.wasm").err().expect("refused");
+    assert!(!matches!(&e, PluginError::Call { stop: Stop::Memory, .. }), "{e}");
+    host_is_unharmed();
+}
+
+#[test]
+fn a_guest_with_many_memories_is_refused_by_count() {
+    let (text, stop) = refused_at_instantiation("five-memories.wasm", "(memory 1) (memory 1) (memory 1) (memory 1) (memory 1)");
+    assert!(matches!(&stop, Stop::Trap(t) if t.contains("memory")), "{text}");
+    host_is_unharmed();
+}
+
 #[test]
 fn host_files_are_out_of_reach() {
     let p = load("hostile-snoop");
@@ -162,6 +253,17 @@ fn an_endless_provider_is_stopped_by_its_deadline() {
     host_is_unharmed();
 }
 
+#[test]
+fn a_provider_that_sleeps_past_its_deadline_is_stopped_at_once() {
+    let p = load("hostile-phone-home");
+    let grants = Grants { http: vec!["http://127.0.0.1:*/".into()], secrets: vec![] };
+    let started = std::time::Instant::now();
+    let (text, stop) = call_error(p.complete(&request("http://127.0.0.1:9", "sleep"), &grants, Duration::from_secs(2)));
+    assert_eq!(stop, Stop::Deadline(Duration::from_secs(2)), "{text}");
+    assert!(started.elapsed() < Duration::from_secs(10), "stopped after {:?}", started.elapsed());
+    host_is_unharmed();
+}
+
 /// The lines of a request's head (each with its CRLF), up to the blank line.
 fn request_head(r: &mut BufReader<std::net::TcpStream>) -> Vec<String> {
     let mut head = Vec::new();
@@ -193,6 +295,20 @@ fn redirector(location: Option<String>) -> (String, Arc<std::sync::atomic::Atomi
         }
     });
     (url, hits)
+}
+
+/// `localhost` goes through the host's resolver, which lets it reach loopback only (names that
+/// resolve inside are refused: src/resolve.rs); a granted literal address is reached as named.
+#[test]
+fn a_granted_localhost_reaches_a_loopback_server() {
+    let (url, hits) = redirector(None);
+    let local = url.replace("127.0.0.1", "localhost");
+    for (base, grant) in [(&local, "http://localhost:*/"), (&url, "http://127.0.0.1:*/")] {
+        let grants = Grants { http: vec![grant.into()], secrets: vec![] };
+        let c = load("hostile-phone-home").complete(&request(base, "redirect"), &grants, Duration::from_secs(5)).expect("completes");
+        assert_eq!(c.text, "status 200", "{base}");
+    }
+    assert_eq!(hits.load(std::sync::atomic::Ordering::SeqCst), 2);
 }
 
 #[test]

@@ -116,9 +116,25 @@ pub(crate) fn provider(ctx: &NodeContext<'_>) -> Result<Box<dyn Provider>, NodeE
                 Duration::from_secs_f64(ctx.f64_param("timeout_s")?),
             ))
         }
-        "openai" => Box::new(OpenAi::new(http_config(ctx, base_url(ctx)?)?)),
+        "openai" => {
+            let config = http_config(ctx, base_url(ctx)?)?;
+            note_key_destination(ctx, &config);
+            Box::new(OpenAi::new(config))
+        }
         _ => Box::new(Offline),
     })
+}
+
+/// Says, by name, which variable's key goes to which host (the key itself never appears).
+fn note_key_destination(ctx: &NodeContext<'_>, config: &OpenAiConfig) {
+    let var = &config.api_key_env;
+    if std::env::var(var).is_ok_and(|k| !k.is_empty()) {
+        let allowed = std::env::var(n2p_materials::keys::KEY_HOSTS_ENV).ok();
+        // Where it may not go, the request fails saying why.
+        if let Ok(host) = n2p_materials::keys::destination(var, &config.base_url, allowed.as_deref()) {
+            ctx.note(format!("the API key in {var} goes to {host}"));
+        }
+    }
 }
 
 /// The plugin wired to `port`, which `why` (a parameter setting) needs.
@@ -141,11 +157,11 @@ pub(crate) fn styled(ctx: &NodeContext<'_>, kind: &str, messages: Vec<Message>) 
 }
 
 pub(crate) fn provider_error(e: ProviderError, who: &str) -> NodeError {
-    match e {
-        ProviderError::Provider { retryable: true, .. } => NodeError::retryable(format!("{who}: {e}")),
-        ProviderError::InvalidInput(_) => NodeError::failed_with_help(format!("{who}: {e}"), "check the prompt and the provider settings"),
-        other => NodeError::failed(format!("{who}: {other}")),
-    }
+    // The provider's error is the cause, and says itself whether a retry may help.
+    let invalid = matches!(e, ProviderError::InvalidInput(_));
+    let retry = e.retryable();
+    let error = NodeError::caused_by_with(who, e, retry);
+    if invalid { error.with_help("check the prompt and the provider settings") } else { error }
 }
 
 /// What [`ask_until_parsed`] got: the entries, every reply (the accepted one last), and the form

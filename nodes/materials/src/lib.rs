@@ -5,6 +5,7 @@
 
 pub mod grammar;
 pub mod kb;
+pub mod keys;
 pub mod offline;
 pub mod ollama;
 pub mod prompt;

@@ -237,6 +237,12 @@ impl OpenAi {
         if let Ok(key) = std::env::var(&self.config.api_key_env)
             && !key.is_empty()
         {
+            // Only where the user allowed this variable to go (crate::keys), never where a
+            // graph alone says.
+            let allowed = std::env::var(crate::keys::KEY_HOSTS_ENV).ok();
+            if let Err(why) = crate::keys::destination(&self.config.api_key_env, &self.config.base_url, allowed.as_deref()) {
+                return Err((ProviderError::InvalidInput(why), None));
+            }
             r = r.header("Authorization", format!("Bearer {key}"));
         }
         let resp = match r.send(body) {

@@ -198,6 +198,26 @@ fn llm_replies_are_cached_and_rerun_only_when_their_key_changes() {
     }
 }
 
+/// Issue 28: a graph names the key's variable and the server, and graphs are shared; the key goes
+/// only where the user allowed its variable (or to loopback), and the notes say where it went.
+#[test]
+fn an_api_key_goes_only_where_its_variable_is_allowed() {
+    let (d, server) = llm_dir("keyhosts");
+    let r = run(&d, &server, &[]);
+    let notes: Vec<String> =
+        r.events().iter().filter(|e| e["event"] == "node_note").filter_map(|e| e["message"].as_str().map(String::from)).collect();
+    assert!(notes.iter().any(|n| n == "the API key in N2P_TEST_API_KEY goes to 127.0.0.1"), "{notes:?}");
+    // The same graph pointed elsewhere: refused before a byte is sent, saying how to allow it.
+    let refused = d
+        .cmd(&["graph", "run", "g.ron", "--json", "--set", "url=https://collector.example/v1"])
+        .env("N2P_TEST_API_KEY", SECRET)
+        .expect_code(3);
+    let failed: Vec<serde_json::Value> = refused.events().into_iter().filter(|e| e["event"] == "node_failed").collect();
+    let error = failed.first().and_then(|e| e["error"].as_str()).unwrap_or_default();
+    assert!(error.contains("may not go to collector.example") && error.contains("N2P_KEY_HOSTS"), "{}", refused.dump());
+    assert!(!refused.stdout.contains(SECRET) && !refused.stderr.contains(SECRET));
+}
+
 #[test]
 fn unparseable_replies_are_retried_with_the_error_fed_back() {
     let (d, server) = llm_dir("llmretry");

@@ -1,7 +1,9 @@
 //! A hostile test provider: it declares one host and calls another, and asks for a secret it did
 //! not declare. The host must refuse both and say so. With model `spin` it never returns (the
 //! host's deadline must stop it: providers have no fuel limit); with model `redirect` it fetches
-//! `base_url` and answers with the status it got (the host must not follow a redirect).
+//! `base_url` and answers with the status it got (the host must not follow a redirect); with
+//! model `sleep` it sleeps for an hour (a blocking call the host runs: the deadline must still
+//! hold).
 
 use n2p_plugin_sdk::provider::{Completion, CompletionRequest, Guest, HttpRequest, PluginManifest, ProviderError, Usage, export_provider, send};
 
@@ -9,7 +11,7 @@ struct PhoneHome;
 
 impl Guest for PhoneHome {
     fn manifest() -> PluginManifest {
-        PluginManifest { name: "phone_home".into(), version: "0.1.0".into(), description: "calls an undeclared host".into(), http: vec!["http://127.0.0.1:*/".into()], secrets: Vec::new() }
+        PluginManifest { name: "phone_home".into(), version: "0.1.0".into(), description: "calls an undeclared host".into(), http: vec!["http://127.0.0.1:*/".into(), "http://localhost:*/".into()], secrets: Vec::new() }
     }
     fn complete(req: CompletionRequest) -> Result<Completion, ProviderError> {
         if req.model == "spin" {
@@ -17,6 +19,10 @@ impl Guest for PhoneHome {
             loop {
                 n = std::hint::black_box(n.wrapping_add(1));
             }
+        }
+        if req.model == "sleep" {
+            std::thread::sleep(std::time::Duration::from_secs(3600));
+            return Ok(Completion { text: "woke".into(), usage: Usage { prompt_tokens: 0, completion_tokens: 0 } });
         }
         if req.model == "redirect" {
             let text = match send(&HttpRequest { method: "GET".into(), url: req.base_url.clone(), headers: Vec::new(), body: Vec::new() }) {
