@@ -76,12 +76,13 @@ pub struct Integrate {
 
 impl Integrate {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("integrate", 7, "Mass [low, high] in kg, how it is distributed, and the geometry it measured (enclosed volume, surface area, material volume per material). `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
+        let schema = NodeSchema::new("integrate", 8, "Mass [low, high] in kg, how it is distributed, and the geometry it measured (enclosed volume, surface area, material volume per material). `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
             .param("method", ParamType::Choice { options: vec!["volumetric".into(), "cuboids".into()] }, Some(Value::Str("volumetric".into())), "`volumetric`: over the fused solid, independent of how densely the surface was sampled; `cuboids`: the paper's surface sum")
             .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(Value::Float(0.005)), "cuboids: the dense points' voxel size in field units (cuboid side d = voxel / scale)")
             .param("carve_cell_ns", ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(1.0 / 512.0)), "cuboids: carving grid cell, field units (0 disables carving)")
             .param("grid_cell_ns", ParamType::Float { min: Some(1e-4), max: None }, Some(Value::Float(1.0 / 256.0)), "volumetric: the solid grid's cell, field units (the object spans about 1)")
-            .param("truncation_cells", ParamType::Float { min: Some(0.5), max: None }, Some(Value::Float(3.0)), "volumetric: a view votes on a cell at most this many cells behind the surface it sees")
+            .param("truncation_ns", ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(3.0 / 256.0)), "volumetric: a view votes on a cell at most this far behind the surface it sees, field units (fixed, not in cells, so a finer grid averages as many views)")
+            .param("smoothing_ns", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "volumetric: the standard deviation of a Gaussian that smooths the fused signed distance before it decides the surface, field units (0: none; the NeRF graphs smooth out the field's depth noise)")
             .param("carve_tolerance_ns", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.05)), "a cell survives unless it is in front of the observed depth by more than this")
             .param("c", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "the final scale factor; 0: the method's own (0.6 for cuboids, the paper's c; 1 for volumetric)")
             .param("range_widen", ParamType::Float { min: Some(1.0), max: Some(10.0) }, Some(Value::Float(RANGE_WIDEN)), "widens the mass range about its centre by this factor (the centre, the point estimate, stays): the materials' ranges alone held the truth for 67% of the benchmark's train and val objects from exact depth; 1.35, with range_min_half 0.2, holds it for 83% (docs/pipelines.md, \"The mass benchmark\"; the NeRF graphs widen by 1.5); 1: the materials' range alone")
@@ -343,8 +344,10 @@ fn integrate_volumetric(
         ));
     }
     let options = FusionOptions {
-        truncation: ctx.f64_param("truncation_cells")? * cell,
+        // Never under one cell: a band narrower than a cell would miss the cells it crosses.
+        truncation: tr.length_to_world(ctx.f64_param("truncation_ns")?).max(cell),
         carve_tolerance: tr.length_to_world(ctx.f64_param("carve_tolerance_ns")?),
+        smoothing: tr.length_to_world(ctx.f64_param("smoothing_ns")?),
     };
     ctx.check_cancelled()?;
     let solid = Solid::fuse(grid, &views, options);

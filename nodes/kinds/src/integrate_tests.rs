@@ -172,3 +172,86 @@ fn the_measured_geometry_does_not_depend_on_the_grid_cell_from_exact_depth() {
     assert_close("surface area at 1/256", coarse.1, 0.52, 0.05);
     assert_close("enclosed volume at 1/256", coarse.2, 0.024, 0.05);
 }
+
+/// Depth maps with spatially correlated noise of `sigma` metres, like a NeRF's: value noise on
+/// a lattice of `spacing` pixels, interpolated, from a fixed hash (deterministic).
+fn noisy(depths: &n2p_engine::Artifact, sigma: f64, spacing: u32) -> n2p_engine::Artifact {
+    use crate::artifacts::DepthMaps;
+    let mut maps = DepthMaps::from_artifact(depths).expect("depth maps");
+    // A uniform in [-1, 1] per lattice point; the sum of three is close to a Gaussian (variance 1).
+    let lattice = |view: usize, x: u32, y: u32| -> f64 {
+        (0..3u64)
+            .map(|k| {
+                let mut h = (view as u64) << 42 ^ (x as u64) << 21 ^ y as u64 ^ k << 60;
+                h = (h ^ (h >> 33)).wrapping_mul(0xff51_afd7_ed55_8ccd);
+                h = (h ^ (h >> 33)).wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+                ((h >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            })
+            .sum::<f64>()
+    };
+    for (view, (map, &(w, _))) in maps.distance.iter_mut().zip(&maps.sizes).enumerate() {
+        for (i, d) in map.iter_mut().enumerate() {
+            if *d <= 0.0 {
+                continue;
+            }
+            let (px, py) = (i as u32 % w, i as u32 / w);
+            let (gx, gy) = (px / spacing, py / spacing);
+            let (fx, fy) = ((px % spacing) as f64 / spacing as f64, (py % spacing) as f64 / spacing as f64);
+            let n = lattice(view, gx, gy) * (1.0 - fx) * (1.0 - fy)
+                + lattice(view, gx + 1, gy) * fx * (1.0 - fy)
+                + lattice(view, gx, gy + 1) * (1.0 - fx) * fy
+                + lattice(view, gx + 1, gy + 1) * fx * fy;
+            *d += (sigma * n) as f32;
+        }
+    }
+    artifact(types::DEPTH_MAPS, maps.to_bytes().expect("bytes"))
+}
+
+/// From noisy depth (1 cm, correlated over 3 pixels: independent per view, unlike a NeRF's,
+/// whose errors the views share), at the NeRF graphs' cells (1/128 and 1/256 field units) with
+/// their truncation band fixed in field units (5/128) and their smoothing (1/256): the measured
+/// area and enclosed volume of a solid box move by under 5% when the cell is halved, and stay
+/// within 10% of the box's.
+#[test]
+fn the_measured_geometry_from_noisy_depth_does_not_depend_on_the_grid_cell() {
+    let part =
+        "Part(name: \"p\", shape: Box(size: (0.4, 0.3, 0.2)), position: (0.0, 0.0, 0.1), rotation_deg: (0.0, 0.0, 25.0), material: \"m\")";
+    let r = render(part, 20_000);
+    let depths = noisy(&r.depths, 0.01, 3);
+    let at = |cell: f64, truncation: f64, smoothing: f64| {
+        let n = r.points.len();
+        let field = PropertyField::single_material("density", "kg/m^3", "m", r.points.clone(), vec![WATER as f32; n]);
+        let out = run(
+            &Integrate::new(),
+            &[
+                ("c", Value::Float(1.0)),
+                ("grid_cell_ns", Value::Float(cell)),
+                ("truncation_ns", Value::Float(truncation)),
+                ("smoothing_ns", Value::Float(smoothing)),
+            ],
+            vec![
+                ("density", artifact(types::PROPERTY_FIELD, field.to_bytes().expect("bytes"))),
+                ("thickness", artifact(types::MATERIAL_DICT, dict("thickness", &[("m", 1.0, 1.0)]).to_bytes().expect("bytes"))),
+                ("scene", r.scene.clone()),
+                ("depths", depths.clone()),
+            ],
+        )
+        .expect("integrates");
+        let g =
+            crate::artifacts::Geometry::from_artifact(&artifact(types::GEOMETRY, out["geometry"].clone()), "geometry").expect("geometry");
+        (g.surface_area_m2, g.enclosed_volume_m3)
+    };
+    // The NeRF graphs' `truncation` and `smoothing` defaults (graphs/mass.ron).
+    let band = 5.0 / 128.0;
+    let (coarse, fine) = (at(1.0 / 128.0, band, 0.0), at(1.0 / 256.0, band, 0.0));
+    let in_cells = at(1.0 / 256.0, 3.0 / 256.0, 0.0);
+    let smoothed = (at(1.0 / 128.0, band, 1.0 / 256.0), at(1.0 / 256.0, band, 1.0 / 256.0));
+    eprintln!(
+        "noisy depth, (area m^2, enclosed m^3): 1/128 {coarse:?}, 1/256 {fine:?}; 1/256 with the band in cells {in_cells:?}; smoothed by 1/256 {smoothed:?} (true 0.52, 0.024)"
+    );
+    for (what, a, b) in [("area", coarse.0, fine.0), ("enclosed volume", coarse.1, fine.1), ("smoothed area", smoothed.0.0, smoothed.1.0)] {
+        assert!((a / b - 1.0).abs() < 0.05, "{what} moved by {:+.1}% when the cell was halved", (a / b - 1.0) * 100.0);
+    }
+    assert_close("surface area at 1/256", fine.0, 0.52, 0.10);
+    assert_close("enclosed volume at 1/256", fine.1, 0.024, 0.10);
+}

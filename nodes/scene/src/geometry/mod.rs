@@ -4,6 +4,7 @@
 pub mod carve;
 pub mod pointcloud;
 pub mod region;
+pub mod smooth;
 pub mod solid;
 
 pub use carve::{CarveView, DepthConvention, Grid, carve};

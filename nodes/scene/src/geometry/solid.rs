@@ -14,6 +14,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use super::carve::{CarveView, Grid};
+use super::smooth::smooth_finite;
 
 /// How depth maps are fused into cells.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,6 +24,10 @@ pub struct FusionOptions {
     pub truncation: f64,
     /// A cell in front of an observed surface by more than this was seen through: outside.
     pub carve_tolerance: f64,
+    /// The fused signed distance is smoothed with a Gaussian of this standard deviation (world
+    /// units, as `truncation`; 0: not at all) before it decides which voted cells are inside. Fixed in world
+    /// units, it keeps a finer grid from resolving depth noise (a NeRF's) as surface.
+    pub smoothing: f64,
 }
 
 /// Inside cells of a grid, and their distance to the nearest outside cell.
@@ -71,6 +76,14 @@ impl Solid {
             })
             .collect();
         let (mut inside, mut sdf): (Vec<bool>, Vec<f32>) = cells.into_iter().unzip();
+        if options.smoothing > 0.0 {
+            smooth_finite(grid.dims, &mut sdf, options.smoothing / grid.cell);
+            for (i, d) in inside.iter_mut().zip(&sdf) {
+                if d.is_finite() {
+                    *i = *d <= 0.0;
+                }
+            }
+        }
         fill_cavities(grid.dims, &mut inside, &mut sdf);
         let mut solid = Self::from_occupancy(grid, inside);
         solid.sdf = sdf;
