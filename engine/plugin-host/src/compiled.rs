@@ -8,8 +8,7 @@
 //! renamed, so a reader never sees half a file and two processes never write the same temp file.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::Path;
 
 const MAC_LEN: usize = 32;
 const KEY_FILE: &str = "key";
@@ -31,7 +30,7 @@ pub(crate) fn key(dir: &Path) -> std::io::Result<[u8; 32]> {
     let mut k = [0u8; 32];
     getrandom::fill(&mut k).map_err(|e| std::io::Error::other(format!("no randomness for the compiled-cache key: {e}")))?;
     std::fs::create_dir_all(dir)?;
-    write_atomically(&path, &k, true)?;
+    write_atomically(&path, &k)?;
     // Another process may have made its key first: the file on disk is the key.
     let bytes = std::fs::read(&path)?;
     if bytes.len() == 32 {
@@ -61,37 +60,17 @@ pub(crate) fn write(path: &Path, key: &[u8; 32], body: &[u8]) -> std::io::Result
     let mut bytes = Vec::with_capacity(MAC_LEN + body.len());
     bytes.extend_from_slice(blake3::keyed_hash(key, body).as_bytes());
     bytes.extend_from_slice(body);
-    write_atomically(path, &bytes, false)
+    write_atomically(path, &bytes)
 }
 
-fn unique_temp(path: &Path) -> PathBuf {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()))
-}
-
-fn write_atomically(path: &Path, bytes: &[u8], private: bool) -> std::io::Result<()> {
-    let tmp = unique_temp(path);
-    let result = (|| {
-        let mut options = std::fs::OpenOptions::new();
-        options.write(true).create_new(true);
-        #[cfg(unix)]
-        if private {
-            use std::os::unix::fs::OpenOptionsExt;
-            options.mode(0o600);
-        }
-        #[cfg(not(unix))]
-        let _ = private;
-        let mut f = options.open(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+/// Writes `bytes` to `path` through a temporary file in the same folder (`tempfile` makes it
+/// with a unique name, readable by its owner only), synced, then renamed over `path`.
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
+    tmp.write_all(bytes)?;
+    tmp.as_file().sync_all()?;
+    tmp.persist(path).map(drop).map_err(|e| e.error)
 }
 
 #[cfg(test)]
