@@ -70,6 +70,9 @@ pub(crate) fn cache_command(cmd: CacheCommand, cache: CacheSpec) -> Result<u8> {
                 r.corrupt_actions,
                 r.orphaned_actions
             );
+            if r.foreign_actions > 0 {
+                println!("{} action records written by another n2p version were kept (this one cannot read them)", r.foreign_actions);
+            }
             if removed > 0 {
                 println!("the next run recomputes what was removed");
             }

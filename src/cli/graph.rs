@@ -17,7 +17,7 @@ use n2p_engine::plan::{PlanState, Planner, explain};
 use n2p_engine::store::{LockMode, RunRecord, Store};
 use n2p_engine::{Determinism, Digest, Registry};
 
-use super::results::print_summary;
+use super::results::{print_skipped_records, print_summary};
 use super::{CANCEL, CacheSpec, exit, install_ctrlc, open_store};
 use crate::{output, render};
 
@@ -375,6 +375,7 @@ fn run_once(l: &mut Loaded, args: &RunArgs, registry: &Registry, store: &dyn Sto
     if !args.json {
         print_summary(&summary, g.nodes.len(), store);
     }
+    print_skipped_records(store);
     t.lap("print the summary and results");
     Ok(if summary.cancelled {
         exit::INTERRUPTED

@@ -60,6 +60,19 @@ pub(crate) fn print_summary(s: &Summary, total: usize, store: &dyn Store) {
     }
 }
 
+/// Records in the bucket this build could not use, in either output mode (stderr is not the
+/// NDJSON stream): the user learns that another version shares the bucket, or that records go unsigned.
+pub(crate) fn print_skipped_records(store: &dyn Store) {
+    if let Some(t) = store.transfer()
+        && t.skipped_records > 0
+    {
+        eprintln!(
+            "remote cache {}: {} action records skipped, kept in place: written by another n2p version, or not signed with N2P_CACHE_SECRET (their nodes ran here)",
+            t.location, t.skipped_records
+        );
+    }
+}
+
 /// The values a user ran the graph for: scalar ranges (a mass with its range, a ground truth) and
 /// metrics, read back from the graph's outputs.
 fn print_results(s: &Summary, store: &dyn Store) {

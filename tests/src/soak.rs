@@ -98,11 +98,16 @@ fn audit(cache: &Path) -> Result<(usize, usize), Fail> {
     let mut actions = Vec::new();
     walk(&cache.join("actions"), &mut actions);
     for a in &actions {
-        let v: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(a)?).map_err(|e| format!("unreadable action {}: {e}", a.display()))?;
-        for o in v["outputs"].as_object().into_iter().flatten() {
-            let d = o.1["digest"].as_str().unwrap_or_default();
-            if !present.contains(d) {
+        let key: n2p_engine::Digest = a
+            .file_stem()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.parse().ok())
+            .ok_or_else(|| format!("an action record not named by its key: {}", a.display()))?;
+        let rec = n2p_engine::store::ActionRecord::decode(&std::fs::read(a)?, &key)
+            .map_err(|e| format!("unreadable action {}: {e}", a.display()))?;
+        for o in rec.outputs.values() {
+            let d = o.digest.hex();
+            if !present.contains(&d) {
                 return Err(format!("action {} names a missing blob {d}", a.display()).into());
             }
         }

@@ -21,7 +21,9 @@ use std::time::{Duration, Instant};
 
 use n2p_engine::Digest;
 use n2p_engine::schema::Determinism;
-use n2p_engine::store::{ActionRecord, LocalStore, LockMode, SharedStore, Store, StoreError, TieredStore, TransferStats};
+use n2p_engine::store::{
+    ActionRecord, LocalStore, LockMode, RecordError, RecordKey, SharedStore, Store, StoreError, TieredStore, TransferStats,
+};
 use object_store::path::Path as ObjectPath;
 use object_store::{ObjectStore, ObjectStoreExt, ObjectStoreScheme, PutMode, PutOptions, PutPayload, RetryConfig};
 use tracing::warn;
@@ -32,6 +34,21 @@ const FORMAT: &str = "n2p-cache 1";
 /// How long one request may take before it counts as a timeout, unless `N2P_CACHE_TIMEOUT`
 /// (seconds) says otherwise.
 const DEFAULT_TIMEOUT_S: u64 = 30;
+/// The most bytes an action record or the format marker may take; anything longer is not one.
+const MAX_RECORD_BYTES: u64 = 16 << 20;
+/// The most bytes a blob read without a recorded size may take (`n2p cache cat` of a digest).
+const MAX_UNSIZED_BLOB_BYTES: u64 = 64 << 30;
+/// The fleet's secret for signing action records (docs/caching.md, "Who decides a result").
+pub const SECRET_VARIABLE: &str = "N2P_CACHE_SECRET";
+
+/// How many bytes a read may take.
+#[derive(Clone, Copy)]
+enum Limit {
+    /// The blob's size in the record that names it: a longer object is not that blob.
+    Recorded(u64),
+    /// A bound on what a well-formed object of its kind could hold.
+    AtMost(u64),
+}
 
 /// Where a `--cache` value points.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -99,6 +116,8 @@ struct Counters {
     downloaded_bytes: AtomicU64,
     downloaded_objects: AtomicU64,
     lookups: AtomicU64,
+    /// Distinct records skipped (one is looked up more than once in a run).
+    skipped_records: std::sync::Mutex<std::collections::BTreeSet<Digest>>,
     request_micros: AtomicU64,
     requests: AtomicU64,
 }
@@ -114,6 +133,8 @@ pub struct ObjectStoreBackend {
     counters: Counters,
     /// Set once the backend refused a conditional create.
     no_conditional_put: AtomicBool,
+    /// Signs the records this machine writes and refuses unsigned ones, when the fleet has a secret.
+    signer: Option<RecordKey>,
 }
 
 impl ObjectStoreBackend {
@@ -126,6 +147,13 @@ impl ObjectStoreBackend {
         let (scheme, prefix) = ObjectStoreScheme::parse(&parsed).map_err(|e| bad(e.to_string()))?;
         let prefix = ObjectPath::parse(prefix).map_err(|e| bad(e.to_string()))?;
         let bucket = parsed.host_str().unwrap_or_default().to_string();
+        let signer = match std::env::var(SECRET_VARIABLE) {
+            Ok(secret) if !secret.is_empty() => Some(RecordKey::from_secret(&secret).ok_or_else(|| StoreError::Remote {
+                location: url.to_string(),
+                detail: format!("{SECRET_VARIABLE} is set but shorter than {} bytes; use a long random secret", RecordKey::MIN_SECRET),
+            })?),
+            _ => None,
+        };
         let timeout_s = std::env::var("N2P_CACHE_TIMEOUT").ok().and_then(|v| v.trim().parse().ok()).unwrap_or(DEFAULT_TIMEOUT_S).max(1);
         let timeout = format!("{timeout_s}s");
         // A few quick retries within one timeout's span: an outage longer than that fails the
@@ -168,6 +196,7 @@ impl ObjectStoreBackend {
             runtime,
             counters: Counters::default(),
             no_conditional_put: AtomicBool::new(false),
+            signer,
         };
         backend.check_format()?;
         Ok(backend)
@@ -200,13 +229,30 @@ impl ObjectStoreBackend {
         out
     }
 
-    fn get(&self, path: &ObjectPath) -> Result<Option<Vec<u8>>, StoreError> {
+    /// The object's bytes, refused unread if it is longer than `max`, so a planted object cannot
+    /// make a reader download without bound. `Limit::Recorded` (a blob's size in its record):
+    /// a longer object cannot be that blob, so it is damage and deleted.
+    fn get(&self, path: &ObjectPath, max: Limit) -> Result<Option<Vec<u8>>, StoreError> {
+        let (max, recorded) = match max {
+            Limit::Recorded(n) => (n, true),
+            Limit::AtMost(n) => (n, false),
+        };
         let r = self.request(async {
             let r = self.store.get(path).await?;
-            r.bytes().await
+            if r.meta.size > max {
+                return Ok(Err(r.meta.size));
+            }
+            r.bytes().await.map(Ok)
         });
         match r {
-            Ok(bytes) => {
+            Ok(Err(size)) => {
+                warn!("{} in {} holds {size} bytes, more than the {max} expected; not reading it", path, self.location);
+                if recorded {
+                    self.delete(path);
+                }
+                Ok(None)
+            }
+            Ok(Ok(bytes)) => {
                 self.counters.downloaded_bytes.fetch_add(bytes.len() as u64, Ordering::Relaxed);
                 self.counters.downloaded_objects.fetch_add(1, Ordering::Relaxed);
                 Ok(Some(bytes.to_vec()))
@@ -271,34 +317,10 @@ impl ObjectStoreBackend {
         self.put_payload(path, payload, false)
     }
 
-    fn delete(&self, path: &ObjectPath) {
-        // Best effort: a corrupt object that stays is found corrupt again and overwritten.
-        let _ = self.request(self.store.delete(path));
-    }
-
-    /// Reads the format marker, writing it into a new prefix. The first request of a run, so
-    /// a missing bucket, denied access or an unreachable endpoint is reported before any work.
-    fn check_format(&self) -> Result<(), StoreError> {
-        let path = self.path(&["VERSION"]);
-        match self.get(&path)? {
-            Some(found) if String::from_utf8_lossy(&found).trim() == FORMAT => Ok(()),
-            Some(found) => Err(StoreError::Incompatible {
-                path: self.location.clone(),
-                found: String::from_utf8_lossy(&found).trim().chars().take(60).collect(),
-            }),
-            None => self.put(&path, FORMAT.as_bytes().to_vec(), false).map(drop),
-        }
-    }
-}
-
-impl SharedStore for ObjectStoreBackend {
-    fn location(&self) -> String {
-        self.location.clone()
-    }
-
-    fn get_blob(&self, digest: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
+    /// The blob's bytes if present and intact; a corrupt one is deleted and a miss.
+    fn read_blob(&self, digest: &Digest, limit: Limit) -> Result<Option<Vec<u8>>, StoreError> {
         let path = self.blob_path(digest);
-        let Some(bytes) = self.get(&path)? else {
+        let Some(bytes) = self.get(&path, limit)? else {
             return Ok(None);
         };
         let actual = Digest::of_large(&bytes);
@@ -316,6 +338,62 @@ impl SharedStore for ObjectStoreBackend {
         Ok(Some(bytes))
     }
 
+    /// The record under `key`, or why it is unusable. Only damage (bytes that do not match their
+    /// own check) is deleted; another version's record, or an unsigned one, is skipped and counted.
+    fn read_action(&self, key: &Digest) -> Result<Option<Result<ActionRecord, RecordError>>, StoreError> {
+        let path = self.action_path(key);
+        let Some(bytes) = self.get(&path, Limit::AtMost(MAX_RECORD_BYTES))? else {
+            return Ok(None);
+        };
+        let read = ActionRecord::open(&bytes, key, self.signer.as_ref());
+        match &read {
+            Ok(_) => {}
+            Err(e @ RecordError::Damaged(_)) => {
+                warn!("corrupt action record {} in {}: {e}; discarding it", key.short(), self.location);
+                self.delete(&path);
+            }
+            Err(e) => {
+                if self.counters.skipped_records.lock().unwrap_or_else(std::sync::PoisonError::into_inner).insert(*key) {
+                    warn!("action record {} in {} skipped: {e}", key.short(), self.location);
+                }
+            }
+        }
+        Ok(Some(read))
+    }
+
+    fn delete(&self, path: &ObjectPath) {
+        // Best effort: a corrupt object that stays is found corrupt again and overwritten.
+        let _ = self.request(self.store.delete(path));
+    }
+
+    /// Reads the format marker, writing it into a new prefix. The first request of a run, so
+    /// a missing bucket, denied access or an unreachable endpoint is reported before any work.
+    fn check_format(&self) -> Result<(), StoreError> {
+        let path = self.path(&["VERSION"]);
+        match self.get(&path, Limit::AtMost(MAX_RECORD_BYTES))? {
+            Some(found) if String::from_utf8_lossy(&found).trim() == FORMAT => Ok(()),
+            Some(found) => Err(StoreError::Incompatible {
+                path: self.location.clone(),
+                found: String::from_utf8_lossy(&found).trim().chars().take(60).collect(),
+            }),
+            None => self.put(&path, FORMAT.as_bytes().to_vec(), false).map(drop),
+        }
+    }
+}
+
+impl SharedStore for ObjectStoreBackend {
+    fn location(&self) -> String {
+        self.location.clone()
+    }
+
+    fn get_blob(&self, digest: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
+        self.read_blob(digest, Limit::AtMost(MAX_UNSIZED_BLOB_BYTES))
+    }
+
+    fn get_blob_sized(&self, digest: &Digest, size: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        self.read_blob(digest, Limit::Recorded(size))
+    }
+
     fn has_blob(&self, digest: &Digest) -> Result<bool, StoreError> {
         self.exists(&self.blob_path(digest))
     }
@@ -331,38 +409,31 @@ impl SharedStore for ObjectStoreBackend {
     }
 
     fn get_action(&self, key: &Digest) -> Result<Option<ActionRecord>, StoreError> {
-        let path = self.action_path(key);
-        let Some(bytes) = self.get(&path)? else {
-            return Ok(None);
-        };
-        match ActionRecord::decode(&bytes, key) {
-            Ok(rec) => Ok(Some(rec)),
-            Err(why) => {
-                warn!("corrupt action record {} in {}: {why}; discarding it", key.short(), self.location);
-                self.delete(&path);
-                Ok(None)
-            }
-        }
+        Ok(self.read_action(key)?.and_then(Result::ok))
     }
 
     fn put_action(&self, record: &ActionRecord, replace: bool) -> Result<ActionRecord, StoreError> {
         let path = self.action_path(&record.key);
         let bytes = record
-            .encode()
+            .seal(self.signer.as_ref())
             .map_err(|e| StoreError::Remote { location: self.location.clone(), detail: format!("encoding an action record: {e}") })?;
-        if replace || record.determinism != Determinism::Recorded {
+        if replace {
             self.put(&path, bytes, false)?;
             return Ok(record.clone());
         }
-        // A recorded reply (an LLM's, a plugin's) is first-writer-wins: a conditional create, so
-        // two workers that asked at once both keep the one that landed first.
+        // A conditional create: a recorded reply (an LLM's, a plugin's) is first-writer-wins, so
+        // two workers that asked at once both keep the one that landed first; and a record
+        // another n2p version wrote is never overwritten.
         if self.put(&path, bytes.clone(), true)? {
             return Ok(record.clone());
         }
-        match self.get_action(&record.key)? {
-            Some(standing) => Ok(standing),
-            // It was unreadable (and is now deleted): ours stands.
-            None => {
+        match self.read_action(&record.key)? {
+            Some(Ok(standing)) if record.determinism == Determinism::Recorded => Ok(standing),
+            // Another version's: it stays for that version, and this run keeps its own result.
+            Some(Err(RecordError::Foreign(_))) => Ok(record.clone()),
+            // Ours replaces a pure result (it ran because that one's outputs were gone), damage,
+            // an unsigned record where the fleet signs, or one removed meanwhile.
+            _ => {
                 self.put(&path, bytes, false)?;
                 Ok(record.clone())
             }
@@ -379,6 +450,7 @@ impl SharedStore for ObjectStoreBackend {
             downloaded_bytes: get(&c.downloaded_bytes),
             downloaded_objects: get(&c.downloaded_objects),
             lookups: get(&c.lookups),
+            skipped_records: c.skipped_records.lock().unwrap_or_else(std::sync::PoisonError::into_inner).len() as u64,
             request_micros: get(&c.request_micros),
             requests: get(&c.requests),
         })

@@ -110,7 +110,7 @@ pub(super) fn run_job(
     for (port, recs) in &job.inputs {
         let mut arts = Vec::with_capacity(recs.len());
         for (producer, rec) in recs {
-            match store.get_blob(&rec.digest) {
+            match store.get_blob_sized(&rec.digest, rec.size) {
                 Ok(Some(bytes)) => arts.push(Artifact { ty: rec.ty.clone(), digest: rec.digest, bytes: bytes.into() }),
                 Ok(None) => {
                     return JobResult::InputMissing { node: i, producer: *producer };

@@ -24,7 +24,9 @@ use std::time::{Duration, SystemTime};
 
 use tracing::warn;
 
-use super::{ActionRecord, GcReport, KeyLock, RunRecord, SharedStore, StampRecord, Store, StoreError, StoreStats, VerifyReport};
+use super::{
+    ActionRecord, GcReport, KeyLock, RecordError, RunRecord, SharedStore, StampRecord, Store, StoreError, StoreStats, VerifyReport,
+};
 use crate::Digest;
 use crate::schema::Determinism;
 
@@ -51,6 +53,25 @@ fn io_err(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
 }
 
 impl LocalStore {
+    /// The record stored under `key`, or why it is unusable: damage is removed (the next run
+    /// recomputes it), a record another n2p version wrote is left for that version.
+    fn read_action(&self, key: &Digest) -> Result<Option<Result<ActionRecord, RecordError>>, StoreError> {
+        let path = self.action_path(key);
+        let Some(bytes) = read_if_exists(&path)? else {
+            return Ok(None);
+        };
+        let read = ActionRecord::open(&bytes, key, None);
+        match &read {
+            Ok(_) => touch(&path),
+            Err(e @ RecordError::Damaged(_)) => {
+                warn!("corrupt action record {}: {e}; discarding it", key.short());
+                let _ = fs::remove_file(&path);
+            }
+            Err(e) => warn!("action record {} skipped: {e}", key.short()),
+        }
+        Ok(Some(read))
+    }
+
     pub fn open(root: impl Into<PathBuf>, mode: LockMode) -> Result<Self, StoreError> {
         let root = root.into();
         for sub in ["blobs", "actions", "runs", "stamps", "locks", "tmp"] {
@@ -212,21 +233,7 @@ impl SharedStore for LocalStore {
     }
 
     fn get_action(&self, key: &Digest) -> Result<Option<ActionRecord>, StoreError> {
-        let path = self.action_path(key);
-        let Some(bytes) = read_if_exists(&path)? else {
-            return Ok(None);
-        };
-        match ActionRecord::decode(&bytes, key) {
-            Ok(rec) => {
-                touch(&path);
-                Ok(Some(rec))
-            }
-            Err(why) => {
-                warn!("corrupt action record {}: {why}; discarding it", key.short());
-                let _ = fs::remove_file(&path);
-                Ok(None)
-            }
-        }
+        Ok(self.read_action(key)?.and_then(Result::ok))
     }
 
     fn put_action(&self, record: &ActionRecord, _replace: bool) -> Result<ActionRecord, StoreError> {
@@ -313,7 +320,7 @@ impl Store for LocalStore {
         walk(&self.root.join("actions"), &mut actions)?;
         s.actions = actions.len() as u64;
         for a in &actions {
-            if let Some(Ok(rec)) = read_if_exists(&a.path)?.map(|b| serde_json::from_slice::<ActionRecord>(&b))
+            if let Some(rec) = read_if_exists(&a.path)?.and_then(|b| ActionRecord::peek(&b))
                 && rec.determinism == Determinism::Recorded
             {
                 s.recorded_actions += 1;
@@ -350,15 +357,16 @@ impl Store for LocalStore {
         for a in &actions {
             r.actions += 1;
             let Some(key) = digest_of_name(&a.path) else { continue };
-            match self.get_action(&key)? {
-                None => r.corrupt_actions += 1,
-                Some(rec) => {
-                    if !rec.outputs.values().all(|o| self.blob_path(&o.digest).is_file()) {
-                        warn!("action record {} names outputs that are gone; discarding it", key.short());
-                        let _ = fs::remove_file(&a.path);
-                        r.orphaned_actions += 1;
-                    }
+            match self.read_action(&key)? {
+                None => {}
+                Some(Err(RecordError::Damaged(_))) => r.corrupt_actions += 1,
+                Some(Err(_)) => r.foreign_actions += 1,
+                Some(Ok(rec)) if !rec.outputs.values().all(|o| self.blob_path(&o.digest).is_file()) => {
+                    warn!("action record {} names outputs that are gone; discarding it", key.short());
+                    let _ = fs::remove_file(&a.path);
+                    r.orphaned_actions += 1;
                 }
+                Some(Ok(_)) => {}
             }
         }
         Ok(r)
@@ -412,7 +420,7 @@ impl Store for LocalStore {
         walk(&self.root.join("actions"), &mut actions)?;
         let mut action_outputs: BTreeMap<PathBuf, (bool, Vec<Digest>)> = BTreeMap::new();
         for a in &actions {
-            let rec = read_if_exists(&a.path)?.and_then(|b| serde_json::from_slice::<ActionRecord>(&b).ok());
+            let rec = read_if_exists(&a.path)?.and_then(|b| ActionRecord::peek(&b));
             let (recorded, outs) = rec
                 .map_or((false, Vec::new()), |r| (r.determinism == Determinism::Recorded, r.outputs.values().map(|o| o.digest).collect()));
             action_outputs.insert(a.path.clone(), (recorded, outs));
@@ -530,6 +538,25 @@ mod tests {
         assert_eq!(store.get_action(&rec.key).expect("get"), Some(rec.clone()));
         fs::write(store.action_path(&rec.key), b"{ truncated").expect("corrupt");
         assert_eq!(store.get_action(&rec.key).expect("get"), None);
+    }
+
+    /// Issue 28, part 11: `cache verify` removes damage and keeps another version's record.
+    #[test]
+    fn verify_keeps_a_record_another_version_wrote() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let store = LocalStore::open(dir.path(), LockMode::Shared).expect("open");
+        let rec = action(&store, b"x", "k");
+        let body = serde_json::to_vec_pretty(&rec).expect("body");
+        fs::write(store.action_path(&rec.key), crate::store::frame(crate::store::RECORD_FORMAT + 1, &body, None)).expect("write");
+        let damaged = action(&store, b"y", "d");
+        let mut bytes = fs::read(store.action_path(&damaged.key)).expect("read");
+        let last = bytes.len() - 2;
+        bytes[last] ^= 1;
+        fs::write(store.action_path(&damaged.key), bytes).expect("write");
+        let report = store.verify().expect("verify");
+        assert_eq!((report.foreign_actions, report.corrupt_actions), (1, 1), "{report:?}");
+        assert!(store.action_path(&rec.key).is_file(), "the other version's record stays");
+        assert!(!store.action_path(&damaged.key).is_file(), "damage is removed");
     }
 
     /// Regression (the soak's damage phase, trial 98 of a 100-trial run): a flipped bit that

@@ -9,6 +9,7 @@
 //! [`TieredStore`] puts a local directory in front of any shared backend.
 
 mod local;
+mod record;
 mod tiered;
 
 use std::collections::BTreeMap;
@@ -16,6 +17,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 pub use local::{LocalStore, LockMode};
+pub use record::{RECORD_FORMAT, RecordError, RecordKey, frame};
 pub use tiered::TieredStore;
 
 pub use crate::files::FileStamp;
@@ -46,54 +48,6 @@ pub struct ActionRecord {
     pub notes: Vec<String>,
 }
 
-/// An action record as stored: the record and a digest of it, so a flipped bit anywhere (a
-/// duration, a note) is caught, not only in the key or an output's name.
-#[derive(Serialize, Deserialize)]
-struct Sealed<'a> {
-    #[serde(flatten)]
-    record: std::borrow::Cow<'a, ActionRecord>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    check: Option<Digest>,
-}
-
-fn record_digest(rec: &ActionRecord) -> Result<Digest, serde_json::Error> {
-    Ok(Digest::of(&serde_json::to_vec(rec)?))
-}
-
-impl ActionRecord {
-    /// The bytes a backend stores.
-    pub fn encode(&self) -> Result<Vec<u8>, serde_json::Error> {
-        let check = Some(record_digest(self)?);
-        serde_json::to_vec_pretty(&Sealed { record: std::borrow::Cow::Borrowed(self), check })
-    }
-
-    /// The record in `bytes` if they parse, match `key` and their check, and are exactly the
-    /// bytes [`ActionRecord::encode`] writes for it (records written before checks existed have
-    /// none and must be exactly their plain encoding); else why not.
-    ///
-    /// The byte comparison is what catches a flipped bit that still parses to an equal record
-    /// (`e` to `E` in an exponent, a hex digit's case, a damaged `"check"` name that serde
-    /// would ignore as an unknown field).
-    pub fn decode(bytes: &[u8], key: &Digest) -> Result<ActionRecord, String> {
-        let sealed: Sealed<'static> = serde_json::from_slice(bytes).map_err(|e| format!("unreadable ({e})"))?;
-        let has_check = sealed.check.is_some();
-        let rec = sealed.record.into_owned();
-        if rec.key != *key || rec.components.key() != *key {
-            return Err("it does not match its key".into());
-        }
-        if let Some(check) = sealed.check
-            && record_digest(&rec).map_err(|e| e.to_string())? != check
-        {
-            return Err("its content does not match its check digest".into());
-        }
-        let canonical = if has_check { rec.encode() } else { serde_json::to_vec_pretty(&rec) }.map_err(|e| e.to_string())?;
-        if canonical != bytes {
-            return Err("its bytes differ from the record they encode".into());
-        }
-        Ok(rec)
-    }
-}
-
 /// What `n2p cache verify` found and removed.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct VerifyReport {
@@ -101,6 +55,8 @@ pub struct VerifyReport {
     pub corrupt_blobs: u64,
     pub actions: u64,
     pub corrupt_actions: u64,
+    /// Intact action records another n2p version wrote, which this one cannot read (kept).
+    pub foreign_actions: u64,
     /// Action records whose outputs are gone (they could never hit again).
     pub orphaned_actions: u64,
 }
@@ -240,6 +196,9 @@ pub struct TransferStats {
     pub downloaded_objects: u64,
     /// Existence checks and reads that found nothing.
     pub lookups: u64,
+    /// Intact action records this build could not use (another n2p version's, or unsigned
+    /// where the fleet signs): skipped and left in place.
+    pub skipped_records: u64,
     /// Total time spent in requests, in microseconds (for the mean latency).
     pub request_micros: u64,
     pub requests: u64,
@@ -255,6 +214,11 @@ pub trait SharedStore: Send + Sync {
     fn location(&self) -> String;
     /// The blob's bytes if present and intact. A corrupt blob is reported, removed, and a miss.
     fn get_blob(&self, digest: &Digest) -> Result<Option<Vec<u8>>, StoreError>;
+    /// [`SharedStore::get_blob`] for a blob whose size is recorded: a remote backend reads no
+    /// more than `size` bytes (a longer object is a miss).
+    fn get_blob_sized(&self, digest: &Digest, size: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        Ok(self.get_blob(digest)?.filter(|b| b.len() as u64 == size))
+    }
     fn has_blob(&self, digest: &Digest) -> Result<bool, StoreError>;
     /// Idempotent: the same bytes always go to the same name.
     fn put_blob(&self, bytes: &[u8]) -> Result<Digest, StoreError>;

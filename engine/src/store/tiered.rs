@@ -24,6 +24,23 @@ impl TieredStore {
     pub fn local(&self) -> &LocalStore {
         &self.local
     }
+
+    /// A blob from the local copy, else from the shared backend (bounded by `size` when the
+    /// record gives one), kept locally.
+    fn read_through(&self, digest: &Digest, size: Option<u64>) -> Result<Option<Vec<u8>>, StoreError> {
+        if let Some(bytes) = self.local.get_blob(digest)? {
+            return Ok(Some(bytes));
+        }
+        let remote = match size {
+            Some(size) => self.remote.get_blob_sized(digest, size)?,
+            None => self.remote.get_blob(digest)?,
+        };
+        let Some(bytes) = remote else {
+            return Ok(None);
+        };
+        self.local.put_blob(&bytes)?;
+        Ok(Some(bytes))
+    }
 }
 
 impl SharedStore for TieredStore {
@@ -32,14 +49,11 @@ impl SharedStore for TieredStore {
     }
 
     fn get_blob(&self, digest: &Digest) -> Result<Option<Vec<u8>>, StoreError> {
-        if let Some(bytes) = self.local.get_blob(digest)? {
-            return Ok(Some(bytes));
-        }
-        let Some(bytes) = self.remote.get_blob(digest)? else {
-            return Ok(None);
-        };
-        self.local.put_blob(&bytes)?;
-        Ok(Some(bytes))
+        self.read_through(digest, None)
+    }
+
+    fn get_blob_sized(&self, digest: &Digest, size: u64) -> Result<Option<Vec<u8>>, StoreError> {
+        self.read_through(digest, Some(size))
     }
 
     fn has_blob(&self, digest: &Digest) -> Result<bool, StoreError> {

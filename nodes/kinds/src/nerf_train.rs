@@ -22,7 +22,7 @@ pub fn training_views(scene: &Scene) -> Result<Vec<View>, NodeError> {
         .map(|i| {
             let v = &scene.header.views[i];
             let img =
-                image::load_from_memory(&scene.images[i]).map_err(|e| NodeError::caused_by(format!("decoding {}", v.name), e))?.to_rgba8();
+                n2p_scene::decode::image(&scene.images[i]).map_err(|e| NodeError::caused_by(format!("decoding {}", v.name), e))?.to_rgba8();
             let mask = scene.mask(i).map_err(failed)?;
             let rgba = img
                 .pixels()

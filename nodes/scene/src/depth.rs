@@ -16,7 +16,7 @@ pub fn encoding_for(path: &Path) -> Result<DepthEncoding, String> {
 pub fn decode(enc: DepthEncoding, bytes: &[u8], width: u32, height: u32) -> Result<Vec<f32>, String> {
     let (w, h, values) = match enc {
         DepthEncoding::Png16 => {
-            let img = image::load_from_memory(bytes).map_err(|e| format!("not a readable PNG: {e}"))?;
+            let img = crate::decode::image(bytes).map_err(|e| format!("not a readable PNG: {e}"))?;
             if !matches!(img, image::DynamicImage::ImageLuma16(_)) {
                 return Err(format!("a PNG depth map must be 16-bit greyscale, this one is {:?}", img.color()));
             }

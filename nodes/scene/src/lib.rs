@@ -9,6 +9,7 @@ pub mod camera;
 pub mod capture;
 pub mod colour;
 pub mod dataset;
+pub mod decode;
 pub mod depth;
 pub mod geometry;
 pub mod nerfstudio;
@@ -170,7 +171,7 @@ impl Scene {
     /// the reference does.
     pub fn image(&self, i: usize) -> Result<RgbaImage, ViewError> {
         let name = &self.header.views[i].name;
-        let mut img = image::load_from_memory(&self.images[i]).map_err(|e| ViewError(format!("decoding {name}: {e}")))?.to_rgba8();
+        let mut img = decode::image(&self.images[i]).map_err(|e| ViewError(format!("decoding {name}: {e}")))?.to_rgba8();
         let mask = self.mask(i)?;
         for (p, m) in img.pixels_mut().zip(mask.pixels()) {
             if m.0[0] == 0 {
@@ -189,12 +190,12 @@ impl Scene {
         match v.mask {
             MaskSource::None => Ok(GrayImage::from_pixel(w, h, image::Luma([255]))),
             MaskSource::Alpha => {
-                let img = image::load_from_memory(&self.images[i]).map_err(|e| ViewError(format!("decoding {}: {e}", v.name)))?.to_rgba8();
+                let img = decode::image(&self.images[i]).map_err(|e| ViewError(format!("decoding {}: {e}", v.name)))?.to_rgba8();
                 Ok(GrayImage::from_fn(w, h, |x, y| image::Luma([if img.get_pixel(x, y).0[3] > 0 { 255 } else { 0 }])))
             }
             MaskSource::File | MaskSource::Region => {
                 let bytes = self.masks[i].as_ref().ok_or_else(|| ViewError(format!("the mask of {} is missing from the scene", v.name)))?;
-                let m = image::load_from_memory(bytes).map_err(|e| ViewError(format!("decoding the mask of {}: {e}", v.name)))?.to_luma8();
+                let m = decode::image(bytes).map_err(|e| ViewError(format!("decoding the mask of {}: {e}", v.name)))?.to_luma8();
                 Ok(GrayImage::from_fn(w, h, |x, y| image::Luma([if m.get_pixel(x, y).0[0] > 0 { 255 } else { 0 }])))
             }
         }

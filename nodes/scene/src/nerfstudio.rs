@@ -121,19 +121,21 @@ fn intrinsics(frame: &Map<String, Json>, top: &Map<String, Json>, image_size: Op
 /// orientation other than 1 (a phone's portrait shot) is refused: n2p reads pixels as stored,
 /// and the capture's intrinsics and poses may describe the rotated picture instead.
 fn decode_upright(bytes: &[u8], rel: &str) -> Result<image::DynamicImage, String> {
-    use image::ImageDecoder as _;
-    let unreadable = |e: image::ImageError| format!("`{rel}` is not a readable image: {e}");
-    let reader = image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().map_err(|e| format!("`{rel}`: {e}"))?;
-    let mut decoder = reader.into_decoder().map_err(unreadable)?;
-    let orientation = decoder.orientation().map_err(unreadable)?;
-    if orientation != image::metadata::Orientation::NoTransforms {
-        return Err(format!(
+    let upright = |decoder: &mut dyn image::ImageDecoder| {
+        let orientation = decoder.orientation().map_err(|e| format!("`{rel}` is not a readable image: {e}"))?;
+        if orientation == image::metadata::Orientation::NoTransforms {
+            return Ok(());
+        }
+        Err(format!(
             "`{rel}` has an EXIF orientation ({orientation:?}) that rotates or flips it: n2p reads pixels as stored, and the \
              intrinsics and poses may describe the turned picture; write the pixels upright and drop the tag (for example \
              `mogrify -auto-orient`), then check that the intrinsics match"
-        ));
-    }
-    image::DynamicImage::from_decoder(decoder).map_err(unreadable)
+        ))
+    };
+    crate::decode::DecodeBudget::global().image_with(bytes, upright).map_err(|e| match e {
+        crate::decode::DecodeError::Refused(why) => why,
+        e => format!("`{rel}` is not a readable image: {e}"),
+    })
 }
 
 struct LoadedView {
@@ -158,7 +160,7 @@ fn load_view(root: &Path, root_canonical: &Path, top: &Map<String, Json>, frame:
         Some(mrel) => {
             let mpath = inside(root_canonical, root, mrel)?;
             let bytes = std::fs::read(&mpath).map_err(|e| format!("cannot read mask `{mrel}`: {e}"))?;
-            let m = image::load_from_memory(&bytes).map_err(|e| format!("mask `{mrel}` is not a readable image: {e}"))?.to_luma8();
+            let m = crate::decode::image(&bytes).map_err(|e| format!("mask `{mrel}` is not a readable image: {e}"))?.to_luma8();
             if m.dimensions() != size {
                 return Err(format!("mask `{mrel}` is {}x{} but its image is {}x{}", m.width(), m.height(), size.0, size.1));
             }

@@ -192,6 +192,9 @@ fn broken_scenes_fail_naming_the_file_and_the_problem() {
     assert!(e.contains("transforms.json: not valid JSON"), "{e}");
     let e = broken(|d| edit_transforms(d, |v| v["frames"][0]["depth_file_path"] = "images/frame_00000.png".into()));
     assert!(e.contains("must be 16-bit greyscale"), "{e}");
+    // A header claiming 10^10 pixels over a few bytes (issue 28, part 9): refused before decoding.
+    let e = broken(|d| std::fs::write(d.join("images/frame_00000.png"), crate::decode::tests::lying_png(100_000, 100_000)).expect("w"));
+    assert!(e.contains("images/frame_00000.png") && e.contains("100000 x 100000 pixels") && e.contains("decode budget"), "{e}");
 }
 
 #[test]

@@ -5,6 +5,7 @@
 use std::path::Path;
 use std::time::Duration;
 
+use n2p_engine::store::{ActionRecord, RECORD_FORMAT, RecordError, RecordKey, frame};
 use n2p_tests::harness::{Dir, Ran, TestCommand, finish};
 use n2p_tests::s3::{S3Server, SECRET_KEY};
 
@@ -228,4 +229,134 @@ fn a_node_waiting_for_a_slot_is_looked_up_once() {
     let lookups: u64 = line.split(", ").find_map(|p| p.strip_suffix(" lookups")).and_then(|n| n.parse().ok()).expect("lookups");
     // Per node: the scheduler's lookup, the worker's under the lock, the blob's existence check.
     assert!(lookups <= 4 * 3 + 1, "{lookups} lookups for 4 nodes{}", r.dump());
+}
+
+/// The action record in the bucket whose body mentions `needle`, as (object key, bytes).
+fn record_naming(s3: &S3Server, needle: &str) -> (String, Vec<u8>) {
+    let keys: Vec<String> = s3.keys().into_iter().filter(|k| k.starts_with("cache/actions/")).collect();
+    keys.into_iter()
+        .map(|k| {
+            let bytes = s3.get(&k);
+            (k, bytes)
+        })
+        .find(|(_, b)| b.windows(needle.len()).any(|w| w == needle.as_bytes()))
+        .unwrap_or_else(|| panic!("no action record names {needle}"))
+}
+
+/// The record stored at `object` in the bucket, opened as this build reads it.
+fn stored_record(s3: &S3Server, object: &str, signer: Option<&RecordKey>) -> Result<ActionRecord, RecordError> {
+    let hex = object.rsplit('/').next().and_then(|n| n.strip_suffix(".json")).expect("an action record's name");
+    ActionRecord::open(&s3.get(object), &hex.parse().expect("a key"), signer)
+}
+
+/// The record's body as JSON with one field another build would add.
+fn body_with_added_field(bytes: &[u8]) -> Vec<u8> {
+    let rec = ActionRecord::peek(bytes).expect("a record");
+    let mut v = serde_json::to_value(&rec).expect("json");
+    v["written_by"] = "a later n2p, with a field this one lacks".into();
+    serde_json::to_vec_pretty(&v).expect("body")
+}
+
+/// Issue 28, part 11: two builds on one bucket. A record with a field this build lacks is read;
+/// a record in a format this build does not know is skipped, counted and left in place (its
+/// node runs here); only bytes that do not match their own check are removed as damage.
+#[test]
+fn two_builds_record_formats_share_one_bucket_and_neither_erases_the_other() {
+    let s3 = S3Server::start("n2p-versions");
+    let d = dir("s3-versions");
+    d.create(
+        "g.ron",
+        r#"Graph(name: "g", nodes: [Node(id: "alpha", kind: "slow", params: { "millis": 1, "text": "alpha-text" }), Node(id: "omega", kind: "slow", params: { "millis": 1, "text": "omega-text" })])"#,
+    );
+    on(&s3, &d, "one", &["graph", "run", "g.ron"]).ok();
+    let (alpha_key, alpha) = record_naming(&s3, "alpha-text");
+    let (omega_key, omega) = record_naming(&s3, "omega-text");
+    s3.put(&alpha_key, &frame(RECORD_FORMAT, &body_with_added_field(&alpha), None));
+    let newer = frame(RECORD_FORMAT + 1, &body_with_added_field(&omega), None);
+    s3.put(&omega_key, &newer);
+
+    let two = on(&s3, &d, "two", &["graph", "run", "g.ron", "--json"]).ok();
+    assert_eq!(two.nodes_with("node_started"), ["omega"], "the added field is read; the newer format is not{}", two.dump());
+    two.assert_stderr_has(&format!("written by another n2p version: record format {}", RECORD_FORMAT + 1));
+    two.assert_stderr_has("1 action records skipped, kept in place");
+    assert_eq!(s3.get(&omega_key), newer, "the other build's record is neither deleted nor overwritten");
+
+    // Damage (a byte of the body changed under its check) is what gets removed and rewritten.
+    let mut damaged = alpha.clone();
+    let at = damaged.len() - 4;
+    damaged[at] ^= 0x01;
+    s3.put(&alpha_key, &damaged);
+    let three = on(&s3, &d, "three", &["graph", "run", "g.ron", "--json"]).ok();
+    three.assert_stderr_has("corrupt action record");
+    assert_eq!(three.nodes_with("node_started"), ["alpha", "omega"], "{}", three.dump());
+    let rewritten = stored_record(&s3, &alpha_key, None).expect("the damaged record is replaced by an intact one");
+    assert_eq!(rewritten.outputs, ActionRecord::peek(&alpha).expect("a record").outputs);
+    assert_eq!(s3.get(&omega_key), newer);
+}
+
+/// Issue 28, part 10: with a fleet secret, records are signed, and one that is not (written by
+/// anyone who can write the bucket) is refused and recomputed; without the secret, the bucket's
+/// writers decide every result (docs/caching.md).
+#[test]
+fn with_a_fleet_secret_a_forged_record_is_refused_and_recomputed() {
+    const FLEET: &str = "a long random fleet secret 0f3a9c";
+    let s3 = S3Server::start("n2p-forged");
+    let d = dir("s3-forged");
+    d.create(
+        "g.ron",
+        r#"Graph(name: "g", nodes: [Node(id: "alpha", kind: "slow", params: { "millis": 1, "text": "alpha-text" })], outputs: { "answer": "alpha.text" })"#,
+    );
+    let one = on(&s3, &d, "one", &["graph", "run", "g.ron", "--json"]).env("N2P_CACHE_SECRET", FLEET).ok();
+    let (key, signed) = record_naming(&s3, "alpha-text");
+    let first_line = String::from_utf8_lossy(&signed[..signed.iter().position(|&b| b == b'\n').expect("a first line")]).into_owned();
+    assert!(first_line.contains(" mac="), "records are signed: {first_line}");
+
+    // The forger stores its own blob and a well-formed record pointing at it.
+    let forged_bytes = b"what the forger wants every machine to use";
+    let forged_digest = n2p_engine::Digest::of(forged_bytes).hex();
+    s3.put(&format!("cache/blobs/{}/{forged_digest}", &forged_digest[..2]), forged_bytes);
+    let mut rec = ActionRecord::peek(&signed).expect("a record");
+    let out = rec.outputs.get_mut("text").expect("text output");
+    out.digest = forged_digest.parse().expect("digest");
+    out.size = forged_bytes.len() as u64;
+    let forged = rec.encode().expect("encode");
+    s3.put(&key, &forged);
+
+    let two = on(&s3, &d, "two", &["graph", "run", "g.ron", "--json"]).env("N2P_CACHE_SECRET", FLEET).ok();
+    two.assert_stderr_has("not signed by this fleet: it has no signature");
+    assert_eq!(two.nodes_with("node_started"), ["alpha"], "{}", two.dump());
+    assert_eq!(output_digest(&two, "answer"), output_digest(&one, "answer"), "the forgery is not used");
+    let fleet = RecordKey::from_secret(FLEET).expect("a long secret");
+    let replaced = stored_record(&s3, &key, Some(&fleet)).expect("a signed record replaces it");
+    assert_eq!(replaced.outputs, ActionRecord::peek(&signed).expect("a record").outputs);
+
+    // Without the secret, whoever writes the bucket decides: the same forgery is believed.
+    s3.put(&key, &forged);
+    let three = on(&s3, &d, "three", &["graph", "run", "g.ron", "--json"]).ok();
+    assert_eq!(output_digest(&three, "answer"), forged_digest, "{}", three.dump());
+    let short = on(&s3, &d, "four", &["graph", "run", "g.ron"]).env("N2P_CACHE_SECRET", "short").run();
+    assert_ne!(short.code, Some(0), "{}", short.dump());
+    short.assert_stderr_has("N2P_CACHE_SECRET is set but shorter than 16 bytes");
+}
+
+/// Issue 28, part 9: a read from the bucket takes no more bytes than the record gives for the
+/// blob; a longer object there is damage, removed, and its producer runs again.
+#[test]
+fn a_blob_longer_than_its_record_says_is_not_downloaded() {
+    let s3 = S3Server::start("n2p-oversized");
+    let d = dir("s3-oversized");
+    d.create(
+        "g.ron",
+        r#"Graph(name: "g", nodes: [Node(id: "alpha", kind: "slow", params: { "millis": 1, "text": "alpha-text" }), Node(id: "next", kind: "slow", params: { "millis": 1 }, inputs: { "text": "alpha.text" })], outputs: { "answer": "next.text" })"#,
+    );
+    let one = on(&s3, &d, "one", &["graph", "run", "g.ron", "--json"]).ok();
+    let (_, rec) = record_naming(&s3, "alpha-text");
+    let alpha = ActionRecord::peek(&rec).expect("a record").outputs["text"].digest.hex();
+    let planted = vec![b'x'; 32 << 10];
+    s3.put(&format!("cache/blobs/{}/{alpha}", &alpha[..2]), &planted);
+    let two = on(&s3, &d, "two", &["graph", "run", "g.ron", "--json", "--refresh", "next"]).ok();
+    two.assert_stderr_has(&format!("holds {} bytes, more than the 10 expected; not reading it", planted.len()));
+    assert_eq!(two.nodes_with("node_started"), ["alpha", "next"], "{}", two.dump());
+    assert_eq!(output_digest(&two, "answer"), output_digest(&one, "answer"));
+    assert_eq!(s3.get(&format!("cache/blobs/{}/{alpha}", &alpha[..2])), b"alpha-text", "the intact blob is written back");
 }

@@ -43,16 +43,8 @@ fn size(v: f64, key: &str, path: &Path) -> Result<u32, CaptureError> {
 /// A single-channel float EXR (Record3D's depth, metres): the channel named Z, Y, R or depth,
 /// else the only one.
 pub fn read_exr_depth(path: &Path) -> Result<DepthMap, CaptureError> {
-    use exr::prelude::*;
     let bad = |e: String| read_error(path, format!("not a readable EXR depth map: {e}"));
-    let image = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(path)
-        .map_err(|e| bad(e.to_string()))?;
+    let image = crate::decode::DecodeBudget::global().exr_file(path).map_err(|e| bad(e.to_string()))?;
     let layer = &image.layer_data;
     let channels = &layer.channel_data.list;
     let pick = ["Z", "Y", "R", "depth", "Depth"]
@@ -200,7 +192,7 @@ pub fn read_polycam(src: &Path, opts: &ImportOptions) -> Result<(Vec<CapturedVie
         let depth_path = keyframes.join(format!("depth/{stem}.png"));
         let depth = if depth_path.is_file() {
             let bytes = std::fs::read(&depth_path).map_err(|e| read_error(&depth_path, format!("cannot read: {e}")))?;
-            let img = image::load_from_memory(&bytes).map_err(|e| read_error(&depth_path, format!("not a readable PNG: {e}")))?;
+            let img = crate::decode::image(&bytes).map_err(|e| read_error(&depth_path, format!("not a readable PNG: {e}")))?;
             let image::DynamicImage::ImageLuma16(mm) = img else {
                 return Err(read_error(
                     &depth_path,
@@ -211,7 +203,10 @@ pub fn read_polycam(src: &Path, opts: &ImportOptions) -> Result<(Vec<CapturedVie
             let mut metres: Vec<f32> = mm.pixels().map(|p| p.0[0] as f32 * 1e-3).collect();
             let conf_path = keyframes.join(format!("confidence/{stem}.png"));
             if conf_path.is_file() {
-                let conf = image::open(&conf_path).map_err(|e| read_error(&conf_path, format!("not a readable image: {e}")))?.to_luma8();
+                let conf = crate::decode::DecodeBudget::global()
+                    .image_file(&conf_path)
+                    .map_err(|e| read_error(&conf_path, format!("not a readable image: {e}")))?
+                    .to_luma8();
                 if conf.dimensions() != (dw, dh) {
                     return Err(read_error(&conf_path, format!("is {}x{} but its depth map is {dw}x{dh}", conf.width(), conf.height())));
                 }

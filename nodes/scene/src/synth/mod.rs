@@ -93,7 +93,8 @@ fn tex_of(t: &Texture, base: &Path) -> Result<Tex, String> {
         Texture::Plastic { color } => Tex::Plastic(v3(*color)),
         Texture::Image { path, scale } => {
             let full: PathBuf = base.join(path);
-            let img = image::open(&full).map_err(|e| format!("texture {}: {e}", full.display()))?.to_rgba8();
+            let img =
+                crate::decode::DecodeBudget::global().image_file(&full).map_err(|e| format!("texture {}: {e}", full.display()))?.to_rgba8();
             Tex::Image { img, scale: *scale }
         }
     })
