@@ -3,7 +3,9 @@
 
 1. No file of non-test code over 700 lines (test modules, `tests.rs` and test-support files do
    not count), and no CLI module (`src/cli/`) over 400.
-2. No import cycles between the modules of a crate:
+2. No function of non-test code over 120 lines in the engine's crates (`engine/`: the engine,
+   the plugin host, the object store), where a long function is the hardest code to change.
+3. No import cycles between the modules of a crate:
 
 A module's references (`use crate::a::b`, `super::x`, inline `crate::a::f()` paths) are edges
 between modules. An edge from a module to one of its ancestors or descendants is not counted
@@ -223,6 +225,54 @@ def check_sizes(roots, workspace, report=print):
     return failed
 
 
+FUNCTION_LIMIT = 120
+FN_START = re.compile(r"^\s*(?:pub(?:\([a-z]+\))?\s+)?(?:const\s+)?(?:async\s+)?(?:unsafe\s+)?fn\s+([A-Za-z_][A-Za-z0-9_]*)")
+
+
+def blank_literals(line):
+    """The line with string and character literals emptied, so their braces do not count."""
+    line = re.sub(r'"(?:\\.|[^"\\])*"', '""', line)
+    return re.sub(r"b?'(?:\\.|[^'\\])'", "''", line)
+
+
+def long_functions(text, limit=FUNCTION_LIMIT):
+    """(name, first line, length) of every function body over `limit` lines, test modules left out."""
+    lines = strip_comments(strip_inline_tests(text)).split("\n")
+    found, i = [], 0
+    while i < len(lines):
+        m = FN_START.match(lines[i])
+        if not m:
+            i += 1
+            continue
+        depth, opened, j = 0, False, i
+        while j < len(lines):
+            code = blank_literals(lines[j])
+            if not opened and ";" in code and "{" not in code:
+                break  # a declaration without a body
+            depth += code.count("{") - code.count("}")
+            opened = opened or "{" in code
+            if opened and depth <= 0:
+                break
+            j += 1
+        if opened and j - i + 1 > limit:
+            found.append((m.group(1), i + 1, j - i + 1))
+        i = j + 1 if opened else i + 1
+    return found
+
+
+def check_functions(roots, workspace, report=print):
+    failed = False
+    for root in roots:
+        for file in sorted(set(Crate(root).files.values())):
+            rel = file.relative_to(workspace)
+            if rel.parts[0] != "engine" or code_lines(file) == 0:
+                continue
+            for name, line, n in long_functions(file.read_text()):
+                failed = True
+                report(f"error: {rel}:{line}: `{name}` is {n} lines, over the limit of {FUNCTION_LIMIT}; split it into steps")
+    return failed
+
+
 def self_test():
     with tempfile.TemporaryDirectory() as d:
         src = Path(d) / "src"
@@ -243,6 +293,12 @@ def self_test():
         (src / "b.rs").write_text("pub fn y() {}\n" * (FILE_LIMIT + 1) + "#[cfg(test)]\nmod tests {\n" + "\n" * 5000 + "}\n")
         assert code_lines(src / "b.rs") == FILE_LIMIT + 2, code_lines(src / "b.rs")
         assert check_sizes([src / "lib.rs"], Path(d), report=lambda _: None)
+        body = "    let x = b'{';\n    // }\n" + "    f();\n" * (FUNCTION_LIMIT - 4)
+        short = "fn short() {\n" + body + "}\n"
+        assert long_functions(short) == [], long_functions(short)
+        long = "pub(crate) fn long(a: u8) -> u8 {\n" + body + "    g();\n    h();\n}\nfn after() {}\n"
+        assert long_functions(long) == [("long", 1, FUNCTION_LIMIT + 2)], long_functions(long)
+        assert long_functions("#[cfg(test)]\nmod tests {\n" + long + "}\n") == []
     print("check-layout: self-test passed")
 
 
@@ -254,6 +310,10 @@ if __name__ == "__main__":
     roots = crate_roots(workspace)
     failed = check(roots, workspace)
     failed = check_sizes(roots, workspace) or failed
+    failed = check_functions(roots, workspace) or failed
     if failed:
         sys.exit(1)
-    print(f"check-layout: {len(roots)} crate roots, no module import cycles, no file over {FILE_LIMIT} lines (CLI modules {CLI_LIMIT})")
+    print(
+        f"check-layout: {len(roots)} crate roots, no module import cycles, no file over {FILE_LIMIT} lines (CLI modules {CLI_LIMIT}), "
+        f"no engine function over {FUNCTION_LIMIT}"
+    )

@@ -108,19 +108,8 @@ pub fn resolve(
     r.diags.append(&mut diags);
 
     // Top-level node ids, then foreach ids, must be unique.
-    let mut seen: HashMap<&str, &Span> = HashMap::new();
     let scope_ids = file.nodes.iter().map(|n| &n.id).chain(file.foreach.iter().map(|f| &f.id));
-    for id in scope_ids {
-        if let Some(first) = seen.get(id.value.as_str()) {
-            r.diags.push(
-                Diagnostic::error("E0010", format!("duplicate id `{}`", id.value))
-                    .at(id.span.clone(), "declared again here")
-                    .with_secondary(SourceId::Graph, (*first).clone(), "first declared here"),
-            );
-        } else {
-            seen.insert(&id.value, &id.span);
-        }
-    }
+    r.diags.extend(duplicate_ids(scope_ids, ""));
 
     let top: Vec<usize> = file.nodes.iter().map(|d| r.add_node(d, d.id.value.clone(), None, &params)).collect();
     let top_scope: HashMap<&str, usize> = file.nodes.iter().zip(&top).map(|(d, i)| (d.id.value.as_str(), *i)).collect();
@@ -129,18 +118,7 @@ pub fn resolve(
     // For each node inside a foreach: which foreach and which item's scope it resolves names in.
     let mut scope_of: HashMap<usize, (&str, usize)> = HashMap::new();
     for f in &file.foreach {
-        let mut inner_seen: HashMap<&str, &Span> = HashMap::new();
-        for d in &f.nodes {
-            if let Some(first) = inner_seen.get(d.id.value.as_str()) {
-                r.diags.push(
-                    Diagnostic::error("E0010", format!("duplicate id `{}` in foreach `{}`", d.id.value, f.id.value))
-                        .at(d.id.span.clone(), "declared again here")
-                        .with_secondary(SourceId::Graph, (*first).clone(), "first declared here"),
-                );
-            } else {
-                inner_seen.insert(&d.id.value, &d.id.span);
-            }
-        }
+        r.diags.extend(duplicate_ids(f.nodes.iter().map(|d| &d.id), &format!(" in foreach `{}`", f.id.value)));
         let items = r.foreach_items(f, &params, files);
         let mut scopes = Vec::new();
         for (item_index, item) in items.iter().enumerate() {
@@ -174,39 +152,10 @@ pub fn resolve(
     }
 
     // Order, or name the cycles.
-    let mut g: DiGraph<usize, ()> = DiGraph::new();
-    let ix: Vec<NodeIndex> = (0..r.nodes.len()).map(|i| g.add_node(i)).collect();
-    for (i, n) in r.nodes.iter().enumerate() {
-        for rf in n.inputs.values().flatten() {
-            g.update_edge(ix[rf.node], ix[i], ());
-        }
-    }
-    let order = match toposort(&g, None) {
-        Ok(order) => order.into_iter().map(|n| g[n]).collect(),
-        Err(_) => {
-            for scc in tarjan_scc(&g) {
-                let self_loop = scc.len() == 1 && g.contains_edge(scc[0], scc[0]);
-                if scc.len() < 2 && !self_loop {
-                    continue;
-                }
-                let mut members: Vec<usize> = scc.iter().map(|n| g[*n]).collect();
-                members.sort_unstable();
-                let names: Vec<&str> = members.iter().map(|m| r.nodes[*m].id.as_str()).collect();
-                let mut diag = Diagnostic::error("E0011", format!("the graph has a cycle through {}", names.join(", ")))
-                    .with_help("a graph must be acyclic: remove one of the inputs on the cycle");
-                for (k, m) in members.iter().enumerate() {
-                    let span = r.decls[*m].id.span.clone();
-                    diag = if k == 0 {
-                        diag.at(span, "this node is on the cycle")
-                    } else {
-                        diag.with_secondary(SourceId::Graph, span, "and this one")
-                    };
-                }
-                r.diags.push(diag);
-            }
-            Vec::new()
-        }
-    };
+    let order = topological_order(&r.nodes, &r.decls).unwrap_or_else(|cycles| {
+        r.diags.extend(cycles);
+        Vec::new()
+    });
 
     if r.diags.is_empty() {
         Ok(ResolvedGraph { name: file.name.value.clone(), nodes: r.nodes, order, outputs })
@@ -219,6 +168,61 @@ pub fn resolve(
         }
         Err(unique)
     }
+}
+
+/// An E0010 for every id declared again among `ids` (`within` says where: "" or " in foreach `f`").
+fn duplicate_ids<'a>(ids: impl Iterator<Item = &'a Spanned<String>>, within: &str) -> Vec<Diagnostic> {
+    let mut seen: HashMap<&str, &Span> = HashMap::new();
+    let mut diags = Vec::new();
+    for id in ids {
+        if let Some(first) = seen.get(id.value.as_str()) {
+            diags.push(
+                Diagnostic::error("E0010", format!("duplicate id `{}`{within}", id.value))
+                    .at(id.span.clone(), "declared again here")
+                    .with_secondary(SourceId::Graph, (*first).clone(), "first declared here"),
+            );
+        } else {
+            seen.insert(&id.value, &id.span);
+        }
+    }
+    diags
+}
+
+/// The nodes in an order where every producer comes before its consumers, or an E0011 naming
+/// the nodes of each cycle.
+fn topological_order(nodes: &[ResolvedNode], decls: &[&NodeDecl]) -> Result<Vec<usize>, Vec<Diagnostic>> {
+    let mut g: DiGraph<usize, ()> = DiGraph::new();
+    let ix: Vec<NodeIndex> = (0..nodes.len()).map(|i| g.add_node(i)).collect();
+    for (i, n) in nodes.iter().enumerate() {
+        for rf in n.inputs.values().flatten() {
+            g.update_edge(ix[rf.node], ix[i], ());
+        }
+    }
+    if let Ok(order) = toposort(&g, None) {
+        return Ok(order.into_iter().map(|n| g[n]).collect());
+    }
+    let mut diags = Vec::new();
+    for scc in tarjan_scc(&g) {
+        let self_loop = scc.len() == 1 && g.contains_edge(scc[0], scc[0]);
+        if scc.len() < 2 && !self_loop {
+            continue;
+        }
+        let mut members: Vec<usize> = scc.iter().map(|n| g[*n]).collect();
+        members.sort_unstable();
+        let names: Vec<&str> = members.iter().map(|m| nodes[*m].id.as_str()).collect();
+        let mut diag = Diagnostic::error("E0011", format!("the graph has a cycle through {}", names.join(", ")))
+            .with_help("a graph must be acyclic: remove one of the inputs on the cycle");
+        for (k, m) in members.iter().enumerate() {
+            let span = decls[*m].id.span.clone();
+            diag = if k == 0 {
+                diag.at(span, "this node is on the cycle")
+            } else {
+                diag.with_secondary(SourceId::Graph, span, "and this one")
+            };
+        }
+        diags.push(diag);
+    }
+    Err(diags)
 }
 
 /// Evaluates a parameter expression: a literal, `Param("name")`, or `Fmt("{a}/{b}")`.

@@ -15,8 +15,14 @@ pub(crate) const WIT_BINDGEN: &str = "=0.64.0";
 const WIT_FOLDER: &str = "n2p-plugin-0.1.0";
 const SDK_LIB: &str = include_str!("../../plugins/sdk/src/lib.rs");
 const WIT: &str = include_str!("../../plugins/wit/n2p-plugin-0.1.0/plugin.wit");
-/// The unit table, which the SDK compiles in from the host's source (`#[path]` in its lib.rs).
-const UNITS: &str = include_str!("../../nodes/units/src/lib.rs");
+/// The unit table, which the SDK compiles in from the host's source (`#[path]` in its lib.rs):
+/// its root and its modules, written out as `src/units/`.
+const UNITS: [(&str, &str); 4] = [
+    ("src/units/mod.rs", include_str!("../../nodes/units/src/lib.rs")),
+    ("src/units/dimension.rs", include_str!("../../nodes/units/src/dimension.rs")),
+    ("src/units/parse.rs", include_str!("../../nodes/units/src/parse.rs")),
+    ("src/units/table.rs", include_str!("../../nodes/units/src/table.rs")),
+];
 const UNITS_PATH: &str = "\"../../../nodes/units/src/lib.rs\"";
 
 /// Where this binary's SDK lives: `$XDG_DATA_HOME/n2p/sdk/<version>` (or the platform's data
@@ -28,7 +34,8 @@ pub(crate) fn sdk_dir() -> Option<PathBuf> {
 /// The files of the standalone SDK crate, by path inside its folder.
 fn files() -> Vec<(&'static str, String)> {
     // In the plugins workspace the WIT package sits beside the crate; here it is inside it.
-    let lib = SDK_LIB.replace(&format!("\"../wit/{WIT_FOLDER}\""), &format!("\"wit/{WIT_FOLDER}\"")).replace(UNITS_PATH, "\"units.rs\"");
+    let lib =
+        SDK_LIB.replace(&format!("\"../wit/{WIT_FOLDER}\""), &format!("\"wit/{WIT_FOLDER}\"")).replace(UNITS_PATH, "\"units/mod.rs\"");
     let manifest = format!(
         "# Written by n2p {n2p}: the plugin SDK for n2p's plugin interface {wit}.\n\
          [package]\nname = \"n2p-plugin-sdk\"\nversion = \"{SDK_VERSION}\"\nedition = \"2024\"\nlicense = \"Apache-2.0\"\n\
@@ -39,12 +46,9 @@ fn files() -> Vec<(&'static str, String)> {
         n2p = env!("CARGO_PKG_VERSION"),
         wit = n2p_plugin_host::WIT_PACKAGE,
     );
-    vec![
-        ("Cargo.toml", manifest),
-        ("src/lib.rs", lib),
-        ("src/units.rs", UNITS.to_string()),
-        ("wit/n2p-plugin-0.1.0/plugin.wit", WIT.to_string()),
-    ]
+    let mut files = vec![("Cargo.toml", manifest), ("src/lib.rs", lib), ("wit/n2p-plugin-0.1.0/plugin.wit", WIT.to_string())];
+    files.extend(UNITS.iter().map(|(rel, text)| (*rel, text.to_string())));
+    files
 }
 
 /// The SDK folder, written (or rewritten, when a file differs from this binary's) first.
@@ -84,7 +88,14 @@ mod tests {
     fn the_embedded_sdk_names_its_wit_inside_itself_and_pins_the_workspaces_bindgen() {
         let lib = &files()[1].1;
         assert!(!lib.contains("../"), "the SDK still points outside itself");
-        assert!(lib.contains("#[path = \"units.rs\"]") && SDK_LIB.contains(UNITS_PATH), "the unit table is not where the SDK looks");
+        assert!(lib.contains("#[path = \"units/mod.rs\"]") && SDK_LIB.contains(UNITS_PATH), "the unit table is not where the SDK looks");
+        // Every module the unit table declares travels with it.
+        for line in UNITS[0].1.lines() {
+            if let Some(name) = line.strip_prefix("mod ").and_then(|l| l.strip_suffix(';')) {
+                let rel = format!("src/units/{name}.rs");
+                assert!(UNITS.iter().any(|(r, _)| *r == rel), "the SDK lacks {rel}, a module of nodes/units/src/lib.rs");
+            }
+        }
         assert_eq!(lib.matches(&format!("\"wit/{WIT_FOLDER}\"")).count(), SDK_LIB.matches("../wit/").count());
         assert!(
             WIT.contains(&format!("package {};", n2p_plugin_host::WIT_PACKAGE)),

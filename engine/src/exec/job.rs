@@ -11,10 +11,10 @@ use tracing::{info_span, warn};
 use crate::Digest;
 use crate::graph::ResolvedGraph;
 use crate::key::{self, KeyComponents};
-use crate::kind::{Artifact, NodeContext, NodeError, ProgressSink};
+use crate::kind::{Artifact, NodeContext, NodeError, NodeKind, Outputs, ProgressSink};
 use crate::registry::Registry;
 use crate::reuse::complete_and_present;
-use crate::schema::Determinism;
+use crate::schema::{Determinism, NodeSchema};
 use crate::store::{ActionRecord, OutputRecord, StampRecord, Store, StoreError};
 
 pub(super) struct Job {
@@ -56,6 +56,20 @@ pub(super) enum JobResult {
     },
 }
 
+impl JobResult {
+    pub(super) fn node(&self) -> usize {
+        match self {
+            JobResult::Started { node }
+            | JobResult::Done { node, .. }
+            | JobResult::Failed { node, .. }
+            | JobResult::InputMissing { node, .. }
+            | JobResult::Store { node, .. } => *node,
+        }
+    }
+}
+
+/// Runs one job to its result. Each step either hands the next what it needs or ends the job
+/// with its result (`Err` carries that result, not an error of this function).
 pub(super) fn run_job(
     registry: &Registry,
     store: &dyn Store,
@@ -66,107 +80,48 @@ pub(super) fn run_job(
     on_start: &dyn Fn(),
 ) -> JobResult {
     let node = &graph.nodes[job.node];
-    let i = job.node;
     let _span = info_span!("node", id = %node.id, kind = %node.kind).entered();
+    match run_steps(registry, store, graph, job, cancel, progress, on_start) {
+        Ok(done) | Err(done) => done,
+    }
+}
+
+fn run_steps(
+    registry: &Registry,
+    store: &dyn Store,
+    graph: &ResolvedGraph,
+    job: Job,
+    cancel: &AtomicBool,
+    progress: &dyn ProgressSink,
+    on_start: &dyn Fn(),
+) -> Result<JobResult, JobResult> {
+    let i = job.node;
+    let node = &graph.nodes[i];
     let Some(kind) = registry.get(&node.kind) else {
-        return JobResult::Failed { node: i, error: NodeError::failed(format!("unknown node kind `{}`", node.kind)) };
+        return Err(JobResult::Failed { node: i, error: NodeError::failed(format!("unknown node kind `{}`", node.kind)) });
     };
     let schema = kind.schema();
+    let store_error = |error| JobResult::Store { node: i, error };
     // Serialise cacheable work across processes; volatile nodes and sinks are not looked up by
     // key, and their keys leave out paths (so every foreach item's loader shares one), so they
     // take no lock.
     let _lock = if matches!(schema.determinism, Determinism::Volatile | Determinism::Sink) {
         None
     } else {
-        match store.lock_key(&job.key) {
-            Ok(l) => Some(l),
-            Err(error) => return JobResult::Store { node: i, error },
-        }
+        Some(store.lock_key(&job.key).map_err(store_error)?)
     };
-    // A record that fails the one rule for a hit (crate::reuse) does not stand: this run's
-    // result replaces it, even for a recorded kind, whose first result otherwise stands.
-    let mut stale_record = false;
-    if job.recheck {
-        match store.get_action(&job.key) {
-            Ok(Some(rec)) => match complete_and_present(store, schema, &rec.outputs) {
-                Ok(true) => {
-                    return JobResult::Done {
-                        node: i,
-                        outputs: rec.outputs,
-                        duration_ms: 0,
-                        from_cache: true,
-                        notes: rec.notes,
-                        adopted: false,
-                    };
-                }
-                Ok(false) => stale_record = true,
-                Err(error) => return JobResult::Store { node: i, error },
-            },
-            Ok(None) => {}
-            Err(error) => return JobResult::Store { node: i, error },
-        }
-    }
-    let mut inputs: BTreeMap<String, Vec<Artifact>> = BTreeMap::new();
-    for (port, recs) in &job.inputs {
-        let mut arts = Vec::with_capacity(recs.len());
-        for (producer, rec) in recs {
-            match store.get_blob_sized(&rec.digest, rec.size) {
-                Ok(Some(bytes)) => arts.push(Artifact { ty: rec.ty.clone(), digest: rec.digest, bytes: bytes.into() }),
-                Ok(None) => {
-                    return JobResult::InputMissing { node: i, producer: *producer };
-                }
-                Err(error) => return JobResult::Store { node: i, error },
-            }
-        }
-        inputs.insert(port.clone(), arts);
-    }
+    let stale_record = if job.recheck { look_again(store, schema, &job)? } else { false };
+    let inputs = load_inputs(store, &job)?;
     on_start();
     let started = Instant::now();
     let memo: Option<&dyn crate::files::DigestMemo> = if job.rehash { None } else { Some(store) };
     let ctx = NodeContext::new(&node.id, &node.params, &inputs, cancel, progress).with_memo(memo).with_facts(Some(store));
-    let result = catch_unwind(AssertUnwindSafe(|| kind.run(&ctx)));
-    let produced = match result {
-        Ok(Ok(out)) => out,
-        Ok(Err(error)) => return JobResult::Failed { node: i, error },
-        Err(panic) => {
-            let msg = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".into());
-            return JobResult::Failed {
-                node: i,
-                error: NodeError::failed_with_help(
-                    format!("node kind `{}` panicked: {msg}", node.kind),
-                    "this is a bug in the node kind; please report it",
-                ),
-            };
-        }
-    };
+    let produced = run_kind(kind.as_ref(), &ctx, &node.kind).map_err(|error| JobResult::Failed { node: i, error })?;
     let duration_ms = started.elapsed().as_millis() as u64;
-    for name in produced.keys() {
-        if schema.find_output(name).is_none() {
-            return JobResult::Failed {
-                node: i,
-                error: NodeError::failed(format!("node kind `{}` produced output `{name}`, which it does not declare", node.kind)),
-            };
-        }
-    }
-    let mut outputs = BTreeMap::new();
-    for spec in &schema.outputs {
-        let Some(bytes) = produced.get(&spec.name) else {
-            return JobResult::Failed {
-                node: i,
-                error: NodeError::failed(format!("node kind `{}` did not produce its output `{}`", node.kind, spec.name)),
-            };
-        };
-        match store.put_blob(bytes) {
-            Ok(digest) => {
-                outputs.insert(spec.name.clone(), OutputRecord { digest, ty: spec.ty.clone(), size: bytes.len() as u64 });
-            }
-            Err(error) => return JobResult::Store { node: i, error },
-        }
-    }
+    let outputs = store_outputs(store, schema, &node.kind, &produced).map_err(|e| match e {
+        Stored::Kind(error) => JobResult::Failed { node: i, error },
+        Stored::Store(error) => JobResult::Store { node: i, error },
+    })?;
     let notes = ctx.take_notes();
     if matches!(schema.determinism, Determinism::Volatile | Determinism::Sink) {
         // What it touched, so the next run here can skip it while the files stay as they are. A
@@ -180,7 +135,7 @@ pub(super) fn run_job(
         }
         // A sink's effect is files on this machine: nothing to share.
         if schema.determinism == Determinism::Sink {
-            return JobResult::Done { node: i, outputs, duration_ms, from_cache: false, notes, adopted: false };
+            return Ok(JobResult::Done { node: i, outputs, duration_ms, from_cache: false, notes, adopted: false });
         }
     }
     let record = ActionRecord {
@@ -192,11 +147,92 @@ pub(super) fn run_job(
         notes: notes.clone(),
     };
     // A forced run (--refresh, or a lost output) replaces a recorded reply; otherwise the first stands.
-    match store.put_action(&record, !job.recheck || stale_record) {
-        Ok(standing) if standing.outputs != record.outputs => {
-            JobResult::Done { node: i, outputs: standing.outputs, duration_ms, from_cache: false, notes: standing.notes, adopted: true }
-        }
-        Ok(_) => JobResult::Done { node: i, outputs, duration_ms, from_cache: false, notes, adopted: false },
-        Err(error) => JobResult::Store { node: i, error },
+    let standing = store.put_action(&record, !job.recheck || stale_record).map_err(store_error)?;
+    if standing.outputs != record.outputs {
+        return Ok(JobResult::Done {
+            node: i,
+            outputs: standing.outputs,
+            duration_ms,
+            from_cache: false,
+            notes: standing.notes,
+            adopted: true,
+        });
     }
+    Ok(JobResult::Done { node: i, outputs, duration_ms, from_cache: false, notes, adopted: false })
+}
+
+/// Under the key's lock, another process may have just computed it: its record, if it passes
+/// the one rule for a hit (crate::reuse), ends the job. Else whether a record stands that fails
+/// the rule: this run's result replaces it, even for a recorded kind, whose first result
+/// otherwise stands.
+fn look_again(store: &dyn Store, schema: &NodeSchema, job: &Job) -> Result<bool, JobResult> {
+    let i = job.node;
+    let store_error = |error| JobResult::Store { node: i, error };
+    let Some(rec) = store.get_action(&job.key).map_err(store_error)? else {
+        return Ok(false);
+    };
+    if complete_and_present(store, schema, &rec.outputs).map_err(store_error)? {
+        return Err(JobResult::Done { node: i, outputs: rec.outputs, duration_ms: 0, from_cache: true, notes: rec.notes, adopted: false });
+    }
+    Ok(true)
+}
+
+/// The inputs' bytes, each read no longer than its recorded size; a missing one sends its
+/// producer back to run.
+fn load_inputs(store: &dyn Store, job: &Job) -> Result<BTreeMap<String, Vec<Artifact>>, JobResult> {
+    let i = job.node;
+    let mut inputs = BTreeMap::new();
+    for (port, recs) in &job.inputs {
+        let mut arts = Vec::with_capacity(recs.len());
+        for (producer, rec) in recs {
+            match store.get_blob_sized(&rec.digest, rec.size) {
+                Ok(Some(bytes)) => arts.push(Artifact { ty: rec.ty.clone(), digest: rec.digest, bytes: bytes.into() }),
+                Ok(None) => return Err(JobResult::InputMissing { node: i, producer: *producer }),
+                Err(error) => return Err(JobResult::Store { node: i, error }),
+            }
+        }
+        inputs.insert(port.clone(), arts);
+    }
+    Ok(inputs)
+}
+
+/// The kind's run; a panic is a failure that says it is a bug in the kind.
+fn run_kind(kind: &dyn NodeKind, ctx: &NodeContext<'_>, kind_name: &str) -> Result<Outputs, NodeError> {
+    match catch_unwind(AssertUnwindSafe(|| kind.run(ctx))) {
+        Ok(result) => result,
+        Err(panic) => {
+            let msg = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(NodeError::failed_with_help(
+                format!("node kind `{kind_name}` panicked: {msg}"),
+                "this is a bug in the node kind; please report it",
+            ))
+        }
+    }
+}
+
+enum Stored {
+    /// The kind broke its schema (an undeclared or a missing output).
+    Kind(NodeError),
+    Store(StoreError),
+}
+
+/// Every declared output stored as a blob; an output the schema does not declare, or one it
+/// declares and the kind did not produce, fails the node.
+fn store_outputs(store: &dyn Store, schema: &NodeSchema, kind: &str, produced: &Outputs) -> Result<BTreeMap<String, OutputRecord>, Stored> {
+    if let Some(name) = produced.keys().find(|name| schema.find_output(name).is_none()) {
+        return Err(Stored::Kind(NodeError::failed(format!("node kind `{kind}` produced output `{name}`, which it does not declare"))));
+    }
+    let mut outputs = BTreeMap::new();
+    for spec in &schema.outputs {
+        let Some(bytes) = produced.get(&spec.name) else {
+            return Err(Stored::Kind(NodeError::failed(format!("node kind `{kind}` did not produce its output `{}`", spec.name))));
+        };
+        let digest = store.put_blob(bytes).map_err(Stored::Store)?;
+        outputs.insert(spec.name.clone(), OutputRecord { digest, ty: spec.ty.clone(), size: bytes.len() as u64 });
+    }
+    Ok(outputs)
 }

@@ -12,7 +12,7 @@ use n2p_engine::events::{Event, EventSink};
 use n2p_engine::exec::{ExecOptions, execute};
 use n2p_engine::graph::PathDirs;
 use n2p_engine::plan::{PlanReason, PlanState, Planner};
-use n2p_engine::store::{ActionRecord, LocalStore, LockMode, Store};
+use n2p_engine::store::{ActionRecord, LocalStore, LockMode, SharedStore, Store};
 use n2p_engine::{Digest, Registry};
 use proptest::prelude::*;
 
@@ -82,13 +82,18 @@ fn graph_text(nodes: &[GenNode]) -> String {
     format!("Graph(name: \"random\", nodes: [\n{}\n], outputs: {{ \"out\": \"n{}.text\" }})", body.join("\n"), nodes.len() - 1)
 }
 
-/// The nodes a run started, with their keys.
-struct Started(Mutex<BTreeSet<(String, Digest)>>);
+/// The nodes a run started, with their keys, and the blobs the nodes that ran produced.
+#[derive(Default)]
+struct Started(Mutex<BTreeSet<(String, Digest)>>, Mutex<BTreeSet<Digest>>);
 
 impl EventSink for Started {
     fn event(&self, event: &Event) {
-        if let Event::NodeStarted { node, key, .. } = event {
-            self.0.lock().expect("not poisoned").insert((node.clone(), *key));
+        match event {
+            Event::NodeStarted { node, key, .. } => {
+                self.0.lock().expect("not poisoned").insert((node.clone(), *key));
+            }
+            Event::NodeFinished { outputs, .. } => self.1.lock().expect("not poisoned").extend(outputs.values().copied()),
+            _ => {}
         }
     }
 }
@@ -96,8 +101,13 @@ impl EventSink for Started {
 type Nodes = BTreeSet<(String, Digest)>;
 
 /// Plans and runs once; returns the nodes the plan calls cached, those it says run for want of a
-/// cached key, and those the run started, each with its key.
-fn plan_and_run(registry: &Arc<Registry>, store: &LocalStore, text: &str, root: &std::path::Path) -> (Nodes, Nodes, Nodes) {
+/// cached key, and those the run started, each with its key, and the blobs the run produced.
+fn plan_and_run(
+    registry: &Arc<Registry>,
+    store: &LocalStore,
+    text: &str,
+    root: &std::path::Path,
+) -> (Nodes, Nodes, Nodes, BTreeSet<Digest>) {
     let dirs = PathDirs { graph: root.to_path_buf(), cwd: root.to_path_buf() };
     let mut planner = Planner::new(registry.clone(), SourceFile::new("random.ron", text), dirs, Vec::new(), Vec::new());
     let graph = planner.resolved().expect("the generated graph resolves");
@@ -115,11 +125,11 @@ fn plan_and_run(registry: &Arc<Registry>, store: &LocalStore, text: &str, root: 
         }
     }
     let previous = store.get_run(&graph.name).expect("store");
-    let sink = Started(Mutex::new(BTreeSet::new()));
+    let sink = Started::default();
     let opts = ExecOptions { jobs: 1, ..ExecOptions::default() };
     let (summary, _) = execute(registry, store, &graph, previous.as_ref(), &opts, &AtomicBool::new(false), &sink).expect("store");
     assert_eq!(summary.failed, 0, "the test kinds do not fail: {:?}\n{text}", summary.failures);
-    (cached, missing, sink.0.into_inner().expect("not poisoned"))
+    (cached, missing, sink.0.into_inner().expect("not poisoned"), sink.1.into_inner().expect("not poisoned"))
 }
 
 /// Every action record in the store, by path, decoded.
@@ -158,27 +168,50 @@ fn damage(root: &std::path::Path, damages: &[Damage]) {
     }
 }
 
+/// Plans and runs a graph, damages its cache, then checks that a second plan and run agree.
+fn plan_and_run_agree(nodes: &[GenNode], damages: &[Damage]) -> Result<(), TestCaseError> {
+    let registry = Arc::new(n2p_tests::kinds::registry().expect("registry"));
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let cache = tmp.path().join("cache");
+    let text = graph_text(nodes);
+    let store = LocalStore::open(&cache, LockMode::Shared).expect("opens");
+    plan_and_run(&registry, &store, &text, tmp.path());
+    damage(&cache, damages);
+    let (cached, missing, started, produced) = plan_and_run(&registry, &store, &text, tmp.path());
+    let started_ids: BTreeSet<&String> = started.iter().map(|(id, _)| id).collect();
+    let started_keys: BTreeSet<&Digest> = started.iter().map(|(_, k)| k).collect();
+    for (id, _) in &cached {
+        prop_assert!(!started_ids.contains(id), "`{}` planned as cached but run\n{}", id, text);
+    }
+    // Two nodes of one key run once: the second reuses the first's result. And a node whose
+    // record stood but whose blobs were gone is reused when a node that ran before it made the
+    // same bytes again (blobs are shared by content): the rule is the same, the store changed
+    // between the plan and the dispatch.
+    for (id, key) in &missing {
+        let remade = store
+            .get_action(key)
+            .expect("store")
+            .is_some_and(|rec| !rec.outputs.is_empty() && rec.outputs.values().all(|o| produced.contains(&o.digest)));
+        prop_assert!(started_keys.contains(key) || remade, "`{}` planned to run (not cached) but reused\n{}", id, text);
+    }
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, failure_persistence: None, ..ProptestConfig::default() })]
 
     #[test]
     fn plan_and_run_agree_on_every_cache_hit(nodes in gen_graph(), damages in proptest::collection::vec(gen_damage(), 1..8)) {
-        let registry = Arc::new(n2p_tests::kinds::registry().expect("registry"));
-        let tmp = tempfile::tempdir().expect("temp dir");
-        let cache = tmp.path().join("cache");
-        let text = graph_text(&nodes);
-        let store = LocalStore::open(&cache, LockMode::Shared).expect("opens");
-        plan_and_run(&registry, &store, &text, tmp.path());
-        damage(&cache, &damages);
-        let (cached, missing, started) = plan_and_run(&registry, &store, &text, tmp.path());
-        let started_ids: BTreeSet<&String> = started.iter().map(|(id, _)| id).collect();
-        let started_keys: BTreeSet<&Digest> = started.iter().map(|(_, k)| k).collect();
-        for (id, _) in &cached {
-            prop_assert!(!started_ids.contains(id), "`{}` planned as cached but run\n{}", id, text);
-        }
-        // Two nodes of one key run once: the second reuses the first's result.
-        for (id, key) in &missing {
-            prop_assert!(started_keys.contains(key), "`{}` planned to run (not cached) but reused\n{}", id, text);
-        }
+        plan_and_run_agree(&nodes, &damages)?;
     }
+}
+
+/// Regression (a failure of the property above): `n1` (upper of "a") and `n2` (the text "A")
+/// share a blob; with every blob deleted all three are planned to run, and `n1`'s run makes the
+/// blob again, so `n2` is reused. That is the one rule applied to a store that changed during
+/// the run.
+#[test]
+fn a_node_whose_shared_blob_an_earlier_node_remade_is_reused() {
+    let nodes = [GenNode::Text(0), GenNode::Upper(0), GenNode::Text(1)];
+    plan_and_run_agree(&nodes, &[Damage::DeleteBlobs]).unwrap_or_else(|e| panic!("{e}"));
 }
