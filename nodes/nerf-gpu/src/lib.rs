@@ -7,6 +7,7 @@ use std::borrow::Cow;
 
 use wgpu::util::DeviceExt;
 
+mod contract;
 mod resident;
 pub use resident::{MarchParams, RenderMarch, RenderedRay, Resident, ResidentViews, StartingOccupancy, StepRecord};
 
@@ -28,6 +29,8 @@ pub enum GpuError {
     NotOnGpu(&'static str),
     #[error("reading back from the GPU: {0}")]
     Readback(String),
+    #[error("the kernels' binding contract: {0} (a bug in n2p-nerf-gpu; its tests check the contract)")]
+    Contract(String),
 }
 
 /// Setting this variable (to anything but empty or `0`) hides every adapter from n2p, so the CPU
@@ -137,54 +140,21 @@ impl Gpu {
         // A kernel the driver refuses is an error of this call, not a panic in wgpu's handler.
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         // One module: the network's kernels and the resident loop's, which share its functions.
-        let source = format!("{}\n{}", include_str!("field.wgsl"), include_str!("resident.wgsl"));
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("field.wgsl + resident.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(Cow::Owned(source)),
+            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(contract::SOURCE)),
         });
-        let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Storage { read_only },
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
+        // Layouts from the WGSL's own declarations (contract.rs): binding numbers and access
+        // are written once, in the shader.
+        let contract = contract::Contract::shipped().map_err(GpuError::Contract)?;
+        let group = |label: &str, group: u32| {
+            device
+                .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries: &contract.layout_entries(group) })
         };
-        let uniform0 = wgpu::BindGroupLayoutEntry {
-            binding: 0,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
-            count: None,
-        };
-        let mut entries = vec![uniform0];
-        for (b, ro) in [
-            (1, false),
-            (2, false),
-            (3, false),
-            (4, false),
-            (5, true),
-            (6, true),
-            (7, false),
-            (8, false),
-            (9, true),
-            (10, true),
-            (11, true),
-            (12, false),
-            (13, false),
-        ] {
-            entries.push(storage(b, ro));
-        }
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("field"), entries: &entries });
-        let group = |label: &str, read_only: &[bool]| {
-            let mut e = vec![uniform0];
-            e.extend(read_only.iter().enumerate().map(|(i, ro)| storage(i as u32 + 1, *ro)));
-            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries: &e })
-        };
-        let march_layout = group("march", &[true, true, true, true, true, false, false, false, false, false, false, false, false]);
-        let state_layout = group("state", &[false, false, false, true]);
-        let render_layout = group("render", &[false]);
+        let layout = group("field", 0);
+        let march_layout = group("march", 1);
+        let state_layout = group("state", 2);
+        let render_layout = group("render", 3);
         let empty_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("empty"), entries: &[] });
         let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("field"),
@@ -349,20 +319,31 @@ impl<'g> GpuField<'g> {
         })
     }
 
-    /// Runs `passes` (pipeline, items, workgroup size) with the per-call buffers bound in order:
-    /// samples, directions, sample outputs, sample gradients, ray spans, backgrounds, targets,
-    /// losses. Unused slots get their own small buffer (one buffer cannot be bound both
-    /// read-only and read-write in a dispatch).
-    fn run(&self, passes: &[(&wgpu::ComputePipeline, u32, u32)], per_call: [Option<&wgpu::Buffer>; 8]) {
+    /// Group 0: the field's own buffers and `per_call`'s, each named by the WGSL variable it
+    /// fills (`pos_dt`, `dirs`, `out_s`, `grad_s`, `ray_span`, `ray_bg`, `ray_target`,
+    /// `ray_loss`). Variables a call leaves out get their own small buffer (one buffer cannot be
+    /// bound both read-only and read-write in a dispatch).
+    fn bind_group0(&self, label: &str, per_call: &[(&str, &wgpu::Buffer)]) -> Result<wgpu::BindGroup, GpuError> {
+        const PER_CALL: [&str; 8] = ["pos_dt", "dirs", "out_s", "grad_s", "ray_span", "ray_bg", "ray_target", "ray_loss"];
+        let missing: Vec<&str> = PER_CALL.iter().copied().filter(|v| !per_call.iter().any(|(n, _)| n == v)).collect();
+        let dummies: Vec<wgpu::Buffer> = missing.iter().map(|_| self.buffer::<[f32; 4]>("unused", &[], 1, 16)).collect();
+        let mut named: Vec<(&str, &wgpu::Buffer)> = vec![
+            ("cfg", &self.cfg),
+            ("params", &self.params),
+            ("grads", &self.grads),
+            ("adam_m", &self.m),
+            ("adam_v", &self.v),
+            ("sample_meta", &self.meta),
+        ];
+        named.extend_from_slice(per_call);
+        named.extend(missing.iter().copied().zip(&dummies));
+        contract::bind_named(&self.gpu.device, label, &self.gpu.layout, 0, &named)
+    }
+
+    /// Runs `passes` (pipeline, items, workgroup size) with group 0 bound (see [`GpuField::bind_group0`]).
+    fn run(&self, passes: &[(&wgpu::ComputePipeline, u32, u32)], per_call: &[(&str, &wgpu::Buffer)]) -> Result<(), GpuError> {
         let g = self.gpu;
-        let dummies: Vec<wgpu::Buffer> = (0..8).map(|_| self.buffer::<[f32; 4]>("unused", &[], 1, 16)).collect();
-        let resolved: Vec<&wgpu::Buffer> = per_call.iter().zip(&dummies).map(|(b, d)| b.unwrap_or(d)).collect();
-        let mut bufs = vec![&self.cfg, &self.params, &self.grads, &self.m, &self.v];
-        bufs.extend(resolved);
-        bufs.push(&self.meta);
-        let entries: Vec<wgpu::BindGroupEntry<'_>> =
-            bufs.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
-        let bind = g.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("field"), layout: &g.layout, entries: &entries });
+        let bind = self.bind_group0("field", per_call)?;
         let mut enc = g.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("field") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("field"), timestamp_writes: None });
@@ -374,6 +355,7 @@ impl<'g> GpuField<'g> {
             }
         }
         g.queue.submit([enc.finish()]);
+        Ok(())
     }
 
     fn read<T: bytemuck::Pod>(&self, src: &wgpu::Buffer, elems: usize) -> Result<Vec<T>, GpuError> {
@@ -418,7 +400,7 @@ impl<'g> GpuField<'g> {
         self.write_cfg_and_count(n as u32, 0, 0.0, 0.0);
         let (p, d) = (self.buffer("pos", pos, 1, 16), self.buffer("dirs", dirs, 1, 16));
         let out = self.buffer::<[f32; 4]>("out", &[], n, 16);
-        self.run(&[(&self.gpu.forward, n as u32, 64)], [Some(&p), Some(&d), Some(&out), None, None, None, None, None]);
+        self.run(&[(&self.gpu.forward, n as u32, 64)], &[("pos_dt", &p), ("dirs", &d), ("out_s", &out)])?;
         self.read(&out, n)
     }
 
@@ -428,7 +410,7 @@ impl<'g> GpuField<'g> {
         self.write_cfg_and_count(n as u32, 0, 0.0, 0.0);
         let p = self.buffer("pos", pos, 1, 16);
         let out = self.buffer::<[f32; 4]>("out", &[], n, 16);
-        self.run(&[(&self.gpu.density, n as u32, 64)], [Some(&p), None, Some(&out), None, None, None, None, None]);
+        self.run(&[(&self.gpu.density, n as u32, 64)], &[("pos_dt", &p), ("out_s", &out)])?;
         Ok(self.read::<[f32; 4]>(&out, n)?.into_iter().map(|o| o[0]).collect())
     }
 
@@ -438,7 +420,7 @@ impl<'g> GpuField<'g> {
         let n = pos.len();
         self.write_cfg_and_count(n as u32, 0, 0.0, 0.0);
         let (p, d, gs) = (self.buffer("pos", pos, 1, 16), self.buffer("dirs", dirs, 1, 16), self.buffer("grad_s", d_out, 1, 16));
-        self.run(&[(&self.gpu.backward, n as u32, 32)], [Some(&p), Some(&d), None, Some(&gs), None, None, None, None]);
+        self.run(&[(&self.gpu.backward, n as u32, 32)], &[("pos_dt", &p), ("dirs", &d), ("grad_s", &gs)])?;
         let bits: Vec<u32> = self.read(&self.grads, self.desc.total as usize)?;
         self.clear_gradients();
         Ok(bits.into_iter().map(f32::from_bits).collect())
@@ -464,7 +446,17 @@ impl<'g> GpuField<'g> {
         if lr.is_some() {
             passes.push((&gpu.adam, self.desc.total, 256));
         }
-        self.run(&passes, [Some(&p), Some(&d), Some(&out), Some(&gs), Some(&spans), Some(&bg), Some(&target), Some(&loss)]);
+        let per_call = [
+            ("pos_dt", &p),
+            ("dirs", &d),
+            ("out_s", &out),
+            ("grad_s", &gs),
+            ("ray_span", &spans),
+            ("ray_bg", &bg),
+            ("ray_target", &target),
+            ("ray_loss", &loss),
+        ];
+        self.run(&passes, &per_call)?;
         let losses: Vec<f32> = self.read(&loss, r)?;
         Ok(losses.iter().sum::<f32>() / r.max(1) as f32)
     }

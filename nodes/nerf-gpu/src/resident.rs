@@ -113,13 +113,6 @@ fn sized_buffer(d: &wgpu::Device, label: &str, bytes: u64, usage: wgpu::BufferUs
     d.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes.max(16), usage, mapped_at_creation: false })
 }
 
-/// A bind group of whole buffers at bindings 0, 1, 2, ... in order.
-fn bind_buffers(d: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
-    let entries: Vec<wgpu::BindGroupEntry<'_>> =
-        buffers.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
-    d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
-}
-
 /// The marching pass over `n_rays` rays (count, scan, emit) with `march` as group 1.
 fn encode_march(k: &crate::ResidentKernels, enc: &mut wgpu::CommandEncoder, empty: &wgpu::BindGroup, march: &wgpu::BindGroup, n_rays: u32) {
     let (x, y) = split(n_rays.div_ceil(64));
@@ -206,49 +199,40 @@ impl<'f, 'g> Resident<'f, 'g> {
         };
         let march = init("march", bytemuck::bytes_of(&march), uniform);
         let state = sized("state", std::mem::size_of::<StateUniform>() as u64, uniform);
-        let bind = |label: &str, layout, buffers: &[&wgpu::Buffer]| bind_buffers(d, label, layout, buffers);
+        let bind =
+            |label: &str, layout, group, named: &[(&str, &wgpu::Buffer)]| crate::contract::bind_named(d, label, layout, group, named);
         let k = &gpu.resident;
-        let group0 = bind(
-            "resident field",
-            &gpu.layout,
-            &[
-                &field.cfg,
-                &field.params,
-                &field.grads,
-                &field.m,
-                &field.v,
-                &pos_dt,
-                &sample_dirs,
-                &out,
-                &grad_s,
-                &spans,
-                &bg,
-                &target,
-                &loss,
-                &field.meta,
-            ],
-        );
-        let group1 = bind(
-            "resident march",
-            &k.march_layout,
-            &[
-                &march,
-                &pixel_rgba,
-                &pixel_dir,
-                &view_origin,
-                &batch,
-                &bits,
-                &ray_counts,
-                &pos_dt,
-                &sample_dirs,
-                &spans,
-                &bg,
-                &target,
-                &field.meta,
-                &indirect,
-            ],
-        );
-        let group2 = bind("resident state", &k.state_layout, &[&state, &history, &cell_density, &bits, &hull]);
+        let per_call = [
+            ("pos_dt", &pos_dt),
+            ("dirs", &sample_dirs),
+            ("out_s", &out),
+            ("grad_s", &grad_s),
+            ("ray_span", &spans),
+            ("ray_bg", &bg),
+            ("ray_target", &target),
+            ("ray_loss", &loss),
+        ];
+        let group0 = field.bind_group0("resident field", &per_call)?;
+        let march_named = [
+            ("mc", &march),
+            ("pixel_rgba", &pixel_rgba),
+            ("pixel_dir", &pixel_dir),
+            ("view_origin", &view_origin),
+            ("batch", &batch),
+            ("occ_bits", &bits),
+            ("ray_counts", &ray_counts),
+            ("w_pos_dt", &pos_dt),
+            ("w_dirs", &sample_dirs),
+            ("w_span", &spans),
+            ("w_bg", &bg),
+            ("w_target", &target),
+            ("w_meta", &field.meta),
+            ("indirect", &indirect),
+        ];
+        let group1 = bind("resident march", &k.march_layout, 1, &march_named)?;
+        let state_named =
+            [("st", &state), ("history", &history), ("cell_density", &cell_density), ("grid_bits", &bits), ("hull_bits", &hull)];
+        let group2 = bind("resident state", &k.state_layout, 2, &state_named)?;
         let empty = d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("empty"), layout: &k.empty_layout, entries: &[] });
         Ok(Self {
             field,
@@ -430,7 +414,8 @@ impl GpuField<'_> {
         let bits = init("render bits", bytemuck::cast_slice(bits), storage);
         let k = &g.resident;
         let empty = d.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("empty"), layout: &k.empty_layout, entries: &[] });
-        let bind = |label: &str, layout, buffers: &[&wgpu::Buffer]| bind_buffers(d, label, layout, buffers);
+        let bind =
+            |label: &str, layout, group, named: &[(&str, &wgpu::Buffer)]| crate::contract::bind_named(d, label, layout, group, named);
         self.write_cfg(0, 0, 0.0, 0.0);
         let mut out = Vec::with_capacity(rays.len());
         for chunk in rays.chunks(per_chunk) {
@@ -472,47 +457,35 @@ impl GpuField<'_> {
             let results = sized("render out", n as u64 * 32);
             let params = RenderUniform { n_rays: n, pad: [0; 3], bg: [bg[0], bg[1], bg[2], 0.0] };
             let render_u = init("render params", bytemuck::bytes_of(&params), wgpu::BufferUsages::UNIFORM);
-            let group1 = bind(
-                "render march",
-                &k.march_layout,
-                &[
-                    &march_buf,
-                    &rgba,
-                    &pixel_dir,
-                    &view_origin,
-                    &batch,
-                    &bits,
-                    &counts,
-                    &pos_dt,
-                    &sample_dirs,
-                    &spans,
-                    &ray_bg,
-                    &target,
-                    &self.meta,
-                    &indirect,
-                ],
-            );
-            let group0 = bind(
-                "render field",
-                &g.layout,
-                &[
-                    &self.cfg,
-                    &self.params,
-                    &self.grads,
-                    &self.m,
-                    &self.v,
-                    &pos_dt,
-                    &sample_dirs,
-                    &sample_out,
-                    &grad_s,
-                    &spans,
-                    &ray_bg,
-                    &target,
-                    &loss,
-                    &self.meta,
-                ],
-            );
-            let group3 = bind("render", &k.render_layout, &[&render_u, &results]);
+            let march_named = [
+                ("mc", &march_buf),
+                ("pixel_rgba", &rgba),
+                ("pixel_dir", &pixel_dir),
+                ("view_origin", &view_origin),
+                ("batch", &batch),
+                ("occ_bits", &bits),
+                ("ray_counts", &counts),
+                ("w_pos_dt", &pos_dt),
+                ("w_dirs", &sample_dirs),
+                ("w_span", &spans),
+                ("w_bg", &ray_bg),
+                ("w_target", &target),
+                ("w_meta", &self.meta),
+                ("indirect", &indirect),
+            ];
+            let group1 = bind("render march", &k.march_layout, 1, &march_named)?;
+            let per_call = [
+                ("pos_dt", &pos_dt),
+                ("dirs", &sample_dirs),
+                ("out_s", &sample_out),
+                ("grad_s", &grad_s),
+                ("ray_span", &spans),
+                ("ray_bg", &ray_bg),
+                ("ray_target", &target),
+                ("ray_loss", &loss),
+            ];
+            let group0 = self.bind_group0("render field", &per_call)?;
+            let group3 = bind("render", &k.render_layout, 3, &[("rp", &render_u), ("render_out", &results)])?;
             let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render") });
             let (x, y) = split(n.div_ceil(64));
             encode_march(k, &mut enc, &empty, &group1, n);
@@ -539,4 +512,44 @@ impl GpuField<'_> {
         }
         Ok(out)
     }
+}
+
+/// A uniform as the contract test compares it with the WGSL: the uniform variable, the Rust
+/// struct's size, and each named value's offset.
+#[cfg(test)]
+pub(crate) type UniformLayout = (&'static str, usize, Vec<(&'static str, usize)>);
+
+/// The resident loop's uniform structs, as [`UniformLayout`]s.
+#[cfg(test)]
+pub(crate) fn uniform_layouts() -> Vec<UniformLayout> {
+    use std::mem::{offset_of, size_of};
+    vec![
+        (
+            "mc",
+            size_of::<MarchUniform>(),
+            vec![
+                ("near", offset_of!(MarchUniform, near)),
+                ("far", offset_of!(MarchUniform, far)),
+                ("step_len", offset_of!(MarchUniform, step_len)),
+                ("max_samples", offset_of!(MarchUniform, max_samples)),
+                ("occ_res", offset_of!(MarchUniform, occ_res)),
+                ("n_rays", offset_of!(MarchUniform, n_rays)),
+                ("capacity", offset_of!(MarchUniform, capacity)),
+            ],
+        ),
+        (
+            "st",
+            size_of::<StateUniform>(),
+            vec![
+                ("slot", offset_of!(StateUniform, slot)),
+                ("n_rays", offset_of!(StateUniform, n_rays)),
+                ("occ_res", offset_of!(StateUniform, occ_res)),
+                ("seed", offset_of!(StateUniform, seed)),
+                ("decay", offset_of!(StateUniform, decay)),
+                ("threshold", offset_of!(StateUniform, threshold)),
+                ("step_len", offset_of!(StateUniform, step_len)),
+            ],
+        ),
+        ("rp", size_of::<RenderUniform>(), vec![("n_rays", offset_of!(RenderUniform, n_rays)), ("bg", offset_of!(RenderUniform, bg))]),
+    ]
 }
