@@ -82,10 +82,16 @@ impl Run<'_> {
     }
 
     /// Node `i` found `producer`'s output gone from the cache: the producer runs again, forced,
-    /// and `i` waits for it; a second loss of the same output fails `i`.
+    /// and `i` waits for it; a loss of the output it made again fails `i`.
     pub(super) fn input_missing(&mut self, i: usize, producer: usize) {
         let graph = self.graph;
-        if self.rerun_for_missing.contains_key(&producer) {
+        let sent_back = self.rerun_for_missing.contains_key(&producer);
+        if sent_back && self.board.outputs(producer).is_none() {
+            // Another consumer found the same loss first: this one waits for the same run.
+            self.board.wait(i);
+            return;
+        }
+        if sent_back {
             let error = NodeError::failed(format!(
                 "input from `{}` vanished from the cache twice; is something else deleting files in {}?",
                 graph.nodes[producer].id,

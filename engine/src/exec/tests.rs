@@ -145,3 +145,28 @@ fn a_failure_stops_its_group_and_cancellation_skips_the_rest_with_its_reason() {
         .collect();
     assert!(skipped.contains(&("n2".into(), "cancelled".into())), "the running node is skipped as cancelled at the end: {skipped:?}");
 }
+
+/// Regression: two consumers that found one producer's output gone both wait for its one run
+/// again; the second was failed as if the output had vanished twice.
+#[test]
+fn two_consumers_of_a_lost_output_wait_for_one_run_of_its_producer() {
+    let (dir, registry, events) = (tempfile::tempdir().expect("tmp"), registry(), Recorder::default());
+    let store = LocalStore::open(dir.path(), LockMode::Shared).expect("store");
+    let g = graph(&[&[], &[0], &[0]]);
+    let opts = ExecOptions { jobs: 3, ..ExecOptions::default() };
+    let mut run = Run::new(&registry, &store, &g, None, &opts, &events);
+    let (pools, rx) = pools();
+    run.dispatch(&pools, false).expect("dispatch");
+    run.complete(done(0, &store));
+    run.dispatch(&pools, false).expect("dispatch");
+    assert_eq!(sent(&rx), [0, 1, 2]);
+    run.complete(JobResult::InputMissing { node: 1, producer: 0 });
+    run.complete(JobResult::InputMissing { node: 2, producer: 0 });
+    assert!(run.failures.is_empty(), "{:?}", run.failures);
+    assert_eq!((&run.board.state[1], &run.board.state[2]), (&State::Waiting, &State::Waiting));
+    run.dispatch(&pools, false).expect("dispatch");
+    assert_eq!(sent(&rx), [0], "the producer runs once");
+    run.complete(done(0, &store));
+    run.dispatch(&pools, false).expect("dispatch");
+    assert_eq!(sent(&rx), [1, 2], "and both consumers start again");
+}
