@@ -64,6 +64,9 @@ fn gpu_forward_matches_the_cpu_backend() {
 /// kernels ignored, so past 65,535 x 64 = 4,194,240 samples the first ones were computed twice
 /// and the rest never. Every sample past the first row, and a stride through the rest, must
 /// match the CPU backend.
+///
+/// Slow (78 s on the 2-core CI machine, 2026-12-22): over 4.2 million samples is what it takes
+/// to reach a second row of workgroups, and in CI lavapipe computes them on the CPU.
 #[test]
 fn a_batch_beyond_one_row_of_workgroups_is_computed_whole() {
     let g = gpu();
@@ -263,6 +266,9 @@ fn a_resident_training_step_matches_the_cpu_step() {
 
 /// Past 4,194,240 samples the sample passes' indirect dispatch continues in a second row of
 /// workgroups: the whole batch is still computed once (a tiny network keeps lavapipe quick).
+///
+/// Slow (80 s on the 2-core CI machine, 2026-12-22): over 4.2 million samples, as above, through
+/// the resident step, and on the CPU reference too.
 #[test]
 fn a_resident_step_beyond_one_row_of_workgroups_matches_the_cpu_step() {
     let (views, _, _) = synthetic_views("plastic_box.ron", 4, 48);

@@ -56,6 +56,9 @@ fn a_depth_map_smaller_than_its_image_runs_through_the_rgbd_graph() {
 /// The mug on a floor before a backdrop: rendered with masks (alpha) and without (plain RGB, as
 /// a phone gives it). Without masks the object is found from depth, above the floor, and the
 /// mass stays within 20% of the masked scene's.
+///
+/// Slow (92 s on the 2-core CI machine, 2026-12-22): the RGB-D mass graph with CLIP twice (the
+/// masked and the unmasked scene, 20 views of 96 px each), since the test is their agreement.
 #[test]
 fn a_scene_without_masks_gives_the_mass_of_the_same_scene_with_them() {
     let d = dir("no-masks");
@@ -121,6 +124,11 @@ fn a_scene_without_masks_gives_the_mass_of_the_same_scene_with_them() {
 /// gives them) through the NeRF graph: the field learns the backdrop as its background, the
 /// object is found in the field's depth above the floor, and the mass stays within 20% of the
 /// masked scene's through the same graph.
+///
+/// Slow (219 s on the 2-core CI machine, 2026-12-22, the slowest test): the NeRF mass graph
+/// twice (the masked and the photos-alone scene), each a 400-step field over 24 views of 64 px,
+/// then CLIP and the integral. Finding the object in a field's depth needs a field that has
+/// learned the floor, which fewer steps do not give.
 #[test]
 fn photos_alone_give_the_mass_of_the_same_scene_with_masks() {
     let d = dir("photos-alone");

@@ -70,6 +70,12 @@ fn blocks(text: &str) -> Vec<Block> {
     out
 }
 
+/// Every `console` block of README.md and docs/*.md runs as written, in a fresh copy of the
+/// repository.
+///
+/// Slow (155 s on the 2-core CI machine, 2026-12-22): the README's main command is the whole
+/// mass pipeline on the sample scene (a NeRF, CLIP, the integral) as a user runs it. Running it
+/// at smaller settings would no longer test what the README says.
 #[test]
 fn every_documented_command_runs() {
     let d = Dir::new("docs", env!("CARGO_BIN_EXE_n2p-test"));

@@ -160,6 +160,10 @@ fn the_nerf_path_trains_renders_depth_extracts_points_and_renders_images() {
     d.cmd_with(&shipped(), &["field", "render", &points, "--out", "x.png"]).expect_code(1).assert_stderr_has("radiance_field");
 }
 
+/// The NeRF path on the wgpu backend, at settings as small as it runs (6 steps, 4 levels).
+///
+/// Slow (103 s on the 2-core CI machine, 2026-12-22): in CI the adapter is lavapipe, a CPU
+/// software Vulkan, and most of the time is compiling the kernels, once per process, for it.
 #[test]
 fn the_nerf_path_runs_on_the_wgpu_backend_too() {
     let d = dir("nerfgpu");
