@@ -69,7 +69,8 @@ impl JobResult {
 }
 
 /// Runs one job to its result. Each step either hands the next what it needs or ends the job
-/// with its result (`Err` carries that result, not an error of this function).
+/// with its result: `Err` carries that result too (the worker takes either), so every step can
+/// end the job with `?`.
 pub(super) fn run_job(
     registry: &Registry,
     store: &dyn Store,
@@ -78,23 +79,8 @@ pub(super) fn run_job(
     cancel: &AtomicBool,
     progress: &dyn ProgressSink,
     on_start: &dyn Fn(),
-) -> JobResult {
-    let node = &graph.nodes[job.node];
-    let _span = info_span!("node", id = %node.id, kind = %node.kind).entered();
-    match run_steps(registry, store, graph, job, cancel, progress, on_start) {
-        Ok(done) | Err(done) => done,
-    }
-}
-
-fn run_steps(
-    registry: &Registry,
-    store: &dyn Store,
-    graph: &ResolvedGraph,
-    job: Job,
-    cancel: &AtomicBool,
-    progress: &dyn ProgressSink,
-    on_start: &dyn Fn(),
 ) -> Result<JobResult, JobResult> {
+    let _span = info_span!("node", id = %graph.nodes[job.node].id, kind = %graph.nodes[job.node].kind).entered();
     let i = job.node;
     let node = &graph.nodes[i];
     let Some(kind) = registry.get(&node.kind) else {

@@ -147,7 +147,8 @@ fn spawn_workers<'scope, 'env>(
                     let on_start = || {
                         let _ = results.send(JobResult::Started { node });
                     };
-                    let r = run_job(env.registry, env.store, env.graph, job, env.cancel, env.progress, &on_start);
+                    let r =
+                        run_job(env.registry, env.store, env.graph, job, env.cancel, env.progress, &on_start).unwrap_or_else(|done| done);
                     if results.send(r).is_err() {
                         break;
                     }
