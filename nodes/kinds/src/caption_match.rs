@@ -84,7 +84,11 @@ impl NodeKind for CaptionMatch {
         let dict = MaterialDict::from_artifact(ctx.input("materials")?)?;
         let (cloud, space) = point_cloud_from_artifact(ctx.input("points")?)?;
         if cloud.is_empty() {
-            return Err(NodeError::failed("there are no points to give the mixture to"));
+            return Err(NodeError::failed_with_help(
+                "there are no points to give the mixture to: the point cloud it was given is empty",
+                "the surface extraction found nothing inside the object's masks; for photos alone, look at the masks n2p found \
+                 (the export's masks/), give `crop_box`, or train the field longer",
+            ));
         }
         let enc = load(&m)?;
         let mut texts = vec![caption.text.clone()];

@@ -25,7 +25,7 @@ pub struct DepthExtract {
 
 impl DepthExtract {
     pub fn new() -> Self {
-        let schema = crate::nerf_device::backend_param(NodeSchema::new("depth_extract", 2, "The source point cloud: N rays from the training views (or from their masks), kept where opacity > 0.5, at their median depth; cropped, outliers removed, voxel down-sampled."))
+        let schema = crate::nerf_device::backend_param(NodeSchema::new("depth_extract", 3, "The source point cloud: N rays from the training views (or from their masks, each through a random point of its pixel), kept where opacity > 0.5, at their median depth; cropped, outliers removed, voxel down-sampled."))
             .param("rays", ParamType::int_at_least(1), int(100_000), "rays sampled from the training views (the reference: 100 000)")
             .param("seed", ParamType::int_at_least(0), int(0), "which rays")
             .param(
@@ -114,7 +114,13 @@ impl NodeKind for DepthExtract {
                 "check the scene's masks, or use rays_from: views",
             ));
         }
-        let picks: Vec<(usize, usize)> = (0..n)
+        // Rays cast from masks go through a random point of their pixel: a mask holds few
+        // pixels (an object n2p found in a 64 px photo, a few hundred), so many rays share one,
+        // and at its centre each would add the same point, which the outlier filter then drops
+        // (a point whose neighbours all coincide with it). The whole views keep the reference's
+        // pixel centres.
+        let jitter = pools.is_some();
+        let picks: Vec<(usize, usize, DVec2)> = (0..n)
             .map(|_| {
                 let mut k = (rng.u64() % total as u64) as usize;
                 let mut v = 0;
@@ -122,17 +128,18 @@ impl NodeKind for DepthExtract {
                     k -= sizes[v];
                     v += 1;
                 }
-                (v, pools.as_ref().map_or(k, |p| p[v][k] as usize))
+                let offset = if jitter { DVec2::new(rng.f32() as f64, rng.f32() as f64) } else { DVec2::splat(0.5) };
+                (v, pools.as_ref().map_or(k, |p| p[v][k] as usize), offset)
             })
             .collect();
         let threshold = ctx.f64_param("opacity")? as f32;
         ctx.progress(0, 3, "rendering rays");
         let rays: Vec<([f32; 3], [f32; 3])> = picks
             .par_iter()
-            .map(|&(v, k)| {
+            .map(|&(v, k, offset)| {
                 let c = &cams[v];
                 let w = c.intrinsics.width as usize;
-                field_ray(&field.transform, c, DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5))
+                field_ray(&field.transform, c, DVec2::new((k % w) as f64, (k / w) as f64) + offset)
             })
             .collect();
         let gpu = crate::nerf_device::choose(ctx, "rendering")?;

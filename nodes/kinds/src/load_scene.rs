@@ -17,7 +17,7 @@ impl LoadScene {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "load_scene",
-            5,
+            6,
             "Loads a nerfstudio scene (transforms.json + images, masks from alpha or mask_path, optional depth) and checks it. \
              Views without a mask get one from their depth: the object is what lies in the crop box (`crop_box`, else the scene's \
              own `crop_box`, else found around the point the cameras look at, above the floor). \
@@ -130,10 +130,7 @@ fn mask_by_region(ctx: &NodeContext<'_>, scene: &mut n2p_scene::Scene, given: Op
         return Ok(());
     }
     let (region, how) = match given {
-        Some(b) => (
-            Region { min: DVec3::new(b[0], b[1], b[2]), max: DVec3::new(b[3], b[4], b[5]), floor: None, floor_tolerance: 0.0 },
-            "the crop box given",
-        ),
+        Some(b) => (Region::from_box(DVec3::new(b[0], b[1], b[2]), DVec3::new(b[3], b[4], b[5])), "the crop box given"),
         None => {
             let r = find_scene_region(scene).map_err(|e| {
                 NodeError::failed_with_help(
@@ -141,7 +138,8 @@ fn mask_by_region(ctx: &NodeContext<'_>, scene: &mut n2p_scene::Scene, given: Op
                     "give `crop_box`, or masks (docs/scenes.md)",
                 )
             })?;
-            (r, if r.floor.is_some() { "found from depth, above the floor" } else { "found from depth (no floor found)" })
+            let how = if r.floor.is_some() { "found from depth, above the floor" } else { "found from depth (no floor found)" };
+            (r, how)
         }
     };
     let done = mask_views(scene, &region).map_err(|e| NodeError::failed(e.to_string()))?;

@@ -20,7 +20,7 @@ impl ObjectMasks {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "object_masks",
-            2,
+            3,
             "Masks the views without one (a capture of photos alone) by the object's region in a field's depth: the scene's crop box \
              when it was given, else found around the point the cameras look at, above the floor, as load_scene does with sensor depth. \
              A scene whose views all have masks passes through unchanged.",
@@ -75,10 +75,7 @@ impl NodeKind for ObjectMasks {
         }
         let mut z: Vec<Vec<f32>> = cameras.iter().zip(&depths.distance).map(|(c, d)| z_depth_from_distance(c, d)).collect();
         let (region, how) = match scene.header.crop_box {
-            Some(b) => (
-                Region { min: DVec3::new(b[0], b[1], b[2]), max: DVec3::new(b[3], b[4], b[5]), floor: None, floor_tolerance: 0.0 },
-                "the crop box given",
-            ),
+            Some(b) => (Region::from_box(DVec3::new(b[0], b[1], b[2]), DVec3::new(b[3], b[4], b[5])), "the crop box given"),
             None => {
                 let r = find_region_in(&cameras, |i| Ok(Some(z[i].clone()))).map_err(|e| {
                     NodeError::failed_with_help(
@@ -86,14 +83,12 @@ impl NodeKind for ObjectMasks {
                         "give `crop_box` (world metres), or masks (docs/scenes.md); check that the field trained (its PSNR)",
                     )
                 })?;
-                (
-                    r,
-                    if r.floor.is_some() {
-                        "found in the field's depth, above the floor"
-                    } else {
-                        "found in the field's depth (no floor found)"
-                    },
-                )
+                let how = if r.floor.is_some() {
+                    "found in the field's depth, above the floor"
+                } else {
+                    "found in the field's depth (no floor found)"
+                };
+                (r, how)
             }
         };
         let done = mask_views_with(&mut scene, &region, |_, i| Ok::<_, ViewError>(Some(std::mem::take(&mut z[i]))))

@@ -15,8 +15,8 @@ use n2p_engine::{NodeContext, Outputs};
 
 use crate::artifacts::MaterialDict;
 use crate::artifacts::{MassBody, PropertyField, ScalarRange, Space};
-use n2p_scene::Scene;
 use n2p_scene::ply::{Column, PlyCloud};
+use n2p_scene::{MaskSource, Scene};
 
 /// Mass properties in world coordinates (SI units).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -264,15 +264,15 @@ impl PhysicsExport {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "physics_export",
-            2,
-            "Writes the object for simulators into a directory: mass, centre of mass and inertia tensor (from `integrate`'s body when wired, else over cuboids at the points; scaled to the mass) as a URDF link, an MJCF body and a USD prim with UsdPhysics MassAPI, beside a PLY of the points with their density.",
+            3,
+            "Writes the object for simulators into a directory: mass, centre of mass and inertia tensor (from `integrate`'s body when wired, else over cuboids at the points; scaled to the mass) as a URDF link, an MJCF body and a USD prim with UsdPhysics MassAPI, beside a PLY of the points with their density; the masks n2p found for a capture without masks go in masks/, one PNG per view with masks/index.json.",
         )
         .param("dir", ParamType::Path, None, "the directory to write (created; files are replaced atomically)")
         .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(n2p_engine::Value::Float(0.005)), "the dense points' voxel size in field units (as `integrate`'s)")
         .input("density", types::PROPERTY_FIELD, "density at the dense surface points (world space)")
         .input("thickness", types::MATERIAL_DICT, "thickness of the same materials")
         .input("mass", types::SCALAR_RANGE, "the integrated mass (its centre is the exported mass)")
-        .input("scene", types::SCENE, "the scene (its name and scale)")
+        .input("scene", types::SCENE, "the scene (its name and scale); wire object_masks' scene to have the masks it found written too")
         .optional_input("body", types::MASS_BODY, "integrate's mass distribution: when wired, the centre of mass and inertia come from the integral's own cells (volumetric) or cuboids, else from cuboids at the points")
         .output("inertial", types::TEXT, "the mass properties as JSON")
         .determinism(Determinism::Sink);
@@ -333,9 +333,64 @@ impl NodeKind for PhysicsExport {
         ctx.write_file(&dir.join(format!("{name}.xml")), mjcf(&name, &inert, &points_file).as_bytes())?;
         ctx.write_file(&dir.join(format!("{name}.usda")), usda(&name, &inert, &field.positions).as_bytes())?;
         ctx.note(format!("wrote {name}.urdf, {name}.xml (MJCF), {name}.usda and {points_file} to {}", dir.display()));
+        if let Some(views) = write_found_masks(ctx, dir, &scene)? {
+            ctx.note(format!("wrote the masks found for {views} views to {}", dir.join(MASKS_DIR).display()));
+        }
         let json = serde_json::to_vec_pretty(&inert).map_err(|e| NodeError::failed(e.to_string()))?;
         Ok(Outputs::from([("inertial".to_string(), json)]))
     }
+}
+
+/// Where the masks n2p found (a capture without masks) are written, beside the object's files.
+const MASKS_DIR: &str = "masks";
+
+/// One view's entry in `masks/index.json`.
+#[derive(Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct FoundMask {
+    /// The view's image, as transforms.json names it.
+    pub image: String,
+    /// The mask's file, relative to the export directory.
+    pub mask: String,
+    /// Object pixels; 0 for a view dropped because it sees nothing of the object.
+    pub object_pixels: u64,
+}
+
+/// Writes the masks `object_masks` found (views whose mask is [`MaskSource::Region`]) as
+/// `masks/<image stem>.png` with `masks/index.json`, so a user sees what was taken for the
+/// object and a benchmark can score it. Returns how many were written; `None` when the scene
+/// has none (its own masks, or none asked for), and an index an earlier run left is removed so
+/// no stale masks sit beside this run's object.
+fn write_found_masks(ctx: &NodeContext<'_>, dir: &Path, scene: &Scene) -> Result<Option<usize>, NodeError> {
+    let index_path = dir.join(MASKS_DIR).join("index.json");
+    let found: Vec<usize> = (0..scene.header.views.len()).filter(|&i| scene.header.views[i].mask == MaskSource::Region).collect();
+    if found.is_empty() {
+        match std::fs::remove_file(&index_path) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(NodeError::caused_by(format!("removing the stale {}", index_path.display()), e)),
+        }
+        return Ok(None);
+    }
+    let stem = |i: usize| {
+        let name = &scene.header.views[i].name;
+        Path::new(name).file_stem().map_or_else(|| format!("view_{i:05}"), |s| s.to_string_lossy().into_owned())
+    };
+    // Two views whose images share a stem (in different folders) are named by index instead.
+    let stems: std::collections::BTreeSet<String> = found.iter().map(|&i| stem(i)).collect();
+    let by_index = stems.len() < found.len();
+    let mut index = Vec::with_capacity(found.len());
+    for &i in &found {
+        let view = &scene.header.views[i];
+        let bytes = scene.masks[i]
+            .as_ref()
+            .ok_or_else(|| NodeError::failed(format!("the mask found for {} is missing from the scene", view.name)))?;
+        let file = format!("{MASKS_DIR}/{}.png", if by_index { format!("view_{i:05}") } else { stem(i) });
+        ctx.write_file(&dir.join(&file), bytes)?;
+        index.push(FoundMask { image: view.name.clone(), mask: file, object_pixels: view.mask_area });
+    }
+    let json = serde_json::to_vec_pretty(&index).map_err(|e| NodeError::failed(e.to_string()))?;
+    ctx.write_file(&index_path, &json)?;
+    Ok(Some(found.len()))
 }
 
 #[cfg(test)]
@@ -381,6 +436,37 @@ mod tests {
         assert!(u.contains(&format!("<mass value=\"{}\"/>", f(m))) && u.contains(&format!("ixx=\"{}\"", f(i.inertia[0][0]))), "{u}");
         assert!(mjcf("box", &i, "box.ply").contains("fullinertia="));
         assert!(usda("box", &i, &field.positions[..2]).contains("PhysicsMassAPI"));
+    }
+
+    /// The masks object_masks found are written as the scene holds them, named by image, with
+    /// an index; a later run of a scene with its own masks removes the stale index.
+    #[test]
+    fn found_masks_are_written_beside_the_object_and_a_stale_index_is_removed() {
+        let data = tempfile::tempdir().expect("tmp");
+        n2p_scene::testing::small_scene("mug.ron", data.path(), 3, 32).expect("synthetic scene");
+        let masked = n2p_scene::nerfstudio::load(data.path(), &Default::default()).expect("loads");
+        let mut found = masked.clone();
+        for i in 0..3 {
+            let png = crate::test_support::png_of(&masked.mask(i).expect("mask"));
+            found.header.views[i].mask = MaskSource::Region;
+            found.header.views[i].mask_area = if i == 1 { 0 } else { 7 + i as u64 };
+            found.masks[i] = Some(png);
+        }
+        let out = tempfile::tempdir().expect("tmp");
+        let (params, inputs, cancel) = (Default::default(), Default::default(), std::sync::atomic::AtomicBool::new(false));
+        let ctx = NodeContext::new("export", &params, &inputs, &cancel, &crate::test_support::Quiet);
+        assert_eq!(write_found_masks(&ctx, out.path(), &found).expect("writes"), Some(3));
+        let index: Vec<FoundMask> =
+            serde_json::from_slice(&std::fs::read(out.path().join("masks/index.json")).expect("index")).expect("json");
+        let stem = |i: usize| Path::new(&masked.header.views[i].name).file_stem().expect("stem").to_string_lossy().into_owned();
+        assert_eq!(
+            index[1],
+            FoundMask { image: masked.header.views[1].name.clone(), mask: format!("masks/{}.png", stem(1)), object_pixels: 0 }
+        );
+        let written = std::fs::read(out.path().join(&index[2].mask)).expect("mask file");
+        assert_eq!(Some(written), found.masks[2], "the mask as the scene holds it");
+        assert_eq!(write_found_masks(&ctx, out.path(), &masked).expect("none"), None);
+        assert!(!out.path().join("masks/index.json").exists(), "the stale index is removed");
     }
 
     #[test]

@@ -58,3 +58,10 @@ pub(crate) fn dict(property: &str, entries: &[(&str, f64, f64)]) -> MaterialDict
         structured: None,
     }
 }
+
+/// A grey image as PNG bytes, as a scene holds a mask.
+pub(crate) fn png_of(img: &image::GrayImage) -> Vec<u8> {
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png).expect("png");
+    out.into_inner()
+}

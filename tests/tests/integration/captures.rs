@@ -184,6 +184,39 @@ fn photos_alone_give_the_mass_of_the_same_scene_with_masks() {
     let ratio = photos / masked;
     eprintln!("mass: masked {masked:.4} kg, photos alone {photos:.4} kg (ratio {ratio:.3}; truth 0.4173 kg)");
     assert!((ratio - 1.0).abs() <= 0.2, "photos alone {photos:.4} kg against {masked:.4} kg with masks");
+    // The masks it found, as the export wrote them, against the true silhouettes (the masked
+    // render's alpha, from the same cameras). Issue 31's goal is IoU 0.9 on 90% of views; at
+    // these 64 px the benchmark's mug on wood gives a median of 0.91 with 15 of 24 views at 0.9
+    // (scripts/benchmark-photos.sh, docs/scenes.md), so the test holds the median at 0.85.
+    let mut ious = found_mask_ious(&d.root.join("out/photos"), &d.root.join("masked"));
+    let good = ious.iter().filter(|&&v| v >= 0.9).count();
+    eprintln!("found masks: IoU >= 0.9 on {good} of {} views: {ious:.3?}", ious.len());
+    assert_eq!(ious.len(), 24, "a mask per view");
+    ious.sort_by(f64::total_cmp);
+    assert!(ious[12] >= 0.85, "the found masks' median IoU is {:.3}: {ious:.3?}", ious[12]);
+}
+
+/// The IoU of each mask in `export/masks/index.json` with the silhouette (alpha) of the same
+/// image in `masked`.
+fn found_mask_ious(export: &std::path::Path, masked: &std::path::Path) -> Vec<f64> {
+    let index: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(export.join("masks/index.json")).expect("masks/index.json")).expect("json");
+    let views = index.as_array().expect("a list");
+    views
+        .iter()
+        .map(|v| {
+            let truth = image::open(masked.join(v["image"].as_str().expect("image"))).expect("masked image").to_rgba8();
+            let found = image::open(export.join(v["mask"].as_str().expect("mask"))).expect("mask").to_luma8();
+            assert_eq!(truth.dimensions(), found.dimensions(), "{v}");
+            let (mut both, mut either) = (0u64, 0u64);
+            for (t, f) in truth.pixels().zip(found.pixels()) {
+                let (t, f) = (t.0[3] > 0, f.0[0] > 0);
+                both += u64::from(t && f);
+                either += u64::from(t || f);
+            }
+            if either == 0 { 1.0 } else { both as f64 / either as f64 }
+        })
+        .collect()
 }
 
 /// `mug_on_floor.ron`: the mug on a wooden floor before a backdrop.

@@ -30,19 +30,134 @@ impl Plane {
     }
 }
 
-/// Where the object is: inside the box and, when a floor was found, above it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Where the object is: inside the box and, when a floor was found, above it, or in the floor's
+/// band where the object stands (its footprint).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Region {
     pub min: DVec3,
     pub max: DVec3,
     pub floor: Option<Plane>,
-    /// Points within this height of the floor belong to it.
+    /// Points within this height of the floor belong to it, except over the footprint.
     pub floor_tolerance: f64,
+    /// Where the object meets the floor, when a floor was found.
+    pub footprint: Option<Footprint>,
 }
 
 impl Region {
+    /// A box without a floor (a crop box given by the user).
+    pub fn from_box(min: DVec3, max: DVec3) -> Self {
+        Region { min, max, floor: None, floor_tolerance: 0.0, footprint: None }
+    }
+
     pub fn contains(&self, p: DVec3) -> bool {
-        p.cmpge(self.min).all() && p.cmple(self.max).all() && self.floor.is_none_or(|f| f.height(p) > self.floor_tolerance)
+        if !(p.cmpge(self.min).all() && p.cmple(self.max).all()) {
+            return false;
+        }
+        match self.floor {
+            None => true,
+            Some(f) => {
+                let h = f.height(p);
+                // In the floor's band, a point is the object's foot, or what a vessel holds at
+                // its bottom, when it lies over the footprint; the floor elsewhere.
+                h > self.floor_tolerance || (h > -self.floor_tolerance && self.footprint.as_ref().is_some_and(|fp| fp.covers(p)))
+            }
+        }
+    }
+}
+
+/// The object's footprint on the floor: the cells of a grid in the floor's plane under the
+/// object's lowest layer of points (its foot: a mug's bottom ring, a table's four feet), with
+/// the holes a foot encloses filled (the ring's inside, where a vessel's bottom lies). The floor
+/// between a table's legs is no hole: it reaches the grid's edge.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Footprint {
+    origin: DVec3,
+    u: DVec3,
+    v: DVec3,
+    cell: f64,
+    width: usize,
+    cells: Vec<bool>,
+}
+
+impl Footprint {
+    /// The footprint of `foot` (points just above the floor) on `floor`, at grid cell `cell`;
+    /// `None` without points.
+    pub fn of(foot: &[DVec3], floor: &Plane, cell: f64) -> Option<Self> {
+        let first = *foot.first()?;
+        let u = floor.normal.any_orthonormal_vector();
+        let v = floor.normal.cross(u);
+        let origin = first - floor.normal * floor.height(first);
+        let uv = |p: DVec3| DVec2::new((p - origin).dot(u), (p - origin).dot(v)) / cell;
+        let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+        for p in foot {
+            lo = lo.min(uv(*p));
+            hi = hi.max(uv(*p));
+        }
+        // A border of empty cells around the foot, from which the floor's flood starts.
+        let lo = lo.floor() - 2.0;
+        let (width, height) = ((hi.x.floor() - lo.x) as usize + 3, (hi.y.floor() - lo.y) as usize + 3);
+        if width.saturating_mul(height) > 16 << 20 {
+            return None;
+        }
+        let origin = origin + (u * lo.x + v * lo.y) * cell;
+        let mut grid = Footprint { origin, u, v, cell, width, cells: vec![false; width * height] };
+        for p in foot {
+            if let Some(i) = grid.index(*p) {
+                grid.cells[i] = true;
+            }
+        }
+        grid.fill_enclosed(height);
+        Some(grid)
+    }
+
+    fn index(&self, p: DVec3) -> Option<usize> {
+        let (x, y) = ((p - self.origin).dot(self.u) / self.cell, (p - self.origin).dot(self.v) / self.cell);
+        let height = self.cells.len() / self.width;
+        (x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < height).then(|| y as usize * self.width + x as usize)
+    }
+
+    /// Whether `p` projects onto the footprint (a cell of it or one next to it, for the noise of
+    /// the points that drew it).
+    pub fn covers(&self, p: DVec3) -> bool {
+        let (x, y) = ((p - self.origin).dot(self.u) / self.cell, (p - self.origin).dot(self.v) / self.cell);
+        let height = (self.cells.len() / self.width) as i64;
+        let (x, y) = (x.floor() as i64, y.floor() as i64);
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                let (cx, cy) = (x + dx, y + dy);
+                cx >= 0 && cy >= 0 && cx < self.width as i64 && cy < height && self.cells[(cy * self.width as i64 + cx) as usize]
+            })
+        })
+    }
+
+    /// Empty cells that no path of empty cells joins to the grid's edge become footprint.
+    fn fill_enclosed(&mut self, height: usize) {
+        let w = self.width;
+        let mut outside = vec![false; self.cells.len()];
+        let mut stack: Vec<usize> =
+            (0..w).flat_map(|x| [x, (height - 1) * w + x]).chain((0..height).flat_map(|y| [y * w, y * w + w - 1])).collect();
+        while let Some(i) = stack.pop() {
+            if self.cells[i] || outside[i] {
+                continue;
+            }
+            outside[i] = true;
+            let (x, y) = (i % w, i / w);
+            if x > 0 {
+                stack.push(i - 1);
+            }
+            if x + 1 < w {
+                stack.push(i + 1);
+            }
+            if y > 0 {
+                stack.push(i - w);
+            }
+            if y + 1 < height {
+                stack.push(i + w);
+            }
+        }
+        for (c, out) in self.cells.iter_mut().zip(outside) {
+            *c = *c || !out;
+        }
     }
 }
 
@@ -215,10 +330,19 @@ pub fn find_region(cameras: &[Camera], points: &[DVec3], cell: f64) -> Result<Re
         return Err("every measured point lies on the floor: there is no object above it".into());
     }
     let radius = 0.25 * (cameras.iter().map(|c| (c.center() - target).length()).sum::<f64>() / cameras.len().max(1) as f64);
-    let component =
+    let mut component =
         object_cluster(&cells, cell, target, radius).ok_or("every measured point lies on the floor: there is no object above it")?;
+    // The band the floor's search needed can be far wider than the region's 1.5 cells (a field's
+    // depth of an aliased floor texture scatters by a tenth of the camera distance) and hides the
+    // object's lower part (a bottle's body under its neck): the cluster grows down into it
+    // through cells as densely held as the object's own surface, which the floor's scatter is not.
+    let mut below: Vec<DVec3> = Vec::new();
+    if let Some(f) = floor {
+        below = points.iter().copied().filter(|p| f.height(*p) > 1.5 * cell && f.height(*p) <= tolerance).collect();
+        grow_into_band(&mut component, &cells, &below, cell);
+    }
     let (mut min, mut max) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-    for p in above.iter().filter(|p| component.contains(&key(**p))) {
+    for p in above.iter().chain(&below).filter(|p| component.contains(&key(**p))) {
         min = min.min(*p);
         max = max.max(*p);
     }
@@ -238,14 +362,52 @@ pub fn find_region(cameras: &[Camera], points: &[DVec3], cell: f64) -> Result<Re
         }
     }
     // Inside the box, the floor is what lies within a cell and a half of it, however wide the
-    // band its search needed.
-    Ok(Region { min, max, floor, floor_tolerance: 1.5 * cell })
+    // band its search needed, except over the object's footprint: its lowest layer of points
+    // (the three cells above the floor's band) marks where it stands.
+    let footprint = floor.and_then(|f| {
+        let lowest =
+            above.iter().chain(&below).filter(|p| component.contains(&key(**p))).map(|p| f.height(*p)).fold(f64::INFINITY, f64::min);
+        let foot: Vec<DVec3> =
+            above.iter().chain(&below).copied().filter(|p| component.contains(&key(*p)) && f.height(*p) <= lowest + 3.0 * cell).collect();
+        Footprint::of(&foot, &f, cell)
+    });
+    Ok(Region { min, max, floor, floor_tolerance: 1.5 * cell, footprint })
 }
 
-/// The object's cluster among occupied cells (`cells`: cell to point count, cells of side
+/// Grows the object's cells (`component`, from `cells` above the floor's band) into the band
+/// (`below`: points between 1.5 cells above the floor and the band's top): a band cell joins
+/// when it touches the object (26-neighbourhood) and holds at least a quarter of the points the
+/// object's median cell holds (at least 3), as a surface does and a floor's scatter, spread thin
+/// over many cells, does not.
+fn grow_into_band(component: &mut HashSet<[i64; 3]>, cells: &HashMap<[i64; 3], usize>, below: &[DVec3], cell: f64) {
+    let mut counts: Vec<usize> = component.iter().filter_map(|c| cells.get(c).copied()).collect();
+    counts.sort_unstable();
+    let dense = (counts.get(counts.len() / 2).copied().unwrap_or(0) / 4).max(3);
+    let mut band: HashMap<[i64; 3], usize> = HashMap::new();
+    for p in below {
+        *band.entry(((*p / cell).floor().as_i64vec3()).to_array()).or_default() += 1;
+    }
+    let mut stack: Vec<[i64; 3]> = component.iter().copied().collect();
+    while let Some(c) = stack.pop() {
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let n = [c[0] + dx, c[1] + dy, c[2] + dz];
+                    if !component.contains(&n) && band.get(&n).is_some_and(|&k| k >= dense) {
+                        component.insert(n);
+                        stack.push(n);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The object's cells among occupied cells (`cells`: cell to point count, cells of side
 /// `cell`): of the connected components (26-neighbourhood) coming within `radius` of `target`,
-/// the one holding the most points (a floater in front of the object can lie nearer the point
-/// the cameras look at, but holds few); the nearest where none comes that close.
+/// the one holding the most points and every other holding at least [`PART_SHARE`] of its
+/// points (a floater in front of the object can lie nearer the point the cameras look at, but
+/// holds few); the nearest where none comes that close.
 fn object_cluster(cells: &HashMap<[i64; 3], usize>, cell: f64, target: DVec3, radius: f64) -> Option<HashSet<[i64; 3]>> {
     let mut order: Vec<[i64; 3]> = cells.keys().copied().collect();
     order.sort();
@@ -279,13 +441,23 @@ fn object_cluster(cells: &HashMap<[i64; 3], usize>, cell: f64, target: DVec3, ra
         components.push((points, nearest));
     }
     let near: Vec<usize> = (0..components.len()).filter(|&i| components[i].1 <= radius.max(2.0 * cell)).collect();
-    let chosen = if near.is_empty() {
-        (0..components.len()).min_by(|&a, &b| components[a].1.total_cmp(&components[b].1))
+    let chosen: HashSet<usize> = if near.is_empty() {
+        (0..components.len()).min_by(|&a, &b| components[a].1.total_cmp(&components[b].1)).into_iter().collect()
     } else {
-        near.into_iter().max_by_key(|&i| components[i].0)
-    }?;
-    Some(label.into_iter().filter(|(_, id)| *id == chosen).map(|(c, _)| c).collect())
+        // A field's depth breaks thin parts apart (a shelf's boards from its posts): every part
+        // near the target holding a share of the largest's points is the object too.
+        let largest = near.iter().map(|&i| components[i].0).max().unwrap_or(0);
+        near.into_iter().filter(|&i| components[i].0 as f64 >= PART_SHARE * largest as f64).collect()
+    };
+    if chosen.is_empty() {
+        return None;
+    }
+    Some(label.into_iter().filter(|(_, id)| chosen.contains(id)).map(|(c, _)| c).collect())
 }
+
+/// The share of the largest cluster's points another cluster near the target must hold to be
+/// part of the object rather than a floater.
+const PART_SHARE: f64 = 0.05;
 
 /// A view's mask from its depth: pixels whose point lies in the region, plus enclosed pixels
 /// without depth (holes in the sensor's map, not views through the object).
@@ -573,9 +745,52 @@ mod tests {
         }
         let chosen = object_cluster(&cells, 0.01, DVec3::ZERO, 0.1).expect("a cluster");
         assert_eq!(chosen.len(), 64, "the block, not the floater");
+        // A part broken off the block (a shelf's post, apart in a field's depth) is the object too.
+        for z in 0..6 {
+            cells.insert([4, -3, z], 10);
+        }
+        assert_eq!(object_cluster(&cells, 0.01, DVec3::ZERO, 0.1).expect("a cluster").len(), 70, "the block and its post");
+        for z in 0..6 {
+            cells.remove(&[4, -3, z]);
+        }
         // Beyond the radius, the nearest is all there is to go by.
         let far = object_cluster(&cells, 0.01, DVec3::splat(-1.0), 0.1).expect("a cluster");
         assert_eq!(far.len(), 2);
+    }
+
+    /// A ring foot (a mug's bottom) covers its inside, where the vessel's bottom lies; four feet
+    /// (a table's) do not cover the floor between them; a point in the floor's band is object
+    /// only over the footprint.
+    #[test]
+    fn a_footprint_fills_what_a_foot_encloses_and_nothing_between_separate_feet() {
+        let floor = Plane { normal: DVec3::Z, offset: 0.0 };
+        let cell = 0.01;
+        let ring: Vec<DVec3> =
+            (0..200).map(|i| i as f64 * std::f64::consts::TAU / 200.0).map(|a| DVec3::new(0.1 * a.cos(), 0.1 * a.sin(), 0.02)).collect();
+        let fp = Footprint::of(&ring, &floor, cell).expect("a footprint");
+        assert!(fp.covers(DVec3::new(0.0, 0.0, 0.0)) && fp.covers(DVec3::new(0.05, -0.03, 0.001)), "the ring's inside");
+        assert!(!fp.covers(DVec3::new(0.2, 0.0, 0.0)) && !fp.covers(DVec3::new(0.0, -0.16, 0.0)), "the floor beyond it");
+        let mut feet = Vec::new();
+        for (x, y) in [(-0.3, -0.2), (0.3, -0.2), (-0.3, 0.2), (0.3, 0.2)] {
+            for i in 0..20 {
+                let a = i as f64 * std::f64::consts::TAU / 20.0;
+                feet.push(DVec3::new(x + 0.015 * a.cos(), y + 0.015 * a.sin(), 0.02));
+            }
+        }
+        let fp = Footprint::of(&feet, &floor, cell).expect("a footprint");
+        assert!(fp.covers(DVec3::new(0.3, 0.2, 0.0)), "under a foot");
+        assert!(!fp.covers(DVec3::new(0.0, 0.0, 0.0)), "the floor between the legs is not enclosed");
+        let region = Region {
+            min: DVec3::splat(-1.0),
+            max: DVec3::splat(1.0),
+            floor: Some(floor),
+            floor_tolerance: 0.015,
+            footprint: Footprint::of(&ring, &floor, cell),
+        };
+        assert!(region.contains(DVec3::new(0.0, 0.0, 0.005)), "a vessel's bottom, in the floor's band");
+        assert!(!region.contains(DVec3::new(0.5, 0.0, 0.005)), "the floor beside it");
+        assert!(region.contains(DVec3::new(0.5, 0.0, 0.05)), "above the band");
+        assert!(!region.contains(DVec3::new(0.0, 0.0, -0.05)), "below the floor");
     }
 
     #[test]
