@@ -355,12 +355,7 @@ fn sources(krate: &'static str, dir: &Path) -> Vec<Source> {
                 String::new()
             };
             // Items and impls from the raw text's unindented lines (rustfmt's top level).
-            let top: Vec<&str> = if is_rs(&path) {
-                let kept = significant_lines(&raw);
-                kept.into_iter().collect()
-            } else {
-                Vec::new()
-            };
+            let top: Vec<&str> = if is_rs(&path) { top_level_lines(&raw) } else { Vec::new() };
             let items = top.iter().filter_map(|l| item_of(l)).collect();
             let impls = top.iter().flat_map(|l| impl_of(l)).collect();
             let module_dir = module_dir(&path);
@@ -371,7 +366,7 @@ fn sources(krate: &'static str, dir: &Path) -> Vec<Source> {
 }
 
 /// The unindented lines of a file's code, test modules and items left out.
-fn significant_lines(raw: &str) -> Vec<&str> {
+fn top_level_lines(raw: &str) -> Vec<&str> {
     let mut out = Vec::new();
     let mut skip: Option<i32> = None;
     let mut pending = false;
