@@ -62,11 +62,17 @@ fn significant(text: &str) -> String {
 
 /// The code's lines, trimmed, without comments, blank lines and `#[cfg(test)]` items.
 fn code_lines(text: &str) -> String {
-    let mut out = String::new();
+    kept_lines(text).into_iter().map(str::trim).filter(|l| !l.is_empty()).map(|l| format!("{l}\n")).collect()
+}
+
+/// The file's lines, comments cut and indentation kept, without `#[cfg(test)]` items.
+fn kept_lines(text: &str) -> Vec<&str> {
+    let mut out = Vec::new();
     let mut skip: Option<Skip> = None;
     let mut pending_cfg_test = false;
     for line in text.lines() {
-        let code = strip_comment(line).trim();
+        let kept = strip_comment(line).trim_end();
+        let code = kept.trim();
         match skip {
             Some(Skip::Braces(depth)) => {
                 let depth = depth + braces(code);
@@ -74,14 +80,7 @@ fn code_lines(text: &str) -> String {
                 continue;
             }
             Some(Skip::UntilOpen) => {
-                let depth = braces(code);
-                skip = if depth > 0 {
-                    Some(Skip::Braces(depth))
-                } else if code.ends_with(';') || code.ends_with('}') {
-                    None
-                } else {
-                    Some(Skip::UntilOpen)
-                };
+                skip = Skip::after(code);
                 continue;
             }
             None => {}
@@ -97,21 +96,10 @@ fn code_lines(text: &str) -> String {
                 continue;
             }
             pending_cfg_test = false;
-            // The item: this line when it ends it, else to the brace that closes it.
-            let depth = braces(rest);
-            skip = if depth > 0 {
-                Some(Skip::Braces(depth))
-            } else if rest.ends_with(';') || rest.ends_with('}') {
-                None
-            } else {
-                Some(Skip::UntilOpen)
-            };
+            skip = Skip::after(rest);
             continue;
         }
-        if !code.is_empty() {
-            out.push_str(code);
-            out.push('\n');
-        }
+        out.push(kept);
     }
     out
 }
@@ -123,6 +111,21 @@ enum Skip {
     Braces(i32),
     /// A signature over several lines, before its opening brace.
     UntilOpen,
+}
+
+impl Skip {
+    /// What is left to skip of an item after its line `code`: nothing when the line ends it,
+    /// else to the brace that closes it.
+    fn after(code: &str) -> Option<Skip> {
+        let depth = braces(code);
+        if depth > 0 {
+            Some(Skip::Braces(depth))
+        } else if code.ends_with(';') || code.ends_with('}') {
+            None
+        } else {
+            Some(Skip::UntilOpen)
+        }
+    }
 }
 
 fn braces(code: &str) -> i32 {
@@ -365,40 +368,9 @@ fn sources(krate: &'static str, dir: &Path) -> Vec<Source> {
         .collect()
 }
 
-/// The unindented lines of a file's code, test modules and items left out.
+/// The unindented lines of a file's code (rustfmt's top level), test items left out.
 fn top_level_lines(raw: &str) -> Vec<&str> {
-    let mut out = Vec::new();
-    let mut skip: Option<i32> = None;
-    let mut pending = false;
-    for line in raw.lines() {
-        let code = strip_comment(line);
-        if let Some(d) = skip.as_mut() {
-            *d += braces(code);
-            if *d <= 0 {
-                skip = None;
-            }
-            continue;
-        }
-        if code.trim_start().starts_with("#[cfg(test)]") {
-            pending = true;
-            let rest = code.trim_start().trim_start_matches("#[cfg(test)]").trim();
-            if rest.is_empty() {
-                continue;
-            }
-        }
-        if pending {
-            pending = false;
-            let d = braces(code);
-            if d > 0 {
-                skip = Some(d);
-            }
-            continue;
-        }
-        if !line.starts_with(char::is_whitespace) && !code.trim().is_empty() {
-            out.push(code.trim_end());
-        }
-    }
-    out
+    kept_lines(raw).into_iter().filter(|l| !l.is_empty() && !l.starts_with(char::is_whitespace)).collect()
 }
 
 fn is_rs(p: &Path) -> bool {

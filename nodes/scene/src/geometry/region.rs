@@ -13,9 +13,16 @@
 use std::collections::{HashMap, HashSet};
 
 use glam::{DMat3, DVec2, DVec3};
-use image::GrayImage;
 
 use crate::Camera;
+
+mod floor;
+mod footprint;
+mod mask;
+
+use floor::{cameras_up, find_floor, seen_by_all};
+pub use footprint::Footprint;
+pub use mask::{Masked, mask_from_depth, mask_views, mask_views_with, z_depth_from_distance};
 
 /// A plane `normal · p = offset`; "above" is the side the normal points to.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,102 +72,6 @@ impl Region {
     }
 }
 
-/// The object's footprint on the floor: the cells of a grid in the floor's plane under the
-/// object's lowest layer of points (its foot: a mug's bottom ring, a table's four feet), with
-/// the holes a foot encloses filled (the ring's inside, where a vessel's bottom lies). The floor
-/// between a table's legs is no hole: it reaches the grid's edge.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Footprint {
-    origin: DVec3,
-    u: DVec3,
-    v: DVec3,
-    cell: f64,
-    width: usize,
-    cells: Vec<bool>,
-}
-
-impl Footprint {
-    /// The footprint of `foot` (points just above the floor) on `floor`, at grid cell `cell`;
-    /// `None` without points.
-    pub fn of(foot: &[DVec3], floor: &Plane, cell: f64) -> Option<Self> {
-        let first = *foot.first()?;
-        let u = floor.normal.any_orthonormal_vector();
-        let v = floor.normal.cross(u);
-        let origin = first - floor.normal * floor.height(first);
-        let uv = |p: DVec3| DVec2::new((p - origin).dot(u), (p - origin).dot(v)) / cell;
-        let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
-        for p in foot {
-            lo = lo.min(uv(*p));
-            hi = hi.max(uv(*p));
-        }
-        // A border of empty cells around the foot, from which the floor's flood starts.
-        let lo = lo.floor() - 2.0;
-        let (width, height) = ((hi.x.floor() - lo.x) as usize + 3, (hi.y.floor() - lo.y) as usize + 3);
-        if width.saturating_mul(height) > 16 << 20 {
-            return None;
-        }
-        let origin = origin + (u * lo.x + v * lo.y) * cell;
-        let mut grid = Footprint { origin, u, v, cell, width, cells: vec![false; width * height] };
-        for p in foot {
-            if let Some(i) = grid.index(*p) {
-                grid.cells[i] = true;
-            }
-        }
-        grid.fill_enclosed(height);
-        Some(grid)
-    }
-
-    fn index(&self, p: DVec3) -> Option<usize> {
-        let (x, y) = ((p - self.origin).dot(self.u) / self.cell, (p - self.origin).dot(self.v) / self.cell);
-        let height = self.cells.len() / self.width;
-        (x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < height).then(|| y as usize * self.width + x as usize)
-    }
-
-    /// Whether `p` projects onto the footprint (a cell of it or one next to it, for the noise of
-    /// the points that drew it).
-    pub fn covers(&self, p: DVec3) -> bool {
-        let (x, y) = ((p - self.origin).dot(self.u) / self.cell, (p - self.origin).dot(self.v) / self.cell);
-        let height = (self.cells.len() / self.width) as i64;
-        let (x, y) = (x.floor() as i64, y.floor() as i64);
-        (-1..=1).any(|dy| {
-            (-1..=1).any(|dx| {
-                let (cx, cy) = (x + dx, y + dy);
-                cx >= 0 && cy >= 0 && cx < self.width as i64 && cy < height && self.cells[(cy * self.width as i64 + cx) as usize]
-            })
-        })
-    }
-
-    /// Empty cells that no path of empty cells joins to the grid's edge become footprint.
-    fn fill_enclosed(&mut self, height: usize) {
-        let w = self.width;
-        let mut outside = vec![false; self.cells.len()];
-        let mut stack: Vec<usize> =
-            (0..w).flat_map(|x| [x, (height - 1) * w + x]).chain((0..height).flat_map(|y| [y * w, y * w + w - 1])).collect();
-        while let Some(i) = stack.pop() {
-            if self.cells[i] || outside[i] {
-                continue;
-            }
-            outside[i] = true;
-            let (x, y) = (i % w, i / w);
-            if x > 0 {
-                stack.push(i - 1);
-            }
-            if x + 1 < w {
-                stack.push(i + 1);
-            }
-            if y > 0 {
-                stack.push(i - w);
-            }
-            if y + 1 < height {
-                stack.push(i + w);
-            }
-        }
-        for (c, out) in self.cells.iter_mut().zip(outside) {
-            *c = *c || !out;
-        }
-    }
-}
-
 /// The point nearest, in least squares, to every camera's optical axis: what an object-centred
 /// capture looks at. `None` when the axes are (nearly) parallel.
 pub fn look_at_point(cameras: &[Camera]) -> Option<DVec3> {
@@ -197,105 +108,6 @@ fn pixel_point(camera: &Camera, depth: &[f32], x: u32, y: u32) -> Option<DVec3> 
     let uv = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
     let (o, d) = camera.ray(uv);
     Some(o + d * (z as f64 * k.unproject_cv(uv).length()))
-}
-
-/// A small deterministic generator for RANSAC's samples (the result must not vary per run).
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn below(&mut self, n: usize) -> usize {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) % n as u64) as usize
-    }
-}
-
-/// The dominant plane below `target` (the floor), with the band of heights its points scatter
-/// in: among planes with the target above them, the cameras on the same side and (where the
-/// cameras agree on which way is up) a normal within 37° of up, the one with the most points
-/// within `tolerance`; `None` unless it holds at least 15% of the points. The band is three
-/// robust standard deviations of the heights near it (a field's depth scatters a floor by a few
-/// percent of the distance), at least `tolerance`.
-fn find_floor(points: &[DVec3], target: DVec3, eye: DVec3, up: Option<DVec3>, tolerance: f64) -> Option<(Plane, f64)> {
-    if points.len() < 50 {
-        return None;
-    }
-    let mut rng = SplitMix(points.len() as u64);
-    let mut best: Option<(usize, Plane)> = None;
-    // Scored at twice the tolerance: noisy depth leaves few points within a narrow band.
-    let score_band = 2.0 * tolerance;
-    for _ in 0..600 {
-        let (a, b, c) = (points[rng.below(points.len())], points[rng.below(points.len())], points[rng.below(points.len())]);
-        let n = (b - a).cross(c - a);
-        if n.length_squared() < 1e-18 {
-            continue;
-        }
-        let mut normal = n.normalize();
-        if normal.dot(eye - a) < 0.0 {
-            normal = -normal;
-        }
-        if up.is_some_and(|u| normal.dot(u) < 0.8) {
-            continue;
-        }
-        let plane = Plane { normal, offset: normal.dot(a) };
-        if plane.height(target) <= score_band {
-            continue;
-        }
-        let inliers = points.iter().filter(|p| plane.height(**p).abs() <= score_band).count();
-        if best.is_none_or(|(n, _)| inliers > n) {
-            best = Some((inliers, plane));
-        }
-    }
-    let (count, plane) = best?;
-    if count * 100 < points.len() * 15 {
-        return None;
-    }
-    // Refit to the inliers (least squares through their centroid) for a floor that is exact to
-    // the depth's noise, not to three samples.
-    let inliers: Vec<DVec3> = points.iter().copied().filter(|p| plane.height(*p).abs() <= score_band).collect();
-    let centroid = inliers.iter().copied().sum::<DVec3>() / inliers.len() as f64;
-    let mut cov = DMat3::ZERO;
-    for p in &inliers {
-        let q = *p - centroid;
-        cov += DMat3::from_cols(q * q.x, q * q.y, q * q.z);
-    }
-    let normal = smallest_eigenvector(cov).unwrap_or(plane.normal);
-    let normal = if normal.dot(plane.normal) < 0.0 { -normal } else { normal };
-    let floor = Plane { normal, offset: normal.dot(centroid) };
-    // The floor's own scatter: the median absolute height of the points near it, as a standard
-    // deviation (1.4826 MAD).
-    let mut heights: Vec<f64> = points.iter().map(|p| floor.height(*p).abs()).filter(|h| *h <= 3.0 * score_band).collect();
-    heights.sort_by(f64::total_cmp);
-    let sigma = 1.4826 * heights.get(heights.len() / 2).copied().unwrap_or(0.0);
-    Some((floor, (3.0 * sigma).max(tolerance)))
-}
-
-/// The way the cameras agree is up (their mean up vector), where they do.
-fn cameras_up(cameras: &[Camera]) -> Option<DVec3> {
-    let sum: DVec3 = cameras.iter().map(|c| c.camera_to_world.y_axis.truncate().normalize_or_zero()).sum();
-    let mean = sum / cameras.len().max(1) as f64;
-    (mean.length() > 0.5).then(|| mean.normalize())
-}
-
-/// Whether `p` lies in front of every camera and inside its image.
-fn seen_by_all(cameras: &[Camera], p: DVec3) -> bool {
-    cameras.iter().all(|c| c.project(p).is_some_and(|uv| c.intrinsics.contains(uv)))
-}
-
-/// The eigenvector of a symmetric 3x3 matrix with the smallest eigenvalue, by inverse iteration.
-fn smallest_eigenvector(m: DMat3) -> Option<DVec3> {
-    let shifted = m + DMat3::IDENTITY * (m.determinant().abs().cbrt() * 1e-9 + 1e-15);
-    let inv = shifted.inverse();
-    if !inv.is_finite() {
-        return None;
-    }
-    let mut v = DVec3::new(0.577, 0.577, 0.577);
-    for _ in 0..50 {
-        v = (inv * v).normalize();
-    }
-    v.is_finite().then_some(v)
 }
 
 /// The object's region from posed depth maps: see the module's documentation. `cell` is the
@@ -341,8 +153,9 @@ pub fn find_region(cameras: &[Camera], points: &[DVec3], cell: f64) -> Result<Re
         below = points.iter().copied().filter(|p| f.height(*p) > 1.5 * cell && f.height(*p) <= tolerance).collect();
         grow_into_band(&mut component, &cells, &below, cell);
     }
+    let object: Vec<DVec3> = above.iter().chain(&below).copied().filter(|p| component.contains(&key(*p))).collect();
     let (mut min, mut max) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-    for p in above.iter().chain(&below).filter(|p| component.contains(&key(**p))) {
+    for p in &object {
         min = min.min(*p);
         max = max.max(*p);
     }
@@ -363,12 +176,10 @@ pub fn find_region(cameras: &[Camera], points: &[DVec3], cell: f64) -> Result<Re
     }
     // Inside the box, the floor is what lies within a cell and a half of it, however wide the
     // band its search needed, except over the object's footprint: its lowest layer of points
-    // (the three cells above the floor's band) marks where it stands.
+    // (three cells up from its lowest point) marks where it stands.
     let footprint = floor.and_then(|f| {
-        let lowest =
-            above.iter().chain(&below).filter(|p| component.contains(&key(**p))).map(|p| f.height(*p)).fold(f64::INFINITY, f64::min);
-        let foot: Vec<DVec3> =
-            above.iter().chain(&below).copied().filter(|p| component.contains(&key(*p)) && f.height(*p) <= lowest + 3.0 * cell).collect();
+        let lowest = object.iter().map(|p| f.height(*p)).fold(f64::INFINITY, f64::min);
+        let foot: Vec<DVec3> = object.iter().copied().filter(|p| f.height(*p) <= lowest + 3.0 * cell).collect();
         Footprint::of(&foot, &f, cell)
     });
     Ok(Region { min, max, floor, floor_tolerance: 1.5 * cell, footprint })
@@ -459,73 +270,6 @@ fn object_cluster(cells: &HashMap<[i64; 3], usize>, cell: f64, target: DVec3, ra
 /// part of the object rather than a floater.
 const PART_SHARE: f64 = 0.05;
 
-/// A view's mask from its depth: pixels whose point lies in the region, plus enclosed pixels
-/// without depth (holes in the sensor's map, not views through the object).
-pub fn mask_from_depth(camera: &Camera, depth: &[f32], region: &Region) -> GrayImage {
-    let (w, h) = (camera.intrinsics.width, camera.intrinsics.height);
-    let mut inside = vec![false; (w * h) as usize];
-    let mut unmeasured = vec![false; (w * h) as usize];
-    for y in 0..h {
-        for x in 0..w {
-            let i = (y * w + x) as usize;
-            match pixel_point(camera, depth, x, y) {
-                Some(p) => inside[i] = region.contains(p),
-                None => unmeasured[i] = true,
-            }
-        }
-    }
-    // Unmeasured pixels reachable from the border through unmeasured pixels are background.
-    let mut open = vec![false; (w * h) as usize];
-    let mut stack: Vec<(u32, u32)> = Vec::new();
-    for x in 0..w {
-        stack.extend([(x, 0), (x, h - 1)]);
-    }
-    for y in 0..h {
-        stack.extend([(0, y), (w - 1, y)]);
-    }
-    while let Some((x, y)) = stack.pop() {
-        let i = (y * w + x) as usize;
-        if !unmeasured[i] || open[i] {
-            continue;
-        }
-        open[i] = true;
-        if x > 0 {
-            stack.push((x - 1, y));
-        }
-        if y > 0 {
-            stack.push((x, y - 1));
-        }
-        if x + 1 < w {
-            stack.push((x + 1, y));
-        }
-        if y + 1 < h {
-            stack.push((x, y + 1));
-        }
-    }
-    // An enclosed hole belongs to the object only when the object surrounds it; a hole in the
-    // floor stays background.
-    let mut mask = GrayImage::new(w, h);
-    for y in 0..h {
-        for x in 0..w {
-            let i = (y * w + x) as usize;
-            let hole = unmeasured[i] && !open[i] && next_to_object(&inside, &unmeasured, w, x, y);
-            mask.put_pixel(x, y, image::Luma([if inside[i] || hole { 255 } else { 0 }]));
-        }
-    }
-    mask
-}
-
-/// Whether the nearest measured pixels to the left and to the right of (x, y) in its row are
-/// both object.
-fn next_to_object(inside: &[bool], unmeasured: &[bool], w: u32, x: u32, y: u32) -> bool {
-    let row = (y * w) as usize..((y + 1) * w) as usize;
-    let (inside, unmeasured) = (&inside[row.clone()], &unmeasured[row]);
-    let x = x as usize;
-    let left = (0..x).rev().find(|&i| !unmeasured[i]).is_some_and(|i| inside[i]);
-    let right = (x + 1..w as usize).find(|&i| !unmeasured[i]).is_some_and(|i| inside[i]);
-    left && right
-}
-
 /// The region of a scene's object, found from its depth maps at a cell of 1/100 of the median
 /// camera distance to the point they look at.
 pub fn find_scene_region(scene: &crate::Scene) -> Result<Region, String> {
@@ -552,69 +296,12 @@ pub fn find_region_in(cameras: &[Camera], mut depth_of: impl FnMut(usize) -> Res
     find_region(cameras, &points, cell)
 }
 
-/// A z-depth map (along the optical axis, as [`mask_from_depth`] reads) from a map of distances
-/// from the camera centre (as a field renders them); 0 stays unmeasured.
-pub fn z_depth_from_distance(camera: &Camera, distance: &[f32]) -> Vec<f32> {
-    let k = camera.intrinsics;
-    distance
-        .iter()
-        .enumerate()
-        .map(|(i, &d)| {
-            let uv = DVec2::new((i as u32 % k.width) as f64 + 0.5, (i as u32 / k.width) as f64 + 0.5);
-            if d > 0.0 { (d as f64 / k.unproject_cv(uv).length()) as f32 } else { 0.0 }
-        })
-        .collect()
-}
-
-/// What [`mask_views`] did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Masked {
-    /// Views without a mask that now have one from their depth.
-    pub masked: usize,
-    /// Views without a mask and without depth, left as all object.
-    pub without_depth: usize,
-}
-
-/// Gives every view without a mask the mask of `region` from its depth (a PNG mask,
-/// [`crate::MaskSource::Region`]).
-pub fn mask_views(scene: &mut crate::Scene, region: &Region) -> Result<Masked, crate::ViewError> {
-    mask_views_with(scene, region, |scene, i| scene.depth(i))
-}
-
-/// [`mask_views`] with each view's z-depth from `depth_of` (`None`: the view has none).
-pub fn mask_views_with(
-    scene: &mut crate::Scene,
-    region: &Region,
-    mut depth_of: impl FnMut(&crate::Scene, usize) -> Result<Option<Vec<f32>>, crate::ViewError>,
-) -> Result<Masked, crate::ViewError> {
-    let mut done = Masked::default();
-    for i in 0..scene.len() {
-        if scene.header.views[i].mask != crate::MaskSource::None {
-            continue;
-        }
-        let Some(depth) = depth_of(scene, i)? else {
-            done.without_depth += 1;
-            continue;
-        };
-        let view = &scene.header.views[i];
-        let mask = mask_from_depth(&view.camera, &depth, region);
-        let area = mask.pixels().filter(|p| p.0[0] > 0).count() as u64;
-        let mut png = std::io::Cursor::new(Vec::new());
-        mask.write_to(&mut png, image::ImageFormat::Png)
-            .map_err(|e| crate::ViewError::new(format!("encoding the mask of {}: {e}", view.name)))?;
-        scene.masks[i] = Some(png.into_inner());
-        let view = &mut scene.header.views[i];
-        view.mask = crate::MaskSource::Region;
-        view.mask_area = area;
-        done.masked += 1;
-    }
-    Ok(done)
-}
-
 #[cfg(test)]
 mod tests {
+    use super::floor::SplitMix;
     use super::*;
     use crate::synth::{Floor, Object, Surroundings, SynthOptions, Texture, render_view};
+    use image::GrayImage;
 
     /// The mug on a wooden floor with a backdrop, rendered as a camera without masks sees it:
     /// (cameras, depth maps, true silhouettes, the object's true bounds).
