@@ -31,7 +31,10 @@ declare -A value=(
   [predicted_kg]=2.5 [measured_kg]=2.0
 )
 for g in graphs/*.ron; do
-  declared=$(sed -n '/^    params: {/,/^    },/p' "$g" | grep -o '^        "[a-z_0-9]*"' | tr -d ' "')
+  # Every parameter --set reaches (the graph's, its params_from files', the graphs it uses').
+  set_dataset=()
+  if grep -q 'foreach:' "$g"; then set_dataset=(--set "dataset=${value[dataset]}"); fi
+  declared=$("$n2p" graph params "$g" "${set_dataset[@]}" | grep -o '^[a-z_0-9]*' | sort -u)
   args=()
   for p in $declared; do
     if [ -n "${value[$p]:-}" ]; then args+=(--set "$p=${value[$p]}"); fi

@@ -9,6 +9,9 @@ export CARGO_INCREMENTAL=0
 # Layout rules first (seconds): no module import cycles, no oversized files.
 python3 scripts/check-layout.py --self-test
 python3 scripts/check-layout.py
+# How much of the graph files is still copied from one another (issue 29: a ratchet, at most the
+# share now; docs/dsl.md).
+python3 scripts/graph-duplication.py --quiet --max 0.22
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 cargo build --workspace --locked
 cargo test --workspace --locked
@@ -17,7 +20,7 @@ cargo test --workspace --locked
 # Batch graphs read their dataset's splits.json when planning; check them against a stand-in.
 mkdir -p target/abo-check && echo '{"train": ["a"], "val": ["b"], "test": ["c"]}' > target/abo-check/splits.json
 for g in graphs/*.ron; do
-  if grep -q '"dataset": Path(' "$g"; then
+  if grep -q 'foreach:' "$g"; then
     ./target/debug/n2p graph check "$g" --set dataset="$PWD/target/abo-check"
   else
     ./target/debug/n2p graph check "$g"

@@ -55,12 +55,14 @@ pub enum Severity {
 }
 
 /// Which source a label points into.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub enum SourceId {
     /// The graph file itself.
     Graph,
     /// The n-th `--set` override.
     Override(usize),
+    /// A graph file the graph uses (`Use(graph: ..)`), by the path it was read from.
+    File(Arc<str>),
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]

@@ -70,10 +70,11 @@ pub fn parsed(db: &dyn Db, s: Session) -> Result<GraphFile, Vec<Diagnostic>> {
     parse_graph(s.source(db))
 }
 
+/// Every file resolution reads, given those read so far (a used graph may use another).
 #[salsa::tracked(returns(ref))]
 pub fn needed_files(db: &dyn Db, s: Session) -> Vec<String> {
     match parsed(db, s) {
-        Ok(g) => required_files(g, s.overrides(db), s.dirs(db)),
+        Ok(g) => required_files(g, s.overrides(db), s.dirs(db), db.registry(), s.files(db)),
         Err(_) => Vec::new(),
     }
 }
@@ -212,19 +213,32 @@ impl Planner {
         }
     }
 
-    /// Reads the files the graph names (re-reading them each call: they may have changed).
+    /// Reads the files the graph names (re-reading them each call: they may have changed), and
+    /// those they name in turn, until resolution asks for nothing new.
     pub fn load_files(&mut self) {
-        let wanted = needed_files(&self.db, self.session).clone();
-        let files: BTreeMap<String, Result<String, String>> = wanted
-            .into_iter()
-            .map(|p| {
+        let mut files: BTreeMap<String, Result<String, String>> = BTreeMap::new();
+        loop {
+            let wanted = needed_files(&self.db, self.session).clone();
+            let new: Vec<String> = wanted.iter().filter(|p| !files.contains_key(*p)).cloned().collect();
+            for p in new.iter().cloned() {
                 let r = std::fs::read_to_string(&p).map_err(|e| e.to_string());
-                (p, r)
-            })
-            .collect();
-        if *self.session.files(&self.db) != files {
-            self.session.set_files(&mut self.db).to(files);
+                files.insert(p, r);
+            }
+            // Files no longer named are dropped.
+            files.retain(|p, _| wanted.contains(p));
+            if *self.session.files(&self.db) != files {
+                self.session.set_files(&mut self.db).to(files.clone());
+            }
+            if new.is_empty() {
+                return;
+            }
         }
+    }
+
+    /// The files read for the graph (graph files it uses, split lists), for rendering
+    /// diagnostics that point into them and for watching them.
+    pub fn loaded_files(&self) -> Vec<SourceFile> {
+        self.session.files(&self.db).iter().filter_map(|(p, r)| r.as_ref().ok().map(|t| SourceFile::new(p.clone(), t.as_str()))).collect()
     }
 
     pub fn resolved(&mut self) -> Result<ResolvedGraph, Vec<Diagnostic>> {

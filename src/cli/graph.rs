@@ -5,7 +5,7 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
-use std::time::{Duration, SystemTime};
+use std::time::Duration;
 
 use anyhow::{Context, Result};
 use n2p_engine::diag::{Diagnostic, SourceFile, did_you_mean};
@@ -15,7 +15,7 @@ use n2p_engine::graph::ResolvedGraph;
 use n2p_engine::plan::Db as _;
 use n2p_engine::plan::{PlanState, Planner, explain};
 use n2p_engine::store::{LockMode, RunRecord, Store};
-use n2p_engine::{Determinism, Digest, Registry};
+use n2p_engine::{Determinism, Registry};
 
 use super::results::{print_skipped_records, print_summary};
 use super::{CANCEL, CacheSpec, exit, install_ctrlc, open_store};
@@ -69,6 +69,9 @@ pub(crate) struct RunArgs {
 pub(crate) enum GraphCommand {
     /// Report every error in a graph (exit 2 if any).
     Check(GraphArgs),
+    /// List the parameters `--set name=..` reaches (the graph's own, those of the files it takes
+    /// parameters from, and those of the graphs it uses), with the values they would run with.
+    Params(GraphArgs),
     /// Show what would run, what is cached, and why; runs nothing.
     Plan {
         #[command(flatten)]
@@ -120,7 +123,7 @@ fn absolute_parent(file: &Path) -> Result<PathBuf> {
 }
 
 fn report_diags(l: &Loaded, diags: &[Diagnostic]) -> u8 {
-    render::to_stderr(&l.source, &l.overrides, diags);
+    render::to_stderr(&l.source, &l.overrides, &l.planner.loaded_files(), diags);
     let n = diags.len();
     output::eprint_line(&format!("error: {} has {n} error{}", l.source.name, if n == 1 { "" } else { "s" }));
     exit::GRAPH_ERROR
@@ -154,6 +157,19 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: CacheSpec, registry: Arc<R
                 Ok(g) => {
                     let groups: HashSet<_> = g.nodes.iter().filter_map(|n| n.group.as_ref()).collect();
                     println!("ok: graph `{}` in {}: {} nodes, {} foreach items", g.name, l.source.name, g.nodes.len(), groups.len());
+                    Ok(exit::OK)
+                }
+                Err(diags) => Ok(report_diags(&l, &diags)),
+            }
+        }
+        GraphCommand::Params(args) => {
+            let mut l = match load(&args, registry, Vec::new())? {
+                Ok(l) => l,
+                Err(code) => return Ok(code),
+            };
+            match l.planner.resolved() {
+                Ok(g) => {
+                    super::params::print_params(&g);
                     Ok(exit::OK)
                 }
                 Err(diags) => Ok(report_diags(&l, &diags)),
@@ -260,9 +276,9 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: CacheSpec, registry: Arc<R
                 Err(code) => return Ok(code),
             };
             let store = open_store(cache, LockMode::Shared)?;
-            let mut last_seen = file_stamp(&args.graph.file);
             loop {
                 let _ = run_once(&mut l, &args, &registry, &*store, &Timings::off())?;
+                let last_seen = super::watch::watched_stamps(&args.graph.file, &l.planner);
                 // --refresh applies to the first run only.
                 l.planner.set_refresh(Vec::new());
                 output::eprint_line(&format!("watching {} for changes (Ctrl-C to stop)", args.graph.file.display()));
@@ -271,9 +287,7 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: CacheSpec, registry: Arc<R
                         return Ok(exit::INTERRUPTED);
                     }
                     std::thread::sleep(Duration::from_millis(200));
-                    let now = file_stamp(&args.graph.file);
-                    if now != last_seen {
-                        last_seen = now;
+                    if super::watch::watched_stamps(&args.graph.file, &l.planner) != last_seen {
                         break;
                     }
                 }
@@ -287,12 +301,6 @@ pub(crate) fn graph_command(cmd: GraphCommand, cache: CacheSpec, registry: Arc<R
             }
         }
     }
-}
-
-fn file_stamp(path: &Path) -> Option<(SystemTime, u64, Digest)> {
-    let meta = std::fs::metadata(path).ok()?;
-    let bytes = std::fs::read(path).ok()?;
-    Some((meta.modified().ok()?, meta.len(), Digest::of(&bytes)))
 }
 
 /// `N2P_TIMINGS=1`: where a run's time goes, one `timing:` line per phase on stderr.

@@ -7,6 +7,7 @@ mod field;
 mod graph;
 mod models;
 mod nodes;
+mod params;
 mod plugin;
 mod plugin_try;
 mod report;
@@ -14,6 +15,7 @@ mod results;
 mod scene;
 mod sdk;
 mod shard;
+mod watch;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -38,7 +38,11 @@ pub(crate) fn report_command(cache: CacheSpec, graph: &str, out: Option<PathBuf>
         let Some(d) = report_page(registry, n) else { continue };
         let Some(bytes) = store.get_blob(d)? else { continue };
         let page = provenance::add_section(&String::from_utf8_lossy(&bytes), &section);
-        let file = report_page_path(&out, &n.id);
+        let mut file = report_page_path(&out, &n.id, n.group.as_deref());
+        if written.contains(&file) {
+            // Two report nodes of one item with the same name (in different used graphs).
+            file = report_page_path(&out, &n.id.replace('/', "_"), n.group.as_deref());
+        }
         if let Some(dir) = file.parent() {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
@@ -67,7 +71,7 @@ fn graph_name(file: &str) -> Result<Result<String, u8>> {
     match n2p_engine::dsl::parse_graph(&source) {
         Ok(g) => Ok(Ok(g.name.value)),
         Err(diags) => {
-            render::to_stderr(&source, &[], &diags);
+            render::to_stderr(&source, &[], &[], &diags);
             let n = diags.len();
             output::eprint_line(&format!("error: cannot tell which graph {file} names: it has {n} error{}", if n == 1 { "" } else { "s" }));
             Ok(Err(exit::GRAPH_ERROR))
@@ -84,17 +88,19 @@ fn report_page<'a>(registry: &Registry, node: &'a NodeRunRecord) -> Option<&'a D
     schema.outputs.iter().filter(|p| p.ty == REPORT_TYPE).find_map(|p| node.outputs.get(&p.name))
 }
 
-/// Where `n2p report` writes a report node's page: `<node>.html`, and for a node of a foreach
-/// item (`each/<item>/<node>`) `<item>/<node>.html`, the layout the summary page links to (so an
-/// item keeps its name; only what would leave the directory is replaced).
-fn report_page_path(out: &Path, node_id: &str) -> PathBuf {
+/// Where `n2p report` writes a report node's page: `<node>.html`, named by the last segment of
+/// its id (a node inlined from a used graph, `mass/report`, is `report.html`), and for a node of a
+/// foreach item (`group` `each/<item>`) `<item>/<node>.html`, the layout the summary page links to
+/// (so an item keeps its name; only what would leave the directory is replaced).
+fn report_page_path(out: &Path, node_id: &str, group: Option<&str>) -> PathBuf {
     let safe = |s: &str| -> String {
         let t: String = s.chars().map(|c| if c == '/' || c == '\\' || c.is_control() { '_' } else { c }).collect();
         if t.trim_matches('.').is_empty() { "_".to_string() } else { t }
     };
-    match node_id.split('/').collect::<Vec<_>>().as_slice() {
-        [_, item, node] => out.join(safe(item)).join(format!("{}.html", safe(node))),
-        _ => out.join(format!("{}.html", safe(&node_id.replace('/', "_")))),
+    let name = node_id.rsplit('/').next().unwrap_or(node_id);
+    match group.and_then(|g| g.rsplit('/').next()) {
+        Some(item) => out.join(safe(item)).join(format!("{}.html", safe(name))),
+        None => out.join(format!("{}.html", safe(name))),
     }
 }
 
@@ -129,6 +135,7 @@ mod tests {
             outputs: outputs.iter().map(|(p, d)| (p.to_string(), *d)).collect(),
             reason: String::new(),
             changes: Vec::new(),
+            group: None,
         }
     }
 
@@ -153,8 +160,9 @@ mod tests {
     #[test]
     fn report_pages_of_foreach_items_go_in_a_folder_per_item() {
         let out = Path::new("/r");
-        assert_eq!(report_page_path(out, "report"), PathBuf::from("/r/report.html"));
-        assert_eq!(report_page_path(out, "each/MUG SYN/report"), PathBuf::from("/r/MUG SYN/report.html"));
-        assert_eq!(report_page_path(out, "each/../report"), PathBuf::from("/r/_/report.html"));
+        assert_eq!(report_page_path(out, "report", None), PathBuf::from("/r/report.html"));
+        assert_eq!(report_page_path(out, "mass/report", None), PathBuf::from("/r/report.html"));
+        assert_eq!(report_page_path(out, "each/MUG SYN/mass/report", Some("each/MUG SYN")), PathBuf::from("/r/MUG SYN/report.html"));
+        assert_eq!(report_page_path(out, "each/../report", Some("each/..")), PathBuf::from("/r/_/report.html"));
     }
 }

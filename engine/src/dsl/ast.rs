@@ -21,9 +21,41 @@ pub struct GraphFile {
     pub name: Spanned<String>,
     pub doc: String,
     pub params: Vec<GraphParamDecl>,
+    /// Files of shared parameter declarations (`Params(params: { .. })`) whose parameters this
+    /// graph declares too; its own declarations win over theirs.
+    pub params_from: Vec<Spanned<String>>,
+    /// Inputs a graph used by another takes (`Input(artifact: "caption")`), referenced inside it
+    /// as `"inputs.<name>"`; a graph that declares any can only be used, not run alone.
+    pub inputs: Vec<InputDecl>,
     pub nodes: Vec<NodeDecl>,
+    /// Other graph files used as nodes (`Use(id: .., graph: "lib/x.ron")`).
+    pub uses: Vec<UseDecl>,
     pub foreach: Vec<ForEachDecl>,
     pub outputs: Vec<OutputDecl>,
+}
+
+/// One input of a graph that other graphs use.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputDecl {
+    pub name: Spanned<String>,
+    /// The artifact type it takes (`caption`, `scene`, ..).
+    pub artifact: Spanned<String>,
+    pub doc: String,
+    /// A use may leave it unwired; the node inputs it feeds are then left unwired too.
+    pub optional: bool,
+}
+
+/// Another graph file used as one node: its parameters bound from `params` (the rest from the
+/// caller's parameters of the same name, else its own defaults), its inputs wired from `inputs`,
+/// its outputs referenced as `"<id>.<output>"`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UseDecl {
+    pub id: Spanned<String>,
+    /// The graph file, relative to the using file's folder.
+    pub graph: Spanned<String>,
+    pub params: Vec<(Spanned<String>, Spanned<RonValue>)>,
+    pub inputs: Vec<(Spanned<String>, Vec<Spanned<String>>)>,
+    pub span: Span,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -60,6 +92,7 @@ pub struct ForEachDecl {
     /// The name nodes inside use (`Param("scene")`) for the current item.
     pub var: Spanned<String>,
     pub nodes: Vec<NodeDecl>,
+    pub uses: Vec<UseDecl>,
     pub span: Span,
 }
 
@@ -67,6 +100,32 @@ pub struct ForEachDecl {
 pub struct OutputDecl {
     pub name: Spanned<String>,
     pub reference: Spanned<String>,
+}
+
+/// A node's (or a use's) parameter expressions, by name, in file order.
+pub type ParamBindings = Vec<(Spanned<String>, Spanned<RonValue>)>;
+/// A node's (or a use's) input ports and the references wired to each.
+pub type InputWiring = Vec<(Spanned<String>, Vec<Spanned<String>>)>;
+
+/// A file of shared parameter declarations: `Params(doc: "..", params: { .. })`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamsFile {
+    pub doc: String,
+    pub params: Vec<GraphParamDecl>,
+}
+
+/// Decodes a `Params(..)` file, collecting every error.
+pub fn decode_params(v: &Spanned<RonValue>) -> Result<ParamsFile, Vec<Diagnostic>> {
+    let mut d = Decoder { diags: Vec::new() };
+    let file = d.fields(v, "Params", &["doc", "params"]).map(|fields| {
+        let doc = Decoder::field(fields, "doc").and_then(|x| d.string(x, "`doc`")).map(|s| s.value).unwrap_or_default();
+        let params = Decoder::field(fields, "params").map(|p| d.graph_params(p)).unwrap_or_default();
+        ParamsFile { doc, params }
+    });
+    match file {
+        Some(f) if d.diags.is_empty() => Ok(f),
+        _ => Err(d.diags),
+    }
 }
 
 /// Decodes the top-level `Graph(..)` value, collecting every error.
@@ -144,11 +203,20 @@ impl Decoder {
     }
 
     fn graph(&mut self, v: &Spanned<RonValue>) -> Option<GraphFile> {
-        let fields = self.fields(v, "Graph", &["name", "doc", "params", "nodes", "foreach", "outputs"])?;
+        let fields = self.fields(v, "Graph", &["name", "doc", "params", "params_from", "inputs", "nodes", "foreach", "outputs"])?;
         let name = self.required(fields, "name", &v.span, "the graph").and_then(|n| self.string(n, "the graph name"));
         let doc = Self::field(fields, "doc").and_then(|d| self.string(d, "`doc`")).map(|s| s.value);
         let params = Self::field(fields, "params").map(|p| self.graph_params(p)).unwrap_or_default();
-        let nodes = Self::field(fields, "nodes").map(|n| self.nodes(n)).unwrap_or_default();
+        let params_from = match Self::field(fields, "params_from") {
+            Some(Spanned { value: RonValue::List(items), .. }) => items.iter().filter_map(|i| self.string(i, "a parameter file")).collect(),
+            Some(other) => {
+                self.err(&other.span, "`params_from` must be a list of files: `[\"lib/llm.ron\"]`", "expected a list");
+                Vec::new()
+            }
+            None => Vec::new(),
+        };
+        let inputs = Self::field(fields, "inputs").map(|i| self.graph_inputs(i)).unwrap_or_default();
+        let (nodes, uses) = Self::field(fields, "nodes").map(|n| self.nodes(n)).unwrap_or_default();
         let foreach = match Self::field(fields, "foreach") {
             Some(Spanned { value: RonValue::List(items), .. }) => items.iter().filter_map(|f| self.foreach(f)).collect(),
             Some(other) => {
@@ -158,7 +226,7 @@ impl Decoder {
             None => Vec::new(),
         };
         let outputs = Self::field(fields, "outputs").map(|o| self.outputs(o)).unwrap_or_default();
-        Some(GraphFile { name: name?, doc: doc.unwrap_or_default(), params, nodes, foreach, outputs })
+        Some(GraphFile { name: name?, doc: doc.unwrap_or_default(), params, params_from, inputs, nodes, uses, foreach, outputs })
     }
 
     fn map_entries<'a>(&mut self, v: &'a Spanned<RonValue>, what: &str) -> &'a [(Spanned<RonValue>, Spanned<RonValue>)] {
@@ -278,20 +346,28 @@ impl Decoder {
         Some(GraphParamDecl { name, ty, ty_span: ty_name.span.clone(), default, doc })
     }
 
-    fn nodes(&mut self, v: &Spanned<RonValue>) -> Vec<NodeDecl> {
-        match &v.value {
-            RonValue::List(items) => items.iter().filter_map(|n| self.node(n)).collect(),
-            other => {
-                self.err(&v.span, format!("`nodes` must be a list of `Node(..)`, found {}", other.describe()), "expected a list");
-                Vec::new()
+    /// The `nodes` list: `Node(..)`s, and `Use(..)`s of other graph files.
+    fn nodes(&mut self, v: &Spanned<RonValue>) -> (Vec<NodeDecl>, Vec<UseDecl>) {
+        let (mut nodes, mut uses) = (Vec::new(), Vec::new());
+        let RonValue::List(items) = &v.value else {
+            self.err(
+                &v.span,
+                format!("`nodes` must be a list of `Node(..)` and `Use(..)`, found {}", v.value.describe()),
+                "expected a list",
+            );
+            return (nodes, uses);
+        };
+        for item in items {
+            match &item.value {
+                RonValue::Struct(Some(n), _) if n.value == "Use" => uses.extend(self.use_decl(item)),
+                _ => nodes.extend(self.node(item)),
             }
         }
+        (nodes, uses)
     }
 
-    fn node(&mut self, v: &Spanned<RonValue>) -> Option<NodeDecl> {
-        let fields = self.fields(v, "Node", &["id", "kind", "params", "inputs"])?;
-        let id = self.required(fields, "id", &v.span, "a node").and_then(|i| self.string(i, "a node id"));
-        let kind = self.required(fields, "kind", &v.span, "a node").and_then(|k| self.string(k, "a node kind"));
+    /// A node's (or a use's) `params` and `inputs` maps.
+    fn params_and_inputs(&mut self, fields: Fields<'_>) -> (ParamBindings, InputWiring) {
         let mut params = Vec::new();
         if let Some(p) = Self::field(fields, "params") {
             for (k, val) in self.map_entries(p, "`params`") {
@@ -321,12 +397,64 @@ impl Decoder {
                 inputs.push((port, refs));
             }
         }
-        if let Some(id) = &id
+        (params, inputs)
+    }
+
+    /// An id's characters (a node's, a use's): `/` and `.` would be taken for paths and ports.
+    fn check_id(&mut self, id: &Option<Spanned<String>>) {
+        if let Some(id) = id
             && (id.value.is_empty() || !id.value.chars().all(|c| c.is_alphanumeric() || c == '_' || c == '-'))
         {
             self.err(&id.span, format!("node id `{}` may only hold letters, digits, `_` and `-`", id.value), "invalid id");
         }
+    }
+
+    fn node(&mut self, v: &Spanned<RonValue>) -> Option<NodeDecl> {
+        let fields = self.fields(v, "Node", &["id", "kind", "params", "inputs"])?;
+        let id = self.required(fields, "id", &v.span, "a node").and_then(|i| self.string(i, "a node id"));
+        let kind = self.required(fields, "kind", &v.span, "a node").and_then(|k| self.string(k, "a node kind"));
+        let (params, inputs) = self.params_and_inputs(fields);
+        self.check_id(&id);
         Some(NodeDecl { id: id?, kind: kind?, params, inputs, span: v.span.clone() })
+    }
+
+    fn use_decl(&mut self, v: &Spanned<RonValue>) -> Option<UseDecl> {
+        let fields = self.fields(v, "Use", &["id", "graph", "params", "inputs"])?;
+        let id = self.required(fields, "id", &v.span, "a use").and_then(|i| self.string(i, "a use id"));
+        let graph = self.required(fields, "graph", &v.span, "a use").and_then(|g| self.string(g, "the used graph file"));
+        let (params, inputs) = self.params_and_inputs(fields);
+        self.check_id(&id);
+        Some(UseDecl { id: id?, graph: graph?, params, inputs, span: v.span.clone() })
+    }
+
+    fn graph_inputs(&mut self, v: &Spanned<RonValue>) -> Vec<InputDecl> {
+        let mut out: Vec<InputDecl> = Vec::new();
+        for (k, val) in self.map_entries(v, "`inputs`") {
+            let Some(name) = self.string(k, "an input name") else {
+                continue;
+            };
+            if out.iter().any(|i| i.name.value == name.value) {
+                self.err(&name.span, format!("graph input `{}` is declared twice", name.value), "duplicate");
+                continue;
+            }
+            let Some(fields) = self.fields(val, "Input", &["artifact", "doc", "optional"]) else {
+                continue;
+            };
+            let artifact = self.required(fields, "artifact", &val.span, "an input").and_then(|a| self.string(a, "an artifact type"));
+            let doc = Self::field(fields, "doc").and_then(|d| self.string(d, "`doc`")).map(|s| s.value).unwrap_or_default();
+            let optional = match Self::field(fields, "optional").map(|o| &o.value) {
+                None => false,
+                Some(RonValue::Bool(b)) => *b,
+                Some(_) => {
+                    self.err(&val.span, "`optional` is `true` or `false`", "expected a boolean");
+                    false
+                }
+            };
+            if let Some(artifact) = artifact {
+                out.push(InputDecl { name, artifact, doc, optional });
+            }
+        }
+        out
     }
 
     fn foreach(&mut self, v: &Spanned<RonValue>) -> Option<ForEachDecl> {
@@ -334,8 +462,8 @@ impl Decoder {
         let id = self.required(fields, "id", &v.span, "a foreach").and_then(|i| self.string(i, "a foreach id"));
         let var = self.required(fields, "var", &v.span, "a foreach").and_then(|i| self.string(i, "`var`"));
         let over = self.required(fields, "over", &v.span, "a foreach").and_then(|o| self.over(o));
-        let nodes = Self::field(fields, "nodes").map(|n| self.nodes(n)).unwrap_or_default();
-        Some(ForEachDecl { id: id?, over: over?, var: var?, nodes, span: v.span.clone() })
+        let (nodes, uses) = Self::field(fields, "nodes").map(|n| self.nodes(n)).unwrap_or_default();
+        Some(ForEachDecl { id: id?, over: over?, var: var?, nodes, uses, span: v.span.clone() })
     }
 
     fn over(&mut self, v: &Spanned<RonValue>) -> Option<Spanned<Over>> {

@@ -170,7 +170,7 @@ pub(super) mod tests {
                 path_origins: BTreeMap::new(),
             })
             .collect();
-        ResolvedGraph { name: "g".into(), nodes, order: (0..inputs.len()).collect(), outputs: Vec::new() }
+        ResolvedGraph { name: "g".into(), nodes, order: (0..inputs.len()).collect(), outputs: Vec::new(), params: Vec::new() }
     }
 
     #[derive(Default)]

@@ -88,6 +88,15 @@ impl Run<'_> {
             (NodeStatus::Failed | NodeStatus::Skipped, Some(p)) => (p.key, p.components.clone(), p.outputs.clone()),
             _ => (self.keys[i].as_ref().map(|k| k.0), self.keys[i].as_ref().map(|k| k.1.clone()), outputs),
         };
-        NodeRunRecord { id: node.id.clone(), status, key, components, outputs, reason, changes: self.reasons[i].1.clone() }
+        NodeRunRecord {
+            id: node.id.clone(),
+            status,
+            key,
+            components,
+            outputs,
+            reason,
+            changes: self.reasons[i].1.clone(),
+            group: node.group.clone(),
+        }
     }
 }

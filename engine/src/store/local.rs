@@ -612,6 +612,7 @@ mod tests {
                     outputs: BTreeMap::from([("out".into(), protected.outputs["out"].digest)]),
                     reason: String::new(),
                     changes: Vec::new(),
+                    group: None,
                 }],
                 finished_unix: 0,
             })

@@ -95,6 +95,10 @@ pub struct NodeRunRecord {
     /// What changed in its key since the run before, when it ran.
     #[serde(default)]
     pub changes: Vec<Change>,
+    /// The foreach item it belongs to (`each/chair_01`), if any: ids alone do not say which of
+    /// their segments are foreach items and which are uses of other graphs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub group: Option<String>,
 }
 
 /// The latest run of a graph: what `explain` compares against and what GC keeps.

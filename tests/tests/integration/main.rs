@@ -6,6 +6,7 @@ mod deploy;
 mod diagnostics;
 mod docs;
 mod fingerprints;
+mod graph_structure;
 mod hit_rule;
 mod llm;
 mod pipelines;
@@ -15,6 +16,7 @@ mod robustness;
 mod runs;
 mod shipped;
 mod structured;
+mod subgraphs;
 
 use std::path::PathBuf;
 

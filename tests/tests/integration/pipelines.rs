@@ -10,7 +10,8 @@ fn var(name: &str) -> String {
     std::env::var(name).unwrap_or_else(|_| panic!("{name} is not set: run the tests through scripts/test.sh (it sources scripts/setup.sh)"))
 }
 
-/// A small mug scene in `data/mug`, and a copy of the shipped graph.
+/// A small mug scene in `data/mug`, and a copy of the shipped graph with the graphs and parameter
+/// files it uses (`graphs/lib/`).
 fn setup(d: &Dir, graph: &str) {
     d.cmd(&[
         "scene",
@@ -24,7 +25,17 @@ fn setup(d: &Dir, graph: &str) {
         "96",
     ])
     .ok();
+    copy_shipped(d, graph);
+}
+
+/// A copy of the shipped graph `graphs/<graph>` with everything in `graphs/lib/` it may use.
+fn copy_shipped(d: &Dir, graph: &str) {
     d.create(&format!("graphs/{graph}"), &std::fs::read_to_string(repo().join("graphs").join(graph)).expect("graph"));
+    for entry in std::fs::read_dir(repo().join("graphs/lib")).expect("graphs/lib") {
+        let path = entry.expect("entry").path();
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        d.create(&format!("graphs/lib/{name}"), &std::fs::read_to_string(&path).expect("a graphs/lib file"));
+    }
 }
 
 fn rgbd_mass(d: &Dir, extra: &[&str], with_runtime: bool) -> n2p_tests::harness::TestCommand {
@@ -95,7 +106,7 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     let text = rgbd_mass_with(&d, &[], true).ok();
     text.assert_stdout_has("results:").assert_stdout_has("  mass: ").assert_stdout_has("  truth: ").assert_stderr_has("up to date");
     assert!(
-        again.nodes_with("node_started").iter().all(|n| ["load", "clip", "export", "report"].contains(&n.as_str())),
+        again.nodes_with("node_started").iter().all(|n| ["load", "clip", "export", "mass/report"].contains(&n.as_str())),
         "{:?}",
         again.nodes_with("node_started")
     );
@@ -107,15 +118,15 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     let edited = rgbd_mass(&d, &["--set", "density_prompt=List {k} materials of this object with densities in kg/m^3."], true).ok();
     let mut started: Vec<String> = edited.nodes_with("node_started").into_iter().filter(|n| n != "load").collect();
     started.sort();
-    assert_eq!(started, ["clip", "density"], "{}", edited.dump());
+    assert_eq!(started, ["clip", "materials/density"], "{}", edited.dump());
 
     // The retrieval ablation re-runs the regression and what depends on it; fusion stays cached.
     let ablation = rgbd_mass(&d, &["--set", "mode=retrieval"], true).ok();
     let started = ablation.nodes_with("node_started");
-    for n in ["field", "mass", "score"] {
+    for n in ["clip_field/field", "mass/mass", "score"] {
         assert!(started.contains(&n.to_string()), "{n} did not re-run: {started:?}");
     }
-    for n in ["fuse", "names", "source", "dense", "density", "thickness"] {
+    for n in ["clip_field/fuse", "clip_field/names", "source", "dense", "materials/density", "materials/thickness"] {
         assert!(!started.contains(&n.to_string()), "{n} re-ran: {started:?}");
     }
     let mass = output_json(&d, &ablation, "mass");
@@ -127,7 +138,7 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     for needle in ["Run provenance", "clip_model", "Cached", "mode = \"retrieval\""] {
         assert!(page.contains(needle), "the report's provenance lacks {needle}");
     }
-    assert!(d.read("rep/provenance.json").contains("\"node\": \"fuse\""));
+    assert!(d.read("rep/provenance.json").contains("\"node\": \"clip_field/fuse\""));
 }
 
 #[test]
@@ -136,13 +147,13 @@ fn without_onnx_runtime_clip_nodes_fail_naming_the_variable() {
     setup(&d, "rgbd-mass.ron");
     let r = rgbd_mass(&d, &[], false).expect_code(3);
     let failed: Vec<_> = r.events().into_iter().filter(|e| e["event"] == "node_failed").collect();
-    assert!(!failed.is_empty() && failed.iter().all(|e| e["node"] == "fuse" || e["node"] == "names"), "{}", r.dump());
+    assert!(!failed.is_empty() && failed.iter().all(|e| e["node"] == "clip_field/fuse" || e["node"] == "clip_field/names"), "{}", r.dump());
     let e = &failed[0];
     assert!(e["error"].as_str().is_some_and(|m| m.contains("ORT_DYLIB_PATH")), "{e}");
     assert!(e["help"].as_str().is_some_and(|m| m.contains("scripts/setup.sh")), "{e}");
     // What could be computed was kept: the proposals are cached for the next run.
     let next = rgbd_mass(&d, &[], true).ok();
-    assert!(next.nodes_with("node_cached").contains(&"density".to_string()), "{}", next.dump());
+    assert!(next.nodes_with("node_cached").contains(&"materials/density".to_string()), "{}", next.dump());
 }
 
 #[test]
@@ -256,7 +267,7 @@ fn the_mass_pipeline_runs_end_to_end_with_provenance_and_a_cached_second_run() {
     // Recorded with provenance: the report names the run's mass node with the digest it produced.
     d.cmd(&["report", "graphs/mass.ron", "--out", "rep"]).ok();
     let prov: serde_json::Value = serde_json::from_str(&d.read("rep/provenance.json")).expect("provenance JSON");
-    let node = prov["nodes"].as_array().expect("nodes").iter().find(|n| n["node"] == "mass").cloned().expect("the mass node");
+    let node = prov["nodes"].as_array().expect("nodes").iter().find(|n| n["node"] == "mass/mass").cloned().expect("the mass node");
     let produced = first.summary()["outputs"]["mass"][0].clone();
     assert!(node.to_string().contains(produced.as_str().expect("digest")), "{node} lacks {produced}");
     assert!(d.read("rep/report.html").contains("Run provenance"));
@@ -264,7 +275,7 @@ fn the_mass_pipeline_runs_end_to_end_with_provenance_and_a_cached_second_run() {
     // The second run is fully cached: the model resolver looks at the world again (the scene's
     // loader too while its files are too new to fingerprint); the sinks' files are as they were.
     let again = run(&[]);
-    let mut started: Vec<String> = again.nodes_with("node_started").into_iter().filter(|n| n != "load").collect();
+    let mut started: Vec<String> = again.nodes_with("node_started").into_iter().filter(|n| n != "photos/nerf/load").collect();
     started.sort();
     assert_eq!(started, ["clip"], "{}", again.dump());
     assert_eq!(again.summary()["outputs"]["mass"], first.summary()["outputs"]["mass"]);
@@ -294,7 +305,7 @@ fn abo500_runs_over_a_synthetic_dataset_with_a_report_per_scene() {
     args.extend(scenes.iter().map(String::as_str));
     args.extend(["--out", "data/synth", "--views", "8", "--size", "64"]);
     d.cmd(&args).ok().assert_stdout_has("MUG_SYN").assert_stdout_has("PLASTICBOX_SYN");
-    d.create("graphs/abo500.ron", &std::fs::read_to_string(repo().join("graphs/abo500.ron")).expect("graph"));
+    copy_shipped(&d, "abo500.ron");
     let run = |extra: &[&str]| small_run(&d, "graphs/abo500.ron", "dataset=data/synth", extra);
     let first = run(&[]);
     let metrics = output_json(&d, &first, "metrics");
@@ -320,7 +331,7 @@ fn abo500_runs_over_a_synthetic_dataset_with_a_report_per_scene() {
     let mut started: Vec<String> =
         edited.nodes_with("node_started").into_iter().filter(|n| !n.ends_with("/load") && !n.ends_with("report")).collect();
     started.sort();
-    assert_eq!(started, ["clip", "each/MUG_SYN/density", "each/PLASTICBOX_SYN/density"], "{}", edited.dump());
+    assert_eq!(started, ["clip", "each/MUG_SYN/materials/density", "each/PLASTICBOX_SYN/materials/density"], "{}", edited.dump());
 
     // A scene without a weight is listed, not evaluated; the others still are.
     d.create("data/synth/filtered_product_weights.json", r#"{"MUG": 0.4173479689633737}"#);
@@ -394,19 +405,24 @@ fn editing_a_built_in_prompt_reruns_exactly_the_nodes_that_send_it() {
         c.ok()
     };
     let first = run(None);
-    assert_eq!(first.nodes_with("node_started"), ["caption", "density", "load", "thickness"], "{}", first.dump());
+    assert_eq!(
+        first.nodes_with("node_started"),
+        ["load", "materials/caption", "materials/density", "materials/thickness"],
+        "{}",
+        first.dump()
+    );
     assert_eq!(run(None).nodes_with("node_started"), ["load"]);
 
     let density = run(Some("density: Answer in kg/m^3."));
-    assert_eq!(density.nodes_with("node_started"), ["density", "load"], "{}", density.dump());
-    assert_eq!(density.nodes_with("node_cached"), ["caption", "thickness"], "{}", density.dump());
+    assert_eq!(density.nodes_with("node_started"), ["load", "materials/density"], "{}", density.dump());
+    assert_eq!(density.nodes_with("node_cached"), ["materials/caption", "materials/thickness"], "{}", density.dump());
     let explain =
         d.cmd(&["graph", "explain", "graphs/materials.ron", "--set", "scene=data/mug"]).env("N2P_TEST_PROMPT_EDIT", "density: Other.").ok();
     assert!(explain.stdout.contains("the prompt sent changed"), "{}", explain.dump());
 
     // Back to the compiled-in density prompt (its first result is still cached), thickness edited.
     let thickness = run(Some("thickness: Answer in cm."));
-    assert_eq!(thickness.nodes_with("node_started"), ["load", "thickness"], "{}", thickness.dump());
+    assert_eq!(thickness.nodes_with("node_started"), ["load", "materials/thickness"], "{}", thickness.dump());
     // The friction prompt is sent by no node of this graph: nothing but the volatile load re-runs.
     assert_eq!(run(Some("friction: Be brief.")).nodes_with("node_started"), ["load"]);
 }
@@ -423,7 +439,7 @@ fn generated_objects_are_scored_with_their_geometry_errors() {
     let splits: serde_json::Value = serde_json::from_str(&d.read("data/gen/splits.json")).expect("splits.json");
     let split = ["train", "val", "test"].into_iter().max_by_key(|s| splits[*s].as_array().map_or(0, Vec::len)).expect("a split");
     let n = splits[split].as_array().map_or(0, Vec::len);
-    d.create("graphs/abo500-rgbd-offline.ron", &std::fs::read_to_string(repo().join("graphs/abo500-rgbd-offline.ron")).expect("graph"));
+    copy_shipped(&d, "abo500-rgbd-offline.ron");
     let split_arg = format!("split={split}");
     let run = d
         .cmd(&["graph", "run", "graphs/abo500-rgbd-offline.ron", "--json", "--set", "dataset=data/gen", "--set", &split_arg])

@@ -55,7 +55,7 @@ fn every_shipped_graph_checks() {
         if path.extension().is_some_and(|e| e == "ron") {
             let p = path.to_string_lossy().into_owned();
             // Batch graphs read their dataset's split list at planning time: give them one.
-            if std::fs::read_to_string(&path).is_ok_and(|t| t.contains("\"dataset\": Path(")) {
+            if std::fs::read_to_string(&path).is_ok_and(|t| t.contains("foreach:")) {
                 d.create("abo/splits.json", r#"{"train": ["a"], "val": ["b"], "test": ["c", "d"]}"#);
                 let set = format!("dataset={}", d.root.join("abo").display());
                 d.cmd_with(&shipped(), &["graph", "check", &p, "--set", &set]).ok().assert_stdout_has("2 foreach items");
@@ -143,7 +143,7 @@ fn the_nerf_path_trains_renders_depth_extracts_points_and_renders_images() {
     assert!(
         r.events()
             .iter()
-            .any(|e| e["event"] == "node_progress" && e["node"] == "nerf" && e["message"].as_str().is_some_and(|m| m.contains("PSNR")))
+            .any(|e| e["event"] == "node_progress" && e["node"] == "nerf/nerf" && e["message"].as_str().is_some_and(|m| m.contains("PSNR")))
     );
     let field = s["outputs"]["field"][0].as_str().expect("field").to_string();
     let points = s["outputs"]["points"][0].as_str().expect("points").to_string();
@@ -156,7 +156,7 @@ fn the_nerf_path_trains_renders_depth_extracts_points_and_renders_images() {
     // Same seed, same field: a second run is cached through, and --refresh reproduces the bytes.
     let again = d.cmd_with(&shipped(), &[&args[..], &["--refresh", "nerf"]].concat()).ok();
     assert_eq!(again.summary()["outputs"]["field"][0], s["outputs"]["field"][0], "the CPU backend is deterministic");
-    assert_eq!(again.nodes_with("node_cached"), ["depth", "points"], "identical field: early cutoff");
+    assert_eq!(again.nodes_with("node_cached"), ["nerf/depths", "points"], "identical field: early cutoff");
     d.cmd_with(&shipped(), &["field", "render", &points, "--out", "x.png"]).expect_code(1).assert_stderr_has("radiance_field");
 }
 
