@@ -180,8 +180,11 @@ fn concurrent_trials(s: &Setup, trials: usize, procs: usize) -> Result<(), Fail>
         if outputs.windows(2).any(|w| w[0] != w[1]) {
             return Err(format!("trial {t}: the processes disagree about the outputs").into());
         }
-        // Volatile readers and sinks run in every process; every other node at most once.
-        duplicated += computed.iter().filter(|(n, c)| **c > 1 && !matches!(n.as_str(), "load" | "encoder" | "report" | "export")).count();
+        // Volatile readers and sinks run in every process; every other node at most once. Nodes
+        // inlined from a used graph are named by path (`photos/nerf/load`): their last segment.
+        let name = |n: &str| n.rsplit('/').next().unwrap_or(n).to_string();
+        duplicated +=
+            computed.iter().filter(|(n, c)| **c > 1 && !matches!(name(n).as_str(), "load" | "encoder" | "report" | "export")).count();
     }
     println!(
         "concurrent: {procs} processes on one cache, {trials} trials: 0 corrupt entries, {duplicated} pure or recorded nodes computed twice"
