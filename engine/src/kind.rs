@@ -265,6 +265,11 @@ impl<'a> NodeContext<'a> {
         self.progress.progress(self.node_id, done, total, message);
     }
 
+    /// The node's parameters as its kind's [`KindParams`](crate::KindParams) struct.
+    pub fn typed<P: crate::KindParams>(&self) -> Result<P, NodeError> {
+        P::from_values(self.params)
+    }
+
     pub fn param(&self, name: &str) -> Result<&Value, NodeError> {
         self.params.get(name).ok_or_else(|| NodeError::failed(format!("parameter `{name}` is missing")))
     }

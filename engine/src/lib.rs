@@ -23,10 +23,12 @@ mod reuse;
 pub mod schema;
 pub mod shard;
 pub mod store;
+pub mod typed_params;
 pub mod value;
 
 pub use digest::{BadDigest, Digest};
 pub use kind::{Artifact, NodeContext, NodeError, NodeKind, Outputs, ProgressSink};
 pub use registry::{Registry, RegistryError};
 pub use schema::{ArtifactType, Determinism, NodeSchema, ParamSpec, PortSpec, Resource};
+pub use typed_params::KindParams;
 pub use value::{ParamType, Value};

@@ -138,6 +138,12 @@ impl NodeSchema {
         self
     }
 
+    /// The parameters of a [`KindParams`](crate::KindParams) struct, in its order.
+    pub fn params<P: crate::KindParams>(mut self) -> Self {
+        self.params.extend(P::specs());
+        self
+    }
+
     pub fn input(mut self, name: &str, ty: ArtifactType, doc: &str) -> Self {
         self.inputs.push(PortSpec { name: name.into(), ty, doc: doc.into(), many: false, optional: false });
         self

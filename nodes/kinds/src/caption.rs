@@ -1,14 +1,30 @@
 //! `caption`: a description of the object, from the scene's metadata, a fixed text or a
 //! vision-language model over the canonical view.
 
-use n2p_engine::{NodeContext, NodeError, NodeKind, NodeSchema, Outputs, ParamType, Value};
+use n2p_engine::{NodeContext, NodeError, NodeKind, NodeSchema, Outputs, ParamType, Value, kind_params};
 use n2p_materials::provider::{Content, Message, Request};
 use n2p_scene::Scene;
 
 use crate::artifacts::{Caption, SceneArtifact, types};
 use crate::files::failed;
-use crate::language::{CAPTION_PROMPT, provider, provider_error, styled, with_provider_params};
+use crate::language::{CAPTION_PROMPT, ProviderParams, language_kind, provider, provider_error, styled};
 use crate::params::string as s;
+
+kind_params! {
+    pub struct Params {
+        /// `metadata`: the scene's own description; `fixed`: `text`; `vlm`: ask a vision-language model (openai provider settings)
+        source: String = (ParamType::Choice { options: vec!["metadata".into(), "fixed".into(), "vlm".into()] }, s("metadata")),
+        /// the caption, for source `fixed`
+        text: String = (ParamType::Str, s("")),
+        /// the question asked of a vision-language model
+        prompt: String = (ParamType::Str, s(CAPTION_PROMPT)),
+        /// caption length limit (the reference: 30 new tokens)
+        max_tokens: i64 = (ParamType::int_at_least(1), Some(Value::Int(30))),
+        /// model name (openai and ollama providers)
+        model: String = (ParamType::Str, s("gpt-4o-mini")),
+    }
+    include { llm: ProviderParams }
+}
 
 pub struct CaptionKind {
     schema: NodeSchema,
@@ -17,13 +33,10 @@ pub struct CaptionKind {
 impl CaptionKind {
     pub fn new() -> Self {
         let schema = NodeSchema::new("caption", 2, "A description of the object: from the scene's metadata, a fixed text, or a vision-language model shown the canonical view (75th percentile of mask area).")
-            .param("source", ParamType::Choice { options: vec!["metadata".into(), "fixed".into(), "vlm".into()] }, s("metadata"), "`metadata`: the scene's own description; `fixed`: `text`; `vlm`: ask a vision-language model (openai provider settings)")
-            .param("text", ParamType::Str, s(""), "the caption, for source `fixed`")
-            .param("prompt", ParamType::Str, s(CAPTION_PROMPT), "the question asked of a vision-language model")
-            .param("max_tokens", ParamType::int_at_least(1), Some(Value::Int(30)), "caption length limit (the reference: 30 new tokens)")
+            .params::<Params>()
             .input("scene", types::SCENE, "the scene whose canonical view is described")
             .output("caption", types::CAPTION, "the text, the view it describes, and its source");
-        Self { schema: with_provider_params(schema, "gpt-4o-mini") }
+        Self { schema: language_kind(schema) }
     }
 }
 
@@ -39,15 +52,16 @@ impl NodeKind for CaptionKind {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let params: Params = ctx.typed()?;
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
         let view = scene.header.canonical_view();
         let view_name = view.map(|i| scene.header.views[i].name.clone());
-        if ctx.str_param("source")? != "vlm" && !ctx.inputs_of("prompt_plugin").is_empty() {
+        if params.source != "vlm" && !ctx.inputs_of("prompt_plugin").is_empty() {
             ctx.note("the prompt plugin is not used: only a vision-language caption (source `vlm`) sends a prompt");
         }
-        let (text, source) = match ctx.str_param("source")? {
+        let (text, source) = match params.source.as_str() {
             "fixed" => {
-                let t = ctx.str_param("text")?.trim().to_string();
+                let t = params.text.trim().to_string();
                 if t.is_empty() {
                     return Err(NodeError::failed_with_help(
                         "caption source `fixed` needs `text`",
@@ -63,7 +77,7 @@ impl NodeKind for CaptionKind {
                 img.write_to(&mut png, image::ImageFormat::Png)
                     .map_err(|e| NodeError::failed(format!("encoding the canonical view: {e}")))?;
                 // A prompt plugin sees the text; the view goes with the last user message after.
-                let mut messages = styled(ctx, "caption", vec![Message::text("user", ctx.str_param("prompt")?)])?;
+                let mut messages = styled(ctx, "caption", vec![Message::text("user", params.prompt.as_str())])?;
                 let last_user = messages
                     .iter_mut()
                     .rev()
@@ -75,16 +89,16 @@ impl NodeKind for CaptionKind {
                 };
                 last_user.content = Content::TextAndImage { text, png: png.into_inner() };
                 let req = Request {
-                    model: ctx.str_param("model")?.to_string(),
+                    model: params.model.clone(),
                     messages,
                     temperature: Some(0.0),
                     seed: None,
-                    max_tokens: Some(ctx.i64_param("max_tokens")? as u32),
+                    max_tokens: Some(params.max_tokens.max(1) as u32),
                     format: n2p_materials::structured::Form::Text,
                     schema: None,
                     proposal: None,
                 };
-                let p = provider(ctx)?;
+                let p = provider(ctx, &params.llm)?;
                 if p.name() == "offline" {
                     return Err(NodeError::failed_with_help(
                         "caption source `vlm` needs a vision-language model",
@@ -96,7 +110,7 @@ impl NodeKind for CaptionKind {
                 if t.is_empty() {
                     return Err(NodeError::retryable("the vision-language model returned an empty caption"));
                 }
-                (t, format!("vlm:{}", ctx.str_param("model")?))
+                (t, format!("vlm:{}", params.model))
             }
             _ => match &scene.header.description {
                 Some(d) => (d.clone(), "metadata".to_string()),

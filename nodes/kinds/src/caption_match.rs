@@ -5,7 +5,7 @@
 //! field says so; nothing substitutes it for CLIP silently.
 
 use crate::artifacts::types;
-use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeContext, Outputs, kind_params};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::TextModelManifest;
@@ -45,6 +45,13 @@ pub fn caption_field(
     }
 }
 
+kind_params! {
+    pub struct Params {
+        /// T; 0 takes the property's
+        temperature: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0))),
+    }
+}
+
 pub struct CaptionMatch {
     schema: NodeSchema,
 }
@@ -56,7 +63,7 @@ impl CaptionMatch {
             1,
             "OFFLINE FALLBACK, not the method: where no CLIP weights exist, one material mixture for the whole object from the text similarity of the caption to each material name (all-MiniLM-L6-v2), softmax at temperature T, at every query point. The field records that this mode ran.",
         )
-        .param("temperature", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "T; 0 takes the property's")
+        .params::<Params>()
         .input("model", types::TEXT_MODEL, "the text encoder")
         .input("caption", types::CAPTION, "the object's caption")
         .input("materials", types::MATERIAL_DICT, "the material dictionary")
@@ -78,6 +85,7 @@ impl NodeKind for CaptionMatch {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let m: TextModelManifest =
             serde_json::from_slice(&ctx.input("model")?.bytes).map_err(|e| NodeError::failed(format!("text model manifest: {e}")))?;
         let caption = Caption::from_artifact(ctx.input("caption")?)?;
@@ -94,7 +102,7 @@ impl NodeKind for CaptionMatch {
         let mut texts = vec![caption.text.clone()];
         texts.extend(dict.names());
         let (e, dim) = enc.encode(&texts).map_err(|e| NodeError::failed(e.to_string()))?;
-        let t = ctx.f64_param("temperature")?;
+        let t = p.temperature;
         let t = if t > 0.0 { t } else { dict.temperature } as f32;
         let method = format!("caption text match (offline fallback, {}; no image features: one mixture for the whole object)", m.name);
         let field = caption_field(&e[..dim], &e[dim..], dim, &dict, &cloud.positions, t, space, method);

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, LazyLock, Mutex};
 
 use crate::artifacts::types;
-use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value};
+use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value, kind_params};
 use n2p_engine::{NodeContext, Outputs};
 
 use crate::model_files::{digest_file, path_of, runtime_error, shared};
@@ -46,18 +46,24 @@ pub fn load(manifest: &ModelManifest, provider: ExecutionProvider, threads: usiz
 /// The execution provider (a parameter: CUDA's numbers differ slightly from the CPU's) and the
 /// thread count (`N2P_ORT_THREADS`, 0 or unset: all cores), which is kept out of keys as every
 /// thread count gives the same bytes.
-pub(crate) fn provider_param(ctx: &NodeContext<'_>) -> Result<(ExecutionProvider, usize), NodeError> {
-    let p = ExecutionProvider::parse(ctx.str_param("provider")?).unwrap_or(ExecutionProvider::Cpu);
-    Ok((p, std::env::var("N2P_ORT_THREADS").ok().and_then(|t| t.parse().ok()).unwrap_or(0)))
+pub(crate) fn provider_param(ort: &OrtParams) -> (ExecutionProvider, usize) {
+    let p = ExecutionProvider::parse(&ort.provider).unwrap_or(ExecutionProvider::Cpu);
+    (p, std::env::var("N2P_ORT_THREADS").ok().and_then(|t| t.parse().ok()).unwrap_or(0))
 }
 
-pub(crate) fn provider_params(s: NodeSchema) -> NodeSchema {
-    s.param(
-        "provider",
-        ParamType::Choice { options: vec!["cpu".into(), "cuda".into()] },
-        Some(Value::Str("cpu".into())),
-        "ONNX Runtime execution provider (threads: $N2P_ORT_THREADS, kept out of keys)",
-    )
+kind_params! {
+    /// Where ONNX Runtime runs a CLIP tower.
+    pub struct OrtParams {
+        /// ONNX Runtime execution provider (threads: $N2P_ORT_THREADS, kept out of keys)
+        provider: String = (ParamType::Choice { options: vec!["cpu".into(), "cuda".into()] }, Some(Value::Str("cpu".into()))),
+    }
+}
+
+kind_params! {
+    pub struct Params {
+        /// a registry name or a model directory
+        model: String = (ParamType::Str, Some(Value::Str("ViT-B-16/datacomp_xl_s13b_b90k".into()))),
+    }
 }
 
 pub struct ClipModelNode {
@@ -71,7 +77,7 @@ impl ClipModelNode {
             1,
             "Resolves a CLIP model (a name from `n2p models list`, fetched with `n2p models fetch`, or a directory holding image.onnx and text.onnx) and outputs the digests of its files, so downstream keys follow the model's bytes, not its path.",
         )
-        .param("model", ParamType::Str, Some(Value::Str("ViT-B-16/datacomp_xl_s13b_b90k".into())), "a registry name or a model directory")
+        .params::<Params>()
         .output("model", types::CLIP_MODEL, "the model's manifest (name and file digests)")
         .determinism(Determinism::Volatile);
         Self { schema }
@@ -90,7 +96,8 @@ impl NodeKind for ClipModelNode {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
-        let files = models::resolve(ctx.str_param("model")?).map_err(|e| {
+        let p: Params = ctx.typed()?;
+        let files = models::resolve(&p.model).map_err(|e| {
             NodeError::failed_with_help(e.to_string(), "`n2p models list` shows the known models and whether they are fetched")
         })?;
         let m = manifest_of(&files, Some(ctx))?;

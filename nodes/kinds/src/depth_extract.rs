@@ -6,7 +6,9 @@ use rayon::prelude::*;
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
 use crate::files::failed;
-use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeContext, Outputs, kind_params};
+
+use crate::nerf_device::BackendParams;
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::radiance_field;
@@ -19,27 +21,38 @@ use n2p_nerf_gpu::GpuField;
 use n2p_scene::geometry::{PointCloud, statistical_outlier_removal, voxel_downsample};
 use n2p_scene::{Camera, MaskSource, Scene};
 
+kind_params! {
+    pub struct Params {
+        /// rays sampled from the training views (the reference: 100 000)
+        rays: i64 = (ParamType::int_at_least(1), int(100_000)),
+        /// which rays
+        seed: i64 = (ParamType::int_at_least(0), int(0)),
+        /// `views`: any pixel (a field trained on masks is empty outside them); `masks`: only pixels inside each view's mask (a field trained on whole photos holds the floor and the room too); `auto`: `masks` for the views whose mask n2p found from the object's region, `views` for the others
+        rays_from: String = (ParamType::Choice { options: vec!["auto".into(), "views".into(), "masks".into()] }, Some(Value::Str("auto".into()))),
+        /// keep rays whose accumulated opacity exceeds this
+        opacity: f64 = (ParamType::Float { min: Some(0.0), max: Some(1.0) }, float(0.5)),
+        /// keep points within this of the crop centre in field units (0: no crop; the reference: 0.5)
+        crop_ns: f64 = (ParamType::Float { min: Some(0.0), max: None }, float(0.5)),
+        /// `origin`: the reference's [-c, c]^3; `look_at`: centred where the cameras' optical axes meet (right for hemisphere captures too)
+        crop_center: String = (ParamType::Choice { options: vec!["look_at".into(), "origin".into()] }, Some(Value::Str("look_at".into()))),
+        /// statistical outlier removal: neighbours
+        outlier_neighbors: i64 = (ParamType::int_at_least(1), int(20)),
+        /// statistical outlier removal: std ratio
+        outlier_std_ratio: f64 = (ParamType::Float { min: Some(0.0), max: None }, float(10.0)),
+        /// voxel down-sampling cell, field units
+        voxel_ns: f64 = (ParamType::Float { min: Some(0.0), max: None }, float(0.01)),
+    }
+    include { device: BackendParams }
+}
+
 pub struct DepthExtract {
     schema: NodeSchema,
 }
 
 impl DepthExtract {
     pub fn new() -> Self {
-        let schema = crate::nerf_device::backend_param(NodeSchema::new("depth_extract", 3, "The source point cloud: N rays from the training views (or from their masks, each through a random point of its pixel), kept where opacity > 0.5, at their median depth; cropped, outliers removed, voxel down-sampled."))
-            .param("rays", ParamType::int_at_least(1), int(100_000), "rays sampled from the training views (the reference: 100 000)")
-            .param("seed", ParamType::int_at_least(0), int(0), "which rays")
-            .param(
-                "rays_from",
-                ParamType::Choice { options: vec!["auto".into(), "views".into(), "masks".into()] },
-                Some(Value::Str("auto".into())),
-                "`views`: any pixel (a field trained on masks is empty outside them); `masks`: only pixels inside each view's mask (a field trained on whole photos holds the floor and the room too); `auto`: `masks` for the views whose mask n2p found from the object's region, `views` for the others",
-            )
-            .param("opacity", ParamType::Float { min: Some(0.0), max: Some(1.0) }, float(0.5), "keep rays whose accumulated opacity exceeds this")
-            .param("crop_ns", ParamType::Float { min: Some(0.0), max: None }, float(0.5), "keep points within this of the crop centre in field units (0: no crop; the reference: 0.5)")
-            .param("crop_center", ParamType::Choice { options: vec!["look_at".into(), "origin".into()] }, Some(Value::Str("look_at".into())), "`origin`: the reference's [-c, c]^3; `look_at`: centred where the cameras' optical axes meet (right for hemisphere captures too)")
-            .param("outlier_neighbors", ParamType::int_at_least(1), int(20), "statistical outlier removal: neighbours")
-            .param("outlier_std_ratio", ParamType::Float { min: Some(0.0), max: None }, float(10.0), "statistical outlier removal: std ratio")
-            .param("voxel_ns", ParamType::Float { min: Some(0.0), max: None }, float(0.01), "voxel down-sampling cell, field units")
+        let schema = NodeSchema::new("depth_extract", 3, "The source point cloud: N rays from the training views (or from their masks, each through a random point of its pixel), kept where opacity > 0.5, at their median depth; cropped, outliers removed, voxel down-sampled.")
+            .params::<Params>()
             .input("field", types::RADIANCE_FIELD, "a trained field")
             .input("scene", types::SCENE, "the training views")
             .output("points", types::POINT_CLOUD, "source points with rendered colours (world space)")
@@ -82,10 +95,11 @@ impl NodeKind for DepthExtract {
         let (field, _) = radiance_field::from_artifact(ctx.input("field")?)?;
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
         let cams = scene.cameras();
-        let n = ctx.i64_param("rays")? as usize;
-        let mut rng = Rng::new(ctx.i64_param("seed")? as u64);
+        let p: Params = ctx.typed()?;
+        let n = p.rays.max(1) as usize;
+        let mut rng = Rng::new(p.seed.max(0) as u64);
         // Each view's pixels rays may start from: all of them, or those in its mask.
-        let from = ctx.str_param("rays_from")?;
+        let from = p.rays_from.as_str();
         let from_mask = |i: usize| match from {
             "masks" => true,
             "auto" => scene.header.views[i].mask == MaskSource::Region,
@@ -132,7 +146,7 @@ impl NodeKind for DepthExtract {
                 (v, pools.as_ref().map_or(k, |p| p[v][k] as usize), offset)
             })
             .collect();
-        let threshold = ctx.f64_param("opacity")? as f32;
+        let threshold = p.opacity as f32;
         ctx.progress(0, 3, "rendering rays");
         let rays: Vec<([f32; 3], [f32; 3])> = picks
             .par_iter()
@@ -142,7 +156,7 @@ impl NodeKind for DepthExtract {
                 field_ray(&field.transform, c, DVec2::new((k % w) as f64, (k / w) as f64) + offset)
             })
             .collect();
-        let gpu = crate::nerf_device::choose(ctx, "rendering")?;
+        let gpu = crate::nerf_device::choose(ctx, &p.device, "rendering")?;
         let mut rendered = None;
         if let Some(g) = &gpu {
             match GpuField::new(g, field.layout.gpu_desc(), &field.params) {
@@ -152,7 +166,7 @@ impl NodeKind for DepthExtract {
                             .map_err(|e| NodeError::failed(format!("rendering on the GPU: {e}")))?,
                     )
                 }
-                Err(e) => crate::nerf_device::unsupported(ctx, "rendering", g, e)?,
+                Err(e) => crate::nerf_device::unsupported(ctx, &p.device, "rendering", g, e)?,
             }
         }
         let results = match rendered {
@@ -169,8 +183,8 @@ impl NodeKind for DepthExtract {
             })
             .collect();
         ctx.check_cancelled()?;
-        let crop = ctx.f64_param("crop_ns")?;
-        let centre = if ctx.str_param("crop_center")? == "look_at" { look_at_point(&field, &cams) } else { DVec3::ZERO };
+        let crop = p.crop_ns;
+        let centre = if p.crop_center == "look_at" { look_at_point(&field, &cams) } else { DVec3::ZERO };
         let mut cloud = PointCloud { positions: Vec::new(), colors: Some(Vec::new()) };
         for (p, c) in hits.into_iter().flatten() {
             let pf = DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
@@ -190,9 +204,9 @@ impl NodeKind for DepthExtract {
             ));
         }
         ctx.progress(1, 3, "removing outliers");
-        let kept = statistical_outlier_removal(&cloud, ctx.i64_param("outlier_neighbors")? as usize, ctx.f64_param("outlier_std_ratio")?);
+        let kept = statistical_outlier_removal(&cloud, p.outlier_neighbors.max(1) as usize, p.outlier_std_ratio);
         cloud = cloud.select(&kept);
-        let voxel = field.transform.length_to_world(ctx.f64_param("voxel_ns")?) as f32;
+        let voxel = field.transform.length_to_world(p.voxel_ns) as f32;
         if voxel > 0.0 {
             cloud = voxel_downsample(&cloud, voxel);
         }

@@ -8,12 +8,29 @@ use rayon::prelude::*;
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
-use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeContext, Outputs, kind_params};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::{DepthMaps, Space, point_cloud_to_bytes};
 use n2p_scene::Scene;
 use n2p_scene::geometry::{PointCloud, statistical_outlier_removal, voxel_downsample};
+
+kind_params! {
+    pub struct Params {
+        /// object pixels sampled across all views (the reference samples 100 000 rays)
+        samples: i64 = (ParamType::int_at_least(1), Some(Value::Int(100_000))),
+        /// which pixels are sampled
+        seed: i64 = (ParamType::int_at_least(0), Some(Value::Int(0))),
+        /// keep points in [-c, c]^3 of field space; 0 keeps all (the NeRF path crops at 0.5)
+        crop_ns: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0))),
+        /// statistical outlier removal: neighbours
+        outlier_neighbors: i64 = (ParamType::int_at_least(1), Some(Value::Int(20))),
+        /// statistical outlier removal: std ratio
+        outlier_std_ratio: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(10.0))),
+        /// voxel down-sampling cell in field units (0: none)
+        voxel_ns: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.01))),
+    }
+}
 
 pub struct DepthPoints {
     schema: NodeSchema,
@@ -23,32 +40,7 @@ impl DepthPoints {
     pub fn new() -> Self {
         let schema =
             NodeSchema::new("depth_points", 1, "Source point cloud and per-view depth maps from the scene's depth maps (no NeRF).")
-                .param(
-                    "samples",
-                    ParamType::int_at_least(1),
-                    Some(Value::Int(100_000)),
-                    "object pixels sampled across all views (the reference samples 100 000 rays)",
-                )
-                .param("seed", ParamType::int_at_least(0), Some(Value::Int(0)), "which pixels are sampled")
-                .param(
-                    "crop_ns",
-                    ParamType::Float { min: Some(0.0), max: None },
-                    Some(Value::Float(0.0)),
-                    "keep points in [-c, c]^3 of field space; 0 keeps all (the NeRF path crops at 0.5)",
-                )
-                .param("outlier_neighbors", ParamType::int_at_least(1), Some(Value::Int(20)), "statistical outlier removal: neighbours")
-                .param(
-                    "outlier_std_ratio",
-                    ParamType::Float { min: Some(0.0), max: None },
-                    Some(Value::Float(10.0)),
-                    "statistical outlier removal: std ratio",
-                )
-                .param(
-                    "voxel_ns",
-                    ParamType::Float { min: Some(0.0), max: None },
-                    Some(Value::Float(0.01)),
-                    "voxel down-sampling cell in field units (0: none)",
-                )
+                .params::<Params>()
                 .input("scene", types::SCENE, "a scene with depth maps")
                 .output("points", types::POINT_CLOUD, "source points with colours (world space)")
                 .output("depths", types::DEPTH_MAPS, "per-view distance from the camera centre (world units)");
@@ -77,6 +69,7 @@ impl NodeKind for DepthPoints {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
         if scene.header.views.iter().all(|v| v.depth.is_none()) {
             return Err(NodeError::failed_with_help(
@@ -131,8 +124,8 @@ impl NodeKind for DepthPoints {
             return Err(NodeError::failed("no object pixel has a depth value: the masks and depth maps do not overlap"));
         }
         ctx.progress(1, 3, "sampling");
-        let samples = ctx.i64_param("samples")? as usize;
-        let mut state = ctx.i64_param("seed")? as u64 ^ 0x5DEE_CE66;
+        let samples = p.samples as usize;
+        let mut state = p.seed as u64 ^ 0x5DEE_CE66;
         let chosen: Vec<([f32; 3], [u8; 3])> = if candidates.len() <= samples {
             candidates
         } else {
@@ -146,7 +139,7 @@ impl NodeKind for DepthPoints {
         };
         let mut cloud = PointCloud { positions: chosen.iter().map(|c| c.0).collect(), colors: Some(chosen.iter().map(|c| c.1).collect()) };
         let t = scene.header.transform;
-        let crop_ns = ctx.f64_param("crop_ns")?;
+        let crop_ns = p.crop_ns;
         if crop_ns > 0.0 {
             let inside: Vec<usize> = (0..cloud.len())
                 .filter(|&i| {
@@ -159,9 +152,9 @@ impl NodeKind for DepthPoints {
         }
         ctx.check_cancelled()?;
         ctx.progress(2, 3, "removing outliers");
-        let kept = statistical_outlier_removal(&cloud, ctx.i64_param("outlier_neighbors")? as usize, ctx.f64_param("outlier_std_ratio")?);
+        let kept = statistical_outlier_removal(&cloud, p.outlier_neighbors as usize, p.outlier_std_ratio);
         cloud = cloud.select(&kept);
-        let voxel = t.length_to_world(ctx.f64_param("voxel_ns")?) as f32;
+        let voxel = t.length_to_world(p.voxel_ns) as f32;
         if voxel > 0.0 {
             cloud = voxel_downsample(&cloud, voxel);
         }

@@ -3,11 +3,22 @@
 //! one pipeline serves scenes with and without ground truth.
 
 use crate::artifacts::types;
-use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeContext, Outputs, kind_params};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::{Geometry, ScalarRange};
 use crate::metrics::{MetricOptions, metrics_csv, metrics_with};
+
+kind_params! {
+    pub struct Params {
+        /// predictions below this are raised to it (mass: 0.01 kg)
+        clamp_low: f64 = (ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None }, Some(Value::Float(0.01))),
+        /// predictions above this are lowered to it (mass: 100 kg)
+        clamp_high: f64 = (ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None }, Some(Value::Float(100.0))),
+        /// the interval score scores each range as meant to hold the truth with probability 1 - alpha (0.2: 80%)
+        interval_alpha: f64 = (ParamType::Float { min: Some(0.001), max: Some(0.999) }, Some(Value::Float(crate::metrics::INTERVAL_ALPHA))),
+    }
+}
 
 pub struct Evaluate {
     schema: NodeSchema,
@@ -20,24 +31,7 @@ impl Evaluate {
             3,
             "ADE, ALDE, APE and MnRE of predictions against true values (the paper's metrics), the ranges' coverage, mean log10 width and interval score, and, where geometries are wired, the geometry errors (surface area, enclosed and material volume, and the mass the measured geometry gives with the true materials); objects without a true value are skipped and listed.",
         )
-            .param(
-                "clamp_low",
-                ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None },
-                Some(Value::Float(0.01)),
-                "predictions below this are raised to it (mass: 0.01 kg)",
-            )
-            .param(
-                "clamp_high",
-                ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None },
-                Some(Value::Float(100.0)),
-                "predictions above this are lowered to it (mass: 100 kg)",
-            )
-            .param(
-                "interval_alpha",
-                ParamType::Float { min: Some(0.001), max: Some(0.999) },
-                Some(Value::Float(crate::metrics::INTERVAL_ALPHA)),
-                "the interval score scores each range as meant to hold the truth with probability 1 - alpha (0.2: 80%)",
-            )
+            .params::<Params>()
             .many_input("predictions", types::SCALAR_RANGE, "predicted values, one per object")
             .many_input("truths", types::SCALAR_RANGE, "true values, in the same order")
             .many_input("geometry", types::GEOMETRY, "optional: the geometry each prediction measured (integrate's `geometry`), in the same order")
@@ -60,6 +54,7 @@ impl NodeKind for Evaluate {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let preds = ctx.inputs_of("predictions");
         let truths = ctx.inputs_of("truths");
         if preds.len() != truths.len() {
@@ -80,8 +75,8 @@ impl NodeKind for Evaluate {
             }
             pairs.push((p, t));
         }
-        let lo = ctx.f64_param("clamp_low")?;
-        let hi = ctx.f64_param("clamp_high")?;
+        let lo = p.clamp_low;
+        let hi = p.clamp_high;
         if lo > hi {
             return Err(NodeError::failed(format!("clamp_low {lo} is above clamp_high {hi}")));
         }
@@ -98,7 +93,7 @@ impl NodeKind for Evaluate {
             geometry
                 .push((Geometry::from_artifact(g, &format!("geometry {k}"))?, Geometry::from_artifact(t, &format!("true geometry {k}"))?));
         }
-        let options = MetricOptions { clamp_low: lo, clamp_high: hi, alpha: ctx.f64_param("interval_alpha")? };
+        let options = MetricOptions { clamp_low: lo, clamp_high: hi, alpha: p.interval_alpha };
         let m = metrics_with(&pairs, &geometry, options).map_err(NodeError::failed)?;
         for s in &m.skipped {
             ctx.note(format!("{}: not evaluated ({})", s.object.as_deref().unwrap_or("an object"), s.reason));

@@ -4,7 +4,7 @@ use crate::artifacts::PointMetrics;
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
-use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeContext, Outputs, kind_params};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::metrics::pra;
@@ -32,6 +32,13 @@ pub fn point_metrics(
     (p.len(), truth.len() - p.len(), pra(&p, &m), mae)
 }
 
+kind_params! {
+    pub struct Params {
+        /// a true point is matched to its nearest field point within this distance (world units, metres)
+        max_distance: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.02))),
+    }
+}
+
 pub struct EvaluatePoints {
     schema: NodeSchema,
 }
@@ -43,12 +50,7 @@ impl EvaluatePoints {
             1,
             "PRA (pairwise relationship accuracy) and mean absolute error of a per-point property field against a scene's per-point truth (synthetic scenes); absent where the scene has none.",
         )
-        .param(
-            "max_distance",
-            ParamType::Float { min: Some(0.0), max: None },
-            Some(Value::Float(0.02)),
-            "a true point is matched to its nearest field point within this distance (world units, metres)",
-        )
+        .params::<Params>()
         .input("field", types::PROPERTY_FIELD, "a per-point property field in world space (friction, hardness, density)")
         .input("scene", types::SCENE, "the scene, with per-point truth in its ground_truth.json")
         .output("metrics", types::POINT_METRICS, "count, PRA and mean absolute error (JSON)");
@@ -68,6 +70,7 @@ impl NodeKind for EvaluatePoints {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let field = crate::artifacts::PropertyField::from_artifact(ctx.input("field")?)?;
         let scene = n2p_scene::Scene::from_artifact(ctx.input("scene")?)?;
         if field.space != crate::artifacts::Space::World {
@@ -97,7 +100,7 @@ impl NodeKind for EvaluatePoints {
             out.absent = Some(why);
         } else {
             let predicted: Vec<f64> = field.centres().into_iter().map(f64::from).collect();
-            let (count, unmatched, pra, mae) = point_metrics(&truth, &field.positions, &predicted, ctx.f64_param("max_distance")?);
+            let (count, unmatched, pra, mae) = point_metrics(&truth, &field.positions, &predicted, p.max_distance);
             if count == 0 {
                 return Err(NodeError::failed_with_help(
                     format!("none of the {} true points has a field point within the distance", truth.len()),

@@ -5,12 +5,12 @@ use crate::files::failed;
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
-use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeContext, Outputs, kind_params};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::ModelManifest;
 use crate::artifacts::{DepthMaps, Features, Space, point_cloud_from_artifact};
-use crate::clip_model::{load, provider_param, provider_params};
+use crate::clip_model::{OrtParams, load, provider_param};
 use crate::model_files::runtime_error;
 use n2p_clip::fuse::{Accumulator, FuseParams, PatchEncoder, fuse_view, visible};
 use n2p_clip::preprocess::preprocess;
@@ -29,21 +29,32 @@ impl PatchEncoder for ImageTower<'_> {
     }
 }
 
+kind_params! {
+    pub struct Params {
+        /// patch side P in pixels
+        patch: i64 = (ParamType::Int { min: Some(2), max: Some(1024) }, Some(Value::Int(56))),
+        /// occlusion tolerance in field units (divided by the scene scale; the reference code multiplies)
+        occ_thr_ns: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.01))),
+        /// patches per image-tower call
+        batch: i64 = (ParamType::Int { min: Some(1), max: Some(4096) }, Some(Value::Int(32))),
+        /// encode one patch per pixel and share it among the points projecting there
+        dedup: bool = (ParamType::Bool, Some(Value::Bool(false))),
+    }
+    include { ort: OrtParams }
+}
+
 pub struct FuseClip {
     schema: NodeSchema,
 }
 
 impl FuseClip {
     pub fn new() -> Self {
-        let schema = provider_params(NodeSchema::new(
+        let schema = NodeSchema::new(
             "fuse_clip",
             1,
             "A CLIP feature per source point: the mean embedding of the P x P patches around its projection in every view that sees it whole and unoccluded (dist <= depth + occ_thr), L2-normalised; points no view sees are dropped. Also embeds the canonical view whole (the `uniform` ablation's global feature).",
-        ))
-        .param("patch", ParamType::Int { min: Some(2), max: Some(1024) }, Some(Value::Int(56)), "patch side P in pixels")
-        .param("occ_thr_ns", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.01)), "occlusion tolerance in field units (divided by the scene scale; the reference code multiplies)")
-        .param("batch", ParamType::Int { min: Some(1), max: Some(4096) }, Some(Value::Int(32)), "patches per image-tower call")
-        .param("dedup", ParamType::Bool, Some(Value::Bool(false)), "encode one patch per pixel and share it among the points projecting there")
+        )
+        .params::<Params>()
         .input("model", types::CLIP_MODEL, "the CLIP model")
         .input("scene", types::SCENE, "the views")
         .input("points", types::POINT_CLOUD, "source points")
@@ -78,13 +89,14 @@ impl NodeKind for FuseClip {
         if depths.distance.len() != scene.len() {
             return Err(NodeError::failed(format!("{} depth maps for {} views", depths.distance.len(), scene.len())));
         }
-        let (p, t) = provider_param(ctx)?;
+        let typed: Params = ctx.typed()?;
+        let (p, t) = provider_param(&typed.ort);
         let model = load(&manifest, p, t)?;
         let params = FuseParams {
-            patch: ctx.i64_param("patch")? as u32,
-            occlusion: tr.length_to_world(ctx.f64_param("occ_thr_ns")?),
-            batch: ctx.i64_param("batch")? as usize,
-            dedup: matches!(ctx.param("dedup")?, Value::Bool(true)),
+            patch: typed.patch as u32,
+            occlusion: tr.length_to_world(typed.occ_thr_ns),
+            batch: typed.batch.max(1) as usize,
+            dedup: typed.dedup,
         };
         let cams = scene.cameras();
         let mut acc = Accumulator::new(points.len(), model.dim);

@@ -2,10 +2,17 @@
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
-use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeContext, Outputs, kind_params};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::{Geometry, ScalarRange};
+
+kind_params! {
+    pub struct Params {
+        /// skip: a scene without ground truth gives an absent value, which `evaluate` skips and lists; error: it fails the node
+        when_missing: String = (ParamType::Choice { options: vec!["skip".into(), "error".into()] }, Some(Value::Str("skip".into()))),
+    }
+}
 
 /// `ground_truth`: a scene's true mass (from its ground_truth.json, or the ABO dataset's weights
 /// file) as a value to evaluate against.
@@ -20,12 +27,7 @@ impl GroundTruthKind {
             3,
             "A scene's true mass, from its ground_truth.json or the ABO dataset's filtered_product_weights.json, and its true geometry where known (synthetic scenes: enclosed volume, surface area, material volume); for a scene without a mass, an absent value that `evaluate` skips (or an error).",
         )
-        .param(
-            "when_missing",
-            ParamType::Choice { options: vec!["skip".into(), "error".into()] },
-            Some(Value::Str("skip".into())),
-            "skip: a scene without ground truth gives an absent value, which `evaluate` skips and lists; error: it fails the node",
-        )
+        .params::<Params>()
         .input("scene", types::SCENE, "a scene")
         .output("mass", types::SCALAR_RANGE, "the true mass in kg (absent when the scene has none)")
         .output("geometry", types::GEOMETRY, "the true geometry (absent when the scene has none: a real capture)");
@@ -45,6 +47,7 @@ impl NodeKind for GroundTruthKind {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let scene = n2p_scene::Scene::from_artifact(ctx.input("scene")?)?;
         let geometry = match scene.header.ground_truth.as_ref().and_then(|g| g.geometry.map(|t| (t, g.source.clone()))) {
             Some((t, source)) => Geometry {
@@ -65,7 +68,7 @@ impl NodeKind for GroundTruthKind {
         let gt = scene.header.ground_truth.as_ref().and_then(|g| g.mass_kg.map(|m| (m, g.source.clone())));
         let Some((mass, source)) = gt else {
             let problem = format!("scene `{}` has no ground-truth mass", scene.header.name);
-            if ctx.str_param("when_missing")? == "error" {
+            if p.when_missing.as_str() == "error" {
                 return Err(NodeError::failed_with_help(
                     problem,
                     "add a ground_truth.json with mass_kg beside transforms.json, or set when_missing to skip",

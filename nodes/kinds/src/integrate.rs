@@ -9,7 +9,7 @@ use glam::{DMat3, DVec3};
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
-use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeContext, Outputs, kind_params};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::MaterialDict;
@@ -70,6 +70,31 @@ pub fn floor_range(low: f64, high: f64, share: f64) -> (f64, f64) {
 /// Grids beyond this many cells are coarsened (with a note) so memory stays bounded.
 const MAX_CELLS: usize = 64 << 20;
 
+kind_params! {
+    pub struct Params {
+        /// `volumetric`: over the fused solid, independent of how densely the surface was sampled; `cuboids`: the paper's surface sum
+        method: String = (ParamType::Choice { options: vec!["volumetric".into(), "cuboids".into()] }, Some(Value::Str("volumetric".into()))),
+        /// cuboids: the dense points' voxel size in field units (cuboid side d = voxel / scale)
+        voxel_ns: f64 = (ParamType::Float { min: Some(1e-6), max: None }, Some(Value::Float(0.005))),
+        /// cuboids: carving grid cell, field units (0 disables carving)
+        carve_cell_ns: f64 = (ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(1.0 / 512.0))),
+        /// volumetric: the solid grid's cell, field units (the object spans about 1)
+        grid_cell_ns: f64 = (ParamType::Float { min: Some(1e-4), max: None }, Some(Value::Float(1.0 / 256.0))),
+        /// volumetric: a view votes on a cell at most this far behind the surface it sees, field units (fixed, not in cells, so a finer grid averages as many views)
+        truncation_ns: f64 = (ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(3.0 / 256.0))),
+        /// volumetric: the standard deviation of a Gaussian that smooths the fused signed distance before it decides the surface, field units (0: none; the NeRF graphs smooth out the field's depth noise)
+        smoothing_ns: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0))),
+        /// a cell survives unless it is in front of the observed depth by more than this
+        carve_tolerance_ns: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.05))),
+        /// the final scale factor; 0: the method's own (0.6 for cuboids, the paper's c; 1 for volumetric)
+        c: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0))),
+        /// widens the mass range about its centre by this factor (the centre, the point estimate, stays): the materials' ranges alone held the truth for 67% of the benchmark's train and val objects from exact depth; 1.35, with range_min_half 0.2, holds it for 83% (docs/pipelines.md, "The mass benchmark"; the NeRF graphs widen by 1.5); 1: the materials' range alone
+        range_widen: f64 = (ParamType::Float { min: Some(1.0), max: Some(10.0) }, Some(Value::Float(RANGE_WIDEN))),
+        /// after widening, the mass range reaches at least this share of the point estimate either side (0.2: [0.8, 1.2] times it): a material with a narrow density range says nothing of the reconstruction's own error (docs/pipelines.md, "The mass benchmark"); 0: none
+        range_min_half: f64 = (ParamType::Float { min: Some(0.0), max: Some(0.9) }, Some(Value::Float(RANGE_MIN_HALF))),
+    }
+}
+
 pub struct Integrate {
     schema: NodeSchema,
 }
@@ -77,16 +102,7 @@ pub struct Integrate {
 impl Integrate {
     pub fn new() -> Self {
         let schema = NodeSchema::new("integrate", 8, "Mass [low, high] in kg, how it is distributed, and the geometry it measured (enclosed volume, surface area, material volume per material). `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
-            .param("method", ParamType::Choice { options: vec!["volumetric".into(), "cuboids".into()] }, Some(Value::Str("volumetric".into())), "`volumetric`: over the fused solid, independent of how densely the surface was sampled; `cuboids`: the paper's surface sum")
-            .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(Value::Float(0.005)), "cuboids: the dense points' voxel size in field units (cuboid side d = voxel / scale)")
-            .param("carve_cell_ns", ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(1.0 / 512.0)), "cuboids: carving grid cell, field units (0 disables carving)")
-            .param("grid_cell_ns", ParamType::Float { min: Some(1e-4), max: None }, Some(Value::Float(1.0 / 256.0)), "volumetric: the solid grid's cell, field units (the object spans about 1)")
-            .param("truncation_ns", ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(3.0 / 256.0)), "volumetric: a view votes on a cell at most this far behind the surface it sees, field units (fixed, not in cells, so a finer grid averages as many views)")
-            .param("smoothing_ns", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "volumetric: the standard deviation of a Gaussian that smooths the fused signed distance before it decides the surface, field units (0: none; the NeRF graphs smooth out the field's depth noise)")
-            .param("carve_tolerance_ns", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.05)), "a cell survives unless it is in front of the observed depth by more than this")
-            .param("c", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "the final scale factor; 0: the method's own (0.6 for cuboids, the paper's c; 1 for volumetric)")
-            .param("range_widen", ParamType::Float { min: Some(1.0), max: Some(10.0) }, Some(Value::Float(RANGE_WIDEN)), "widens the mass range about its centre by this factor (the centre, the point estimate, stays): the materials' ranges alone held the truth for 67% of the benchmark's train and val objects from exact depth; 1.35, with range_min_half 0.2, holds it for 83% (docs/pipelines.md, \"The mass benchmark\"; the NeRF graphs widen by 1.5); 1: the materials' range alone")
-            .param("range_min_half", ParamType::Float { min: Some(0.0), max: Some(0.9) }, Some(Value::Float(RANGE_MIN_HALF)), "after widening, the mass range reaches at least this share of the point estimate either side (0.2: [0.8, 1.2] times it): a material with a narrow density range says nothing of the reconstruction's own error (docs/pipelines.md, \"The mass benchmark\"); 0: none")
+            .params::<Params>()
             .input("density", types::PROPERTY_FIELD, "density at the dense surface points")
             .input("thickness", types::MATERIAL_DICT, "thickness of the same materials")
             .input("scene", types::SCENE, "masks and cameras for carving")
@@ -110,6 +126,7 @@ impl NodeKind for Integrate {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let field = PropertyField::from_artifact(ctx.input("density")?)?;
         let thick = MaterialDict::from_artifact(ctx.input("thickness")?)?;
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
@@ -140,19 +157,19 @@ impl NodeKind for Integrate {
             })?;
             t.push((e.low, e.high));
         }
-        let method = ctx.str_param("method")?;
+        let method = p.method.as_str();
         let (lo, hi, body, mut geometry) = if method == "cuboids" {
-            integrate_cuboids(ctx, &field, &t, &scene, &depths)?
+            integrate_cuboids(ctx, &p, &field, &t, &scene, &depths)?
         } else {
-            integrate_volumetric(ctx, &field, &t, &scene, &depths)?
+            integrate_volumetric(ctx, &p, &field, &t, &scene, &depths)?
         };
-        let c = match ctx.f64_param("c")? {
+        let c = match p.c {
             0.0 if method == "cuboids" => CUBOIDS_C,
             0.0 => VOLUMETRIC_C,
             c => c,
         };
-        let (low, high) = widen_range(lo * c, hi * c, ctx.f64_param("range_widen")?);
-        let (low, high) = floor_range(low, high, ctx.f64_param("range_min_half")?);
+        let (low, high) = widen_range(lo * c, hi * c, p.range_widen);
+        let (low, high) = floor_range(low, high, p.range_min_half);
         let out = ScalarRange {
             format: ScalarRange::FORMAT,
             property: "mass".into(),
@@ -262,18 +279,19 @@ fn cuboid_volumes(field: &PropertyField, t: &[(f64, f64)], d: f64) -> Vec<[f64; 
 /// The paper's method, unchanged: cuboids at the points, clamped by the carved volume.
 fn integrate_cuboids(
     ctx: &NodeContext<'_>,
+    p: &Params,
     field: &PropertyField,
     t: &[(f64, f64)],
     scene: &Scene,
     depths: &DepthMaps,
 ) -> Result<Integrated, NodeError> {
-    let d = scene.header.transform.length_to_world(ctx.f64_param("voxel_ns")?);
+    let d = scene.header.transform.length_to_world(p.voxel_ns);
     // One pass over the points; the mass and total volume follow from the per-material volumes.
     let mut volumes = cuboid_volumes(field, t, d);
     let ((mut lo, mut hi), (vlo, vhi)) = cuboid_totals(field, &volumes);
     // Without carving the cuboids' own volume stands for the enclosed one.
     let mut enclosed = 0.5 * (vlo + vhi);
-    let cell_ns = ctx.f64_param("carve_cell_ns")?;
+    let cell_ns = p.carve_cell_ns;
     if cell_ns > 0.0 {
         let tr = scene.header.transform;
         let (a, b) = bounds_of(&field.positions);
@@ -282,7 +300,7 @@ fn integrate_cuboids(
         let cams = scene.cameras();
         let views = views_of(&cams, &masks, depths);
         ctx.check_cancelled()?;
-        let carved = carve(grid, &views, tr.length_to_world(ctx.f64_param("carve_tolerance_ns")?)).volume();
+        let carved = carve(grid, &views, tr.length_to_world(p.carve_tolerance_ns)).volume();
         enclosed = carved;
         // The counted volumes follow the mass down to the carved bound.
         let (mut s_lo, mut s_hi) = (1.0, 1.0);
@@ -311,6 +329,7 @@ fn integrate_cuboids(
 /// The fused solid, integrated within each material's thickness of the surface.
 fn integrate_volumetric(
     ctx: &NodeContext<'_>,
+    p: &Params,
     field: &PropertyField,
     t: &[(f64, f64)],
     scene: &Scene,
@@ -332,7 +351,7 @@ fn integrate_volumetric(
         ctx.note(format!("{dropped} of {} surface points lie outside a silhouette: the grid spans them all", field.positions.len()));
         bounds_of(&field.positions)
     };
-    let mut cell = tr.length_to_world(ctx.f64_param("grid_cell_ns")?);
+    let mut cell = tr.length_to_world(p.grid_cell_ns);
     // One layer of outside cells around the points' bounds.
     let mut grid = Grid::covering(a - cell, b + cell, cell);
     if grid.len() > MAX_CELLS {
@@ -345,9 +364,9 @@ fn integrate_volumetric(
     }
     let options = FusionOptions {
         // Never under one cell: a band narrower than a cell would miss the cells it crosses.
-        truncation: tr.length_to_world(ctx.f64_param("truncation_ns")?).max(cell),
-        carve_tolerance: tr.length_to_world(ctx.f64_param("carve_tolerance_ns")?),
-        smoothing: tr.length_to_world(ctx.f64_param("smoothing_ns")?),
+        truncation: tr.length_to_world(p.truncation_ns).max(cell),
+        carve_tolerance: tr.length_to_world(p.carve_tolerance_ns),
+        smoothing: tr.length_to_world(p.smoothing_ns),
     };
     ctx.check_cancelled()?;
     let solid = Solid::fuse(grid, &views, options);

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::Duration;
 
-use n2p_engine::{Determinism, NodeContext, NodeError, NodeSchema, ParamType, Resource, Value};
+use n2p_engine::{Determinism, NodeContext, NodeError, NodeSchema, ParamType, Resource, Value, kind_params};
 use n2p_materials::grammar::{Entry, ParsedReply, parse_reply_noted};
 use n2p_materials::offline::Offline;
 use n2p_materials::ollama::Ollama;
@@ -47,37 +47,60 @@ pub(crate) fn derived(prop: &PropertyDef, messages: &[Message]) -> BTreeMap<Stri
 /// The BLIP-2 prompt of the reference, used for vision-language captions.
 pub const CAPTION_PROMPT: &str = "Question: Give a detailed description of the object. Answer:";
 
-/// Parameters every LLM-calling kind shares.
-pub(crate) fn with_provider_params(schema: NodeSchema, default_model: &str) -> NodeSchema {
+kind_params! {
+    /// The LLM provider every language kind talks to. Its `model` is each kind's own (their
+    /// defaults differ), declared before these.
+    pub(crate) struct ProviderParams {
+        /// `offline`: the built-in materials knowledge base (no LLM); `openai`: any OpenAI-compatible chat-completions server (OpenAI, vLLM, llama.cpp, LM Studio, Ollama's /v1); `ollama`: Ollama's native /api/chat; `plugin`: the provider plugin wired to `provider_plugin`
+        provider: String = (ParamType::Choice { options: vec!["offline".into(), "openai".into(), "ollama".into(), "plugin".into()] }, s("offline")),
+        /// the server's API root (openai); for ollama its root, `http://localhost:11434` when this is left at OpenAI's
+        base_url: String = (ParamType::Str, s(OPENAI_URL)),
+        /// environment variable holding the API key; the key itself never enters a graph, key or log
+        api_key_env: String = (ParamType::Str, s("OPENAI_API_KEY")),
+        /// per-request timeout
+        timeout_s: f64 = (ParamType::Float { min: Some(0.1), max: None }, Some(Value::Float(60.0))),
+        /// retries on 429, 5xx and network errors (honouring Retry-After)
+        http_retries: i64 = (ParamType::int_at_least(0), Some(Value::Int(4))),
+        /// first retry delay, doubling
+        backoff_s: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(1.0))),
+        /// requests in flight at once in this process
+        concurrency: i64 = (ParamType::int_at_least(1), Some(Value::Int(4))),
+    }
+}
+
+kind_params! {
+    /// How a proposal (materials, thicknesses) is asked for and retried.
+    pub(crate) struct AskParams {
+        /// replaces the property's system prompt (`{k}` stands for K); empty keeps the paper's
+        prompt: String = (ParamType::Str, s("")),
+        /// sampling temperature of the LLM
+        temperature: f64 = (ParamType::Float { min: Some(0.0), max: Some(2.0) }, Some(Value::Float(1.0))),
+        /// sampling seed (try t uses seed + t, as the reference)
+        seed: i64 = (ParamType::int(), Some(Value::Int(100))),
+        /// replies asked for before giving up; parse errors are fed back
+        tries: i64 = (ParamType::int_at_least(1), Some(Value::Int(5))),
+        /// how replies are asked for: `auto` tries json_schema (strict), then json_object with the schema, then json_object, then prose, as far as the server refuses (docs/materials.md); `json_schema`, `json_object` or `text` asks in that form only
+        structured: String = (ParamType::Choice { options: Structured::NAMES.iter().map(|n| n.to_string()).collect() }, s("auto")),
+    }
+}
+
+impl AskParams {
+    /// The prompt override, if one is given.
+    pub(crate) fn prompt_override(&self) -> Option<&str> {
+        Some(self.prompt.as_str()).filter(|p| !p.is_empty())
+    }
+}
+
+/// Who is asked: the provider's settings and the kind's model.
+pub(crate) struct Llm<'a> {
+    pub settings: &'a ProviderParams,
+    pub model: &'a str,
+}
+
+/// What every language kind's schema has besides its parameters: the plugin ports, and that it
+/// is recorded (an LLM's reply is not reproducible) and runs in the network class.
+pub(crate) fn language_kind(schema: NodeSchema) -> NodeSchema {
     schema
-        .param(
-            "provider",
-            ParamType::Choice { options: vec!["offline".into(), "openai".into(), "ollama".into(), "plugin".into()] },
-            s("offline"),
-            "`offline`: the built-in materials knowledge base (no LLM); `openai`: any OpenAI-compatible chat-completions server (OpenAI, vLLM, llama.cpp, LM Studio, Ollama's /v1); `ollama`: Ollama's native /api/chat; `plugin`: the provider plugin wired to `provider_plugin`",
-        )
-        .param(
-            "base_url",
-            ParamType::Str,
-            s(OPENAI_URL),
-            "the server's API root (openai); for ollama its root, `http://localhost:11434` when this is left at OpenAI's",
-        )
-        .param("model", ParamType::Str, s(default_model), "model name (openai and ollama providers)")
-        .param(
-            "api_key_env",
-            ParamType::Str,
-            s("OPENAI_API_KEY"),
-            "environment variable holding the API key; the key itself never enters a graph, key or log",
-        )
-        .param("timeout_s", ParamType::Float { min: Some(0.1), max: None }, Some(Value::Float(60.0)), "per-request timeout")
-        .param(
-            "http_retries",
-            ParamType::int_at_least(0),
-            Some(Value::Int(4)),
-            "retries on 429, 5xx and network errors (honouring Retry-After)",
-        )
-        .param("backoff_s", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(1.0)), "first retry delay, doubling")
-        .param("concurrency", ParamType::int_at_least(1), Some(Value::Int(4)), "requests in flight at once in this process")
         .optional_input("provider_plugin", types::PLUGIN, "an LLM provider plugin, for provider=plugin")
         .optional_input("prompt_plugin", types::PLUGIN, "a prompt plugin that rewrites the messages before they are sent")
         .determinism(Determinism::Recorded)
@@ -87,37 +110,32 @@ pub(crate) fn with_provider_params(schema: NodeSchema, default_model: &str) -> N
 const OPENAI_URL: &str = "https://api.openai.com/v1";
 const OLLAMA_URL: &str = "http://localhost:11434";
 
-fn http_config(ctx: &NodeContext<'_>, base_url: &str) -> Result<OpenAiConfig, NodeError> {
-    Ok(OpenAiConfig {
+fn http_config(p: &ProviderParams, base_url: &str) -> OpenAiConfig {
+    OpenAiConfig {
         base_url: base_url.to_string(),
-        api_key_env: ctx.str_param("api_key_env")?.to_string(),
-        timeout: Duration::from_secs_f64(ctx.f64_param("timeout_s")?),
-        max_retries: ctx.i64_param("http_retries")? as u32,
-        backoff: Duration::from_secs_f64(ctx.f64_param("backoff_s")?),
-        concurrency: ctx.i64_param("concurrency")? as usize,
-    })
+        api_key_env: p.api_key_env.clone(),
+        timeout: Duration::from_secs_f64(p.timeout_s),
+        max_retries: p.http_retries.max(0) as u32,
+        backoff: Duration::from_secs_f64(p.backoff_s),
+        concurrency: p.concurrency.max(1) as usize,
+    }
 }
 
 /// The server a node talks to, as `base_url`, or Ollama's default root for `ollama` left at
 /// OpenAI's URL.
-fn base_url<'a>(ctx: &'a NodeContext<'_>) -> Result<&'a str, NodeError> {
-    let url = ctx.str_param("base_url")?;
-    Ok(if ctx.str_param("provider")? == "ollama" && url == OPENAI_URL { OLLAMA_URL } else { url })
+fn base_url(p: &ProviderParams) -> &str {
+    if p.provider == "ollama" && p.base_url == OPENAI_URL { OLLAMA_URL } else { &p.base_url }
 }
 
-pub(crate) fn provider(ctx: &NodeContext<'_>) -> Result<Box<dyn Provider>, NodeError> {
-    Ok(match ctx.str_param("provider")? {
-        "ollama" => Box::new(Ollama::new(http_config(ctx, base_url(ctx)?)?)),
+pub(crate) fn provider(ctx: &NodeContext<'_>, p: &ProviderParams) -> Result<Box<dyn Provider>, NodeError> {
+    Ok(match p.provider.as_str() {
+        "ollama" => Box::new(Ollama::new(http_config(p, base_url(p)))),
         "plugin" => {
             let loaded = required_plugin(ctx, "provider_plugin", PluginKind::Provider, "provider=plugin")?;
-            Box::new(PluginProvider::new(
-                loaded,
-                ctx.str_param("base_url")?.to_string(),
-                Duration::from_secs_f64(ctx.f64_param("timeout_s")?),
-            ))
+            Box::new(PluginProvider::new(loaded, p.base_url.clone(), Duration::from_secs_f64(p.timeout_s)))
         }
         "openai" => {
-            let config = http_config(ctx, base_url(ctx)?)?;
+            let config = http_config(p, base_url(p));
             note_key_destination(ctx, &config);
             Box::new(OpenAi::new(config))
         }
@@ -178,8 +196,8 @@ static FORMS_TAKEN: std::sync::Mutex<BTreeMap<String, Form>> = std::sync::Mutex:
 /// The fact topic under which the form a server took is kept.
 const FORM_TOPIC: &str = "llm-reply-form";
 
-fn server_key(ctx: &NodeContext<'_>, provider: &dyn Provider) -> Result<String, NodeError> {
-    Ok(format!("{} {} {}", provider.name(), base_url(ctx)?, ctx.str_param("model")?))
+fn server_key(provider: &dyn Provider, llm: &Llm<'_>) -> String {
+    format!("{} {} {}", provider.name(), base_url(llm.settings), llm.model)
 }
 
 /// Where on the ladder to start: at the form this server took before (in this process, else
@@ -201,10 +219,10 @@ fn remember_form(ctx: &NodeContext<'_>, server: &str, form: Form) {
 /// carries `proposal`, the structured form of what the messages ask. The reply is asked for in
 /// the richest form `structured` allows that the server takes: a refusal of the form (not of
 /// the request) moves down the ladder without spending a try, and the form taken is remembered.
-#[allow(clippy::too_many_arguments)]
+/// `ask` and `llm` are the node's parameters.
 pub(crate) fn ask_until_parsed(
     ctx: &NodeContext<'_>,
-    provider: &dyn Provider,
+    (provider, llm, ask): (&dyn Provider, &Llm<'_>, &AskParams),
     mut messages: Vec<Message>,
     proposal: &Proposal,
     prop: &PropertyDef,
@@ -212,8 +230,8 @@ pub(crate) fn ask_until_parsed(
     parser: Option<&Plugin>,
 ) -> Result<Answer, NodeError> {
     let expected = proposal.k;
-    let tries = ctx.i64_param("tries")?.max(1) as usize;
-    let setting = ctx.str_param("structured")?;
+    let tries = ask.tries.max(1) as usize;
+    let setting = ask.structured.as_str();
     let structured = Structured::parse(setting).unwrap_or(Structured::Auto);
     // A property plugin's parser reads the replies its own prompt asks for: prose, unless told.
     let offered = if parser.is_some() && structured == Structured::Auto { &[Form::Text][..] } else { provider.forms() };
@@ -225,11 +243,11 @@ pub(crate) fn ask_until_parsed(
             "use `structured: auto`",
         ));
     }
-    let server = server_key(ctx, provider)?;
+    let server = server_key(provider, llm);
     let mut rung = first_rung(ctx, &server, &ladder);
     let schema = reply_schema(prop, expected, &proposal.materials);
     let question = messages.clone();
-    let seed = ctx.i64_param("seed")?;
+    let seed = ask.seed;
     let mut replies = Vec::new();
     let mut errors = Vec::new();
     let who = format!("asking {} for {}", provider.name(), prop.name);
@@ -239,9 +257,9 @@ pub(crate) fn ask_until_parsed(
         let reply = loop {
             let form = ladder[rung];
             let req = Request {
-                model: ctx.str_param("model")?.to_string(),
+                model: llm.model.to_string(),
                 messages: messages.clone(),
-                temperature: Some(ctx.f64_param("temperature")?),
+                temperature: Some(ask.temperature),
                 // The reference reseeds each try (100 + try).
                 seed: Some(seed + attempt as i64),
                 max_tokens: None,
@@ -322,25 +340,6 @@ pub(crate) fn ask_until_parsed(
 /// ` (asked as json_schema)` for a structured form; nothing for prose.
 fn asked_as(form: Form) -> String {
     if form == Form::Text { String::new() } else { format!(" (asked as {})", form.name()) }
-}
-
-pub(crate) fn proposal_params(schema: NodeSchema) -> NodeSchema {
-    schema
-        .param("prompt", ParamType::Str, s(""), "replaces the property's system prompt (`{k}` stands for K); empty keeps the paper's")
-        .param(
-            "temperature",
-            ParamType::Float { min: Some(0.0), max: Some(2.0) },
-            Some(Value::Float(1.0)),
-            "sampling temperature of the LLM",
-        )
-        .param("seed", ParamType::int(), Some(Value::Int(100)), "sampling seed (try t uses seed + t, as the reference)")
-        .param("tries", ParamType::int_at_least(1), Some(Value::Int(5)), "replies asked for before giving up; parse errors are fed back")
-        .param(
-            "structured",
-            ParamType::Choice { options: Structured::NAMES.iter().map(|n| n.to_string()).collect() },
-            s("auto"),
-            "how replies are asked for: `auto` tries json_schema (strict), then json_object with the schema, then json_object, then prose, as far as the server refuses (docs/materials.md); `json_schema`, `json_object` or `text` asks in that form only",
-        )
 }
 
 pub(crate) fn note_offline(ctx: &NodeContext<'_>, p: &dyn Provider, what: &str) {

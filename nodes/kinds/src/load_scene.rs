@@ -4,10 +4,23 @@ use std::path::Path;
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
-use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value};
+use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value, kind_params};
 use n2p_engine::{NodeContext, Outputs};
 
 use n2p_scene::nerfstudio::{LoadOptions, load};
+
+kind_params! {
+    pub struct Params {
+        /// the scene directory (holding transforms.json)
+        path: String = (ParamType::Path, None),
+        /// metres per unit of the poses: 1 for metric poses (ABO, phone AR captures); for a COLMAP capture, a known length in metres over the same length in pose units
+        scale: f64 = (ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None }, Some(Value::Float(1.0))),
+        /// for views without a mask: `auto` masks each one with depth by the object's region (a crop box, given or found); `off` takes the whole image as the object
+        crop: String = (ParamType::Choice { options: vec!["auto".into(), "off".into()] }, Some(Value::Str("auto".into()))),
+        /// the object's box in world metres, [xmin, ymin, zmin, xmax, ymax, zmax]; empty: the scene's `crop_box` in transforms.json, else found from depth
+        crop_box: Vec<f64> = (ParamType::List { item: Box::new(ParamType::Float { min: None, max: None }) }, Some(Value::List(Vec::new()))),
+    }
+}
 
 pub struct LoadScene {
     schema: NodeSchema,
@@ -24,25 +37,7 @@ impl LoadScene {
              Ground truth comes from the scene's ground_truth.json or, for <dataset>/scenes/<name>, the dataset's filtered_product_weights.json \
              (a generated dataset's geometry truth from the scene's synth_truth.json).",
         )
-        .param("path", ParamType::Path, None, "the scene directory (holding transforms.json)")
-        .param(
-            "scale",
-            ParamType::Float { min: Some(f64::MIN_POSITIVE), max: None },
-            Some(Value::Float(1.0)),
-            "metres per unit of the poses: 1 for metric poses (ABO, phone AR captures); for a COLMAP capture, a known length in metres over the same length in pose units",
-        )
-        .param(
-            "crop",
-            ParamType::Choice { options: vec!["auto".into(), "off".into()] },
-            Some(Value::Str("auto".into())),
-            "for views without a mask: `auto` masks each one with depth by the object's region (a crop box, given or found); `off` takes the whole image as the object",
-        )
-        .param(
-            "crop_box",
-            ParamType::List { item: Box::new(ParamType::Float { min: None, max: None }) },
-            Some(Value::List(Vec::new())),
-            "the object's box in world metres, [xmin, ymin, zmin, xmax, ymax, zmax]; empty: the scene's `crop_box` in transforms.json, else found from depth",
-        )
+        .params::<Params>()
         .output("scene", types::SCENE, "posed views with intrinsics, masks, depth and the world-to-field transform (world space)")
         .determinism(Determinism::Volatile);
         Self { schema }
@@ -73,19 +68,18 @@ impl NodeKind for LoadScene {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
-        let path = ctx.str_param("path")?;
+        let p: Params = ctx.typed()?;
+        let path = p.path.as_str();
         ctx.check_cancelled()?;
-        let opts = LoadOptions { scale: Some(ctx.f64_param("scale")?), ..Default::default() };
+        let opts = LoadOptions { scale: Some(p.scale), ..Default::default() };
         let mut scene = load(Path::new(path), &opts).map_err(|e| {
             NodeError::failed_with_help(e.to_string(), "fix the file named above; nerfstudio's data format is described in docs/scenes.md")
         })?;
-        if ctx.str_param("crop")? == "auto" && scene.header.views.iter().any(|v| v.mask == n2p_scene::MaskSource::None) {
-            let given = match ctx.param("crop_box")? {
-                Value::List(v) if v.is_empty() => {
-                    n2p_scene::nerfstudio::crop_box(Path::new(path), &opts).map_err(|e| NodeError::failed(e.to_string()))?
-                }
-                Value::List(v) => Some(crop_box(v)?),
-                _ => return Err(NodeError::failed("parameter `crop_box` is not a list")),
+        if p.crop == "auto" && scene.header.views.iter().any(|v| v.mask == n2p_scene::MaskSource::None) {
+            let given = if p.crop_box.is_empty() {
+                n2p_scene::nerfstudio::crop_box(Path::new(path), &opts).map_err(|e| NodeError::failed(e.to_string()))?
+            } else {
+                Some(crop_box(&p.crop_box)?)
             };
             mask_by_region(ctx, &mut scene, given)?;
         }
@@ -108,9 +102,8 @@ impl NodeKind for LoadScene {
 }
 
 /// Six numbers as a box, or why not.
-fn crop_box(values: &[Value]) -> Result<[f64; 6], NodeError> {
-    let v: Vec<f64> = values.iter().filter_map(Value::as_f64).collect();
-    match v.as_slice() {
+fn crop_box(values: &[f64]) -> Result<[f64; 6], NodeError> {
+    match values {
         &[x0, y0, z0, x1, y1, z1] if x0 < x1 && y0 < y1 && z0 < z1 => Ok([x0, y0, z0, x1, y1, z1]),
         _ => Err(NodeError::failed_with_help(
             format!("`crop_box` must be six numbers [xmin, ymin, zmin, xmax, ymax, zmax] with each min below its max, not {values:?}"),

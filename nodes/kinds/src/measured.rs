@@ -2,10 +2,25 @@
 //! predictions against when the dataset carries no ground truth.
 
 use crate::artifacts::types;
-use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeContext, Outputs, kind_params};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::ScalarRange;
+
+kind_params! {
+    pub struct Params {
+        /// what was measured
+        property: String = (ParamType::Str, Some(Value::Str("mass".into()))),
+        /// its unit
+        unit: String = (ParamType::Str, Some(Value::Str("kg".into()))),
+        /// the measured value
+        value: f64 = (ParamType::float(), None),
+        /// ± this much around the value
+        tolerance: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0))),
+        /// the object's name, if any
+        object: String = (ParamType::Str, Some(Value::Str(String::new()))),
+    }
+}
 
 pub struct Measured {
     schema: NodeSchema,
@@ -14,11 +29,7 @@ pub struct Measured {
 impl Measured {
     pub fn new() -> Self {
         let schema = NodeSchema::new("measured", 1, "A measured value (with an optional tolerance) to evaluate predictions against.")
-            .param("property", ParamType::Str, Some(Value::Str("mass".into())), "what was measured")
-            .param("unit", ParamType::Str, Some(Value::Str("kg".into())), "its unit")
-            .param("value", ParamType::float(), None, "the measured value")
-            .param("tolerance", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "± this much around the value")
-            .param("object", ParamType::Str, Some(Value::Str(String::new())), "the object's name, if any")
+            .params::<Params>()
             .output("value", types::SCALAR_RANGE, "the value as a range [value - tolerance, value + tolerance]");
         Self { schema }
     }
@@ -36,13 +47,14 @@ impl NodeKind for Measured {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
-        let value = ctx.f64_param("value")?;
-        let tol = ctx.f64_param("tolerance")?;
-        let object = ctx.str_param("object")?;
+        let p: Params = ctx.typed()?;
+        let value = p.value;
+        let tol = p.tolerance;
+        let object = p.object.as_str();
         let out = ScalarRange {
             format: ScalarRange::FORMAT,
-            property: ctx.str_param("property")?.to_string(),
-            unit: ctx.str_param("unit")?.to_string(),
+            property: p.property.clone(),
+            unit: p.unit.clone(),
             low: value - tol,
             high: value + tol,
             object: (!object.is_empty()).then(|| object.to_string()),

@@ -6,7 +6,9 @@ use rayon::prelude::*;
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
 use n2p_engine::{NodeContext, Outputs};
-use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Resource, Value};
+use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Resource, Value, kind_params};
+
+use crate::nerf_device::BackendParams;
 use std::collections::BTreeMap;
 
 use crate::artifacts::radiance_field;
@@ -53,36 +55,52 @@ fn background_mode(param: &str, scene: &Scene) -> BackgroundMode {
     }
 }
 
+kind_params! {
+    pub struct Params {
+        /// training iterations (the reference: 20 000)
+        steps: i64 = (ParamType::int_at_least(1), int(TrainConfig::default().steps as i64)),
+        /// rays per iteration
+        rays_per_step: i64 = (ParamType::int_at_least(1), int(TrainConfig::default().rays_per_step as i64)),
+        /// Adam learning rate
+        lr: f64 = (ParamType::Float { min: Some(0.0), max: None }, float(TrainConfig::default().lr as f64)),
+        /// initialisation and ray sampling seed
+        seed: i64 = (ParamType::int_at_least(0), int(0)),
+        /// near plane, field units
+        near: f64 = (ParamType::Float { min: Some(0.0), max: None }, float(TrainConfig::default().near as f64)),
+        /// far plane, field units
+        far: f64 = (ParamType::Float { min: Some(0.0), max: None }, float(TrainConfig::default().far as f64)),
+        /// marching steps across the box diagonal
+        samples_per_diagonal: i64 = (ParamType::int_at_least(8), int(TrainConfig::default().samples_per_diagonal as i64)),
+        /// stop early when the training PSNR reaches this (0: never)
+        target_psnr: f64 = (ParamType::Float { min: Some(0.0), max: None }, float(0.0)),
+        /// hash-grid levels
+        levels: i64 = (ParamType::int_at_least(1), int(FieldConfig::default().levels as i64)),
+        /// features per level
+        features: i64 = (ParamType::Int { min: Some(1), max: Some(8) }, int(FieldConfig::default().features as i64)),
+        /// log2 of the hash-table size per level
+        log2_table: i64 = (ParamType::Int { min: Some(8), max: Some(24) }, int(FieldConfig::default().log2_table as i64)),
+        /// coarsest grid resolution
+        base_res: i64 = (ParamType::int_at_least(2), int(FieldConfig::default().base_res as i64)),
+        /// finest grid resolution
+        max_res: i64 = (ParamType::int_at_least(2), int(FieldConfig::default().max_res as i64)),
+        /// MLP width
+        hidden: i64 = (ParamType::int_at_least(4), int(FieldConfig::default().hidden as i64)),
+        /// occupancy grid resolution
+        occupancy_res: i64 = (ParamType::int_at_least(8), int(TrainConfig::default().occupancy_res as i64)),
+        /// what views without masks see beyond the field's box: `learned`, an environment map trained with the field (CPU backend); `random`, random colours, so the field paints the surroundings inside its box; `auto`: `learned` when some view has no mask
+        background: String = (ParamType::Choice { options: vec!["auto".into(), "random".into(), "learned".into()] }, Some(Value::Str("auto".into()))),
+    }
+    include { device: BackendParams }
+}
+
 pub struct NerfTrain {
     schema: NodeSchema,
 }
 
 impl NerfTrain {
     pub fn new() -> Self {
-        let d = FieldConfig::default();
-        let t = TrainConfig::default();
-        let schema = crate::nerf_device::backend_param(NodeSchema::new("nerf_train", 3, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds for masked views and a learned one for the others, Adam) on a scene's views."))
-            .param("steps", ParamType::int_at_least(1), int(t.steps as i64), "training iterations (the reference: 20 000)")
-            .param("rays_per_step", ParamType::int_at_least(1), int(t.rays_per_step as i64), "rays per iteration")
-            .param("lr", ParamType::Float { min: Some(0.0), max: None }, float(t.lr as f64), "Adam learning rate")
-            .param("seed", ParamType::int_at_least(0), int(0), "initialisation and ray sampling seed")
-            .param("near", ParamType::Float { min: Some(0.0), max: None }, float(t.near as f64), "near plane, field units")
-            .param("far", ParamType::Float { min: Some(0.0), max: None }, float(t.far as f64), "far plane, field units")
-            .param("samples_per_diagonal", ParamType::int_at_least(8), int(t.samples_per_diagonal as i64), "marching steps across the box diagonal")
-            .param("target_psnr", ParamType::Float { min: Some(0.0), max: None }, float(0.0), "stop early when the training PSNR reaches this (0: never)")
-            .param("levels", ParamType::int_at_least(1), int(d.levels as i64), "hash-grid levels")
-            .param("features", ParamType::Int { min: Some(1), max: Some(8) }, int(d.features as i64), "features per level")
-            .param("log2_table", ParamType::Int { min: Some(8), max: Some(24) }, int(d.log2_table as i64), "log2 of the hash-table size per level")
-            .param("base_res", ParamType::int_at_least(2), int(d.base_res as i64), "coarsest grid resolution")
-            .param("max_res", ParamType::int_at_least(2), int(d.max_res as i64), "finest grid resolution")
-            .param("hidden", ParamType::int_at_least(4), int(d.hidden as i64), "MLP width")
-            .param("occupancy_res", ParamType::int_at_least(8), int(t.occupancy_res as i64), "occupancy grid resolution")
-            .param(
-                "background",
-                ParamType::Choice { options: vec!["auto".into(), "random".into(), "learned".into()] },
-                Some(Value::Str("auto".into())),
-                "what views without masks see beyond the field's box: `learned`, an environment map trained with the field (CPU backend); `random`, random colours, so the field paints the surroundings inside its box; `auto`: `learned` when some view has no mask",
-            )
+        let schema = NodeSchema::new("nerf_train", 3, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds for masked views and a learned one for the others, Adam) on a scene's views.")
+            .params::<Params>()
             .input("scene", types::SCENE, "posed views with masks")
             .output("field", types::RADIANCE_FIELD, "weights, encoding, occupancy grid, the world-to-field transform, training cameras")
             // GPU gradient sums use atomics, so a GPU-trained field is not bit-reproducible; the
@@ -113,32 +131,33 @@ impl NodeKind for NerfTrain {
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
         let views = training_views(&scene)?;
-        let p = |n: &str| ctx.i64_param(n).map(|v| v as usize);
+        let p: Params = ctx.typed()?;
+        let n = |v: i64| v.max(0) as usize;
         let field_cfg = FieldConfig {
-            levels: p("levels")?,
-            features: p("features")?,
-            log2_table: ctx.i64_param("log2_table")? as u32,
-            base_res: ctx.i64_param("base_res")? as u32,
-            max_res: ctx.i64_param("max_res")? as u32,
-            hidden: p("hidden")?,
+            levels: n(p.levels),
+            features: n(p.features),
+            log2_table: p.log2_table as u32,
+            base_res: p.base_res as u32,
+            max_res: p.max_res as u32,
+            hidden: n(p.hidden),
             geo_features: FieldConfig::default().geo_features,
         };
         if field_cfg.max_res < field_cfg.base_res {
             return Err(NodeError::failed(format!("max_res {} is below base_res {}", field_cfg.max_res, field_cfg.base_res)));
         }
-        let target = ctx.f64_param("target_psnr")? as f32;
+        let target = p.target_psnr as f32;
         let cfg = TrainConfig {
-            steps: p("steps")?,
-            rays_per_step: p("rays_per_step")?,
-            lr: ctx.f64_param("lr")? as f32,
-            seed: ctx.i64_param("seed")? as u64,
-            near: ctx.f64_param("near")? as f32,
-            far: ctx.f64_param("far")? as f32,
-            samples_per_diagonal: p("samples_per_diagonal")?,
-            max_samples: p("samples_per_diagonal")?,
-            occupancy_res: p("occupancy_res")?,
+            steps: n(p.steps),
+            rays_per_step: n(p.rays_per_step),
+            lr: p.lr as f32,
+            seed: p.seed.max(0) as u64,
+            near: p.near as f32,
+            far: p.far as f32,
+            samples_per_diagonal: n(p.samples_per_diagonal),
+            max_samples: n(p.samples_per_diagonal),
+            occupancy_res: n(p.occupancy_res),
             target_psnr: (target > 0.0).then_some(target),
-            background: background_mode(ctx.str_param("background")?, &scene),
+            background: background_mode(&p.background, &scene),
             ..TrainConfig::default()
         };
         let steps = cfg.steps as u64;
@@ -151,12 +170,12 @@ impl NodeKind for NerfTrain {
             ctx.progress(s.step as u64 + 1, steps, &format!("loss {:.5} PSNR {:.2} dB", s.loss, s.psnr));
             true
         };
-        let gpu = crate::nerf_device::choose(ctx, "training")?;
+        let gpu = crate::nerf_device::choose(ctx, &p.device, "training")?;
         let mut on_gpu = None;
         if let Some(g) = &gpu {
             match n2p_nerf::gpu::train_gpu(g, &views, scene.header.transform, &field_cfg, &cfg, &mut on_step) {
                 Ok((f, h)) => on_gpu = Some((f, h, format!("gpu ({})", g.info.name))),
-                Err(e) => crate::nerf_device::unsupported(ctx, "training", g, e)?,
+                Err(e) => crate::nerf_device::unsupported(ctx, &p.device, "training", g, e)?,
             }
         }
         let (field, history, backend) = match on_gpu {

@@ -8,9 +8,16 @@
 use glam::DVec3;
 
 use crate::artifacts::{DepthMaps, SceneArtifact, types};
-use n2p_engine::{NodeContext, NodeError, NodeKind, NodeSchema, Outputs, ParamType, Value};
+use n2p_engine::{NodeContext, NodeError, NodeKind, NodeSchema, Outputs, ParamType, Value, kind_params};
 use n2p_scene::geometry::region::{Region, find_region_in, mask_views_with, z_depth_from_distance};
 use n2p_scene::{MaskSource, Scene, ViewError, ViewMeta};
+
+kind_params! {
+    pub struct Params {
+        /// `auto` masks views without a mask by the object's region; `off` leaves them whole (the whole image is the object)
+        crop: String = (ParamType::Choice { options: vec!["auto".into(), "off".into()] }, Some(Value::Str("auto".into()))),
+    }
+}
 
 pub struct ObjectMasks {
     schema: NodeSchema,
@@ -25,12 +32,7 @@ impl ObjectMasks {
              when it was given, else found around the point the cameras look at, above the floor, as load_scene does with sensor depth. \
              A scene whose views all have masks passes through unchanged.",
         )
-        .param(
-            "crop",
-            ParamType::Choice { options: vec!["auto".into(), "off".into()] },
-            Some(Value::Str("auto".into())),
-            "`auto` masks views without a mask by the object's region; `off` leaves them whole (the whole image is the object)",
-        )
+        .params::<Params>()
         .input("scene", types::SCENE, "the scene, as load_scene gives it")
         .input("depths", types::DEPTH_MAPS, "the field's depth at the scene's views (render_depth)")
         .output("scene", types::SCENE, "the same scene, every view masked");
@@ -50,10 +52,11 @@ impl NodeKind for ObjectMasks {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let input = ctx.input("scene")?;
         let mut scene = Scene::from_artifact(input)?;
         let unmasked = scene.header.views.iter().filter(|v| v.mask == MaskSource::None).count();
-        if unmasked == 0 || ctx.str_param("crop")? == "off" {
+        if unmasked == 0 || p.crop.as_str() == "off" {
             return Ok(Outputs::from([("scene".to_string(), input.bytes.to_vec())]));
         }
         let depths = DepthMaps::from_artifact(ctx.input("depths")?)?;

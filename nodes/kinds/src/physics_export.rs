@@ -10,7 +10,7 @@ use glam::{DMat3, DVec3};
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
-use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType};
+use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, kind_params};
 use n2p_engine::{NodeContext, Outputs};
 
 use crate::artifacts::MaterialDict;
@@ -256,6 +256,15 @@ pub fn principal(t: &[[f64; 3]; 3]) -> ([f64; 3], DMat3) {
     ([a[0][0], a[1][1], a[2][2]], m)
 }
 
+kind_params! {
+    pub struct Params {
+        /// the directory to write (created; files are replaced atomically)
+        dir: String = (ParamType::Path, None),
+        /// the dense points' voxel size in field units (as `integrate`'s)
+        voxel_ns: f64 = (ParamType::Float { min: Some(1e-6), max: None }, Some(n2p_engine::Value::Float(0.005))),
+    }
+}
+
 pub struct PhysicsExport {
     schema: NodeSchema,
 }
@@ -267,8 +276,7 @@ impl PhysicsExport {
             3,
             "Writes the object for simulators into a directory: mass, centre of mass and inertia tensor (from `integrate`'s body when wired, else over cuboids at the points; scaled to the mass) as a URDF link, an MJCF body and a USD prim with UsdPhysics MassAPI, beside a PLY of the points with their density; the masks n2p found for a capture without masks go in masks/, one PNG per view with masks/index.json.",
         )
-        .param("dir", ParamType::Path, None, "the directory to write (created; files are replaced atomically)")
-        .param("voxel_ns", ParamType::Float { min: Some(1e-6), max: None }, Some(n2p_engine::Value::Float(0.005)), "the dense points' voxel size in field units (as `integrate`'s)")
+        .params::<Params>()
         .input("density", types::PROPERTY_FIELD, "density at the dense surface points (world space)")
         .input("thickness", types::MATERIAL_DICT, "thickness of the same materials")
         .input("mass", types::SCALAR_RANGE, "the integrated mass (its centre is the exported mass)")
@@ -292,6 +300,7 @@ impl NodeKind for PhysicsExport {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let field = PropertyField::from_artifact(ctx.input("density")?)?;
         let thick = MaterialDict::from_artifact(ctx.input("thickness")?)?;
         let mass = ScalarRange::from_artifact(ctx.input("mass")?, "mass")?;
@@ -308,7 +317,7 @@ impl NodeKind for PhysicsExport {
             .map(|m| thick.entries.iter().find(|e| e.name.eq_ignore_ascii_case(&m.name)).map(|e| (e.low, e.high)))
             .collect::<Option<_>>()
             .ok_or_else(|| NodeError::failed("the thickness dictionary lacks a material of the density field"))?;
-        let d = scene.header.transform.length_to_world(ctx.f64_param("voxel_ns")?);
+        let d = scene.header.transform.length_to_world(p.voxel_ns);
         let mut inert = inertial(&field, &t, d, mass.point()).map_err(NodeError::failed)?;
         if let Some(body) = ctx.inputs_of("body").first() {
             // The integral's own distribution, scaled to the exported mass (c and any clamp).
@@ -320,7 +329,7 @@ impl NodeKind for PhysicsExport {
             inert.com = body.com;
             inert.inertia = body.inertia.map(|row| row.map(|v| v * scale));
         }
-        let dir = Path::new(ctx.str_param("dir")?);
+        let dir = Path::new(&p.dir);
         std::fs::create_dir_all(dir).map_err(|e| NodeError::caused_by(format!("creating {}", dir.display()), e))?;
         let name: String = scene.header.name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '_' { c } else { '_' }).collect();
         let points_file = format!("{name}.ply");

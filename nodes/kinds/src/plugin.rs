@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::artifacts::types;
-use n2p_engine::{Artifact, NodeContext, Outputs};
+use n2p_engine::{Artifact, NodeContext, Outputs, kind_params};
 use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value};
 use n2p_plugin_host::{Grants, Host, Plugin, PluginError, PluginKind};
 
@@ -44,6 +44,19 @@ pub fn load_component(bytes: &[u8], origin: &str) -> Result<Arc<Plugin>, PluginE
 
 fn list(s: &str) -> Vec<String> {
     s.split(',').map(str::trim).filter(|x| !x.is_empty()).map(str::to_string).collect()
+}
+
+kind_params! {
+    pub struct Params {
+        /// the component (.wasm); or leave it out and give `name`
+        path: String = (ParamType::Path, Some(Value::Str(String::new()))),
+        /// an installed plugin by name (`n2p plugin install`): found in $N2P_PLUGIN_PATH, then the user data directory's n2p/plugins
+        name: String = (ParamType::Str, Some(Value::Str(String::new()))),
+        /// comma-separated URL prefixes the plugin may reach (of those its manifest declares)
+        allow_http: String = (ParamType::Str, Some(Value::Str(String::new()))),
+        /// comma-separated secrets (environment variables) the host may put into its requests
+        allow_secrets: String = (ParamType::Str, Some(Value::Str(String::new()))),
+    }
 }
 
 /// A plugin artifact, loaded.
@@ -83,15 +96,7 @@ impl PluginNode {
             2,
             "Loads a sandboxed plugin (a wasm32-wasip2 component of n2p:plugin@0.1.0: a property, a prompt transform or an LLM provider), checks it, and grants it capabilities. Its digest enters the key of every node it feeds.",
         )
-        .param("path", ParamType::Path, Some(Value::Str(String::new())), "the component (.wasm); or leave it out and give `name`")
-        .param(
-            "name",
-            ParamType::Str,
-            Some(Value::Str(String::new())),
-            "an installed plugin by name (`n2p plugin install`): found in $N2P_PLUGIN_PATH, then the user data directory's n2p/plugins",
-        )
-        .param("allow_http", ParamType::Str, Some(Value::Str(String::new())), "comma-separated URL prefixes the plugin may reach (of those its manifest declares)")
-        .param("allow_secrets", ParamType::Str, Some(Value::Str(String::new())), "comma-separated secrets (environment variables) the host may put into its requests")
+        .params::<Params>()
         .output("plugin", types::PLUGIN, "the component, its manifest and its grants")
         .determinism(Determinism::Volatile);
         Self { schema }
@@ -110,7 +115,8 @@ impl NodeKind for PluginNode {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
-        let (given, name) = (ctx.str_param("path")?, ctx.str_param("name")?);
+        let p: Params = ctx.typed()?;
+        let (given, name) = (p.path.as_str(), p.name.as_str());
         let found;
         let path = match (given.is_empty(), name.is_empty()) {
             (false, true) => Path::new(given),
@@ -138,7 +144,7 @@ impl NodeKind for PluginNode {
             )
         })?;
         let plugin = load_component(&bytes, &path.display().to_string()).map_err(plugin_error)?;
-        let grants = Grants { http: list(ctx.str_param("allow_http")?), secrets: list(ctx.str_param("allow_secrets")?) };
+        let grants = Grants { http: list(p.allow_http.as_str()), secrets: list(p.allow_secrets.as_str()) };
         let m = &plugin.manifest;
         for h in &m.http {
             if !grants.http.iter().any(|g| h.starts_with(g.as_str())) {

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use n2p_engine::{NodeContext, NodeError, NodeKind, NodeSchema, Outputs, ParamType, Value};
+use n2p_engine::{KindParams, NodeContext, NodeError, NodeKind, NodeSchema, Outputs, ParamType, Value, kind_params};
 use n2p_materials::grammar::Entry;
 use n2p_materials::property::PropertyDef;
 use n2p_materials::{prompt, properties};
@@ -11,10 +11,29 @@ use n2p_plugin_host::PluginKind;
 
 use crate::artifacts::{Caption, MaterialDict, types};
 use crate::language::{
-    PropertyTable, ask_until_parsed, builtin_properties, derived, note_offline, proposal_params, provider, reorder, required_plugin,
-    styled, with_provider_params,
+    AskParams, Llm, PropertyTable, ProviderParams, ask_until_parsed, builtin_properties, derived, language_kind, note_offline, provider,
+    reorder, required_plugin, styled,
 };
 use crate::params::string as s;
+
+/// The built-in properties a node can propose (thickness has its own kind), and `plugin`.
+fn property_names() -> Vec<String> {
+    let mut names: Vec<String> = properties::names().filter(|n| *n != "thickness").map(String::from).collect();
+    names.push("plugin".into());
+    names
+}
+
+kind_params! {
+    pub struct Params {
+        /// which property (its prompt, K, units and regression temperature); `plugin`: the property plugin wired to `plugin`
+        property: String = (ParamType::Choice { options: property_names() }, s("density")),
+        /// how many materials; 0 takes the property's K (density 5, friction and hardness 3)
+        k: i64 = (ParamType::int_at_least(0), Some(Value::Int(0))),
+        /// model name (openai and ollama providers)
+        model: String = (ParamType::Str, s("gpt-3.5-turbo")),
+    }
+    include { ask: AskParams, llm: ProviderParams }
+}
 
 pub struct ProposeMaterials {
     schema: NodeSchema,
@@ -28,16 +47,13 @@ impl ProposeMaterials {
 
     /// The kind with its built-in properties from `properties`.
     pub fn with_properties(properties: PropertyTable) -> Self {
-        let mut names: Vec<String> = properties::names().filter(|n| *n != "thickness").map(String::from).collect();
-        names.push("plugin".into());
         let schema = NodeSchema::new("propose_materials", 4, "Asks an LLM (or the offline knowledge base) for K candidate materials of the captioned object with their value ranges of a property.")
-            .param("property", ParamType::Choice { options: names }, s("density"), "which property (its prompt, K, units and regression temperature); `plugin`: the property plugin wired to `plugin`")
-            .param("k", ParamType::int_at_least(0), Some(Value::Int(0)), "how many materials; 0 takes the property's K (density 5, friction and hardness 3)")
+            .params::<Params>()
             .input("caption", types::CAPTION, "the object's description")
             .optional_input("plugin", types::PLUGIN, "a property plugin, for property=plugin")
             .optional_input("materials", types::MATERIAL_DICT, "fix the materials to these (a plugin property asks for their values, as the paper does for Young's modulus)")
             .output("materials", types::MATERIAL_DICT, "names and value ranges in the property's unit, with the raw replies");
-        Self { schema: with_provider_params(proposal_params(schema), "gpt-3.5-turbo"), properties }
+        Self { schema: language_kind(schema), properties }
     }
 }
 
@@ -67,21 +83,22 @@ impl NodeKind for ProposeMaterials {
     /// temperature), so an edit of either in the code re-runs exactly the nodes it touches; a
     /// plugin property's enter the key through the plugin's digest.
     fn derived_key_inputs(&self, params: &BTreeMap<String, Value>) -> BTreeMap<String, String> {
-        let text = |name: &str| params.get(name).and_then(Value::as_str).unwrap_or("");
-        let k = params.get("k").and_then(Value::as_i64).unwrap_or(0).max(0) as usize;
-        let prompt_override = Some(text("prompt")).filter(|p| !p.is_empty());
-        match self.builtin_with_k(text("property"), k) {
-            Ok(prop) => derived(&prop, &prompt::proposal_messages(&prop, "{caption}", prompt_override)),
+        let Ok(p) = Params::from_values(params) else {
+            return BTreeMap::new();
+        };
+        match self.builtin_with_k(&p.property, p.k.max(0) as usize) {
+            Ok(prop) => derived(&prop, &prompt::proposal_messages(&prop, "{caption}", p.ask.prompt_override())),
             Err(_) => BTreeMap::new(),
         }
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let params: Params = ctx.typed()?;
         let caption = Caption::from_artifact(ctx.input("caption")?)?;
-        let name = ctx.str_param("property")?;
-        let k = ctx.i64_param("k")? as usize;
+        let name = params.property.as_str();
+        let k = params.k.max(0) as usize;
         let fixed = ctx.inputs_of("materials").first().map(MaterialDict::from_artifact).transpose()?.map(|d| d.names());
-        let prompt = ctx.str_param("prompt")?;
+        let prompt = params.ask.prompt.as_str();
         let (prop, messages, plugin) = if name == "plugin" {
             let loaded = required_plugin(ctx, "plugin", PluginKind::Property, "property=plugin")?;
             let k = fixed.as_ref().map_or(k, Vec::len);
@@ -101,13 +118,14 @@ impl NodeKind for ProposeMaterials {
             (prop, messages, None)
         };
         let messages = styled(ctx, "propose_materials", messages)?;
-        let p = provider(ctx)?;
+        let p = provider(ctx, &params.llm)?;
+        let llm = Llm { settings: &params.llm, model: &params.model };
         let check = |entries: Vec<Entry>| match &fixed {
             Some(w) => reorder(w, entries, &prop.name),
             None => Ok(entries),
         };
         let proposal = prompt::proposal(&prop, &caption.text, fixed.as_deref().unwrap_or(&[]));
-        let answer = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, &check, plugin.as_deref())?;
+        let answer = ask_until_parsed(ctx, (p.as_ref(), &llm, &params.ask), messages, &proposal, &prop, &check, plugin.as_deref())?;
         note_offline(ctx, p.as_ref(), &format!("the {} materials", prop.name));
         let dict = MaterialDict {
             format: 1,
@@ -117,7 +135,7 @@ impl NodeKind for ProposeMaterials {
             integrated: prop.integrated,
             entries: answer.entries,
             provider: p.name().to_string(),
-            model: if p.name() == "offline" { "knowledge-base".into() } else { ctx.str_param("model")?.to_string() },
+            model: if p.name() == "offline" { "knowledge-base".into() } else { params.model.clone() },
             replies: answer.replies,
             structured: Some(answer.form.name().to_string()),
         };

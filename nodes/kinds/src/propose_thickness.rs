@@ -2,16 +2,25 @@
 
 use std::collections::BTreeMap;
 
-use n2p_engine::{NodeContext, NodeError, NodeKind, NodeSchema, Outputs, Value};
+use n2p_engine::{KindParams, NodeContext, NodeError, NodeKind, NodeSchema, Outputs, ParamType, Value, kind_params};
 use n2p_materials::grammar::Entry;
 use n2p_materials::prompt;
 use n2p_materials::property::PropertyDef;
 
 use crate::artifacts::{Caption, MaterialDict, types};
 use crate::language::{
-    PropertyTable, ask_until_parsed, builtin_properties, derived, note_offline, proposal_params, provider, reorder, styled,
-    with_provider_params,
+    AskParams, Llm, PropertyTable, ProviderParams, ask_until_parsed, builtin_properties, derived, language_kind, note_offline, provider,
+    reorder, styled,
 };
+use crate::params::string as s;
+
+kind_params! {
+    pub struct Params {
+        /// model name (openai and ollama providers)
+        model: String = (ParamType::Str, s("gpt-3.5-turbo")),
+    }
+    include { ask: AskParams, llm: ProviderParams }
+}
 
 pub struct ProposeThickness {
     schema: NodeSchema,
@@ -30,10 +39,11 @@ impl ProposeThickness {
             4,
             "Asks for the thickness of each proposed material (the paper's prompt and four few-shot examples), in metres.",
         )
+        .params::<Params>()
         .input("caption", types::CAPTION, "the object's description")
         .input("materials", types::MATERIAL_DICT, "the materials to estimate thicknesses for")
         .output("thickness", types::MATERIAL_DICT, "the same materials, in the same order, with thickness ranges in metres");
-        Self { schema: with_provider_params(proposal_params(schema), "gpt-3.5-turbo"), properties }
+        Self { schema: language_kind(schema), properties }
     }
 }
 
@@ -57,9 +67,13 @@ impl NodeKind for ProposeThickness {
     /// The prompt and few-shot examples it sends (the caption and materials as placeholders) and
     /// the property's definition.
     fn derived_key_inputs(&self, params: &BTreeMap<String, Value>) -> BTreeMap<String, String> {
-        let prompt_override = params.get("prompt").and_then(Value::as_str).filter(|p| !p.is_empty());
+        let Ok(p) = Params::from_values(params) else {
+            return BTreeMap::new();
+        };
         match self.thickness() {
-            Ok(prop) => derived(&prop, &prompt::thickness_messages(&prop, "{caption}", &["{materials}".to_string()], prompt_override)),
+            Ok(prop) => {
+                derived(&prop, &prompt::thickness_messages(&prop, "{caption}", &["{materials}".to_string()], p.ask.prompt_override()))
+            }
             Err(_) => BTreeMap::new(),
         }
     }
@@ -70,13 +84,14 @@ impl NodeKind for ProposeThickness {
         let names = materials.names();
         let mut prop = self.thickness()?;
         prop.k = names.len();
-        let prompt = ctx.str_param("prompt")?;
-        let messages = prompt::thickness_messages(&prop, &caption.text, &names, (!prompt.is_empty()).then_some(prompt));
-        let p = provider(ctx)?;
+        let params: Params = ctx.typed()?;
+        let messages = prompt::thickness_messages(&prop, &caption.text, &names, params.ask.prompt_override());
+        let p = provider(ctx, &params.llm)?;
+        let llm = Llm { settings: &params.llm, model: &params.model };
         let messages = styled(ctx, "propose_thickness", messages)?;
         let check = |entries: Vec<Entry>| reorder(&names, entries, "thickness");
         let proposal = prompt::proposal(&prop, &caption.text, &names);
-        let answer = ask_until_parsed(ctx, p.as_ref(), messages, &proposal, &prop, &check, None)?;
+        let answer = ask_until_parsed(ctx, (p.as_ref(), &llm, &params.ask), messages, &proposal, &prop, &check, None)?;
         note_offline(ctx, p.as_ref(), "the thicknesses");
         if p.name() == "offline" {
             // Which kind-of-object entry narrowed each thickness, or that none did.
@@ -90,7 +105,7 @@ impl NodeKind for ProposeThickness {
             integrated: true,
             entries: answer.entries,
             provider: p.name().to_string(),
-            model: if p.name() == "offline" { "knowledge-base".into() } else { ctx.str_param("model")?.to_string() },
+            model: if p.name() == "offline" { "knowledge-base".into() } else { params.model.clone() },
             replies: answer.replies,
             structured: Some(answer.form.name().to_string()),
         };

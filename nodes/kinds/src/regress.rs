@@ -2,7 +2,7 @@
 //! (REFERENCE section 1), and the paper's retrieval and uniform ablations.
 
 use crate::artifacts::types;
-use n2p_engine::{NodeContext, Outputs};
+use n2p_engine::{NodeContext, Outputs, kind_params};
 use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::MaterialDict;
@@ -112,6 +112,15 @@ pub fn material_index(field: &PropertyField) -> Vec<usize> {
         .collect()
 }
 
+kind_params! {
+    pub struct Params {
+        /// T; 0 takes the property's (density 0.1, friction and hardness 0.01)
+        temperature: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0))),
+        /// kernel: the method; retrieval: argmax material per point (T -> 0); uniform: the canonical view's global feature for every point (the paper's ablations)
+        mode: String = (ParamType::Choice { options: vec!["kernel".into(), "retrieval".into(), "uniform".into()] }, Some(Value::Str("kernel".into()))),
+    }
+}
+
 pub struct Regress {
     schema: NodeSchema,
 }
@@ -119,8 +128,7 @@ pub struct Regress {
 impl Regress {
     pub fn new() -> Self {
         let schema = NodeSchema::new("regress", 1, "Per-point property ranges: softmax over the cosine similarity of each point's CLIP feature to each material name's text feature, at temperature T, weighting the dictionary's ranges; query points take their nearest source point's weights.")
-            .param("temperature", ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0)), "T; 0 takes the property's (density 0.1, friction and hardness 0.01)")
-            .param("mode", ParamType::Choice { options: vec!["kernel".into(), "retrieval".into(), "uniform".into()] }, Some(Value::Str("kernel".into())), "kernel: the method; retrieval: argmax material per point (T -> 0); uniform: the canonical view's global feature for every point (the paper's ablations)")
+            .params::<Params>()
             .input("features", types::FEATURES, "point features (source points)")
             .input("text", types::FEATURES, "text features of the dictionary's material names, in its order")
             .input("materials", types::MATERIAL_DICT, "the material dictionary")
@@ -143,6 +151,7 @@ impl NodeKind for Regress {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let source = Features::from_artifact(ctx.input("features")?)?;
         let texts = Features::from_artifact(ctx.input("text")?)?;
         let dict = MaterialDict::from_artifact(ctx.input("materials")?)?;
@@ -156,9 +165,9 @@ impl NodeKind for Regress {
             }
             None => source.positions.as_ref().map(|p| p.0.clone()).unwrap_or_default(),
         };
-        let t = ctx.f64_param("temperature")?;
+        let t = p.temperature;
         let t = if t > 0.0 { t } else { dict.temperature } as f32;
-        let field = match ctx.str_param("mode")? {
+        let field = match p.mode.as_str() {
             "kernel" => regress(&source, &texts, &dict, &query, t),
             // T -> 0: each point takes its most similar material outright.
             "retrieval" => regress(&source, &texts, &dict, &query, RETRIEVAL_T).map(|mut f| {

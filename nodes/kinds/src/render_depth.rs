@@ -2,6 +2,7 @@
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
+use crate::nerf_device::BackendParams;
 use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, Resource, Value};
 use n2p_engine::{NodeContext, Outputs};
 use n2p_nerf::gpu::render_rays_gpu;
@@ -19,7 +20,8 @@ pub struct RenderDepth {
 
 impl RenderDepth {
     pub fn new() -> Self {
-        let schema = crate::nerf_device::backend_param(NodeSchema::new("render_depth", 2, "Per-view median depth (first sample where the cumulative weight reaches 0.5; Euclidean distance from the camera centre, world units) and accumulated opacity."))
+        let schema = NodeSchema::new("render_depth", 2, "Per-view median depth (first sample where the cumulative weight reaches 0.5; Euclidean distance from the camera centre, world units) and accumulated opacity.")
+            .params::<BackendParams>()
             .input("field", types::RADIANCE_FIELD, "a trained field")
             .input("scene", types::SCENE, "the views to render")
             .output("depths", types::DEPTH_MAPS, "distance (0 where opacity < 0.5) and opacity per view")
@@ -47,12 +49,13 @@ impl NodeKind for RenderDepth {
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
         let (field, _) = radiance_field::from_artifact(ctx.input("field")?)?;
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
-        let gpu = crate::nerf_device::choose(ctx, "rendering")?;
+        let device_params: BackendParams = ctx.typed()?;
+        let gpu = crate::nerf_device::choose(ctx, &device_params, "rendering")?;
         let mut device = None;
         if let Some(g) = &gpu {
             match GpuField::new(g, field.layout.gpu_desc(), &field.params) {
                 Ok(d) => device = Some(d),
-                Err(e) => crate::nerf_device::unsupported(ctx, "rendering", g, e)?,
+                Err(e) => crate::nerf_device::unsupported(ctx, &device_params, "rendering", g, e)?,
             }
         }
         let mut maps = DepthMaps { sizes: Vec::new(), distance: Vec::new(), opacity: Some(Vec::new()) };

@@ -14,7 +14,7 @@ use image::{Rgb, RgbImage};
 
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
-use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value};
+use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value, kind_params};
 use n2p_engine::{NodeContext, Outputs};
 
 use crate::artifacts::{Caption, MaterialDict};
@@ -68,6 +68,17 @@ fn colour_bar(lo: f32, hi: f32, unit: &str) -> String {
     )
 }
 
+kind_params! {
+    pub struct Params {
+        /// the directory to write (created)
+        dir: String = (ParamType::Path, None),
+        /// training poses to render the points from
+        views: i64 = (ParamType::Int { min: Some(1), max: Some(12) }, Some(Value::Int(3))),
+        /// render width in pixels
+        size: i64 = (ParamType::Int { min: Some(64), max: Some(2048) }, Some(Value::Int(320))),
+    }
+}
+
 pub struct Report {
     schema: NodeSchema,
 }
@@ -79,9 +90,7 @@ impl Report {
             1,
             "Writes a self-contained HTML report of a scene (and its PNG renders) into a directory: the views with the canonical one marked, the caption, the material dictionaries, point renders by CLIP-feature PCA, by material and by property with colour bars, the predicted values beside the ground truth, and the digests of its inputs.",
         )
-        .param("dir", ParamType::Path, None, "the directory to write (created)")
-        .param("views", ParamType::Int { min: Some(1), max: Some(12) }, Some(Value::Int(3)), "training poses to render the points from")
-        .param("size", ParamType::Int { min: Some(64), max: Some(2048) }, Some(Value::Int(320)), "render width in pixels")
+        .params::<Params>()
         .input("scene", types::SCENE, "the scene")
         .optional_input("caption", types::CAPTION, "the caption")
         .many_input("materials", types::MATERIAL_DICT, "material dictionaries (density, thickness, ...)")
@@ -113,11 +122,12 @@ impl NodeKind for Report {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
-        let dir = Path::new(ctx.str_param("dir")?);
+        let dir = Path::new(p.dir.as_str());
         std::fs::create_dir_all(dir).map_err(|e| NodeError::caused_by(format!("creating {}", dir.display()), e))?;
-        let size = ctx.i64_param("size")? as u32;
-        let n_views = (ctx.i64_param("views")? as usize).min(scene.len());
+        let size = p.size as u32;
+        let n_views = (p.views as usize).min(scene.len());
         let cams = scene.cameras();
         let poses: Vec<usize> = (0..n_views).map(|i| i * scene.len() / n_views.max(1)).collect();
         let canonical = scene.header.canonical_view();

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use crate::artifacts::types;
-use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value};
+use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value, kind_params};
 use n2p_engine::{NodeContext, Outputs};
 
 use crate::html::esc;
@@ -161,6 +161,15 @@ pub fn scatter_svg(m: &crate::artifacts::Metrics) -> String {
     s
 }
 
+kind_params! {
+    pub struct Params {
+        /// the directory to write (created)
+        dir: String = (ParamType::Path, None),
+        /// each object's own page relative to the summary, `{object}` standing for its name (`{object}/report.html`); empty: no links
+        links: String = (ParamType::Str, Some(Value::Str(String::new()))),
+    }
+}
+
 pub struct Summary {
     schema: NodeSchema,
 }
@@ -172,13 +181,7 @@ impl Summary {
             3,
             "Writes a batch's summary page (HTML): the metrics table, every object's row, and predicted against true values on log axes.",
         )
-        .param("dir", ParamType::Path, None, "the directory to write (created)")
-        .param(
-            "links",
-            ParamType::Str,
-            Some(Value::Str(String::new())),
-            "each object's own page relative to the summary, `{object}` standing for its name (`{object}/report.html`); empty: no links",
-        )
+        .params::<Params>()
         .input("metrics", types::METRICS, "an `evaluate` node's metrics")
         .output("html", types::REPORT, "the summary page")
         .determinism(Determinism::Sink);
@@ -198,12 +201,13 @@ impl NodeKind for Summary {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
+        let p: Params = ctx.typed()?;
         let a = ctx.input("metrics")?;
         let m: crate::artifacts::Metrics =
             serde_json::from_slice(&a.bytes).map_err(|e| NodeError::failed(format!("metrics {}: {e}", a.digest.short())))?;
-        let dir = Path::new(ctx.str_param("dir")?);
+        let dir = Path::new(p.dir.as_str());
         std::fs::create_dir_all(dir).map_err(|e| NodeError::caused_by(format!("creating {}", dir.display()), e))?;
-        let h = summary_html(&m, ctx.str_param("links")?);
+        let h = summary_html(&m, p.links.as_str());
         let path = dir.join("summary.html");
         ctx.write_file(&path, h.as_bytes())?;
         ctx.note(format!("wrote {}", path.display()));

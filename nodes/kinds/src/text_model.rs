@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, LazyLock, Mutex};
 
 use crate::artifacts::types;
-use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value};
+use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Value, kind_params};
 use n2p_engine::{NodeContext, Outputs};
 
 use crate::artifacts::TextModelManifest;
@@ -35,6 +35,13 @@ pub fn resolve_text_model(model: &str) -> Result<(String, PathBuf), NodeError> {
     Ok((name, dir))
 }
 
+kind_params! {
+    pub struct Params {
+        /// a name or a model directory
+        model: String = (ParamType::Str, Some(Value::Str(DEFAULT_TEXT_MODEL.into()))),
+    }
+}
+
 pub struct TextModelNode {
     schema: NodeSchema,
 }
@@ -46,7 +53,7 @@ impl TextModelNode {
             1,
             "Resolves the offline text encoder (all-MiniLM-L6-v2 as ONNX, or a directory holding model.onnx and vocab.txt) and outputs its file digests.",
         )
-        .param("model", ParamType::Str, Some(Value::Str(DEFAULT_TEXT_MODEL.into())), "a name or a model directory")
+        .params::<Params>()
         .output("model", types::TEXT_MODEL, "the model's manifest")
         .determinism(Determinism::Volatile);
         Self { schema }
@@ -65,7 +72,8 @@ impl NodeKind for TextModelNode {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
-        let (name, dir) = resolve_text_model(ctx.str_param("model")?)?;
+        let p: Params = ctx.typed()?;
+        let (name, dir) = resolve_text_model(p.model.as_str())?;
         let m = TextModelManifest {
             format: 1,
             name,

@@ -141,9 +141,9 @@ fn the_nerf_path_trains_renders_depth_extracts_points_and_renders_images() {
     // This machine's only adapter (if any) is a software one: `auto` says why it used the CPU.
     assert!(notes.contains("backend auto: training on the CPU, as no GPU is usable"), "{notes}");
     assert!(
-        r.events()
-            .iter()
-            .any(|e| e["event"] == "node_progress" && e["node"] == "nerf/nerf" && e["message"].as_str().is_some_and(|m| m.contains("PSNR")))
+        r.events().iter().any(|e| e["event"] == "node_progress"
+            && e["node"] == "nerf/nerf"
+            && e["message"].as_str().is_some_and(|m| m.contains("PSNR")))
     );
     let field = s["outputs"]["field"][0].as_str().expect("field").to_string();
     let points = s["outputs"]["points"][0].as_str().expect("points").to_string();
