@@ -79,7 +79,7 @@ for geometry in $geometries; do
   if [ "$geometry" = nerf ]; then half_cell=0.00390625; else half_cell=0.001953125; fi
   for method in $methods; do
     for cell in $cells; do
-      [ "$cell" = default ] || [ "$method" = volumetric ] || continue
+      [ "$cell" = default ] || [ "$method" != cuboids ] || continue
       if [ "$geometry" = nerf ]; then graph=graphs/abo500-offline.ron; args=("${cpu_nerf[@]}"); else graph=graphs/abo500-rgbd-offline.ron; args=(); fi
       if [ "$method" = cuboids ]; then args+=(--set method=cuboids --set c=0.6); else args+=(--set method="$method"); fi
       row="$geometry-$method"

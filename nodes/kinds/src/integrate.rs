@@ -14,7 +14,7 @@ use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::MaterialDict;
 use crate::artifacts::{DepthMaps, Geometry, MassBody, MaterialVolume, PropertyField, ScalarRange, Space};
-use crate::volumetric::volumetric_mass;
+use crate::volumetric::{shell_mass, volumetric_mass};
 use n2p_scene::Scene;
 use n2p_scene::geometry::solid::inside_silhouettes;
 use n2p_scene::geometry::{CarveView, DepthConvention, FusionOptions, Grid, Solid, carve};
@@ -72,8 +72,8 @@ const MAX_CELLS: usize = 64 << 20;
 
 kind_params! {
     pub struct Params {
-        /// `volumetric`: over the fused solid, independent of how densely the surface was sampled; `cuboids`: the paper's surface sum
-        method: String = (ParamType::Choice { options: vec!["volumetric".into(), "cuboids".into()] }, Some(Value::Str("volumetric".into()))),
+        /// `volumetric`: over the fused solid, independent of how densely the surface was sampled; `shell`: the same solid's surface area times each material's thickness, capped by half the solid's depth below (a wall thinner than a cell keeps its thickness); `cuboids`: the paper's surface sum
+        method: String = (ParamType::Choice { options: vec!["volumetric".into(), "shell".into(), "cuboids".into()] }, Some(Value::Str("volumetric".into()))),
         /// cuboids: the dense points' voxel size in field units (cuboid side d = voxel / scale)
         voxel_ns: f64 = (ParamType::Float { min: Some(1e-6), max: None }, Some(Value::Float(0.005))),
         /// cuboids: carving grid cell, field units (0 disables carving)
@@ -371,7 +371,8 @@ fn integrate_volumetric(
     ctx.check_cancelled()?;
     let solid = Solid::fuse(grid, &views, options);
     ctx.check_cancelled()?;
-    let m = volumetric_mass(field, t, &solid).map_err(|e| {
+    let method = if p.method == "shell" { "shell" } else { "volumetric" };
+    let m = if method == "shell" { shell_mass(field, t, &solid) } else { volumetric_mass(field, t, &solid) }.map_err(|e| {
         NodeError::failed_with_help(e, "the depth maps and masks carve nothing solid: check the scene's masks and the depth maps upstream")
     })?;
     let (enclosed, area) = (solid.volume(), solid.surface_area());
@@ -384,12 +385,12 @@ fn integrate_volumetric(
     let rows = |i: DMat3| [i.row(0).to_array(), i.row(1).to_array(), i.row(2).to_array()];
     let body = MassBody {
         format: MassBody::FORMAT,
-        method: "volumetric".into(),
+        method: method.into(),
         mass: m.moments.mass,
         com: m.moments.com.to_array(),
         inertia: rows(m.moments.inertia),
     };
-    let geometry = measured(field, "volumetric", enclosed, area, &m.material_volumes);
+    let geometry = measured(field, method, enclosed, area, &m.material_volumes);
     Ok((m.mass.0, m.mass.1, body, geometry))
 }
 

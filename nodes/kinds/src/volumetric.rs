@@ -7,7 +7,7 @@ use glam::{DMat3, DVec3};
 use rayon::prelude::*;
 
 use crate::artifacts::PropertyField;
-use n2p_scene::geometry::{CellSpan, Knn, Solid};
+use n2p_scene::geometry::{CellSpan, Knn, Solid, SurfaceFace};
 
 /// Low and high mass (kg) and volume (m^3) of the counted cells, and the mass distribution at
 /// the centres of the ranges.
@@ -54,6 +54,25 @@ impl Sums {
             first: DVec3::ZERO,
             second: DMat3::ZERO,
             per_material: vec![[0.0; 3]; materials],
+        }
+    }
+
+    /// The mass, its centre and its inertia about it (I = tr(S) 1 - S of the second moment S
+    /// about the centre), plus, for cells of side `cell`, each cube's own h^2/6.
+    fn into_mass(self, cell: Option<f64>) -> VolumetricMass {
+        let s = self;
+        let com = s.first / s.m_mid;
+        let centred = s.second - outer(com, com) * s.m_mid;
+        let trace = centred.x_axis.x + centred.y_axis.y + centred.z_axis.z;
+        let inertia = match cell {
+            Some(h) => DMat3::IDENTITY * (trace + s.m_mid * h * h / 6.0) - centred,
+            None => DMat3::IDENTITY * trace - centred,
+        };
+        VolumetricMass {
+            mass: (s.m_lo, s.m_hi),
+            volume: (s.v_lo, s.v_hi),
+            moments: Moments { mass: s.m_mid, com, inertia },
+            material_volumes: s.per_material,
         }
     }
 
@@ -137,17 +156,85 @@ pub fn volumetric_mass(field: &PropertyField, thickness: &[(f64, f64)], solid: &
     if !s.m_mid.is_finite() || s.m_mid <= 0.0 {
         return Err(format!("no mass inside the fused volume ({} inside cells of {:.2e} m)", solid.count(), h));
     }
-    let com = s.first / s.m_mid;
-    // Second moment about the centre of mass, then I = tr(S) 1 - S, plus each cube's own h^2/6.
-    let centred = s.second - outer(com, com) * s.m_mid;
-    let trace = centred.x_axis.x + centred.y_axis.y + centred.z_axis.z;
-    let inertia = DMat3::IDENTITY * (trace + s.m_mid * h * h / 6.0) - centred;
-    Ok(VolumetricMass {
-        mass: (s.m_lo, s.m_hi),
-        volume: (s.v_lo, s.v_hi),
-        moments: Moments { mass: s.m_mid, com, inertia },
-        material_volumes: s.per_material,
-    })
+    Ok(s.into_mass(Some(h)))
+}
+
+/// The shell integral: density times each surface face's area times the material's thickness,
+/// capped by half the depth of the solid below the face (so a wall seen from both sides counts
+/// its real thickness once, and a part thinner than twice the thickness counts whole). Unlike
+/// counting cells, a wall thinner than a cell keeps its thickness, so the mass follows the
+/// surface's area, which does not depend on the grid cell the way cell shares do. Where the
+/// thickness reaches the middle of a part (a solid), faces' columns overlap (a cube's six
+/// columns hold three cubes), so each material's volume is capped by the solid volume that
+/// material's cells hold.
+pub fn shell_mass(field: &PropertyField, thickness: &[(f64, f64)], solid: &Solid) -> Result<VolumetricMass, String> {
+    if field.positions.is_empty() {
+        return Err("the density field has no points".into());
+    }
+    let deepest = thickness.iter().map(|t| t.0.max(t.1)).fold(0.0, f64::max);
+    let faces = solid.surface_faces();
+    let whole = volumetric_mass(field, &vec![(f64::INFINITY, f64::INFINITY); thickness.len()], solid)?;
+    let uncapped = shell_sums(field, thickness, solid, &faces, deepest, &vec![1.0; thickness.len()]);
+    let scale: Vec<f64> = uncapped
+        .per_material
+        .iter()
+        .zip(&whole.material_volumes)
+        .map(|(shell, cells)| if shell[1] > cells[1] && shell[1] > 0.0 { cells[1] / shell[1] } else { 1.0 })
+        .collect();
+    let s = shell_sums(field, thickness, solid, &faces, deepest, &scale);
+    if !s.m_mid.is_finite() || s.m_mid <= 0.0 {
+        return Err(format!("no mass on the fused surface ({} faces)", faces.len()));
+    }
+    // Thin elements: no inertia of their own.
+    Ok(s.into_mass(None))
+}
+
+/// The shell sums over `faces`, each material's share scaled by `scale`.
+fn shell_sums(field: &PropertyField, thickness: &[(f64, f64)], solid: &Solid, faces: &[SurfaceFace], deepest: f64, scale: &[f64]) -> Sums {
+    let knn = Knn::new(&field.positions);
+    let rho: Vec<(f64, f64)> = field.materials.iter().map(|e| (e.low, e.high)).collect();
+    let partials: Vec<Sums> = faces
+        .par_chunks(CELLS_PER_TASK)
+        .map(|chunk| {
+            let mut s = Sums::zero(rho.len());
+            for face in chunk {
+                let q = [face.centroid.x as f32, face.centroid.y as f32, face.centroid.z as f32];
+                let Some((nearest, _)) = knn.nearest_one(&q) else {
+                    continue;
+                };
+                // Half the depth below: the other half belongs to the face on the far side.
+                let half = 0.5 * solid.depth_below(face, 2.0 * deepest + solid.grid.cell);
+                let mut mid = 0.0;
+                let mut depth_mid = 0.0;
+                for (k, &prob) in field.probs(nearest).iter().enumerate() {
+                    let prob = prob as f64 * scale[k];
+                    if prob == 0.0 {
+                        continue;
+                    }
+                    let (t_lo, t_hi) = thickness[k];
+                    let t_mid = 0.5 * (t_lo + t_hi);
+                    let (v_lo, v_mid, v_hi) = (face.area * t_lo.min(half), face.area * t_mid.min(half), face.area * t_hi.min(half));
+                    s.m_lo += prob * rho[k].0 * v_lo;
+                    s.m_hi += prob * rho[k].1 * v_hi;
+                    s.v_lo += prob * v_lo;
+                    s.v_hi += prob * v_hi;
+                    mid += prob * 0.5 * (rho[k].0 + rho[k].1) * v_mid;
+                    depth_mid += prob * t_mid.min(half);
+                    let per = &mut s.per_material[k];
+                    per[0] += prob * v_lo;
+                    per[1] += prob * v_mid;
+                    per[2] += prob * v_hi;
+                }
+                // The element's mass sits half its thickness below the face.
+                let p = face.centroid - face.normal * (0.5 * depth_mid);
+                s.m_mid += mid;
+                s.first += p * mid;
+                s.second += outer(p, p) * mid;
+            }
+            s
+        })
+        .collect();
+    partials.into_iter().fold(Sums::zero(rho.len()), Sums::add)
 }
 
 fn outer(a: DVec3, b: DVec3) -> DMat3 {
@@ -194,5 +281,43 @@ mod tests {
         // 1 cm of thickness keeps the outer layer only: 1000 - 8^3 cells.
         let shell = volumetric_mass(&field, &[(0.01, 0.01)], &solid).expect("integrates");
         assert!((shell.volume.0 - 488e-6).abs() < 1e-9, "{shell:?}");
+    }
+
+    /// A cube of side `side` metres in cells of `cell`, with one outside layer around it.
+    fn cube(side: f64, cell: f64) -> Solid {
+        let n = (side / cell).round() as usize;
+        let m = n + 2;
+        let inside: Vec<bool> = (0..m * m * m)
+            .map(|i| {
+                let (x, y, z) = (i % m, (i / m) % m, i / (m * m));
+                [x, y, z].iter().all(|c| (1..=n).contains(c))
+            })
+            .collect();
+        let grid = Grid { min: DVec3::splat(-0.5 * side - cell), cell, dims: [m, m, m] };
+        Solid::from_occupancy(grid, inside)
+    }
+
+    #[test]
+    fn a_thin_shell_counts_its_area_times_its_thickness_at_any_cell() {
+        let field = PropertyField::single_material("density", "kg/m^3", "water", vec![[0.0, 0.0, 0.0]], vec![1000.0]);
+        // 2 mm of a 10 cm cube's 0.06 m^2 surface: 1.2e-4 m^3, whether the cell is 1 cm or 5 mm.
+        // The mesh of a binary occupancy chamfers each edge by about half a cell (12 edges of
+        // 10 cm: about 7% of the area at 1 cm, half that at 5 mm); the fused distance of real
+        // views puts the surface at its sub-cell place instead.
+        let at = |cell: f64| shell_mass(&field, &[(0.002, 0.002)], &cube(0.1, cell)).expect("integrates").volume.0;
+        let (coarse, fine) = (at(0.01), at(0.005));
+        assert!((coarse / 1.2e-4 - 1.0).abs() < 0.1, "coarse {coarse:e}");
+        assert!((fine / 1.2e-4 - 1.0).abs() < 0.05, "fine {fine:e}");
+        assert!(coarse < fine && fine / coarse < 1.06, "{coarse:e} against {fine:e}");
+    }
+
+    #[test]
+    fn a_solid_part_counts_its_volume_once() {
+        // A thickness beyond the middle: the faces' columns would hold three cubes; the cap
+        // keeps the cube's own volume and mass.
+        let field = PropertyField::single_material("density", "kg/m^3", "water", vec![[0.0, 0.0, 0.0]], vec![1000.0]);
+        let m = shell_mass(&field, &[(1.0, 1.0)], &cube(0.1, 0.01)).expect("integrates");
+        assert!((m.mass.0 - 1.0).abs() < 1e-9 && (m.mass.1 - 1.0).abs() < 1e-9, "{m:?}");
+        assert!(m.moments.com.length() < 1e-3, "{:?}", m.moments.com);
     }
 }

@@ -9,4 +9,4 @@ pub mod solid;
 
 pub use carve::{CarveView, DepthConvention, Grid, carve};
 pub use pointcloud::{Knn, PointCloud, crop, percentile_bounds, statistical_outlier_removal, voxel_downsample};
-pub use solid::{CellSpan, FusionOptions, Solid};
+pub use solid::{CellSpan, FusionOptions, Solid, SurfaceFace};

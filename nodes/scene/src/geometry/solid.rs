@@ -48,6 +48,15 @@ pub struct Solid {
 /// binary distance transform: within this many cells of the surface.
 const SDF_BAND_CELLS: f64 = 1.5;
 
+/// One triangle of the solid's surface mesh, in world space.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceFace {
+    pub centroid: DVec3,
+    /// Outward, unit length.
+    pub normal: DVec3,
+    pub area: f64,
+}
+
 /// A cell holding some of the object's volume: its centre and the depths below the surface
 /// that its inside part spans (`deep - shallow` is its inside share of one cell side).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -127,11 +136,56 @@ impl Solid {
     /// its cells. A staircase of cells would overcount a slanted face by up to sqrt(3); the mesh
     /// does not. Both faces of a wall one cell thin count.
     pub fn surface_area(&self) -> f64 {
+        let Some(mesh) = self.surface_mesh() else {
+            return 0.0;
+        };
+        let at = |i: u32| {
+            let p = mesh.positions[i as usize];
+            DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+        };
+        let cells2: f64 = mesh.indices.chunks_exact(3).map(|t| 0.5 * (at(t[1]) - at(t[0])).cross(at(t[2]) - at(t[0])).length()).sum();
+        cells2 * self.grid.cell * self.grid.cell
+    }
+
+    /// The surface mesh's triangles (see [`Solid::surface_area`]), in world space, each with its
+    /// outward normal.
+    pub fn surface_faces(&self) -> Vec<SurfaceFace> {
+        let Some(mesh) = self.surface_mesh() else {
+            return Vec::new();
+        };
+        let h = self.grid.cell;
+        // Sample i of the padded field is cell i - 1, whose centre is min + (i - 0.5) h.
+        let world = |i: u32| {
+            let p = mesh.positions[i as usize];
+            self.grid.min + (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - 0.5) * h
+        };
+        mesh.indices
+            .chunks_exact(3)
+            .filter_map(|t| {
+                let (a, b, c) = (world(t[0]), world(t[1]), world(t[2]));
+                let cross = (b - a).cross(c - a);
+                let area = 0.5 * cross.length();
+                (area > 0.0).then(|| {
+                    let centroid = (a + b + c) / 3.0;
+                    let mut normal = cross.normalize();
+                    // The winding says nothing of which side is inside; the occupancy does.
+                    if self.inside_at(centroid + normal * (0.5 * h)) && !self.inside_at(centroid - normal * (0.5 * h)) {
+                        normal = -normal;
+                    }
+                    SurfaceFace { centroid, normal, area }
+                })
+            })
+            .collect()
+    }
+
+    /// The surface-nets mesh, in the cell units of the grid grown by one outside layer; `None`
+    /// for a grid too thin to hold a surface.
+    fn surface_mesh(&self) -> Option<fast_surface_nets::SurfaceNetsBuffer> {
         use fast_surface_nets::ndshape::RuntimeShape;
         use fast_surface_nets::{SurfaceNetsBuffer, surface_nets};
         let [nx, ny, nz] = self.grid.dims;
         if nx < 2 || ny < 2 || nz < 2 {
-            return 0.0;
+            return None;
         }
         let h = self.grid.cell;
         // Negative inside, in cells, within [-1, 1]: where the fused distance disagrees with the
@@ -161,12 +215,29 @@ impl Solid {
         let shape = RuntimeShape::<u32, 3>::new([px as u32, py as u32, pz as u32]);
         let mut mesh = SurfaceNetsBuffer::default();
         surface_nets(&field, &shape, [0; 3], [px as u32 - 1, py as u32 - 1, pz as u32 - 1], &mut mesh);
-        let at = |i: u32| {
-            let p = mesh.positions[i as usize];
-            DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
-        };
-        let cells2: f64 = mesh.indices.chunks_exact(3).map(|t| 0.5 * (at(t[1]) - at(t[0])).cross(at(t[2]) - at(t[0])).length()).sum();
-        cells2 * h * h
+        Some(mesh)
+    }
+
+    /// Whether the cell holding `p` is inside (outside the grid: no).
+    pub fn inside_at(&self, p: DVec3) -> bool {
+        let q = (p - self.grid.min) / self.grid.cell;
+        let [nx, ny, nz] = self.grid.dims;
+        if q.x < 0.0 || q.y < 0.0 || q.z < 0.0 {
+            return false;
+        }
+        let (x, y, z) = (q.x as usize, q.y as usize, q.z as usize);
+        x < nx && y < ny && z < nz && self.inside[(z * ny + y) * nx + x]
+    }
+
+    /// How far inside the solid reaches below a surface face, along its inward normal, in steps
+    /// of half a cell, up to `limit`: the thickness of the wall (or part) under it.
+    pub fn depth_below(&self, face: &SurfaceFace, limit: f64) -> f64 {
+        let step = 0.5 * self.grid.cell;
+        let mut d = step;
+        while d < limit && self.inside_at(face.centroid - face.normal * d) {
+            d += step;
+        }
+        d.min(limit)
     }
 
     pub fn count(&self) -> usize {
