@@ -447,6 +447,14 @@ impl<'a> Resolver<'a> {
     pub(super) fn finish(mut self, file: &GraphFile) -> Finished {
         let settable: Vec<String> = self.settable.iter().cloned().collect();
         self.diags.extend(self.overrides.untaken(&file.name.value, &settable));
+        // The `--set` errors first, in the order they were given, as the command line reads.
+        let given = |d: &Diagnostic| {
+            d.labels.iter().find(|l| l.primary).and_then(|l| match l.source {
+                SourceId::Override(i) => Some(i),
+                _ => None,
+            })
+        };
+        self.diags.sort_by_key(|d| given(d).unwrap_or(usize::MAX));
         let sites: Vec<(SourceId, Span)> = self.decls.iter().map(|(d, s)| (self.scopes[*s].source.clone(), d.id.span.clone())).collect();
         let params = self.flat.into_values().collect();
         (self.nodes.into_iter().zip(sites).collect(), params, self.diags)
