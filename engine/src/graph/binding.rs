@@ -67,8 +67,7 @@ impl<'a> Resolver<'a> {
             }
         }
         let c = &self.scopes[caller];
-        let mut sites = vec![(c.source.clone(), u.span.clone(), format!("`{}` is used here as `{}`", u.graph.value, u.id.value))];
-        sites.extend(c.sites.iter().cloned());
+        let sites = use_sites(c, u);
         for (source, span, message) in sites {
             d = d.with_secondary(source, span, message);
         }
@@ -81,8 +80,7 @@ impl<'a> Resolver<'a> {
         let c = &self.scopes[caller];
         let mut chain = c.chain.clone();
         chain.push(u.id.value.clone());
-        let mut sites = vec![(c.source.clone(), u.span.clone(), format!("`{}` is used here as `{}`", u.graph.value, u.id.value))];
-        sites.extend(c.sites.iter().cloned());
+        let sites = use_sites(c, u);
         let mut stack = c.stack.clone();
         stack.push(key.clone());
         let base_dir = folder_of(&key);
@@ -236,4 +234,12 @@ impl<'a> Resolver<'a> {
             }
         }
     }
+}
+
+/// The labels a diagnostic inside the file `u` uses gets: this use, then the uses that led to
+/// its caller.
+fn use_sites(caller: &Scope<'_>, u: &UseDecl) -> Vec<(SourceId, crate::dsl::Span, String)> {
+    let mut sites = vec![(caller.source.clone(), u.span.clone(), format!("`{}` is used here as `{}`", u.graph.value, u.id.value))];
+    sites.extend(caller.sites.iter().cloned());
+    sites
 }

@@ -107,8 +107,7 @@ impl<'a> Resolver<'a> {
                     self.bad(scope, r, format!("no node `{node}`"), "unknown node", help)
                 }
             },
-            [fid, node, port] if self.lookup_foreach(scope, fid).is_some() => {
-                let items = self.lookup_foreach(scope, fid).unwrap_or_default();
+            [fid, node, port] if let Some(items) = self.lookup_foreach(scope, fid) => {
                 let mut targets = Vec::new();
                 for item in items {
                     let Some(entry) = self.scopes[item].names.get(node).copied() else {

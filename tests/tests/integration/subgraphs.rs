@@ -65,7 +65,8 @@ fn a_parameter_the_caller_does_not_declare_is_set_by_name_and_the_uses_binding_w
 }
 
 /// Refactoring into graphs that use graphs re-runs nothing: the inlined nodes' keys are the flat
-/// graph's.
+/// graph's (the optional `suffix` left unwired leaves `joined`'s list with one entry, as the flat
+/// graph's).
 #[test]
 fn the_same_nodes_inlined_from_a_used_graph_are_cache_hits_of_the_flat_graph() {
     let d = dir("use-keys");
@@ -86,8 +87,6 @@ fn the_same_nodes_inlined_from_a_used_graph_are_cache_hits_of_the_flat_graph() {
     let used = d.cmd(&["graph", "run", "--json", "graphs/used.ron"]).ok();
     assert!(used.nodes_with("node_started").is_empty(), "every inlined node is a hit of the flat graph's{}", used.dump());
     assert_eq!(output_digest(&flat, "out"), output_digest(&used, "out"));
-    // An optional input left unwired leaves the port it feeds unwired: the flat `parts` list has
-    // one entry, and so has the inlined one.
 }
 
 #[test]
