@@ -101,7 +101,7 @@ pub struct Integrate {
 
 impl Integrate {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("integrate", 8, "Mass [low, high] in kg, how it is distributed, and the geometry it measured (enclosed volume, surface area, material volume per material). `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
+        let schema = NodeSchema::new("integrate", 11, "Mass [low, high] in kg, how it is distributed, and the geometry it measured (enclosed volume, surface area, material volume per material). `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
             .params::<Params>()
             .input("density", types::PROPERTY_FIELD, "density at the dense surface points")
             .input("thickness", types::MATERIAL_DICT, "thickness of the same materials")

@@ -3,8 +3,9 @@
 use crate::artifacts::SceneArtifact;
 use crate::artifacts::types;
 use crate::nerf_device::BackendParams;
-use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, Resource, Value};
-use n2p_engine::{NodeContext, Outputs};
+use crate::params::float;
+use n2p_engine::{Determinism, NodeError, NodeKind, NodeSchema, ParamType, Resource, Value};
+use n2p_engine::{NodeContext, Outputs, kind_params};
 use n2p_nerf::gpu::render_rays_gpu;
 use n2p_nerf_gpu::GpuField;
 use std::collections::BTreeMap;
@@ -12,7 +13,16 @@ use std::collections::BTreeMap;
 use crate::artifacts::DepthMaps;
 use crate::artifacts::radiance_field;
 use n2p_nerf::train::{render_rays, view_images, view_rays};
-use n2p_scene::Scene;
+use n2p_nerf::views::seen_by_share;
+use n2p_scene::{Camera, Scene};
+
+kind_params! {
+    pub struct Params {
+        /// the depth is the field's over the cells at least this share of the views see (their frames, in front of them; 0: every cell): the object is what the cameras look at, so a floater in front of one camera, out of the others' frames, no longer hides it from that view
+        views_share: f64 = (ParamType::Float { min: Some(0.0), max: Some(1.0) }, float(0.5)),
+    }
+    include { device: BackendParams }
+}
 
 pub struct RenderDepth {
     schema: NodeSchema,
@@ -20,8 +30,8 @@ pub struct RenderDepth {
 
 impl RenderDepth {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("render_depth", 2, "Per-view median depth (first sample where the cumulative weight reaches 0.5; Euclidean distance from the camera centre, world units) and accumulated opacity.")
-            .params::<BackendParams>()
+        let schema = NodeSchema::new("render_depth", 3, "Per-view median depth (first sample where the cumulative weight reaches 0.5; Euclidean distance from the camera centre, world units) and accumulated opacity, over the part of the field enough of the views see.")
+            .params::<Params>()
             .input("field", types::RADIANCE_FIELD, "a trained field")
             .input("scene", types::SCENE, "the views to render")
             .output("depths", types::DEPTH_MAPS, "distance (0 where opacity < 0.5) and opacity per view")
@@ -47,9 +57,15 @@ impl NodeKind for RenderDepth {
     }
 
     fn run(&self, ctx: &NodeContext<'_>) -> Result<Outputs, NodeError> {
-        let (field, _) = radiance_field::from_artifact(ctx.input("field")?)?;
+        let (mut field, _) = radiance_field::from_artifact(ctx.input("field")?)?;
         let scene = Scene::from_artifact(ctx.input("scene")?)?;
-        let device_params: BackendParams = ctx.typed()?;
+        let p: Params = ctx.typed()?;
+        if p.views_share > 0.0 {
+            let cameras: Vec<Camera> = scene.header.views.iter().map(|v| v.camera).collect();
+            let keep = seen_by_share(field.occupancy.res, &cameras, &field.transform, p.views_share);
+            field.occupancy.restrict(&keep);
+        }
+        let device_params = p.device;
         let gpu = crate::nerf_device::choose(ctx, &device_params, "rendering")?;
         let mut device = None;
         if let Some(g) = &gpu {

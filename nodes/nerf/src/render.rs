@@ -36,6 +36,17 @@ impl Occupancy {
         Some(c[0] as usize + self.res * (c[1] as usize + self.res * c[2] as usize))
     }
 
+    /// Leaves occupied only the cells `keep` holds (the same indexing): what a renderer then
+    /// marches, every backend alike.
+    pub fn restrict(&mut self, keep: &[bool]) {
+        for ((occupied, density), keep) in self.occupied.iter_mut().zip(self.density.iter_mut()).zip(keep) {
+            if !keep {
+                *occupied = false;
+                *density = 0.0;
+            }
+        }
+    }
+
     pub fn is_occupied(&self, u: [f32; 3]) -> bool {
         self.cell(u).is_some_and(|c| self.occupied[c])
     }

@@ -85,6 +85,36 @@ pub fn initial_occupancy(res: usize, views: &[View], transform: &FieldTransform)
     occ
 }
 
+/// Cells of a `res`^3 grid over the field's box that at least `share` of `cameras` see: the
+/// cell's centre, or a neighbour's, projects into the camera's image in front of it. The object
+/// is what the cameras look at (the fused solid's rule too), so density elsewhere, typically a
+/// floater just in front of one camera and out of the others' frames, is not the object: a
+/// depth rendered over these cells only sees past it.
+pub fn seen_by_share(res: usize, cameras: &[Camera], transform: &FieldTransform, share: f64) -> Vec<bool> {
+    let centre = |i: usize| {
+        let (x, y, z) = (i % res, (i / res) % res, i / (res * res));
+        let f = |c: usize| -1.0 + (2.0 * c as f64 + 1.0) / res as f64;
+        transform.field_to_world(DVec3::new(f(x), f(y), f(z)))
+    };
+    let needed = (share * cameras.len() as f64).ceil() as usize;
+    let seen: Vec<bool> = (0..res * res * res)
+        .into_par_iter()
+        .map(|i| {
+            let p = centre(i);
+            cameras.iter().filter(|c| c.project(p).is_some_and(|uv| c.intrinsics.contains(uv))).count() >= needed
+        })
+        .collect();
+    // Grown by one cell, so a surface whose cell centre falls just outside a frame keeps its cell.
+    (0..res * res * res)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y, z) = (i % res, (i / res) % res, i / (res * res));
+            let near = |c: usize| c.saturating_sub(1)..=(c + 1).min(res - 1);
+            near(z).any(|nz| near(y).any(|ny| near(x).any(|nx| seen[nx + res * (ny + res * nz)])))
+        })
+        .collect()
+}
+
 /// The learned background's starting map: the median colour per direction of about 200 000
 /// pixels of the views without masks ([`EnvironmentMap::from_samples`]).
 pub(crate) fn starting_background(views: &[View], unmasked: &[bool], transform: &FieldTransform) -> EnvironmentMap {
@@ -149,5 +179,39 @@ mod tests {
         let opaque: Vec<View> =
             views.iter().map(|v| View { camera: v.camera, rgba: v.rgba.iter().map(|p| [p[0], p[1], p[2], 1.0]).collect() }).collect();
         assert_eq!(initial_occupancy(32, &opaque, &t).fraction_occupied(), 1.0);
+    }
+
+    /// The cells half the cameras see hold every point of the true surface, and none of the
+    /// cells just in front of a camera (where a floater hides the object from that view alone).
+    #[test]
+    fn the_cells_half_the_cameras_see_hold_the_object_and_not_the_space_before_a_camera() {
+        let (views, depths, _) = synthetic_views("mug.ron", 12, 40);
+        let cameras: Vec<Camera> = views.iter().map(|v| v.camera).collect();
+        let t = FieldTransform::from_poses(&cameras.iter().map(|c| c.camera_to_world).collect::<Vec<_>>());
+        let res = 32;
+        let mut occ = Occupancy::full(res);
+        occ.restrict(&seen_by_share(res, &cameras, &t, 0.5));
+        let mut surface = 0;
+        for (v, z) in views.iter().zip(&depths) {
+            let w = v.camera.intrinsics.width as usize;
+            for (k, &zk) in z.iter().enumerate().filter(|(_, z)| **z > 0.0) {
+                let uv = DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+                let (o, d) = v.camera.ray(uv);
+                let p = t.world_to_field(o + d * (zk as f64 * v.camera.intrinsics.unproject_cv(uv).length()));
+                let u = [((p.x + 1.0) * 0.5) as f32, ((p.y + 1.0) * 0.5) as f32, ((p.z + 1.0) * 0.5) as f32];
+                assert!(occ.is_occupied(u), "a surface point of view {k} lies in a cell fewer than half the cameras see");
+                surface += 1;
+            }
+        }
+        assert!(surface > 1000);
+        for c in &cameras {
+            // A fifth of the way from the camera to the object, on its axis.
+            let (o, d) = c.ray(DVec2::new(c.intrinsics.width as f64 / 2.0, c.intrinsics.height as f64 / 2.0));
+            let target = o + d * 0.2 * c.center().length();
+            let p = t.world_to_field(target);
+            let u = [((p.x + 1.0) * 0.5) as f32, ((p.y + 1.0) * 0.5) as f32, ((p.z + 1.0) * 0.5) as f32];
+            assert!(!occ.is_occupied(u), "the space just in front of a camera is kept: {target}");
+        }
+        assert!(occ.fraction_occupied() < 0.5, "{} of the box kept", occ.fraction_occupied());
     }
 }

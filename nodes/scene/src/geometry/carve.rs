@@ -1,6 +1,7 @@
 //! Space carving: which cells of a voxel grid can be inside the object, given masks and depth.
 //! A cell survives when, in every view where its centre projects inside the image, it lies
-//! inside the object mask and not in front of the observed depth by more than a tolerance. Views
+//! inside the object mask and not in front of the observed depth (the nearest its pixel's
+//! neighbourhood observes) by more than a tolerance. Views
 //! a cell projects outside of say nothing about it. The occupied volume bounds mass integration.
 
 use glam::DVec3;
@@ -80,9 +81,23 @@ impl Carved {
 pub(crate) struct Sighting {
     /// Whether the pixel is in the object mask.
     pub in_mask: bool,
-    /// The depth map's value at the pixel (0 where unknown) and the point's own depth in the
-    /// map's convention, when the view has a depth map.
-    pub depth: Option<(f64, f64)>,
+    /// What the depth map says there, when the view has one.
+    pub depth: Option<SeenDepth>,
+}
+
+/// A depth map's reading at a point's pixel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SeenDepth {
+    /// The pixel's value (0 where unknown).
+    pub observed: f64,
+    /// The point's own depth in the map's convention.
+    pub own: f64,
+    /// The nearest known value of the pixel and its eight neighbours (0 where none is known):
+    /// what the free-space test uses. A pixel on a depth edge (a silhouette, a face seen edge
+    /// on) holds one side's value for its whole footprint, so a point a fraction of a pixel
+    /// inside the near side can read the far side's depth and would be carved away; the
+    /// neighbourhood's nearest value is what the whole footprint is sure to be free in front of.
+    pub nearest: f64,
 }
 
 impl CarveView<'_> {
@@ -94,13 +109,20 @@ impl CarveView<'_> {
             return None;
         }
         let (x, y) = (uv.x as u32, uv.y as u32);
+        let (w, h) = (self.camera.intrinsics.width, self.camera.intrinsics.height);
         let depth = self.depth.map(|(depth, convention)| {
-            let observed = depth[(y * self.camera.intrinsics.width + x) as usize] as f64;
+            let at = |x: u32, y: u32| depth[(y * w + x) as usize] as f64;
+            let known = |d: &f64| *d > 0.0 && d.is_finite();
+            let nearest = (y.saturating_sub(1)..=(y + 1).min(h - 1))
+                .flat_map(|ny| (x.saturating_sub(1)..=(x + 1).min(w - 1)).map(move |nx| (nx, ny)))
+                .map(|(nx, ny)| at(nx, ny))
+                .filter(known)
+                .fold(f64::INFINITY, f64::min);
             let own = match convention {
                 DepthConvention::Z => cv.z,
                 DepthConvention::Distance => cv.length(),
             };
-            (observed, own)
+            SeenDepth { observed: at(x, y), own, nearest: if nearest.is_finite() { nearest } else { 0.0 } }
         });
         Some(Sighting { in_mask: self.mask.get_pixel(x, y).0[0] != 0, depth })
     }
@@ -114,9 +136,9 @@ fn survives(p: DVec3, views: &[CarveView<'_>], tolerance: f64) -> bool {
         if !seen.in_mask {
             return false;
         }
-        if let Some((observed, d)) = seen.depth
-            && observed > 0.0
-            && d < observed - tolerance
+        if let Some(depth) = seen.depth
+            && depth.nearest > 0.0
+            && depth.own < depth.nearest - tolerance
         {
             return false;
         }
@@ -220,5 +242,30 @@ mod tests {
         assert!(!survives(left_in_front, &views, 0.1), "in front of the observed surface");
         assert!(survives(DVec3::new(-0.5, 3.0, 0.0), &views, 0.1), "behind the surface is unobserved");
         assert!(survives(DVec3::new(0.0, 0.0, 100.0), &views, 0.1), "outside the image says nothing");
+    }
+
+    /// A point a fraction of a pixel inside a depth edge's near side, in a pixel that holds the
+    /// far side's depth, is not seen through: the free-space test takes the nearest depth of the
+    /// pixel's neighbourhood (before, such pixels carved the upper part of a tabletop seen edge
+    /// on away).
+    #[test]
+    fn a_depth_edge_does_not_carve_the_near_side() {
+        use crate::{Camera, Distortion, Intrinsics};
+        let k = Intrinsics { fx: 50.0, fy: 50.0, cx: 50.0, cy: 50.0, width: 100, height: 100, distortion: Distortion::default() };
+        let cam = Camera::look_at(k, DVec3::new(0.0, -5.0, 0.0), DVec3::ZERO);
+        let mask = GrayImage::from_pixel(100, 100, image::Luma([255]));
+        // A near surface at 5 m over columns 0..50, a far one at 8 m beyond.
+        let depth: Vec<f32> = (0..100 * 100).map(|i| if i % 100 < 50 { 5.0 } else { 8.0 }).collect();
+        let views = [CarveView { camera: &cam, mask: &mask, depth: Some((&depth, DepthConvention::Z)) }];
+        // Column 50's left edge is x = 0 at 5 m; a point on the near surface 0.4 px into column 50.
+        let on_the_edge = DVec3::new(0.4 * 5.0 / 50.0, 0.0, 0.0);
+        let seen = views[0].sight(on_the_edge).and_then(|s| s.depth).expect("a depth");
+        assert_eq!((seen.observed, seen.nearest), (8.0, 5.0));
+        assert!(survives(on_the_edge, &views, 0.1), "carved by the far side's depth");
+        // Two pixels into the far side, in front of the far surface: free space.
+        assert!(!survives(DVec3::new(2.5 * 5.0 / 50.0, 0.0, 0.0), &views, 0.1));
+        // Where the map is flat, the pixel's own value and its neighbourhood's agree.
+        let inside = views[0].sight(DVec3::new(-1.0, 0.0, 0.0)).and_then(|s| s.depth).expect("a depth");
+        assert_eq!((inside.observed, inside.nearest), (5.0, 5.0));
     }
 }

@@ -4,7 +4,8 @@
 //!
 //! A cell is inside when its centre is (1) inside the object mask in every view it projects into,
 //! and it projects into at least half of the images, (2) nowhere seen through, that is, in no view in front of the observed surface by more than
-//! the carving tolerance, and (3) behind the surface on average over the views that see it
+//! the carving tolerance (the nearest surface its pixel's neighbourhood observes, so a depth edge
+//! does not carve the near side's last fraction of a pixel), and (3) behind the surface on average over the views that see it
 //! within the truncation band (the TSDF's sign); a cell that no view sees within the band (deep
 //! inside, or hidden) is inside when (1) and (2) hold. Averaging (3) over views is what makes
 //! the surface's position robust to per-view depth noise, where carving alone keeps the
@@ -336,17 +337,19 @@ fn classify(p: DVec3, views: &[CarveView<'_>], o: FusionOptions) -> (bool, f32) 
         if !sighting.in_mask {
             return OUT;
         }
-        let Some((observed, d)) = sighting.depth else {
+        let Some(depth) = sighting.depth else {
             continue;
         };
+        // Seen through: in front of the nearest surface the pixel's neighbourhood observes.
+        if depth.nearest > 0.0 && depth.nearest - depth.own > o.carve_tolerance {
+            return OUT;
+        }
+        let observed = depth.observed;
         if observed <= 0.0 || !observed.is_finite() {
             continue;
         }
         // Positive in front of the observed surface (free space), negative behind it.
-        let signed = observed - d;
-        if signed > o.carve_tolerance {
-            return OUT;
-        }
+        let signed = observed - depth.own;
         if signed < -o.truncation {
             continue;
         }
