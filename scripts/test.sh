@@ -11,7 +11,7 @@ python3 scripts/check-layout.py --self-test
 python3 scripts/check-layout.py
 # How much of the graph files is still copied from one another (issue 29: a ratchet, at most the
 # share now; docs/dsl.md).
-python3 scripts/graph-duplication.py --quiet --max 0.19
+python3 scripts/graph-duplication.py --quiet --max 0.185
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 cargo build --workspace --locked
 cargo test --workspace --locked

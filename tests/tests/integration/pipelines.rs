@@ -106,7 +106,7 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     let text = rgbd_mass_with(&d, &[], true).ok();
     text.assert_stdout_has("results:").assert_stdout_has("  mass: ").assert_stdout_has("  truth: ").assert_stderr_has("up to date");
     assert!(
-        again.nodes_with("node_started").iter().all(|n| ["load", "clip", "export", "mass/report"].contains(&n.as_str())),
+        again.nodes_with("node_started").iter().all(|n| ["recon/load", "clip", "export", "mass/report"].contains(&n.as_str())),
         "{:?}",
         again.nodes_with("node_started")
     );
@@ -116,9 +116,9 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     // The sinks (report, export) wrote nothing new and their files are as they left them, so they
     // stay cached too; the loader runs only if the scene's files are too new to fingerprint.
     let edited = rgbd_mass(&d, &["--set", "density_prompt=List {k} materials of this object with densities in kg/m^3."], true).ok();
-    let mut started: Vec<String> = edited.nodes_with("node_started").into_iter().filter(|n| n != "load").collect();
+    let mut started: Vec<String> = edited.nodes_with("node_started").into_iter().filter(|n| n != "recon/load").collect();
     started.sort();
-    assert_eq!(started, ["clip", "materials/density"], "{}", edited.dump());
+    assert_eq!(started, ["clip", "recon/materials/density"], "{}", edited.dump());
 
     // The retrieval ablation re-runs the regression and what depends on it; fusion stays cached.
     let ablation = rgbd_mass(&d, &["--set", "mode=retrieval"], true).ok();
@@ -126,8 +126,10 @@ fn rgbd_mass_runs_with_clip_then_reruns_only_what_an_edit_touches() {
     for n in ["clip_field/field", "mass/mass", "score"] {
         assert!(started.contains(&n.to_string()), "{n} did not re-run: {started:?}");
     }
-    for n in ["clip_field/fuse", "clip_field/names", "source", "dense", "materials/density", "materials/thickness"] {
-        assert!(!started.contains(&n.to_string()), "{n} re-ran: {started:?}");
+    // Named as the graph names them: each is cached, so a renamed node cannot pass unseen.
+    let cached = ablation.nodes_with("node_cached");
+    for n in ["clip_field/fuse", "clip_field/names", "source", "recon/dense", "recon/materials/density", "recon/materials/thickness"] {
+        assert!(!started.contains(&n.to_string()) && cached.contains(&n.to_string()), "{n} re-ran or is not in the graph: {started:?}");
     }
     let mass = output_json(&d, &ablation, "mass");
     assert!(mass["method"].as_str().is_some_and(|m| m.starts_with("clip retrieval")), "{mass}");
@@ -153,7 +155,7 @@ fn without_onnx_runtime_clip_nodes_fail_naming_the_variable() {
     assert!(e["help"].as_str().is_some_and(|m| m.contains("scripts/setup.sh")), "{e}");
     // What could be computed was kept: the proposals are cached for the next run.
     let next = rgbd_mass(&d, &[], true).ok();
-    assert!(next.nodes_with("node_cached").contains(&"materials/density".to_string()), "{}", next.dump());
+    assert!(next.nodes_with("node_cached").contains(&"recon/materials/density".to_string()), "{}", next.dump());
 }
 
 #[test]
