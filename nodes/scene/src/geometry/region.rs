@@ -416,6 +416,22 @@ mod tests {
         assert!(iou > 0.9, "intersection over union {iou:.4} from noisy depth");
     }
 
+    /// Noise alone does not hide a floor: at a tenth of the distance and more (what a field's
+    /// depth of an aliased floor scatters by) the search still finds it to within a few
+    /// millimetres. A field that puts a haze over the floor biases its depth instead, which no
+    /// plane fit undoes (docs/scenes.md, "Photos alone: the benchmark").
+    #[test]
+    fn the_floor_is_found_through_depth_noise_of_a_tenth_of_the_distance() {
+        for noise in [0.08, 0.12] {
+            let (cameras, mut depths, _, (lo, _)) = mug_on_floor(16, 64);
+            as_a_field_renders(&mut depths, noise, 0.01);
+            let region = find_region_in(&cameras, |i| Ok(Some(depths[i].clone()))).expect("found");
+            let floor = region.floor.expect("the floor is found through the noise");
+            assert!(floor.normal.dot(DVec3::Z) > 0.999, "noise {noise}: {floor:?}");
+            assert!((floor.offset - lo.z).abs() < 0.005, "noise {noise}: the floor at {} against {}", floor.offset, lo.z);
+        }
+    }
+
     #[test]
     fn the_object_is_the_cluster_with_the_most_points_near_the_target_not_the_nearest_speck() {
         let mut cells = HashMap::new();
