@@ -333,7 +333,12 @@ fn abo500_runs_over_a_synthetic_dataset_with_a_report_per_scene() {
     let mut started: Vec<String> =
         edited.nodes_with("node_started").into_iter().filter(|n| !n.ends_with("/load") && !n.ends_with("report")).collect();
     started.sort();
-    assert_eq!(started, ["clip", "each/MUG_SYN/recon/materials/density", "each/PLASTICBOX_SYN/recon/materials/density"], "{}", edited.dump());
+    assert_eq!(
+        started,
+        ["clip", "each/MUG_SYN/recon/materials/density", "each/PLASTICBOX_SYN/recon/materials/density"],
+        "{}",
+        edited.dump()
+    );
 
     // A scene without a weight is listed, not evaluated; the others still are.
     d.create("data/synth/filtered_product_weights.json", r#"{"MUG": 0.4173479689633737}"#);
