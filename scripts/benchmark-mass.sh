@@ -5,6 +5,8 @@
 # integration method. Prints, per cell, the paper's metrics, the ranges' coverage, mean log10
 # width and interval score, and the geometry errors (median |area error|, median |enclosed volume
 # error|, the geometry's share of the ALDE), then each object's predicted / true mass.
+# With N2P_BENCH_CELLS="default half" it also prints, per geometry, how far halving the grid cell
+# moves each object's measured area and enclosed volume (issue 27's goal: at most 5%).
 #
 #   bash scripts/benchmark-mass.sh [N2P_BINARY]                 # default ./target/release/n2p, else debug
 #   N2P_BENCH_SPLIT=val bash scripts/benchmark-mass.sh           # train | val | test (default val)
@@ -100,7 +102,7 @@ done
 "$N2P_PYTHON" - "$runs" "$n2p" "$split" "$data" <<'PY'
 import json, pathlib, subprocess, sys
 runs, n2p, split, data = pathlib.Path(sys.argv[1]), sys.argv[2], sys.argv[3], pathlib.Path(sys.argv[4])
-rows, objects, shapes = [], {}, {}
+rows, objects, shapes, halved = [], {}, {}, {}
 for f in sorted(runs.glob("*.json")):
     geometry, method = f.stem.split("-", 1)
     events = [json.loads(l) for l in f.read_text().splitlines() if l.startswith("{")]
@@ -112,6 +114,9 @@ for f in sorted(runs.glob("*.json")):
         if method == "volumetric" and o.get("geometry"):
             g = o["geometry"]
             shapes.setdefault(o["object"], {})[geometry] = (g["area_error"], g["enclosed_volume_error"], g["geometry_mass_ratio"])
+        if method == "volumetric@half" and o.get("geometry"):
+            g = o["geometry"]
+            halved.setdefault(o["object"], {})[geometry] = (g["area_error"], g["enclosed_volume_error"])
 bench = json.loads((data / "benchmark.json").read_text()) if (data / "benchmark.json").exists() else {}
 n = len(rows[0][2]["objects"]) if rows else 0
 print(f"mass benchmark: split {split}, {n} objects (object seed {bench.get('object_seed', '?')}), 20 views of 128x128, offline materials")
@@ -131,6 +136,19 @@ print("\npredicted / true mass per object:")
 print(f"{'object':26}" + "".join(f"{g + ' ' + m:>22}" for g, m in cols))
 for name in sorted(objects):
     print(f"{name:26}" + "".join(f"{objects[name].get(c, float('nan')):22.3f}" for c in cols))
+# Issue 27's cell invariance, per object: how far halving the grid cell moves the measured area
+# and enclosed volume (the goal: at most 5%), where both cells ran.
+for geometry in sorted({k for v in halved.values() for k in v}):
+    moves = [
+        tuple(abs((1 + h) / (1 + d) - 1) for h, d in zip(halved[name][geometry], shapes[name][geometry][:2]))
+        for name in halved
+        if geometry in halved[name] and geometry in shapes.get(name, {})
+    ]
+    if moves:
+        med = lambda v: sorted(v)[len(v) // 2]
+        area, encl = [m[0] for m in moves], [m[1] for m in moves]
+        print(f"\n{geometry}: halving the cell moves the area by a median {med(area):.1%} ({sum(a <= 0.05 for a in area)}/{len(moves)} objects within 5%), "
+              f"the enclosed volume by {med(encl):.1%} ({sum(e <= 0.05 for e in encl)}/{len(moves)} within 5%)")
 gcols = sorted({k for v in shapes.values() for k in v})
 if gcols:
     print("\nvolumetric geometry per object, at the graph's cell: area and enclosed volume errors (relative), the measured geometry's mass with the true materials / true mass:")
