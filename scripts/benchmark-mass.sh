@@ -100,7 +100,7 @@ for geometry in $geometries; do
 done
 
 "$N2P_PYTHON" - "$runs" "$n2p" "$split" "$data" <<'PY'
-import json, pathlib, subprocess, sys
+import json, pathlib, statistics, subprocess, sys
 runs, n2p, split, data = pathlib.Path(sys.argv[1]), sys.argv[2], sys.argv[3], pathlib.Path(sys.argv[4])
 rows, objects, shapes, halved = [], {}, {}, {}
 for f in sorted(runs.glob("*.json")):
@@ -145,10 +145,9 @@ for geometry in sorted({k for v in halved.values() for k in v}):
         if geometry in halved[name] and geometry in shapes.get(name, {})
     ]
     if moves:
-        med = lambda v: sorted(v)[len(v) // 2]
         area, encl = [m[0] for m in moves], [m[1] for m in moves]
-        print(f"\n{geometry}: halving the cell moves the area by a median {med(area):.1%} ({sum(a <= 0.05 for a in area)}/{len(moves)} objects within 5%), "
-              f"the enclosed volume by {med(encl):.1%} ({sum(e <= 0.05 for e in encl)}/{len(moves)} within 5%)")
+        print(f"\n{geometry}: halving the cell moves the area by a median {statistics.median(area):.1%} ({sum(a <= 0.05 for a in area)}/{len(moves)} objects within 5%), "
+              f"the enclosed volume by {statistics.median(encl):.1%} ({sum(e <= 0.05 for e in encl)}/{len(moves)} within 5%)")
 gcols = sorted({k for v in shapes.values() for k in v})
 if gcols:
     print("\nvolumetric geometry per object, at the graph's cell: area and enclosed volume errors (relative), the measured geometry's mass with the true materials / true mass:")
