@@ -111,12 +111,10 @@ for f in sorted(runs.glob("*.json")):
     rows.append((geometry, method, m))
     for o in m["objects"]:
         objects.setdefault(o["object"], {})[(geometry, method)] = o["predicted"] / o["truth"]
-        if method == "volumetric" and o.get("geometry"):
+        if method in ("volumetric", "volumetric@half") and o.get("geometry"):
             g = o["geometry"]
-            shapes.setdefault(o["object"], {})[geometry] = (g["area_error"], g["enclosed_volume_error"], g["geometry_mass_ratio"])
-        if method == "volumetric@half" and o.get("geometry"):
-            g = o["geometry"]
-            halved.setdefault(o["object"], {})[geometry] = (g["area_error"], g["enclosed_volume_error"])
+            at_cell = shapes if method == "volumetric" else halved
+            at_cell.setdefault(o["object"], {})[geometry] = (g["area_error"], g["enclosed_volume_error"], g["geometry_mass_ratio"])
 bench = json.loads((data / "benchmark.json").read_text()) if (data / "benchmark.json").exists() else {}
 n = len(rows[0][2]["objects"]) if rows else 0
 print(f"mass benchmark: split {split}, {n} objects (object seed {bench.get('object_seed', '?')}), 20 views of 128x128, offline materials")

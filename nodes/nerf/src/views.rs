@@ -138,6 +138,27 @@ mod tests {
     use crate::train::TrainConfig;
     use crate::train::tests::synthetic_views;
 
+    /// A world point in the occupancy grid's unit-cube coordinates.
+    fn unit_cube(t: &FieldTransform, world: DVec3) -> [f32; 3] {
+        let p = t.world_to_field(world);
+        [((p.x + 1.0) * 0.5) as f32, ((p.y + 1.0) * 0.5) as f32, ((p.z + 1.0) * 0.5) as f32]
+    }
+
+    /// Every point of the true surface the views' depth maps hold, with its view's index, in
+    /// unit-cube coordinates.
+    fn true_surface(views: &[View], depths: &[Vec<f32>], t: &FieldTransform) -> Vec<(usize, [f32; 3])> {
+        let mut out = Vec::new();
+        for (i, (v, z)) in views.iter().zip(depths).enumerate() {
+            let w = v.camera.intrinsics.width as usize;
+            for (k, &zk) in z.iter().enumerate().filter(|(_, z)| **z > 0.0) {
+                let uv = DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+                let (o, d) = v.camera.ray(uv);
+                out.push((i, unit_cube(t, o + d * (zk as f64 * v.camera.intrinsics.unproject_cv(uv).length()))));
+            }
+        }
+        out
+    }
+
     /// The masks carve the starting grid: every cell holding a point of the true surface stays,
     /// most of the box goes; views without masks carve nothing.
     #[test]
@@ -160,22 +181,11 @@ mod tests {
             }
         }
         assert!(carved * 3 < full, "{carved} samples on the carved grid, {full} on the full one");
-        let mut surface = 0;
-        for (v, z) in views.iter().zip(&depths) {
-            let w = v.camera.intrinsics.width as usize;
-            for (k, &zk) in z.iter().enumerate() {
-                if zk <= 0.0 {
-                    continue;
-                }
-                let uv = DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
-                let (o, d) = v.camera.ray(uv);
-                let p = t.world_to_field(o + d * (zk as f64 * v.camera.intrinsics.unproject_cv(uv).length()));
-                let u = [((p.x + 1.0) * 0.5) as f32, ((p.y + 1.0) * 0.5) as f32, ((p.z + 1.0) * 0.5) as f32];
-                assert!(occ.is_occupied(u), "a surface point of view {k} lies in a carved cell");
-                surface += 1;
-            }
+        let surface = true_surface(&views, &depths, &t);
+        for (i, u) in &surface {
+            assert!(occ.is_occupied(*u), "a surface point of view {i} lies in a carved cell");
         }
-        assert!(surface > 1000);
+        assert!(surface.len() > 1000);
         let opaque: Vec<View> =
             views.iter().map(|v| View { camera: v.camera, rgba: v.rgba.iter().map(|p| [p[0], p[1], p[2], 1.0]).collect() }).collect();
         assert_eq!(initial_occupancy(32, &opaque, &t).fraction_occupied(), 1.0);
@@ -191,26 +201,16 @@ mod tests {
         let res = 32;
         let mut occ = Occupancy::full(res);
         occ.restrict(&seen_by_share(res, &cameras, &t, 0.5));
-        let mut surface = 0;
-        for (v, z) in views.iter().zip(&depths) {
-            let w = v.camera.intrinsics.width as usize;
-            for (k, &zk) in z.iter().enumerate().filter(|(_, z)| **z > 0.0) {
-                let uv = DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
-                let (o, d) = v.camera.ray(uv);
-                let p = t.world_to_field(o + d * (zk as f64 * v.camera.intrinsics.unproject_cv(uv).length()));
-                let u = [((p.x + 1.0) * 0.5) as f32, ((p.y + 1.0) * 0.5) as f32, ((p.z + 1.0) * 0.5) as f32];
-                assert!(occ.is_occupied(u), "a surface point of view {k} lies in a cell fewer than half the cameras see");
-                surface += 1;
-            }
+        let surface = true_surface(&views, &depths, &t);
+        for (i, u) in &surface {
+            assert!(occ.is_occupied(*u), "a surface point of view {i} lies in a cell fewer than half the cameras see");
         }
-        assert!(surface > 1000);
+        assert!(surface.len() > 1000);
         for c in &cameras {
             // A fifth of the way from the camera to the object, on its axis.
             let (o, d) = c.ray(DVec2::new(c.intrinsics.width as f64 / 2.0, c.intrinsics.height as f64 / 2.0));
             let target = o + d * 0.2 * c.center().length();
-            let p = t.world_to_field(target);
-            let u = [((p.x + 1.0) * 0.5) as f32, ((p.y + 1.0) * 0.5) as f32, ((p.z + 1.0) * 0.5) as f32];
-            assert!(!occ.is_occupied(u), "the space just in front of a camera is kept: {target}");
+            assert!(!occ.is_occupied(unit_cube(&t, target)), "the space just in front of a camera is kept: {target}");
         }
         assert!(occ.fraction_occupied() < 0.5, "{} of the box kept", occ.fraction_occupied());
     }
