@@ -32,9 +32,9 @@ declare -A value=(
 )
 for g in graphs/*.ron; do
   # Every parameter --set reaches (the graph's, its params_from files', the graphs it uses').
-  set_dataset=()
-  if grep -q 'foreach:' "$g"; then set_dataset=(--set "dataset=${value[dataset]}"); fi
-  declared=$("$n2p" graph params "$g" "${set_dataset[@]}" | grep -o '^[a-z_0-9]*' | sort -u)
+  # A batch graph (its own foreach, or a used file's) plans only with its dataset's splits.
+  listed=$("$n2p" graph params "$g" 2>/dev/null) || listed=$("$n2p" graph params "$g" --set "dataset=${value[dataset]}")
+  declared=$(echo "$listed" | grep -o '^[a-z_0-9]*' | sort -u)
   args=()
   for p in $declared; do
     if [ -n "${value[$p]:-}" ]; then args+=(--set "$p=${value[$p]}"); fi

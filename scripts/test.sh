@@ -11,16 +11,17 @@ python3 scripts/check-layout.py --self-test
 python3 scripts/check-layout.py
 # How much of the graph files is still copied from one another (issue 29: a ratchet, at most the
 # share now; docs/dsl.md).
-python3 scripts/graph-duplication.py --quiet --max 0.185
+python3 scripts/graph-duplication.py --quiet --max 0.15
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 cargo build --workspace --locked
 cargo test --workspace --locked
 # The cache soak, short: kills, concurrent processes, a full disk, damaged files (docs/caching.md).
 ./target/debug/soak --trials 3 --n2p ./target/debug/n2p
-# Batch graphs read their dataset's splits.json when planning; check them against a stand-in.
+# Batch graphs (a foreach of their own or a used file's) read their dataset's splits.json when
+# planning; those that take a `dataset` are checked against a stand-in.
 mkdir -p target/abo-check && echo '{"train": ["a"], "val": ["b"], "test": ["c"]}' > target/abo-check/splits.json
 for g in graphs/*.ron; do
-  if grep -q 'foreach:' "$g"; then
+  if grep -q 'batch-params.ron\|foreach:' "$g"; then
     ./target/debug/n2p graph check "$g" --set dataset="$PWD/target/abo-check"
   else
     ./target/debug/n2p graph check "$g"

@@ -32,6 +32,35 @@ pub struct GraphFile {
     pub uses: Vec<UseDecl>,
     pub foreach: Vec<ForEachDecl>,
     pub outputs: Vec<OutputDecl>,
+    /// Graph arguments (`graphs: { "recon": GraphArg(doc: ..) }`): graph files the file's uses
+    /// name as `graph: Arg("recon")`, chosen by whoever uses this file.
+    pub graph_args: Vec<GraphArgDecl>,
+}
+
+/// A graph file a graph takes as an argument: bound by the using `Use`'s `graphs`, else its
+/// default (relative to the declaring file's folder).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraphArgDecl {
+    pub name: Spanned<String>,
+    pub default: Option<Spanned<String>>,
+    pub doc: String,
+}
+
+/// Which graph file a `Use` inlines: one named (relative to the using file's folder), or a graph
+/// argument of the using file.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GraphRef {
+    File(String),
+    Arg(String),
+}
+
+impl std::fmt::Display for GraphRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GraphRef::File(path) => f.write_str(path),
+            GraphRef::Arg(name) => write!(f, "Arg(\"{name}\")"),
+        }
+    }
 }
 
 /// One input of a graph that other graphs use.
@@ -51,8 +80,11 @@ pub struct InputDecl {
 #[derive(Debug, Clone, PartialEq)]
 pub struct UseDecl {
     pub id: Spanned<String>,
-    /// The graph file, relative to the using file's folder.
-    pub graph: Spanned<String>,
+    /// The graph file, relative to the using file's folder, or a graph argument.
+    pub graph: Spanned<GraphRef>,
+    /// The used file's graph arguments, bound: a file (relative to the using file's folder) or
+    /// one of the using file's own arguments, passed on.
+    pub graphs: Vec<(Spanned<String>, Spanned<GraphRef>)>,
     pub params: Vec<(Spanned<String>, Spanned<RonValue>)>,
     pub inputs: Vec<(Spanned<String>, Vec<Spanned<String>>)>,
     pub span: Span,
@@ -203,7 +235,8 @@ impl Decoder {
     }
 
     fn graph(&mut self, v: &Spanned<RonValue>) -> Option<GraphFile> {
-        let fields = self.fields(v, "Graph", &["name", "doc", "params", "params_from", "inputs", "nodes", "foreach", "outputs"])?;
+        let fields =
+            self.fields(v, "Graph", &["name", "doc", "params", "params_from", "inputs", "graphs", "nodes", "foreach", "outputs"])?;
         let name = self.required(fields, "name", &v.span, "the graph").and_then(|n| self.string(n, "the graph name"));
         let doc = Self::field(fields, "doc").and_then(|d| self.string(d, "`doc`")).map(|s| s.value);
         let params = Self::field(fields, "params").map(|p| self.graph_params(p)).unwrap_or_default();
@@ -226,7 +259,71 @@ impl Decoder {
             None => Vec::new(),
         };
         let outputs = Self::field(fields, "outputs").map(|o| self.outputs(o)).unwrap_or_default();
-        Some(GraphFile { name: name?, doc: doc.unwrap_or_default(), params, params_from, inputs, nodes, uses, foreach, outputs })
+        let graph_args = Self::field(fields, "graphs").map(|g| self.graph_args(g)).unwrap_or_default();
+        let g =
+            GraphFile { name: name?, doc: doc.unwrap_or_default(), params, params_from, inputs, nodes, uses, foreach, outputs, graph_args };
+        self.check_arg_references(&g);
+        Some(g)
+    }
+
+    fn graph_args(&mut self, v: &Spanned<RonValue>) -> Vec<GraphArgDecl> {
+        let mut out: Vec<GraphArgDecl> = Vec::new();
+        for (k, val) in self.map_entries(v, "`graphs`") {
+            let Some(name) = self.string(k, "a graph argument's name") else {
+                continue;
+            };
+            if out.iter().any(|a| a.name.value == name.value) {
+                self.err(&name.span, format!("graph argument `{}` is declared twice", name.value), "duplicate");
+                continue;
+            }
+            let Some(fields) = self.fields(val, "GraphArg", &["doc", "default"]) else {
+                continue;
+            };
+            let doc = Self::field(fields, "doc").and_then(|d| self.string(d, "`doc`")).map(|s| s.value).unwrap_or_default();
+            let default = Self::field(fields, "default").and_then(|d| self.string(d, "a graph file"));
+            out.push(GraphArgDecl { name, default, doc });
+        }
+        out
+    }
+
+    /// A graph file named in a `Use`: `"lib/x.ron"`, or `Arg("name")`, a graph argument.
+    fn graph_ref(&mut self, v: &Spanned<RonValue>) -> Option<Spanned<GraphRef>> {
+        let r = match &v.value {
+            RonValue::Str(path) => GraphRef::File(path.clone()),
+            RonValue::Tuple(Some(n), args) if n.value == "Arg" && args.len() == 1 => {
+                GraphRef::Arg(self.string(&args[0], "a graph argument's name")?.value)
+            }
+            other => {
+                self.err(
+                    &v.span,
+                    format!("a used graph is a file `\"lib/x.ron\"` or a graph argument `Arg(\"name\")`, found {}", other.describe()),
+                    "expected a file or `Arg(..)`",
+                );
+                return None;
+            }
+        };
+        Some(Spanned::new(r, v.span.clone()))
+    }
+
+    /// Every `Arg("name")` in the file names one of its declared graph arguments.
+    fn check_arg_references(&mut self, g: &GraphFile) {
+        let uses = g.uses.iter().chain(g.foreach.iter().flat_map(|f| f.uses.iter()));
+        let refs = uses.flat_map(|u| std::iter::once(&u.graph).chain(u.graphs.iter().map(|(_, r)| r)));
+        for r in refs {
+            let GraphRef::Arg(name) = &r.value else {
+                continue;
+            };
+            if g.graph_args.iter().any(|a| &a.name.value == name) {
+                continue;
+            }
+            let mut d = Diagnostic::error("E0017", format!("`{name}` is not a graph argument of this file"))
+                .at(r.span.clone(), "not declared")
+                .with_help(format!("declare it: `graphs: {{ \"{name}\": GraphArg(doc: \"..\") }}`"));
+            if let Some(x) = did_you_mean(name, g.graph_args.iter().map(|a| a.name.value.as_str())) {
+                d = d.with_help(format!("did you mean `{x}`?"));
+            }
+            self.diags.push(d);
+        }
     }
 
     fn map_entries<'a>(&mut self, v: &'a Spanned<RonValue>, what: &str) -> &'a [(Spanned<RonValue>, Spanned<RonValue>)] {
@@ -419,12 +516,25 @@ impl Decoder {
     }
 
     fn use_decl(&mut self, v: &Spanned<RonValue>) -> Option<UseDecl> {
-        let fields = self.fields(v, "Use", &["id", "graph", "params", "inputs"])?;
+        let fields = self.fields(v, "Use", &["id", "graph", "graphs", "params", "inputs"])?;
         let id = self.required(fields, "id", &v.span, "a use").and_then(|i| self.string(i, "a use id"));
-        let graph = self.required(fields, "graph", &v.span, "a use").and_then(|g| self.string(g, "the used graph file"));
+        let graph = self.required(fields, "graph", &v.span, "a use").and_then(|g| self.graph_ref(g));
+        let mut graphs: Vec<(Spanned<String>, Spanned<GraphRef>)> = Vec::new();
+        if let Some(g) = Self::field(fields, "graphs") {
+            for (k, val) in self.map_entries(g, "`graphs`") {
+                let (Some(name), Some(r)) = (self.string(k, "a graph argument's name"), self.graph_ref(val)) else {
+                    continue;
+                };
+                if graphs.iter().any(|(n, _)| n.value == name.value) {
+                    self.err(&name.span, format!("graph argument `{}` is bound twice", name.value), "duplicate");
+                    continue;
+                }
+                graphs.push((name, r));
+            }
+        }
         let (params, inputs) = self.params_and_inputs(fields);
         self.check_id(&id);
-        Some(UseDecl { id: id?, graph: graph?, params, inputs, span: v.span.clone() })
+        Some(UseDecl { id: id?, graph: graph?, graphs, params, inputs, span: v.span.clone() })
     }
 
     fn graph_inputs(&mut self, v: &Spanned<RonValue>) -> Vec<InputDecl> {

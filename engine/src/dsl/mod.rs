@@ -4,7 +4,10 @@
 pub mod ast;
 pub mod spanned;
 
-pub use ast::{ForEachDecl, GraphFile, GraphParamDecl, InputDecl, NodeDecl, OutputDecl, Over, ParamsFile, UseDecl, decode, decode_params};
+pub use ast::{
+    ForEachDecl, GraphArgDecl, GraphFile, GraphParamDecl, GraphRef, InputDecl, NodeDecl, OutputDecl, Over, ParamsFile, UseDecl, decode,
+    decode_params,
+};
 pub use spanned::{RonValue, Span, Spanned, SyntaxError};
 
 use crate::diag::{Diagnostic, SourceFile};

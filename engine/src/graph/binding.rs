@@ -9,7 +9,7 @@ use super::eval_expr;
 use super::files::{UseFailure, folder_of, joined};
 use super::resolver::{MAX_USE_DEPTH, Resolver, Scope, UseSite};
 use crate::diag::{Diagnostic, SourceId, did_you_mean};
-use crate::dsl::{GraphFile, UseDecl};
+use crate::dsl::{GraphFile, GraphRef, Spanned, UseDecl};
 use crate::graph::ParamInfo;
 use crate::overrides::{Origins, defaults};
 use crate::paths::PathOrigin;
@@ -19,7 +19,7 @@ impl<'a> Resolver<'a> {
     /// The scope of a `Use`: the used file's parameters bound, its declarations made under the
     /// use's id. `None` when the file cannot be used (the reason is reported).
     pub(super) fn use_scope(&mut self, u: &'a UseDecl, caller: usize) -> Option<usize> {
-        let key = joined(&self.scopes[caller].base_dir, &u.graph.value);
+        let key = self.graph_key(caller, &u.graph)?;
         let stack = &self.scopes[caller].stack;
         if stack.contains(&key) || stack.len() >= MAX_USE_DEPTH {
             let cwd = &self.dirs.cwd;
@@ -59,6 +59,54 @@ impl<'a> Resolver<'a> {
         Some(self.fill(scope))
     }
 
+    /// The resolved path of a graph file named in `caller`'s file: a file against its folder, an
+    /// argument by its binding. `None` (reported) for an argument bound to nothing.
+    fn graph_key(&mut self, caller: usize, r: &Spanned<GraphRef>) -> Option<String> {
+        let c = &self.scopes[caller];
+        match &r.value {
+            GraphRef::File(path) => Some(joined(&c.base_dir, path)),
+            GraphRef::Arg(name) => {
+                if let Some(key) = c.graph_args.get(name) {
+                    return Some(key.clone());
+                }
+                let d = Diagnostic::error("E0017", format!("the graph argument `{name}` is bound to no graph file"))
+                    .at(r.span.clone(), "used here")
+                    .with_note("it has no default, and the use of this file binds nothing to it")
+                    .with_help(format!("bind it where this file is used: `graphs: {{ \"{name}\": \"lib/x.ron\" }}`"));
+                self.report(caller, d);
+                None
+            }
+        }
+    }
+
+    /// The used file's graph arguments: the use's bindings (files against the caller's folder,
+    /// `Arg`s by the caller's own), else the file's defaults (against its folder).
+    fn bind_graph_args(&mut self, u: &UseDecl, caller: usize, file: &GraphFile, base_dir: &Path) -> BTreeMap<String, String> {
+        let mut out = BTreeMap::new();
+        for (name, r) in &u.graphs {
+            if !file.graph_args.iter().any(|a| a.name.value == name.value) {
+                let mut d = Diagnostic::error("E0017", format!("the graph `{}` takes no graph argument `{}`", u.graph.value, name.value))
+                    .at(name.span.clone(), "unknown graph argument");
+                d = match did_you_mean(&name.value, file.graph_args.iter().map(|a| a.name.value.as_str())) {
+                    Some(x) => d.with_help(format!("did you mean `{x}`?")),
+                    None if file.graph_args.is_empty() => d.with_note(format!("`{}` declares no `graphs`", u.graph.value)),
+                    None => d,
+                };
+                self.report(caller, d);
+                continue;
+            }
+            if let Some(key) = self.graph_key(caller, r) {
+                out.insert(name.value.clone(), key);
+            }
+        }
+        for a in &file.graph_args {
+            if let (false, Some(default)) = (out.contains_key(&a.name.value), &a.default) {
+                out.insert(a.name.value.clone(), joined(base_dir, &default.value));
+            }
+        }
+        out
+    }
+
     /// A diagnostic of a used file's own (a parse error): into that file, with the use's label.
     fn report_in_file(&mut self, caller: usize, u: &UseDecl, key: &str, mut d: Diagnostic) {
         for l in &mut d.labels {
@@ -84,6 +132,8 @@ impl<'a> Resolver<'a> {
         let mut stack = c.stack.clone();
         stack.push(key.clone());
         let base_dir = folder_of(&key);
+        let graph_args = self.bind_graph_args(u, caller, file, &base_dir);
+        let c = &self.scopes[caller];
         let mut scope = Scope {
             file,
             source: SourceId::File(Arc::from(key.as_str())),
@@ -101,6 +151,7 @@ impl<'a> Resolver<'a> {
             chain,
             sites,
             stack,
+            graph_args,
         };
         for (name, _) in &u.params {
             if !file.params.iter().any(|p| p.name.value == name.value) {

@@ -6,7 +6,7 @@ use std::path::{Component, Path, PathBuf};
 use std::sync::Arc;
 
 use crate::diag::{Diagnostic, SourceFile, SourceId};
-use crate::dsl::{GraphFile, RonValue, UseDecl, parse_graph, parse_params};
+use crate::dsl::{GraphFile, GraphRef, RonValue, UseDecl, parse_graph, parse_params};
 use crate::overrides::param_defaults;
 use crate::paths::PathDirs;
 use crate::value::ParamType;
@@ -53,6 +53,21 @@ pub(super) fn folder_of(key: &str) -> PathBuf {
 
 fn uses_of(file: &GraphFile) -> impl Iterator<Item = &UseDecl> {
     file.uses.iter().chain(file.foreach.iter().flat_map(|f| f.uses.iter()))
+}
+
+/// The graph files a file names, resolved against its folder: those its uses name, those they
+/// bind as graph arguments, and its own arguments' defaults. (An `Arg` names none: the caller's
+/// binding is among the caller's.)
+pub(super) fn files_named(file: &GraphFile, dir: &Path) -> Vec<String> {
+    let named = uses_of(file).flat_map(|u| std::iter::once(&u.graph.value).chain(u.graphs.iter().map(|(_, r)| &r.value)));
+    let mut out: Vec<String> = named
+        .filter_map(|r| match r {
+            GraphRef::File(path) => Some(joined(dir, path)),
+            GraphRef::Arg(_) => None,
+        })
+        .collect();
+    out.extend(file.graph_args.iter().filter_map(|a| a.default.as_ref()).map(|d| joined(dir, &d.value)));
+    out
 }
 
 /// Adds to `g` the parameters of its `params_from` files that it does not declare itself (the
@@ -126,7 +141,7 @@ impl UsedFiles {
         let mut include_failures = BTreeMap::new();
         let mut top = top.clone();
         include_failures.insert(None, include_params(&mut top, &dirs.graph, files, &mut read));
-        let mut work: Vec<String> = uses_of(&top).map(|u| joined(&dirs.graph, &u.graph.value)).collect();
+        let mut work: Vec<String> = files_named(&top, &dirs.graph);
         while let Some(key) = work.pop() {
             if !read.insert(key.clone()) {
                 continue;
@@ -139,7 +154,7 @@ impl UsedFiles {
             if let Ok(g) = &mut entry {
                 let dir = folder_of(&key);
                 include_failures.insert(Some(key.clone()), include_params(g, &dir, files, &mut read));
-                work.extend(uses_of(g).map(|u| joined(&dir, &u.graph.value)));
+                work.extend(files_named(g, &dir));
             }
             parsed.insert(key, entry);
         }

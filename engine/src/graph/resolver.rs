@@ -62,6 +62,9 @@ pub(super) struct Scope<'a> {
     pub(super) sites: Vec<(SourceId, Span, String)>,
     /// The files from the graph run to here, to refuse a file that uses itself.
     pub(super) stack: Vec<String>,
+    /// The file's graph arguments, bound: by name, the graph file (its resolved path). An
+    /// argument with neither a binding nor a default is absent.
+    pub(super) graph_args: BTreeMap<String, String>,
 }
 
 pub(crate) struct Resolver<'a> {
@@ -186,6 +189,11 @@ impl<'a> Resolver<'a> {
             chain: Vec::new(),
             sites: Vec::new(),
             stack: Vec::new(),
+            graph_args: file
+                .graph_args
+                .iter()
+                .filter_map(|a| Some((a.name.value.clone(), super::files::joined(&self.dirs.graph, &a.default.as_ref()?.value))))
+                .collect(),
         };
         self.fill(scope);
     }
@@ -269,6 +277,7 @@ impl<'a> Resolver<'a> {
                 chain: outer.chain.clone(),
                 sites: outer.sites.clone(),
                 stack: outer.stack.clone(),
+                graph_args: outer.graph_args.clone(),
             };
             let item_scope = self.scopes.len();
             self.scopes.push(scope);

@@ -85,11 +85,14 @@ fn structure() -> String {
     for path in graphs {
         let text = std::fs::read_to_string(&path).expect("graph file");
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let overrides =
-            if text.contains("foreach:") { vec![SourceFile::new("--set", format!("dataset={}", dataset.display()))] } else { Vec::new() };
         let dirs = PathDirs { graph: root.join("graphs"), cwd: root.clone() };
-        let mut planner = Planner::new(registry.clone(), SourceFile::new(name.clone(), text), dirs, overrides, Vec::new());
-        let g = planner.resolved().unwrap_or_else(|d| panic!("{name} does not resolve: {d:?}"));
+        let resolve = |overrides: Vec<SourceFile>| {
+            Planner::new(registry.clone(), SourceFile::new(name.clone(), text.clone()), dirs.clone(), overrides, Vec::new()).resolved()
+        };
+        // A batch graph (its own foreach or a used file's) resolves only with a dataset's splits.
+        let g = resolve(Vec::new())
+            .or_else(|_| resolve(vec![SourceFile::new("--set", format!("dataset={}", dataset.display()))]))
+            .unwrap_or_else(|d| panic!("{name} does not resolve: {d:?}"));
         let digests = node_digests(&g, &root, &dataset);
         let mut sorted = digests.clone();
         sorted.sort();

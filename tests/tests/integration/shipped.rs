@@ -54,8 +54,9 @@ fn every_shipped_graph_checks() {
         let path = entry.expect("entry").path();
         if path.extension().is_some_and(|e| e == "ron") {
             let p = path.to_string_lossy().into_owned();
-            // Batch graphs read their dataset's split list at planning time: give them one.
-            if std::fs::read_to_string(&path).is_ok_and(|t| t.contains("foreach:")) {
+            // Batch graphs (a foreach of their own or a used file's) read their dataset's split
+            // list at planning time: those that do not check without one get one.
+            if d.cmd_with(&shipped(), &["graph", "check", &p]).run().code != Some(0) {
                 d.create("abo/splits.json", r#"{"train": ["a"], "val": ["b"], "test": ["c", "d"]}"#);
                 let set = format!("dataset={}", d.root.join("abo").display());
                 d.cmd_with(&shipped(), &["graph", "check", &p, "--set", &set]).ok().assert_stdout_has("2 foreach items");

@@ -224,3 +224,118 @@ fn refresh_by_a_uses_id_reruns_every_node_inlined_there() {
     let r = d.cmd(&["graph", "run", "--json", "graphs/main.ron", "--refresh", "loud"]).ok();
     assert_eq!(r.nodes_with("node_started"), ["s/loud"], "{}", r.dump());
 }
+
+/// `lib/quiet.ron`: the same interface as `lib/shout.ron` (a `text` parameter, a `loud` output),
+/// another body: the text joined with itself.
+const QUIET: &str = r#"Graph(
+    name: "quiet",
+    params: { "text": Str(default: "from the quiet library") },
+    nodes: [
+        Node(id: "say", kind: "text", params: { "text": Param("text") }),
+        Node(id: "twice", kind: "concat", params: { "sep": "+" }, inputs: { "parts": ["say.text", "say.text"] }),
+    ],
+    outputs: { "loud": "twice.text" },
+)"#;
+
+/// `lib/stage.ron`: a graph that takes a graph (`stage`, by default `shout.ron`) and uses it.
+const STAGE: &str = r#"Graph(
+    name: "stage",
+    graphs: { "stage": GraphArg(doc: "what says the text: takes `text`, outputs `loud`", default: "shout.ron") },
+    nodes: [ Use(id: "inner", graph: Arg("stage"), params: { "text": "staged" }) ],
+    outputs: { "out": "inner.loud" },
+)"#;
+
+/// Graph arguments (issue 29, part 1): a graph names a used file as `Arg("name")`, and the graph
+/// that uses it chooses the file (`graphs: { "name": "file.ron" }`), or passes its own argument
+/// on; nodes are named by the use path as for any use, and the keys are those of the file used
+/// directly.
+#[test]
+fn a_graph_argument_chooses_the_used_file_binds_through_uses_and_keeps_the_keys() {
+    let d = dir("graph-args");
+    d.create("graphs/lib/shout.ron", SHOUT);
+    d.create("graphs/lib/quiet.ron", QUIET);
+    d.create("graphs/lib/stage.ron", STAGE);
+    // The default, relative to the declaring file's folder.
+    d.create(
+        "graphs/default.ron",
+        r#"Graph(name: "default", nodes: [ Use(id: "s", graph: "lib/stage.ron") ], outputs: { "out": "s.out" })"#,
+    );
+    let r = d.cmd(&["graph", "run", "--json", "graphs/default.ron"]).ok();
+    assert_eq!(text_of(&d, &r, "out"), "STAGED", "{}", r.dump());
+    // Bound by the use, relative to the using file's folder.
+    d.create(
+        "graphs/bound.ron",
+        r#"Graph(name: "bound", nodes: [ Use(id: "s", graph: "lib/stage.ron", graphs: { "stage": "lib/quiet.ron" }) ], outputs: { "out": "s.out" })"#,
+    );
+    let r = d.cmd(&["graph", "run", "--json", "graphs/bound.ron"]).ok();
+    assert_eq!(text_of(&d, &r, "out"), "staged+staged");
+    assert_eq!(r.nodes_with("node_started"), ["s/inner/twice"], "`say` is the default run's, cached; nodes named by path{}", r.dump());
+    // Passed on: a graph's own argument bound to a graph it uses.
+    d.create(
+        "graphs/lib/outer.ron",
+        r#"Graph(name: "outer", graphs: { "voice": GraphArg(doc: "passed on") },
+            nodes: [ Use(id: "st", graph: "stage.ron", graphs: { "stage": Arg("voice") }) ], outputs: { "out": "st.out" })"#,
+    );
+    d.create(
+        "graphs/passed.ron",
+        r#"Graph(name: "passed", nodes: [ Use(id: "o", graph: "lib/outer.ron", graphs: { "voice": "lib/quiet.ron" }) ], outputs: { "out": "o.out" })"#,
+    );
+    let passed = d.cmd(&["graph", "run", "--json", "graphs/passed.ron"]).ok();
+    assert_eq!(text_of(&d, &passed, "out"), "staged+staged");
+    assert!(passed.nodes_with("node_started").is_empty(), "the same nodes as `bound.ron`'s, so cache hits{}", passed.dump());
+    // The same nodes used directly have the same keys: nothing re-runs.
+    d.create(
+        "graphs/direct.ron",
+        r#"Graph(name: "direct", nodes: [ Use(id: "q", graph: "lib/quiet.ron", params: { "text": "staged" }) ], outputs: { "out": "q.loud" })"#,
+    );
+    let direct = d.cmd(&["graph", "run", "--json", "graphs/direct.ron"]).ok();
+    assert!(direct.nodes_with("node_started").is_empty(), "{}", direct.dump());
+    assert_eq!(output_digest(&direct, "out"), output_digest(&passed, "out"));
+    d.cmd(&["graph", "plan", "graphs/passed.ron"]).ok().assert_stdout_has("o/st/inner/twice");
+}
+
+#[test]
+fn graph_arguments_that_are_unknown_unbound_or_circular_are_refused() {
+    let d = dir("graph-args-errors");
+    d.create("graphs/lib/shout.ron", SHOUT);
+    d.create("graphs/lib/stage.ron", STAGE);
+    // A binding the used file does not declare, with a suggestion.
+    d.create(
+        "graphs/unknown.ron",
+        r#"Graph(name: "unknown", nodes: [ Use(id: "s", graph: "lib/stage.ron", graphs: { "stag": "lib/shout.ron" }) ])"#,
+    );
+    d.cmd(&["graph", "check", "graphs/unknown.ron"])
+        .expect_code(2)
+        .assert_stderr_has("error[E0017]: the graph `lib/stage.ron` takes no graph argument `stag`")
+        .assert_stderr_has("did you mean `stage`?");
+    // `Arg` of a name the file does not declare: the file's own error.
+    d.create("graphs/undeclared.ron", r#"Graph(name: "undeclared", nodes: [ Use(id: "s", graph: Arg("stage")) ])"#);
+    d.cmd(&["graph", "check", "graphs/undeclared.ron"])
+        .expect_code(2)
+        .assert_stderr_has("error[E0017]: `stage` is not a graph argument of this file")
+        .assert_stderr_has("graphs/undeclared.ron:1:");
+    // An argument without a default that the use leaves unbound, with the chain of uses.
+    d.create(
+        "graphs/lib/open.ron",
+        r#"Graph(name: "open", graphs: { "g": GraphArg(doc: "no default") }, nodes: [ Use(id: "x", graph: Arg("g")) ])"#,
+    );
+    d.create("graphs/unbound.ron", r#"Graph(name: "unbound", nodes: [ Use(id: "o", graph: "lib/open.ron") ])"#);
+    d.cmd(&["graph", "check", "graphs/unbound.ron"])
+        .expect_code(2)
+        .assert_stderr_has("error[E0017]: the graph argument `g` is bound to no graph file")
+        .assert_stderr_has("graphs/lib/open.ron:1:")
+        .assert_stderr_has("`lib/open.ron` is used here as `o`");
+    // A file bound as its own argument is a cycle of graph files.
+    d.create(
+        "graphs/lib/loop.ron",
+        r#"Graph(name: "loop", graphs: { "g": GraphArg(doc: "a graph to use") }, nodes: [ Use(id: "x", graph: Arg("g"), graphs: { "g": Arg("g") }) ])"#,
+    );
+    d.create(
+        "graphs/circular.ron",
+        r#"Graph(name: "circular", nodes: [ Use(id: "l", graph: "lib/loop.ron", graphs: { "g": "lib/loop.ron" }) ])"#,
+    );
+    d.cmd(&["graph", "check", "graphs/circular.ron"])
+        .expect_code(2)
+        .assert_stderr_has("error[E0016]: graph files use each other in a cycle")
+        .assert_stderr_has("graphs/lib/loop.ron -> graphs/lib/loop.ron");
+}
