@@ -57,6 +57,11 @@ pub fn parse_reply(reply: &str, prop: &PropertyDef, expected: Option<usize>) -> 
     parse_reply_noted(reply, prop, expected).map(|r| r.entries)
 }
 
+/// What makes two names in one reply the same material: case and surrounding space aside.
+pub(crate) fn material_identity(name: &str) -> String {
+    name.trim().to_lowercase()
+}
+
 /// [`parse_reply`], with the conversions from the units the reply wrote.
 pub fn parse_reply_noted(reply: &str, prop: &PropertyDef, expected: Option<usize>) -> Result<ParsedReply, ReplyError> {
     let (body, base) = strip_fences(reply);
@@ -76,7 +81,7 @@ pub fn parse_reply_noted(reply: &str, prop: &PropertyDef, expected: Option<usize
     }
     // A material named twice (a constrained decoder's loop) leaves another unnamed.
     let mut seen = std::collections::HashSet::new();
-    if let Some(twice) = entries.iter().find(|e| !seen.insert(e.name.trim().to_lowercase())) {
+    if let Some(twice) = entries.iter().find(|e| !seen.insert(material_identity(&e.name))) {
         return Err(err(format!("`{}` is named twice: name each material once", twice.name), 0, reply.trim()));
     }
     if let Some(k) = expected
@@ -459,9 +464,16 @@ mod roundtrip {
         (0..n2p_units::TABLE.len()).prop_flat_map(|i| (Just(i), 0..n2p_units::TABLE[i].spellings().len()))
     }
 
+    /// Materials named once each, as the parser tells names apart (a reply naming one twice is
+    /// refused): a later entry with an earlier one's name is dropped, so none is filtered out.
     fn dictionary() -> impl Strategy<Value = Vec<(String, f64, f64)>> {
-        prop::collection::vec((name(), 1u32..20000, 0u32..5000), 1..6)
-            .prop_map(|v| v.into_iter().map(|(n, lo, w)| (n, lo as f64 / 4.0, (lo + w) as f64 / 4.0)).collect())
+        prop::collection::vec((name(), 1u32..20000, 0u32..5000), 1..6).prop_map(|v| {
+            let mut seen = std::collections::HashSet::new();
+            v.into_iter()
+                .filter(|(n, _, _)| seen.insert(material_identity(n)))
+                .map(|(n, lo, w)| (n, lo as f64 / 4.0, (lo + w) as f64 / 4.0))
+                .collect()
+        })
     }
 
     fn render(d: &[(String, f64, f64)], style: u8) -> String {
