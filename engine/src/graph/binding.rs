@@ -19,13 +19,14 @@ impl<'a> Resolver<'a> {
     /// The scope of a `Use`: the used file's parameters bound, its declarations made under the
     /// use's id. `None` when the file cannot be used (the reason is reported).
     pub(super) fn use_scope(&mut self, u: &'a UseDecl, caller: usize) -> Option<usize> {
+        let shown = used_name(&self.scopes[caller], u);
         let key = self.graph_key(caller, &u.graph)?;
         let stack = &self.scopes[caller].stack;
         if stack.contains(&key) || stack.len() >= MAX_USE_DEPTH {
             let cwd = &self.dirs.cwd;
-            let shown = |k: &String| Path::new(k).strip_prefix(cwd).map_or(k.clone(), |p| p.display().to_string());
-            let mut chain: Vec<String> = stack.iter().skip_while(|k| **k != key).map(shown).collect();
-            chain.push(shown(&key));
+            let relative = |k: &String| Path::new(k).strip_prefix(cwd).map_or(k.clone(), |p| p.display().to_string());
+            let mut chain: Vec<String> = stack.iter().skip_while(|k| **k != key).map(relative).collect();
+            chain.push(relative(&key));
             let d = Diagnostic::error("E0016", format!("graph files use each other in a cycle: {}", chain.join(" -> ")))
                 .at(u.graph.span.clone(), "uses a file that is already in use above it")
                 .with_help("a graph file cannot use itself, directly or through others: move what both need into a third file");
@@ -35,7 +36,7 @@ impl<'a> Resolver<'a> {
         let file = match self.used.parsed.get(&key) {
             Some(Ok(g)) => g,
             Some(Err(UseFailure::Invalid(diags))) => {
-                let mut site = Diagnostic::error("E0015", format!("the graph file `{}` has errors", u.graph.value));
+                let mut site = Diagnostic::error("E0015", format!("the graph file `{}` has errors", shown));
                 site = site.at(u.graph.span.clone(), "used here");
                 self.report(caller, site);
                 for d in diags.clone() {
@@ -48,7 +49,7 @@ impl<'a> Resolver<'a> {
                     Some(Err(UseFailure::Unreadable(e))) => e.clone(),
                     _ => "not read".to_string(),
                 };
-                let d = Diagnostic::error("E0015", format!("cannot read the graph file `{}`: {why}", u.graph.value))
+                let d = Diagnostic::error("E0015", format!("cannot read the graph file `{}`: {why}", shown))
                     .at(u.graph.span.clone(), "used here")
                     .with_note(format!("resolved against the using file's folder: {key}"));
                 self.report(caller, d);
@@ -82,14 +83,15 @@ impl<'a> Resolver<'a> {
     /// The used file's graph arguments: the use's bindings (files against the caller's folder,
     /// `Arg`s by the caller's own), else the file's defaults (against its folder).
     fn bind_graph_args(&mut self, u: &UseDecl, caller: usize, file: &GraphFile, base_dir: &Path) -> BTreeMap<String, String> {
+        let shown = used_name(&self.scopes[caller], u);
         let mut out = BTreeMap::new();
         for (name, r) in &u.graphs {
             if !file.graph_args.iter().any(|a| a.name.value == name.value) {
-                let mut d = Diagnostic::error("E0017", format!("the graph `{}` takes no graph argument `{}`", u.graph.value, name.value))
+                let mut d = Diagnostic::error("E0017", format!("the graph `{}` takes no graph argument `{}`", shown, name.value))
                     .at(name.span.clone(), "unknown graph argument");
                 d = match did_you_mean(&name.value, file.graph_args.iter().map(|a| a.name.value.as_str())) {
                     Some(x) => d.with_help(format!("did you mean `{x}`?")),
-                    None if file.graph_args.is_empty() => d.with_note(format!("`{}` declares no `graphs`", u.graph.value)),
+                    None if file.graph_args.is_empty() => d.with_note(format!("`{}` declares no `graphs`", shown)),
                     None => d,
                 };
                 self.report(caller, d);
@@ -125,6 +127,7 @@ impl<'a> Resolver<'a> {
     /// The scope of a used file, before its declarations: its parameters bound (see
     /// [`Resolver::bind_param`]), its inputs checked against the use's.
     fn bound_scope(&mut self, u: &'a UseDecl, caller: usize, key: String, file: &'a GraphFile) -> Scope<'a> {
+        let shown = used_name(&self.scopes[caller], u);
         let c = &self.scopes[caller];
         let mut chain = c.chain.clone();
         chain.push(u.id.value.clone());
@@ -155,7 +158,7 @@ impl<'a> Resolver<'a> {
         };
         for (name, _) in &u.params {
             if !file.params.iter().any(|p| p.name.value == name.value) {
-                let mut d = Diagnostic::error("E0004", format!("the graph `{}` has no parameter `{}`", u.graph.value, name.value))
+                let mut d = Diagnostic::error("E0004", format!("the graph `{}` has no parameter `{}`", shown, name.value))
                     .at(name.span.clone(), "unknown parameter");
                 if let Some(x) = did_you_mean(&name.value, file.params.iter().map(|p| p.name.value.as_str())) {
                     d = d.with_help(format!("did you mean `{x}`?"));
@@ -210,6 +213,7 @@ impl<'a> Resolver<'a> {
         name: &str,
         ty: &ParamType,
     ) -> Option<(Value, Option<PathOrigin>)> {
+        let shown = used_name(&self.scopes[caller], u);
         let mut dotted = scope.chain.join(".");
         dotted.push('.');
         dotted.push_str(name);
@@ -237,7 +241,7 @@ impl<'a> Resolver<'a> {
                 Err(e) => {
                     let d = Diagnostic::error(
                         "E0005",
-                        format!("`{}` takes the caller's `{name}` by name, and it is invalid there: {e}", u.graph.value),
+                        format!("`{}` takes the caller's `{name}` by name, and it is invalid there: {e}", shown),
                     )
                     .at(u.id.span.clone(), format!("`{name}` expects {}", ty.name()))
                     .with_help(format!("bind it in the use's `params: {{ \"{name}\": .. }}`"));
@@ -263,13 +267,14 @@ impl<'a> Resolver<'a> {
 
     /// A use wires exactly the inputs its graph declares.
     fn check_use_inputs(&mut self, u: &UseDecl, caller: usize, file: &GraphFile) {
+        let shown = used_name(&self.scopes[caller], u);
         for (port, _) in &u.inputs {
             if !file.inputs.iter().any(|i| i.name.value == port.value) {
-                let mut d = Diagnostic::error("E0008", format!("the graph `{}` has no input `{}`", u.graph.value, port.value))
+                let mut d = Diagnostic::error("E0008", format!("the graph `{}` has no input `{}`", shown, port.value))
                     .at(port.span.clone(), "unknown input");
                 d = match did_you_mean(&port.value, file.inputs.iter().map(|i| i.name.value.as_str())) {
                     Some(x) => d.with_help(format!("did you mean `{x}`?")),
-                    None if file.inputs.is_empty() => d.with_note(format!("`{}` declares no inputs", u.graph.value)),
+                    None if file.inputs.is_empty() => d.with_note(format!("`{}` declares no inputs", shown)),
                     None => d,
                 };
                 self.report(caller, d);
@@ -277,10 +282,9 @@ impl<'a> Resolver<'a> {
         }
         for i in file.inputs.iter().filter(|i| !i.optional) {
             if !u.inputs.iter().any(|(p, _)| p.value == i.name.value) {
-                let d =
-                    Diagnostic::error("E0008", format!("`{}` is missing the input `{}` of `{}`", u.id.value, i.name.value, u.graph.value))
-                        .at(u.id.span.clone(), format!("needs `{}` ({})", i.name.value, i.artifact.value))
-                        .with_note(if i.doc.is_empty() { format!("`{}`", i.name.value) } else { format!("`{}`: {}", i.name.value, i.doc) });
+                let d = Diagnostic::error("E0008", format!("`{}` is missing the input `{}` of `{}`", u.id.value, i.name.value, shown))
+                    .at(u.id.span.clone(), format!("needs `{}` ({})", i.name.value, i.artifact.value))
+                    .with_note(if i.doc.is_empty() { format!("`{}`", i.name.value) } else { format!("`{}`: {}", i.name.value, i.doc) });
                 self.report(caller, d);
             }
         }
@@ -290,7 +294,20 @@ impl<'a> Resolver<'a> {
 /// The labels a diagnostic inside the file `u` uses gets: this use, then the uses that led to
 /// its caller.
 fn use_sites(caller: &Scope<'_>, u: &UseDecl) -> Vec<(SourceId, crate::dsl::Span, String)> {
-    let mut sites = vec![(caller.source.clone(), u.span.clone(), format!("`{}` is used here as `{}`", u.graph.value, u.id.value))];
+    let shown = used_name(caller, u);
+    let mut sites = vec![(caller.source.clone(), u.span.clone(), format!("`{}` is used here as `{}`", shown, u.id.value))];
     sites.extend(caller.sites.iter().cloned());
     sites
+}
+
+/// The used file as messages name it: as written, or for a graph argument the file bound to it
+/// (relative to the using file's folder where it lies there; the use's label shows the `Arg`).
+fn used_name(caller: &Scope<'_>, u: &UseDecl) -> String {
+    match &u.graph.value {
+        GraphRef::File(path) => path.clone(),
+        GraphRef::Arg(name) => match caller.graph_args.get(name) {
+            Some(key) => Path::new(key).strip_prefix(&caller.base_dir).map_or(key.clone(), |p| p.display().to_string()),
+            None => format!("Arg(\"{name}\")"),
+        },
+    }
 }

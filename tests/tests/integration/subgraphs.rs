@@ -325,6 +325,20 @@ fn graph_arguments_that_are_unknown_unbound_or_circular_are_refused() {
         .assert_stderr_has("error[E0017]: the graph argument `g` is bound to no graph file")
         .assert_stderr_has("graphs/lib/open.ron:1:")
         .assert_stderr_has("`lib/open.ron` is used here as `o`");
+    // The use is checked against the file bound: one without a `text` parameter is named.
+    d.create(
+        "graphs/lib/mute.ron",
+        r#"Graph(name: "mute", nodes: [ Node(id: "say", kind: "text", params: { "text": "..." }) ], outputs: { "loud": "say.text" })"#,
+    );
+    d.create(
+        "graphs/mismatch.ron",
+        r#"Graph(name: "mismatch", nodes: [ Use(id: "s", graph: "lib/stage.ron", graphs: { "stage": "lib/mute.ron" }) ])"#,
+    );
+    d.cmd(&["graph", "check", "graphs/mismatch.ron"])
+        .expect_code(2)
+        .assert_stderr_has("error[E0004]: the graph `mute.ron` has no parameter `text`")
+        .assert_stderr_has("graphs/lib/stage.ron:")
+        .assert_stderr_has("`lib/stage.ron` is used here as `s`");
     // A file bound as its own argument is a cycle of graph files.
     d.create(
         "graphs/lib/loop.ron",
