@@ -53,6 +53,20 @@ pub struct ResolvedGraph {
     /// The parameters `--set name=..` reaches: the graph's own and those of the graphs it uses
     /// that take the caller's value by name, with the values this resolution gave them.
     pub params: Vec<ParamInfo>,
+    /// The graph arguments of the graph and of the graphs it uses, with the files bound to them.
+    pub graph_args: Vec<GraphArgInfo>,
+}
+
+/// A graph argument as this resolution bound it, for `n2p graph params`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GraphArgInfo {
+    /// Use ids from the graph run, then the argument's name (`batch.recon`).
+    pub path: String,
+    /// The graph file bound to it.
+    pub file: String,
+    pub doc: String,
+    /// The file that declares it (empty: the graph run).
+    pub declared_in: String,
 }
 
 /// One parameter one can `--set`, for `n2p graph params`.
@@ -141,7 +155,7 @@ pub fn resolve(
     r.build(file);
     r.wire_all();
     let outputs = r.graph_outputs(file);
-    let (nodes, params, mut diags) = r.finish(file);
+    let (nodes, params, graph_args, mut diags) = r.finish(file);
     let sites: Vec<(SourceId, Span)> = nodes.iter().map(|(_, site)| site.clone()).collect();
     let nodes: Vec<ResolvedNode> = nodes.into_iter().map(|(n, _)| n).collect();
     // Order, or name the cycles.
@@ -150,7 +164,7 @@ pub fn resolve(
         Vec::new()
     });
     if diags.is_empty() {
-        Ok(ResolvedGraph { name: file.name.value.clone(), nodes, order, outputs, params })
+        Ok(ResolvedGraph { name: file.name.value.clone(), nodes, order, outputs, params, graph_args })
     } else {
         let mut unique: Vec<Diagnostic> = Vec::new();
         for d in diags {

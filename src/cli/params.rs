@@ -26,4 +26,26 @@ pub(crate) fn print_params(g: &ResolvedGraph) {
             return;
         }
     }
+    print_graph_args(g, &cwd, &mut out);
+}
+
+/// The graph arguments, after the parameters: the file bound to each, by use path.
+fn print_graph_args(g: &ResolvedGraph, cwd: &Path, out: &mut impl std::io::Write) {
+    if g.graph_args.is_empty() {
+        return;
+    }
+    let relative = |p: &str| Path::new(p).strip_prefix(cwd).map_or(p.to_string(), |r| r.display().to_string());
+    let width = g.graph_args.iter().map(|a| a.path.len()).max().unwrap_or(4);
+    if writeln!(out, "\ngraph arguments (bound where the graph is used: `graphs: {{ .. }}`; never by --set):").is_err() {
+        return;
+    }
+    for a in &g.graph_args {
+        let from = if a.declared_in.is_empty() { String::new() } else { format!("  [{}]", relative(&a.declared_in)) };
+        if writeln!(out, "{:<width$}  graph = {}{from}", a.path, relative(&a.file)).is_err() {
+            return;
+        }
+        if !a.doc.is_empty() && writeln!(out, "{:<width$}    {}", "", a.doc).is_err() {
+            return;
+        }
+    }
 }

@@ -170,7 +170,14 @@ pub(super) mod tests {
                 path_origins: BTreeMap::new(),
             })
             .collect();
-        ResolvedGraph { name: "g".into(), nodes, order: (0..inputs.len()).collect(), outputs: Vec::new(), params: Vec::new() }
+        ResolvedGraph {
+            name: "g".into(),
+            nodes,
+            order: (0..inputs.len()).collect(),
+            outputs: Vec::new(),
+            params: Vec::new(),
+            graph_args: Vec::new(),
+        }
     }
 
     #[derive(Default)]

@@ -199,6 +199,7 @@ impl<'a> Resolver<'a> {
             }
         }
         self.check_use_inputs(u, caller, file);
+        self.record_graph_args(&scope, key);
         scope
     }
 

@@ -8,7 +8,7 @@ use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::PathBuf;
 
 use super::files::UsedFiles;
-use super::{ParamInfo, ResolvedNode, duplicate_ids, eval_expr, split_file};
+use super::{GraphArgInfo, ParamInfo, ResolvedNode, duplicate_ids, eval_expr, split_file};
 use crate::diag::{Diagnostic, SourceFile, SourceId, did_you_mean};
 use crate::dsl::{ForEachDecl, GraphFile, NodeDecl, Over, RonValue, Span, Spanned, UseDecl};
 use crate::overrides::{Origins, Overrides, defaults};
@@ -30,7 +30,7 @@ pub(super) enum Entry {
 
 /// What a resolution ends with: each node with where it is declared (its id's span in its file),
 /// the parameters `--set name=..` reaches, and every diagnostic.
-pub(super) type Finished = (Vec<(ResolvedNode, (SourceId, Span))>, Vec<ParamInfo>, Vec<Diagnostic>);
+pub(super) type Finished = (Vec<(ResolvedNode, (SourceId, Span))>, Vec<ParamInfo>, Vec<GraphArgInfo>, Vec<Diagnostic>);
 
 /// The use that made a graph scope, for its inputs: the caller's scope and the `Use`.
 pub(super) struct UseSite<'a> {
@@ -84,6 +84,8 @@ pub(crate) struct Resolver<'a> {
     pub(super) settable: BTreeSet<String>,
     /// The parameters `--set name=..` reaches, by name: the first declaration of each.
     pub(super) flat: BTreeMap<String, ParamInfo>,
+    /// Every graph argument bound, by its path (a use inside a foreach is listed once).
+    pub(super) bound_args: BTreeMap<String, GraphArgInfo>,
 }
 
 impl<'a> Resolver<'a> {
@@ -108,6 +110,7 @@ impl<'a> Resolver<'a> {
             looked_up: BTreeSet::new(),
             settable: BTreeSet::new(),
             flat: BTreeMap::new(),
+            bound_args: BTreeMap::new(),
         }
     }
 
@@ -195,7 +198,20 @@ impl<'a> Resolver<'a> {
                 .filter_map(|a| Some((a.name.value.clone(), super::files::joined(&self.dirs.graph, &a.default.as_ref()?.value))))
                 .collect(),
         };
+        self.record_graph_args(&scope, String::new());
         self.fill(scope);
+    }
+
+    /// Lists a graph scope's bound arguments for `n2p graph params`.
+    pub(super) fn record_graph_args(&mut self, scope: &Scope<'a>, declared_in: String) {
+        for a in &scope.file.graph_args {
+            let Some(file) = scope.graph_args.get(&a.name.value) else {
+                continue;
+            };
+            let path = scope.chain.iter().chain(std::iter::once(&a.name.value)).cloned().collect::<Vec<_>>().join(".");
+            let info = GraphArgInfo { path: path.clone(), file: file.clone(), doc: a.doc.clone(), declared_in: declared_in.clone() };
+            self.bound_args.entry(path).or_insert(info);
+        }
     }
 
     /// Adds a graph scope and everything declared in its file.
@@ -466,6 +482,7 @@ impl<'a> Resolver<'a> {
         self.diags.sort_by_key(|d| given(d).unwrap_or(usize::MAX));
         let sites: Vec<(SourceId, Span)> = self.decls.iter().map(|(d, s)| (self.scopes[*s].source.clone(), d.id.span.clone())).collect();
         let params = self.flat.into_values().collect();
-        (self.nodes.into_iter().zip(sites).collect(), params, self.diags)
+        let graph_args = self.bound_args.into_values().collect();
+        (self.nodes.into_iter().zip(sites).collect(), params, graph_args, self.diags)
     }
 }

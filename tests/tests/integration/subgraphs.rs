@@ -292,6 +292,11 @@ fn a_graph_argument_chooses_the_used_file_binds_through_uses_and_keeps_the_keys(
     assert!(direct.nodes_with("node_started").is_empty(), "{}", direct.dump());
     assert_eq!(output_digest(&direct, "out"), output_digest(&passed, "out"));
     d.cmd(&["graph", "plan", "graphs/passed.ron"]).ok().assert_stdout_has("o/st/inner/twice");
+    // `graph params` lists each argument by its use path with the file bound to it.
+    d.cmd(&["graph", "params", "graphs/passed.ron"])
+        .ok()
+        .assert_stdout_has("o.voice     graph = graphs/lib/quiet.ron  [graphs/lib/outer.ron]")
+        .assert_stdout_has("o.st.stage  graph = graphs/lib/quiet.ron  [graphs/lib/stage.ron]");
 }
 
 #[test]
