@@ -299,62 +299,66 @@ fn a_graph_argument_chooses_the_used_file_binds_through_uses_and_keeps_the_keys(
         .assert_stdout_has("o.st.stage  graph = graphs/lib/quiet.ron  [graphs/lib/stage.ron]");
 }
 
+/// `graphs/<name>.ron` holding `graph` is refused by `graph check` with every one of `messages`.
+fn refused(d: &Dir, name: &str, graph: &str, messages: &[&str]) {
+    let path = format!("graphs/{name}.ron");
+    d.create(&path, graph);
+    let r = d.cmd(&["graph", "check", &path]).expect_code(2);
+    for m in messages {
+        r.assert_stderr_has(m);
+    }
+}
+
 #[test]
 fn graph_arguments_that_are_unknown_unbound_or_circular_are_refused() {
     let d = dir("graph-args-errors");
     d.create("graphs/lib/shout.ron", SHOUT);
     d.create("graphs/lib/stage.ron", STAGE);
     // A binding the used file does not declare, with a suggestion.
-    d.create(
-        "graphs/unknown.ron",
+    refused(
+        &d,
+        "unknown",
         r#"Graph(name: "unknown", nodes: [ Use(id: "s", graph: "lib/stage.ron", graphs: { "stag": "lib/shout.ron" }) ])"#,
+        &["error[E0017]: the graph `lib/stage.ron` takes no graph argument `stag`", "did you mean `stage`?"],
     );
-    d.cmd(&["graph", "check", "graphs/unknown.ron"])
-        .expect_code(2)
-        .assert_stderr_has("error[E0017]: the graph `lib/stage.ron` takes no graph argument `stag`")
-        .assert_stderr_has("did you mean `stage`?");
     // `Arg` of a name the file does not declare: the file's own error.
-    d.create("graphs/undeclared.ron", r#"Graph(name: "undeclared", nodes: [ Use(id: "s", graph: Arg("stage")) ])"#);
-    d.cmd(&["graph", "check", "graphs/undeclared.ron"])
-        .expect_code(2)
-        .assert_stderr_has("error[E0017]: `stage` is not a graph argument of this file")
-        .assert_stderr_has("graphs/undeclared.ron:1:");
+    refused(
+        &d,
+        "undeclared",
+        r#"Graph(name: "undeclared", nodes: [ Use(id: "s", graph: Arg("stage")) ])"#,
+        &["error[E0017]: `stage` is not a graph argument of this file", "graphs/undeclared.ron:1:"],
+    );
     // An argument without a default that the use leaves unbound, with the chain of uses.
     d.create(
         "graphs/lib/open.ron",
         r#"Graph(name: "open", graphs: { "g": GraphArg(doc: "no default") }, nodes: [ Use(id: "x", graph: Arg("g")) ])"#,
     );
-    d.create("graphs/unbound.ron", r#"Graph(name: "unbound", nodes: [ Use(id: "o", graph: "lib/open.ron") ])"#);
-    d.cmd(&["graph", "check", "graphs/unbound.ron"])
-        .expect_code(2)
-        .assert_stderr_has("error[E0017]: the graph argument `g` is bound to no graph file")
-        .assert_stderr_has("graphs/lib/open.ron:1:")
-        .assert_stderr_has("`lib/open.ron` is used here as `o`");
+    refused(
+        &d,
+        "unbound",
+        r#"Graph(name: "unbound", nodes: [ Use(id: "o", graph: "lib/open.ron") ])"#,
+        &["error[E0017]: the graph argument `g` is bound to no graph file", "graphs/lib/open.ron:1:", "`lib/open.ron` is used here as `o`"],
+    );
     // The use is checked against the file bound: one without a `text` parameter is named.
     d.create(
         "graphs/lib/mute.ron",
         r#"Graph(name: "mute", nodes: [ Node(id: "say", kind: "text", params: { "text": "..." }) ], outputs: { "loud": "say.text" })"#,
     );
-    d.create(
-        "graphs/mismatch.ron",
+    refused(
+        &d,
+        "mismatch",
         r#"Graph(name: "mismatch", nodes: [ Use(id: "s", graph: "lib/stage.ron", graphs: { "stage": "lib/mute.ron" }) ])"#,
+        &["error[E0004]: the graph `mute.ron` has no parameter `text`", "graphs/lib/stage.ron:", "`lib/stage.ron` is used here as `s`"],
     );
-    d.cmd(&["graph", "check", "graphs/mismatch.ron"])
-        .expect_code(2)
-        .assert_stderr_has("error[E0004]: the graph `mute.ron` has no parameter `text`")
-        .assert_stderr_has("graphs/lib/stage.ron:")
-        .assert_stderr_has("`lib/stage.ron` is used here as `s`");
     // A file bound as its own argument is a cycle of graph files.
     d.create(
         "graphs/lib/loop.ron",
         r#"Graph(name: "loop", graphs: { "g": GraphArg(doc: "a graph to use") }, nodes: [ Use(id: "x", graph: Arg("g"), graphs: { "g": Arg("g") }) ])"#,
     );
-    d.create(
-        "graphs/circular.ron",
+    refused(
+        &d,
+        "circular",
         r#"Graph(name: "circular", nodes: [ Use(id: "l", graph: "lib/loop.ron", graphs: { "g": "lib/loop.ron" }) ])"#,
+        &["error[E0016]: graph files use each other in a cycle", "graphs/lib/loop.ron -> graphs/lib/loop.ron"],
     );
-    d.cmd(&["graph", "check", "graphs/circular.ron"])
-        .expect_code(2)
-        .assert_stderr_has("error[E0016]: graph files use each other in a cycle")
-        .assert_stderr_has("graphs/lib/loop.ron -> graphs/lib/loop.ron");
 }
