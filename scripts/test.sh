@@ -18,12 +18,13 @@ cargo test --workspace --locked
 # The cache soak, short: kills, concurrent processes, a full disk, damaged files (docs/caching.md).
 ./target/debug/soak --trials 3 --n2p ./target/debug/n2p
 # Batch graphs (a foreach of their own or a used file's) read their dataset's splits.json when
-# planning; those that take a `dataset` are checked against a stand-in.
+# planning: a graph that does not check alone is checked against a stand-in dataset (as
+# tests/integration/shipped.rs does), and its errors are printed from that second check.
 mkdir -p target/abo-check && echo '{"train": ["a"], "val": ["b"], "test": ["c"]}' > target/abo-check/splits.json
 for g in graphs/*.ron; do
-  if grep -q 'batch-params.ron\|foreach:' "$g"; then
-    ./target/debug/n2p graph check "$g" --set dataset="$PWD/target/abo-check"
-  else
+  if ./target/debug/n2p graph check "$g" > /dev/null 2>&1; then
     ./target/debug/n2p graph check "$g"
+  else
+    ./target/debug/n2p graph check "$g" --set dataset="$PWD/target/abo-check"
   fi
 done

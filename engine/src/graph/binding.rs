@@ -6,7 +6,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use super::eval_expr;
-use super::files::{UseFailure, folder_of, joined};
+use super::files::{UseFailure, add_default_graph_args, folder_of, joined};
 use super::resolver::{MAX_USE_DEPTH, Resolver, Scope, UseSite};
 use crate::diag::{Diagnostic, SourceId, did_you_mean};
 use crate::dsl::{GraphFile, GraphRef, Spanned, UseDecl};
@@ -101,11 +101,7 @@ impl<'a> Resolver<'a> {
                 out.insert(name.value.clone(), key);
             }
         }
-        for a in &file.graph_args {
-            if let (false, Some(default)) = (out.contains_key(&a.name.value), &a.default) {
-                out.insert(a.name.value.clone(), joined(base_dir, &default.value));
-            }
-        }
+        add_default_graph_args(file, base_dir, &mut out);
         out
     }
 
@@ -305,10 +301,9 @@ fn use_sites(caller: &Scope<'_>, u: &UseDecl) -> Vec<(SourceId, crate::dsl::Span
 /// (relative to the using file's folder where it lies there; the use's label shows the `Arg`).
 fn used_name(caller: &Scope<'_>, u: &UseDecl) -> String {
     match &u.graph.value {
-        GraphRef::File(path) => path.clone(),
-        GraphRef::Arg(name) => match caller.graph_args.get(name) {
-            Some(key) => Path::new(key).strip_prefix(&caller.base_dir).map_or(key.clone(), |p| p.display().to_string()),
-            None => format!("Arg(\"{name}\")"),
-        },
+        GraphRef::Arg(name) if let Some(key) = caller.graph_args.get(name) => {
+            Path::new(key).strip_prefix(&caller.base_dir).map_or(key.clone(), |p| p.display().to_string())
+        }
+        written => written.to_string(),
     }
 }

@@ -70,6 +70,16 @@ pub(super) fn files_named(file: &GraphFile, dir: &Path) -> Vec<String> {
     out
 }
 
+/// Binds each of `file`'s graph arguments that `bound` lacks to its default, if it has one,
+/// resolved against `dir`, the declaring file's folder.
+pub(super) fn add_default_graph_args(file: &GraphFile, dir: &Path, bound: &mut BTreeMap<String, String>) {
+    for a in &file.graph_args {
+        if let (false, Some(default)) = (bound.contains_key(&a.name.value), &a.default) {
+            bound.insert(a.name.value.clone(), joined(dir, &default.value));
+        }
+    }
+}
+
 /// Adds to `g` the parameters of its `params_from` files that it does not declare itself (the
 /// first file declaring a name wins); returns what could not be included, labelled in `g`'s file
 /// (the resolver moves them) or in the parameter file.

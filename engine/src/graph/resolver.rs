@@ -29,7 +29,7 @@ pub(super) enum Entry {
 }
 
 /// What a resolution ends with: each node with where it is declared (its id's span in its file),
-/// the parameters `--set name=..` reaches, and every diagnostic.
+/// the parameters `--set name=..` reaches, the graph arguments bound, and every diagnostic.
 pub(super) type Finished = (Vec<(ResolvedNode, (SourceId, Span))>, Vec<ParamInfo>, Vec<GraphArgInfo>, Vec<Diagnostic>);
 
 /// The use that made a graph scope, for its inputs: the caller's scope and the `Use`.
@@ -175,7 +175,7 @@ impl<'a> Resolver<'a> {
                 ),
             );
         }
-        let scope = Scope {
+        let mut scope = Scope {
             file,
             source: SourceId::Graph,
             base_dir: self.dirs.graph.clone(),
@@ -192,12 +192,9 @@ impl<'a> Resolver<'a> {
             chain: Vec::new(),
             sites: Vec::new(),
             stack: Vec::new(),
-            graph_args: file
-                .graph_args
-                .iter()
-                .filter_map(|a| Some((a.name.value.clone(), super::files::joined(&self.dirs.graph, &a.default.as_ref()?.value))))
-                .collect(),
+            graph_args: BTreeMap::new(),
         };
+        super::files::add_default_graph_args(file, &self.dirs.graph, &mut scope.graph_args);
         self.record_graph_args(&scope, String::new());
         self.fill(scope);
     }
