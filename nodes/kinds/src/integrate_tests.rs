@@ -149,7 +149,8 @@ fn the_measured_geometry_does_not_depend_on_the_grid_cell_from_exact_depth() {
         let field = PropertyField::single_material("density", "kg/m^3", "m", r.points.clone(), vec![WATER as f32; n]);
         let out = run(
             &Integrate::new(),
-            &[("c", Value::Float(1.0)), ("grid_cell_ns", Value::Float(cell))],
+            // No range floor: with one thickness and one density the range is the estimate.
+            &[("c", Value::Float(1.0)), ("grid_cell_ns", Value::Float(cell)), ("range_min_half", Value::Float(0.0))],
             vec![
                 ("density", artifact(types::PROPERTY_FIELD, field.to_bytes().expect("bytes"))),
                 ("thickness", artifact(types::MATERIAL_DICT, dict("thickness", &[("m", 0.004, 0.004)]).to_bytes().expect("bytes"))),
