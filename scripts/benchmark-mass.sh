@@ -6,7 +6,7 @@
 # width and interval score, and the geometry errors (median |area error|, median |enclosed volume
 # error|, the geometry's share of the ALDE), then each object's predicted / true mass.
 # With N2P_BENCH_CELLS="default half" it also prints, per geometry, how far halving the grid cell
-# moves each object's measured area and enclosed volume (issue 27's goal: at most 5%).
+# moves each object's measured area and enclosed volume (issue 27's goal: at most 5%), and its mass.
 #
 #   bash scripts/benchmark-mass.sh [N2P_BINARY]                 # default ./target/release/n2p, else debug
 #   N2P_BENCH_SPLIT=val bash scripts/benchmark-mass.sh           # train | val | test (default val)
@@ -142,10 +142,17 @@ for geometry in sorted({k for v in halved.values() for k in v}):
         for name in halved
         if geometry in halved[name] and geometry in shapes.get(name, {})
     ]
+    # The mass too: the tests hold it to 5% on small scenes; here, per object of the split.
+    mass = [
+        abs(objects[name][(geometry, "volumetric@half")] / objects[name][(geometry, "volumetric")] - 1)
+        for name in halved
+        if (geometry, "volumetric@half") in objects.get(name, {}) and (geometry, "volumetric") in objects.get(name, {})
+    ]
     if moves:
         area, encl = [m[0] for m in moves], [m[1] for m in moves]
         print(f"\n{geometry}: halving the cell moves the area by a median {statistics.median(area):.1%} ({sum(a <= 0.05 for a in area)}/{len(moves)} objects within 5%), "
-              f"the enclosed volume by {statistics.median(encl):.1%} ({sum(e <= 0.05 for e in encl)}/{len(moves)} within 5%)")
+              f"the enclosed volume by {statistics.median(encl):.1%} ({sum(e <= 0.05 for e in encl)}/{len(moves)} within 5%)"
+              + (f", the mass by {statistics.median(mass):.1%} ({sum(m <= 0.05 for m in mass)}/{len(mass)} within 5%)" if mass else ""))
 gcols = sorted({k for v in shapes.values() for k in v})
 if gcols:
     print("\nvolumetric geometry per object, at the graph's cell: area and enclosed volume errors (relative), the measured geometry's mass with the true materials / true mass:")

@@ -137,9 +137,11 @@ fn the_volumetric_mass_does_not_depend_on_how_densely_the_surface_was_sampled() 
 
 /// Halving the default grid cell from exact depth (1/256 to 1/512 field units) moves the
 /// measured surface area and enclosed volume by under 5%, and both are within 5% of the box's
-/// true 0.52 m^2 and 0.024 m^3 (issue 27). The mass of this 4 mm wall is not yet invariant: the
-/// views' projective distances overstate a cell's depth below an obliquely seen face, so the
-/// coarser grid counts less of a wall thinner than a cell (printed, not asserted; docs/pipelines.md).
+/// true 0.52 m^2 and 0.024 m^3 (issue 27). The mass of this 4 mm wall is not yet invariant: at
+/// the coarser grid, surface cells that a view's mask rules out lose their inside part, and the
+/// views' projective distances overstate a cell's depth below an obliquely seen face, so less of
+/// a wall thinner than a cell counts (printed, not asserted; docs/pipelines.md, "Walls thinner
+/// than a cell").
 #[test]
 fn the_measured_geometry_does_not_depend_on_the_grid_cell_from_exact_depth() {
     let part = "Part(name: \"p\", shape: Box(size: (0.4, 0.3, 0.2)), position: (0.0, 0.0, 0.1), rotation_deg: (0.0, 0.0, 25.0), material: \"m\", wall: Some(0.004))";
