@@ -22,8 +22,8 @@ cargo test --workspace --locked
 # tests/integration/shipped.rs does), and its errors are printed from that second check.
 mkdir -p target/abo-check && echo '{"train": ["a"], "val": ["b"], "test": ["c"]}' > target/abo-check/splits.json
 for g in graphs/*.ron; do
-  if ./target/debug/n2p graph check "$g" > /dev/null 2>&1; then
-    ./target/debug/n2p graph check "$g"
+  if alone=$(./target/debug/n2p graph check "$g" 2>&1); then
+    printf '%s\n' "$alone"
   else
     ./target/debug/n2p graph check "$g" --set dataset="$PWD/target/abo-check"
   fi
