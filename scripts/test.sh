@@ -9,11 +9,17 @@ export CARGO_INCREMENTAL=0
 # Layout rules first (seconds): no module import cycles, no oversized files.
 python3 scripts/check-layout.py --self-test
 python3 scripts/check-layout.py
+python3 scripts/check-one-build.py --self-test
 # How much of the graph files is still copied from one another (issue 29: a ratchet, at most the
 # share now; docs/dsl.md).
 python3 scripts/graph-duplication.py --quiet --max 0.15
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
-cargo build --workspace --locked
+# One build of each dependency for the binary and the tests: the test build must not compile a
+# registry crate again with other features (scripts/check-one-build.py says why).
+mkdir -p target
+cargo build --workspace --locked --message-format=json-render-diagnostics > target/build-units.json
+cargo test --workspace --locked --no-run --message-format=json-render-diagnostics > target/test-units.json
+python3 scripts/check-one-build.py target/build-units.json target/test-units.json
 cargo test --workspace --locked
 # The cache soak, short: kills, concurrent processes, a full disk, damaged files (docs/caching.md).
 ./target/debug/soak --trials 3 --n2p ./target/debug/n2p
