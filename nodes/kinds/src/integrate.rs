@@ -80,6 +80,8 @@ kind_params! {
         carve_cell_ns: f64 = (ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(1.0 / 512.0))),
         /// volumetric: the solid grid's cell, field units (the object spans about 1)
         grid_cell_ns: f64 = (ParamType::Float { min: Some(1e-4), max: None }, Some(Value::Float(1.0 / 256.0))),
+        /// volumetric: the grid's margin around the surface points' bounds, in cells, its outermost layer outside. 1: the bounds fall on cell faces, and nothing behind the outermost surface the views see is kept (a tray's floor, whose underside no view sees, has no cell behind its top); 1.5: they fall on cell centres, so the outermost layer straddles that surface as any surface straddles a cell (the depth graphs; chosen on the benchmark's train and val splits, docs/pipelines.md)
+        grid_margin_cells: f64 = (ParamType::Float { min: Some(1.0), max: Some(8.0) }, Some(Value::Float(1.0))),
         /// volumetric: a view votes on a cell at most this far behind the surface it sees, field units (fixed, not in cells, so a finer grid averages as many views)
         truncation_ns: f64 = (ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(3.0 / 256.0))),
         /// volumetric: the standard deviation of a Gaussian that smooths the fused signed distance before it decides the surface, field units (0: none; the NeRF graphs smooth out the field's depth noise)
@@ -352,11 +354,12 @@ fn integrate_volumetric(
         bounds_of(&field.positions)
     };
     let mut cell = tr.length_to_world(p.grid_cell_ns);
-    // One layer of outside cells around the points' bounds.
-    let mut grid = Grid::covering(a - cell, b + cell, cell);
+    let margin = p.grid_margin_cells;
+    // At least one layer of outside cells around the points' bounds.
+    let mut grid = Grid::covering(a - margin * cell, b + margin * cell, cell);
     if grid.len() > MAX_CELLS {
         cell *= (grid.len() as f64 / MAX_CELLS as f64).cbrt() * 1.01;
-        grid = Grid::covering(a - cell, b + cell, cell);
+        grid = Grid::covering(a - margin * cell, b + margin * cell, cell);
         ctx.note(format!(
             "the points span {:.3?} m: the solid grid was coarsened to {cell:.3e} m cells to stay under {MAX_CELLS} cells",
             (b - a).to_array()

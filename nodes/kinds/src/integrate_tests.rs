@@ -109,6 +109,36 @@ fn a_plate_thinner_than_twice_the_thickness_counts_once() {
     assert!(cuboids > 1.3 * r.truth, "cuboids {cuboids:.4e} vs {:.4e}", r.truth);
 }
 
+/// A tray of 1.5 mm sheet: no view sees its floor's underside (the cameras are above it), so the
+/// lowest surface points are the floor's top and the walls' bottom edges. With the grid's bounds
+/// on cell faces (margin 1) the floor falls between the outside layer and a layer whose centres
+/// lie above it, and most of it is lost; with them on cell centres (margin 1.5, the depth graphs'
+/// default) the layer straddling the floor keeps it.
+#[test]
+fn a_trays_floor_that_no_view_sees_from_below_is_kept() {
+    let sheet = 0.0015;
+    let wall = |name: &str, size: (f64, f64), at: (f64, f64)| {
+        format!(
+            "Part(name: \"{name}\", shape: Box(size: ({}, {}, 0.04)), position: ({}, {}, 0.02), material: \"m\")",
+            size.0, size.1, at.0, at.1
+        )
+    };
+    let parts = [
+        format!("Part(name: \"floor\", shape: Box(size: (0.4, 0.3, {sheet})), position: (0.0, 0.0, {}), material: \"m\")", sheet / 2.0),
+        wall("side_1", (sheet, 0.3), (0.2 - sheet / 2.0, 0.0)),
+        wall("side_2", (sheet, 0.3), (-0.2 + sheet / 2.0, 0.0)),
+        wall("end_1", (0.4 - 2.0 * sheet, sheet), (0.0, 0.15 - sheet / 2.0)),
+        wall("end_2", (0.4 - 2.0 * sheet, sheet), (0.0, -0.15 + sheet / 2.0)),
+    ]
+    .join(", ");
+    let r = render(&parts, 20_000);
+    let faces = integrate(&r, sheet, &[("grid_margin_cells", Value::Float(1.0))]);
+    let centres = integrate(&r, sheet, &[("grid_margin_cells", Value::Float(1.5))]);
+    eprintln!("tray of 1.5 mm sheet, true {:.3e} m^3: margin 1 {faces:.3e}, margin 1.5 {centres:.3e}", r.truth);
+    assert!(faces < 0.7 * r.truth, "the bounds on cell faces were expected to lose the floor: {faces:.3e} of {:.3e}", r.truth);
+    assert_close("tray of 1.5 mm sheet, bounds on cell centres", centres, r.truth, 0.2);
+}
+
 #[test]
 fn a_cylinder_shell_integrates_to_its_walls() {
     let r = render(
