@@ -142,7 +142,8 @@ for geometry in sorted({k for v in halved.values() for k in v}):
         for name in halved
         if geometry in halved[name] and geometry in shapes.get(name, {})
     ]
-    # The mass too: the tests hold it to 5% on small scenes; here, per object of the split.
+    # The mass too, per object of the split (issue 27 asks for 5%; the exact-depth unit test
+    # prints a thin wall's mass at both cells, it does not assert it).
     mass = [
         abs(objects[name][(geometry, "volumetric@half")] / objects[name][(geometry, "volumetric")] - 1)
         for name in halved
