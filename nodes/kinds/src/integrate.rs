@@ -14,7 +14,7 @@ use n2p_engine::{NodeError, NodeKind, NodeSchema, ParamType, Value};
 
 use crate::artifacts::MaterialDict;
 use crate::artifacts::{DepthMaps, Geometry, MassBody, MaterialVolume, PropertyField, ScalarRange, Space};
-use crate::volumetric::{shell_mass, volumetric_mass};
+use crate::volumetric::{CellDepth, shell_mass, volumetric_mass};
 use n2p_scene::Scene;
 use n2p_scene::geometry::solid::inside_silhouettes;
 use n2p_scene::geometry::{CarveView, DepthConvention, FusionOptions, Grid, Solid, carve};
@@ -82,6 +82,8 @@ kind_params! {
         grid_cell_ns: f64 = (ParamType::Float { min: Some(1e-4), max: None }, Some(Value::Float(1.0 / 256.0))),
         /// volumetric: the grid's margin around the surface points' bounds, in cells, its outermost layer outside. 1: the bounds fall on cell faces, and nothing behind the outermost surface the views see is kept (a tray's floor, whose underside no view sees, has no cell behind its top); 1.5: they fall on cell centres, so the outermost layer straddles that surface as any surface straddles a cell (the depth graphs; chosen on the benchmark's train and val splits, docs/pipelines.md)
         grid_margin_cells: f64 = (ParamType::Float { min: Some(1.0), max: Some(8.0) }, Some(Value::Float(1.0))),
+        /// volumetric: where a cell's depth below the surface comes from. `fused`: the fused signed distance within 1.5 cells of the surface, the distance transform deeper (each view's distance runs along its ray, so an obliquely seen face's cells look deeper than they are, and a wall thinner than a cell loses a share that grows with the cell); `surface`: the Euclidean distance from the cell's centre to the surface mesh, so a wall keeps its thickness at any cell (a sheet much thinner than a cell, seen from both sides, comes out light). The NeRF graphs take `surface`, the depth graphs `fused` (chosen on the mass benchmark's train and val splits; docs/pipelines.md, "A cell's depth from the surface mesh")
+        cell_depth: String = (ParamType::Choice { options: vec!["fused".into(), "surface".into()] }, Some(Value::Str("fused".into()))),
         /// volumetric: a view votes on a cell at most this far behind the surface it sees, field units (fixed, not in cells, so a finer grid averages as many views)
         truncation_ns: f64 = (ParamType::Float { min: Some(1e-5), max: None }, Some(Value::Float(3.0 / 256.0))),
         /// volumetric: the standard deviation of a Gaussian that smooths the fused signed distance before it decides the surface, field units (0: none; the NeRF graphs smooth out the field's depth noise)
@@ -375,7 +377,8 @@ fn integrate_volumetric(
     let solid = Solid::fuse(grid, &views, options);
     ctx.check_cancelled()?;
     let method = if p.method == "shell" { "shell" } else { "volumetric" };
-    let m = if method == "shell" { shell_mass(field, t, &solid) } else { volumetric_mass(field, t, &solid) }.map_err(|e| {
+    let depth = if p.cell_depth == "surface" { CellDepth::Surface } else { CellDepth::Fused };
+    let m = if method == "shell" { shell_mass(field, t, &solid) } else { volumetric_mass(field, t, &solid, depth) }.map_err(|e| {
         NodeError::failed_with_help(e, "the depth maps and masks carve nothing solid: check the scene's masks and the depth maps upstream")
     })?;
     let (enclosed, area) = (solid.volume(), solid.surface_area());

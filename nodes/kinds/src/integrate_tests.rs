@@ -167,22 +167,28 @@ fn the_volumetric_mass_does_not_depend_on_how_densely_the_surface_was_sampled() 
 
 /// Halving the default grid cell from exact depth (1/256 to 1/512 field units) moves the
 /// measured surface area and enclosed volume by under 5%, and both are within 5% of the box's
-/// true 0.52 m^2 and 0.024 m^3 (issue 27). The mass of this 4 mm wall is not yet invariant: at
-/// the coarser grid, surface cells that a view's mask rules out lose their inside part, and the
-/// views' projective distances overstate a cell's depth below an obliquely seen face, so less of
-/// a wall thinner than a cell counts (printed, not asserted; docs/pipelines.md, "Walls thinner
-/// than a cell").
+/// true 0.52 m^2 and 0.024 m^3 (issue 27). With each cell's depth measured from the surface mesh
+/// (`cell_depth: surface`), the 4 mm wall's mass moves by under 5% too and is within 5% of the
+/// truth at both cells. With the fused signed distance's depth (`fused`) it is not: at the
+/// coarser grid, surface cells that a view's mask rules out lose their inside part, and the views'
+/// projective distances overstate a cell's depth below an obliquely seen face, so less of a wall
+/// thinner than a cell counts (printed; docs/pipelines.md, "Walls thinner than a cell").
 #[test]
 fn the_measured_geometry_does_not_depend_on_the_grid_cell_from_exact_depth() {
     let part = "Part(name: \"p\", shape: Box(size: (0.4, 0.3, 0.2)), position: (0.0, 0.0, 0.1), rotation_deg: (0.0, 0.0, 25.0), material: \"m\", wall: Some(0.004))";
     let r = render(part, 20_000);
-    let at = |cell: f64| {
+    let at = |cell: f64, depth: &str| {
         let n = r.points.len();
         let field = PropertyField::single_material("density", "kg/m^3", "m", r.points.clone(), vec![WATER as f32; n]);
         let out = run(
             &Integrate::new(),
             // No range floor: with one thickness and one density the range is the estimate.
-            &[("c", Value::Float(1.0)), ("grid_cell_ns", Value::Float(cell)), ("range_min_half", Value::Float(0.0))],
+            &[
+                ("c", Value::Float(1.0)),
+                ("grid_cell_ns", Value::Float(cell)),
+                ("range_min_half", Value::Float(0.0)),
+                ("cell_depth", Value::Str(depth.into())),
+            ],
             vec![
                 ("density", artifact(types::PROPERTY_FIELD, field.to_bytes().expect("bytes"))),
                 ("thickness", artifact(types::MATERIAL_DICT, dict("thickness", &[("m", 0.004, 0.004)]).to_bytes().expect("bytes"))),
@@ -196,12 +202,22 @@ fn the_measured_geometry_does_not_depend_on_the_grid_cell_from_exact_depth() {
             crate::artifacts::Geometry::from_artifact(&artifact(types::GEOMETRY, out["geometry"].clone()), "geometry").expect("geometry");
         (m.low, g.surface_area_m2, g.enclosed_volume_m3)
     };
-    let (coarse, fine) = (at(1.0 / 256.0), at(1.0 / 512.0));
+    let (coarse, fine) = (at(1.0 / 256.0, "surface"), at(1.0 / 512.0, "surface"));
+    let fused = (at(1.0 / 256.0, "fused").0, at(1.0 / 512.0, "fused").0);
     eprintln!("cell 1/256: {coarse:?}; 1/512: {fine:?} (mass kg, area m^2, enclosed m^3)");
-    eprintln!("the 4 mm wall's mass: {:.3} kg at 1/256, {:.3} kg at 1/512 (true 2.023 kg)", coarse.0, fine.0);
-    for (what, a, b) in [("area", coarse.1, fine.1), ("enclosed volume", coarse.2, fine.2)] {
+    eprintln!(
+        "the 4 mm wall's mass: {:.3} kg at 1/256, {:.3} kg at 1/512 from the surface's depth; {:.3} and {:.3} from the fused distance's (true {:.3} kg)",
+        coarse.0,
+        fine.0,
+        fused.0,
+        fused.1,
+        r.truth * WATER
+    );
+    for (what, a, b) in [("mass", coarse.0, fine.0), ("area", coarse.1, fine.1), ("enclosed volume", coarse.2, fine.2)] {
         assert!((a / b - 1.0).abs() < 0.05, "{what} moved by {:+.1}% when the cell was halved", (a / b - 1.0) * 100.0);
     }
+    assert_close("the 4 mm wall's mass at 1/256", coarse.0, r.truth * WATER, 0.05);
+    assert_close("the 4 mm wall's mass at 1/512", fine.0, r.truth * WATER, 0.05);
     assert_close("surface area at 1/256", coarse.1, 0.52, 0.05);
     assert_close("enclosed volume at 1/256", coarse.2, 0.024, 0.05);
 }

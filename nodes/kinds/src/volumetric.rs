@@ -99,20 +99,40 @@ pub fn within_thickness(span: &CellSpan, cell: f64, thickness: f64) -> f64 {
     ((thickness.min(span.deep) - span.shallow) / cell).clamp(0.0, 1.0)
 }
 
+/// Where a cell's depth below the surface comes from (see [`Solid::spans`] and
+/// [`Solid::spans_below_surface`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CellDepth {
+    /// The fused signed distance near the surface, the distance transform deeper.
+    Fused,
+    /// The Euclidean distance to the surface mesh near it, the distance transform deeper.
+    Surface,
+}
+
+/// How deep below the surface a cell's depth is its distance to the surface mesh, in cells;
+/// deeper, the distance transform's (which agrees to within half a cell there).
+const SURFACE_REACH_CELLS: f64 = 8.0;
+
 /// Cells per task: fixed, so the sums (and the cached mass) do not depend on the thread count.
 const CELLS_PER_TASK: usize = 4096;
 
 /// Integrates `field`'s densities over `solid`: each inside cell takes the material distribution
 /// of the nearest surface point, and counts, per material, the share of its volume within that
-/// material's thickness (`thickness[k]` low and high, metres) of the surface.
-pub fn volumetric_mass(field: &PropertyField, thickness: &[(f64, f64)], solid: &Solid) -> Result<VolumetricMass, String> {
+/// material's thickness (`thickness[k]` low and high, metres) of the surface, its depth measured
+/// as `depth` says.
+pub fn volumetric_mass(field: &PropertyField, thickness: &[(f64, f64)], solid: &Solid, depth: CellDepth) -> Result<VolumetricMass, String> {
     if field.positions.is_empty() {
         return Err("the density field has no points".into());
     }
     let h = solid.grid.cell;
     let deepest = thickness.iter().map(|t| t.0.max(t.1)).fold(0.0, f64::max);
     // Only cells whose top lies within the thickest material's reach can count.
-    let cells: Vec<CellSpan> = solid.spans().filter(|c| c.shallow < deepest).collect();
+    let cells: Vec<CellSpan> = match depth {
+        CellDepth::Fused => solid.spans().filter(|c| c.shallow < deepest).collect(),
+        CellDepth::Surface => {
+            solid.spans_below_surface(deepest.min(SURFACE_REACH_CELLS * h)).into_iter().filter(|c| c.shallow < deepest).collect()
+        }
+    };
     let knn = Knn::new(&field.positions);
     let rho: Vec<(f64, f64)> = field.materials.iter().map(|e| (e.low, e.high)).collect();
     let cell_volume = solid.grid.cell_volume();
@@ -173,7 +193,7 @@ pub fn shell_mass(field: &PropertyField, thickness: &[(f64, f64)], solid: &Solid
     }
     let deepest = thickness.iter().map(|t| t.0.max(t.1)).fold(0.0, f64::max);
     let faces = solid.surface_faces();
-    let whole = volumetric_mass(field, &vec![(f64::INFINITY, f64::INFINITY); thickness.len()], solid)?;
+    let whole = volumetric_mass(field, &vec![(f64::INFINITY, f64::INFINITY); thickness.len()], solid, CellDepth::Fused)?;
     let uncapped = shell_sums(field, thickness, solid, &faces, deepest, &vec![1.0; thickness.len()]);
     let scale: Vec<f64> = uncapped
         .per_material
@@ -270,7 +290,7 @@ mod tests {
         let grid = Grid { min: DVec3::splat(-0.06), cell: 0.01, dims };
         let solid = Solid::from_occupancy(grid, inside);
         let field = PropertyField::single_material("density", "kg/m^3", "water", vec![[0.0, 0.0, 0.0]], vec![1000.0]);
-        let m = volumetric_mass(&field, &[(1.0, 1.0)], &solid).expect("integrates");
+        let m = volumetric_mass(&field, &[(1.0, 1.0)], &solid, CellDepth::Fused).expect("integrates");
         assert!((m.mass.0 - 1.0).abs() < 1e-9, "{m:?}");
         assert!(m.moments.com.length() < 1e-12);
         // A cube of side a: I = m a^2 / 6 on each axis, 0 off the diagonal.
@@ -279,7 +299,7 @@ mod tests {
             assert!(m.moments.inertia.col(a)[(a + 1) % 3].abs() < 1e-12);
         }
         // 1 cm of thickness keeps the outer layer only: 1000 - 8^3 cells.
-        let shell = volumetric_mass(&field, &[(0.01, 0.01)], &solid).expect("integrates");
+        let shell = volumetric_mass(&field, &[(0.01, 0.01)], &solid, CellDepth::Fused).expect("integrates");
         assert!((shell.volume.0 - 488e-6).abs() < 1e-9, "{shell:?}");
     }
 

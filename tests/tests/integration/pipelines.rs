@@ -297,6 +297,21 @@ fn the_mass_pipeline_runs_end_to_end_with_provenance_and_a_cached_second_run() {
     for other in [volumetric[0], volumetric[2]] {
         assert!((other / volumetric[1] - 1.0).abs() < 0.05, "volumetric {volumetric:?}, cuboids {cuboids:?}");
     }
+
+    // Grid-cell invariance from a NeRF (issue 27): halving the solid grid's cell (the NeRF and
+    // its depth are reused) moves the mass by under 5% with each cell's depth measured from the
+    // surface mesh (the NeRF graphs' default); the fused distance's depth is reported.
+    let mass_with = |cell: f64, depth: &str| {
+        let (cell, depth) = (format!("grid_cell={cell}"), format!("cell_depth={depth}"));
+        let r = small_run(&d, "graphs/mass.ron", "scene=data/mug", &["--set", &cell, "--set", &depth]);
+        let m = output_json(&d, &r, "mass");
+        0.5 * (m["low"].as_f64().expect("low") + m["high"].as_f64().expect("high"))
+    };
+    let surface = [mass_with(1.0 / 128.0, "surface"), mass_with(1.0 / 256.0, "surface")];
+    let fused = [mass_with(1.0 / 128.0, "fused"), mass_with(1.0 / 256.0, "fused")];
+    eprintln!("grid cell 1/128 and 1/256 from a NeRF: surface depth {surface:?} kg, fused depth {fused:?} kg");
+    assert!((surface[0] - predicted).abs() < 1e-9 * predicted, "the default is the surface's depth at 1/128");
+    assert!((surface[1] / surface[0] - 1.0).abs() < 0.05, "halving the cell moved the mass: {surface:?} (fused {fused:?})");
 }
 
 #[test]

@@ -131,6 +131,78 @@ impl Solid {
         })
     }
 
+    /// Every cell with some inside volume, its depth below the surface measured as the Euclidean
+    /// distance from its centre to the surface mesh (negative outside), for cells within `reach`
+    /// of the surface; deeper cells span `[D - cell, D]` by the distance transform. A view's
+    /// distance runs along its ray, so the fused signed distance overstates depth below an
+    /// obliquely seen face, and a mask sampled at pixel centres rules out cells that straddle the
+    /// silhouette; the mesh places the surface at the fused distance's zero, where both are
+    /// right, so a wall thinner than a cell keeps its thickness at any cell.
+    pub fn spans_below_surface(&self, reach: f64) -> Vec<CellSpan> {
+        let h = self.grid.cell;
+        let triangles = self.surface_triangles();
+        if triangles.is_empty() {
+            return Vec::new();
+        }
+        let centroids: Vec<[f32; 3]> = triangles
+            .iter()
+            .map(|t| {
+                let c = (t[0] + t[1] + t[2]) / 3.0;
+                [c.x as f32, c.y as f32, c.z as f32]
+            })
+            .collect();
+        let knn = super::Knn::new(&centroids);
+        let [nx, ny, nz] = self.grid.dims;
+        let near_inside = |idx: usize| {
+            let (x, y, z) = (idx % nx, (idx / nx) % ny, idx / (nx * ny));
+            (z.saturating_sub(1)..=(z + 1).min(nz - 1)).any(|zz| {
+                (y.saturating_sub(1)..=(y + 1).min(ny - 1))
+                    .any(|yy| (x.saturating_sub(1)..=(x + 1).min(nx - 1)).any(|xx| self.inside[(zz * ny + yy) * nx + xx]))
+            })
+        };
+        (0..self.inside.len())
+            .into_par_iter()
+            .filter_map(|idx| {
+                let inside = self.inside[idx];
+                let centre = self.grid.centre(idx % nx, (idx / nx) % ny, idx / (nx * ny));
+                if inside && self.distance[idx] as f64 > reach + h {
+                    let d = self.distance[idx] as f64;
+                    return Some(CellSpan { centre, shallow: d - h, deep: d });
+                }
+                if !inside && !near_inside(idx) {
+                    return None;
+                }
+                let q = [centre.x as f32, centre.y as f32, centre.z as f32];
+                // Surface-nets triangles are about a cell across: the nearest few centroids hold
+                // the nearest triangle.
+                let nearest = knn
+                    .nearest(&q, MESH_CANDIDATES)
+                    .into_iter()
+                    .map(|(i, _)| point_triangle_distance(centre, &triangles[i]))
+                    .fold(f64::INFINITY, f64::min);
+                let depth = if inside { nearest } else { -nearest };
+                let (shallow, deep) = ((depth - 0.5 * h).max(0.0), depth + 0.5 * h);
+                // The mesh's vertices are single precision: an outside cell against a face would
+                // otherwise keep a share of its rounding.
+                (deep - shallow > 1e-6 * h).then_some(CellSpan { centre, shallow, deep })
+            })
+            .collect()
+    }
+
+    /// The surface mesh's triangles in world space.
+    fn surface_triangles(&self) -> Vec<[DVec3; 3]> {
+        let Some(mesh) = self.surface_mesh() else {
+            return Vec::new();
+        };
+        let h = self.grid.cell;
+        // Sample i of the padded field is cell i - 1, whose centre is min + (i - 0.5) h.
+        let world = |i: u32| {
+            let p = mesh.positions[i as usize];
+            self.grid.min + (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - 0.5) * h
+        };
+        mesh.indices.chunks_exact(3).map(|t| [world(t[0]), world(t[1]), world(t[2])]).collect()
+    }
+
     /// The area of the solid's surface (grid units squared): a surface-nets mesh of the fused
     /// signed distance where views voted on a cell, of the occupancy elsewhere, so a surface
     /// seen by the views sits at its sub-cell position and a filled cavity's at the midpoint of
@@ -151,19 +223,10 @@ impl Solid {
     /// The surface mesh's triangles (see [`Solid::surface_area`]), in world space, each with its
     /// outward normal.
     pub fn surface_faces(&self) -> Vec<SurfaceFace> {
-        let Some(mesh) = self.surface_mesh() else {
-            return Vec::new();
-        };
         let h = self.grid.cell;
-        // Sample i of the padded field is cell i - 1, whose centre is min + (i - 0.5) h.
-        let world = |i: u32| {
-            let p = mesh.positions[i as usize];
-            self.grid.min + (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - 0.5) * h
-        };
-        mesh.indices
-            .chunks_exact(3)
-            .filter_map(|t| {
-                let (a, b, c) = (world(t[0]), world(t[1]), world(t[2]));
+        self.surface_triangles()
+            .into_iter()
+            .filter_map(|[a, b, c]| {
                 let cross = (b - a).cross(c - a);
                 let area = 0.5 * cross.length();
                 (area > 0.0).then(|| {
@@ -250,6 +313,51 @@ impl Solid {
         let h = self.grid.cell;
         self.spans().map(|s| ((s.deep - s.shallow) / h).min(1.0)).sum::<f64>() * self.grid.cell_volume()
     }
+}
+
+/// How many of the nearest triangle centroids a cell's distance to the surface mesh considers.
+const MESH_CANDIDATES: usize = 8;
+
+/// The distance from `p` to the triangle `t` (Ericson, Real-Time Collision Detection, 5.1.5).
+fn point_triangle_distance(p: DVec3, t: &[DVec3; 3]) -> f64 {
+    let [a, b, c] = *t;
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return ap.length();
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return bp.length();
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return (p - (a + ab * v)).length();
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return cp.length();
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return (p - (a + ac * w)).length();
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return (p - (b + (c - b) * w)).length();
+    }
+    let denom = va + vb + vc;
+    if denom.abs() < f64::MIN_POSITIVE {
+        // A degenerate triangle: its nearest vertex.
+        return ap.length().min(bp.length()).min(cp.length());
+    }
+    let (v, w) = (vb / denom, vc / denom);
+    (p - (a + ab * v + ac * w)).length()
 }
 
 /// Outside cells that the grid's border cannot reach through outside cells become inside: every
@@ -456,6 +564,51 @@ fn lower_envelope(f: &[f64]) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_points_distance_to_a_triangle_is_to_its_nearest_face_edge_or_vertex() {
+        let t = [DVec3::ZERO, DVec3::X, DVec3::Y];
+        let close = |p: DVec3, want: f64| {
+            let got = point_triangle_distance(p, &t);
+            assert!((got - want).abs() < 1e-12, "{p}: {got} against {want}");
+        };
+        close(DVec3::new(0.25, 0.25, 2.0), 2.0); // above the face
+        close(DVec3::new(0.25, 0.25, -0.5), 0.5); // below it
+        close(DVec3::new(-3.0, -4.0, 0.0), 5.0); // beyond vertex a
+        close(DVec3::new(2.0, 0.0, 0.0), 1.0); // beyond vertex b
+        close(DVec3::new(0.0, 1.0, 1.0), 1.0); // above vertex c
+        close(DVec3::new(0.5, -1.0, 0.0), 1.0); // beyond edge ab
+        close(DVec3::new(-2.0, 0.5, 0.0), 2.0); // beyond edge ac
+        close(DVec3::new(1.0, 1.0, 0.0), 0.5f64.sqrt()); // beyond edge bc
+        // A degenerate triangle, a point: the distance to it.
+        assert!((point_triangle_distance(DVec3::new(0.0, 3.0, 4.0), &[DVec3::ZERO; 3]) - 5.0).abs() < 1e-12);
+    }
+
+    /// A cube's cells measured from its surface mesh: the binary occupancy's mesh lies on the
+    /// cells' faces (chamfered at edges and corners), so a face's first layer spans one cell
+    /// below it and the second the next, and a cell outside touching the cube spans nothing.
+    #[test]
+    fn cells_below_the_surface_mesh_span_their_depth_below_it() {
+        let (n, h) = (6usize, 0.01);
+        let m = n + 2;
+        let inside: Vec<bool> = (0..m * m * m)
+            .map(|i| {
+                let (x, y, z) = (i % m, (i / m) % m, i / (m * m));
+                [x, y, z].iter().all(|c| (1..=n).contains(c))
+            })
+            .collect();
+        let solid = Solid::from_occupancy(Grid { min: DVec3::ZERO, cell: h, dims: [m, m, m] }, inside);
+        let spans = solid.spans_below_surface(10.0 * h);
+        // The middle of a face: cell (1, 3, 3) in its first layer, (2, 3, 3) in the second.
+        let at = |x: usize| spans.iter().find(|s| (s.centre - solid.grid.centre(x, 3, 3)).length() < 1e-9).copied();
+        let first = at(1).expect("the first layer counts");
+        assert!(first.shallow.abs() < 1e-9 && (first.deep - h).abs() < 1e-9, "{first:?}");
+        let second = at(2).expect("the second layer counts");
+        assert!((second.shallow - h).abs() < 1e-9 && (second.deep - 2.0 * h).abs() < 1e-9, "{second:?}");
+        assert!(at(0).is_none(), "the outside cell against the face holds nothing");
+        // Every inside cell, and nothing else, holds some volume.
+        assert_eq!(spans.len(), n * n * n);
+    }
 
     fn brute_force(dims: [usize; 3], inside: &[bool]) -> Vec<f64> {
         let [nx, ny, nz] = dims;
