@@ -79,6 +79,8 @@ kind_params! {
         seed: i64 = (ParamType::int(), Some(Value::Int(100))),
         /// replies asked for before giving up; parse errors are fed back
         tries: i64 = (ParamType::int_at_least(1), Some(Value::Int(5))),
+        /// the most tokens a reply may take (sent as `max_tokens`, Ollama's `num_predict`), so a model that runs on stops in time; a cut reply is retried like any unusable one; 0: the server's own limit (for servers that refuse the field, as OpenAI's reasoning models do)
+        max_tokens: i64 = (ParamType::int_at_least(0), Some(Value::Int(1024))),
         /// how replies are asked for: `auto` tries json_schema (strict), then json_object with the schema, then json_object, then prose, as far as the server refuses (docs/materials.md); `json_schema`, `json_object` or `text` asks in that form only
         structured: String = (ParamType::Choice { options: Structured::NAMES.iter().map(|n| n.to_string()).collect() }, s("auto")),
     }
@@ -262,7 +264,7 @@ pub(crate) fn ask_until_parsed(
                 temperature: Some(ask.temperature),
                 // The reference reseeds each try (100 + try).
                 seed: Some(seed + attempt as i64),
-                max_tokens: None,
+                max_tokens: (ask.max_tokens > 0).then(|| ask.max_tokens.min(u32::MAX as i64) as u32),
                 format: form,
                 schema: form.has_schema().then(|| schema.clone()),
                 proposal: Some(proposal.clone()),
@@ -324,17 +326,31 @@ pub(crate) fn ask_until_parsed(
                 // The question with the latest rejected reply and its reason only: a small
                 // local model's context (2048 tokens, often) must hold every try.
                 messages = question.clone();
-                messages.push(Message::text("assistant", reply.text));
+                messages.push(Message::text("assistant", prompt::echoed_reply(&reply.text)));
                 messages.push(Message::text("user", prompt::retry_message(&e, expected)));
             }
         }
     }
     let seen: Vec<String> =
-        replies.iter().zip(&errors).enumerate().map(|(i, (r, e))| format!("  reply {}: {r:?}\n    -> {e}", i + 1)).collect();
+        replies.iter().zip(&errors).enumerate().map(|(i, (r, e))| format!("  reply {}: {:?}\n    -> {e}", i + 1, shown_reply(r))).collect();
     Err(NodeError::failed_with_help(
         format!("no usable {} reply after {tries} tries{}:\n{}", prop.name, asked_as(ladder[rung]), seen.join("\n")),
         "raise `tries`, try another model, or adjust the prompt",
     ))
+}
+
+/// The most characters of each reply that a failure quotes.
+const SHOWN_REPLY_CHARS: usize = 300;
+
+/// A reply as a failure quotes it: whole up to [`SHOWN_REPLY_CHARS`], else its start and how
+/// long it was.
+fn shown_reply(reply: &str) -> String {
+    let total = reply.chars().count();
+    if total <= SHOWN_REPLY_CHARS {
+        return reply.to_string();
+    }
+    let start: String = reply.chars().take(SHOWN_REPLY_CHARS).collect();
+    format!("{start}... ({total} characters in all)")
 }
 
 /// ` (asked as json_schema)` for a structured form; nothing for prose.

@@ -47,7 +47,7 @@ impl ProposeMaterials {
 
     /// The kind with its built-in properties from `properties`.
     pub fn with_properties(properties: PropertyTable) -> Self {
-        let schema = NodeSchema::new("propose_materials", 4, "Asks an LLM (or the offline knowledge base) for K candidate materials of the captioned object with their value ranges of a property.")
+        let schema = NodeSchema::new("propose_materials", 5, "Asks an LLM (or the offline knowledge base) for K candidate materials of the captioned object with their value ranges of a property.")
             .params::<Params>()
             .input("caption", types::CAPTION, "the object's description")
             .optional_input("plugin", types::PLUGIN, "a property plugin, for property=plugin")

@@ -36,7 +36,7 @@ impl ProposeThickness {
     pub fn with_properties(properties: PropertyTable) -> Self {
         let schema = NodeSchema::new(
             "propose_thickness",
-            4,
+            5,
             "Asks for the thickness of each proposed material (the paper's prompt and four few-shot examples), in metres.",
         )
         .params::<Params>()

@@ -42,6 +42,21 @@ pub fn retry_message(error: &str, k: usize) -> String {
     )
 }
 
+/// The most characters of a rejected reply that a retry sends back: a small local model that
+/// runs on would otherwise push the retry past its context (2048 tokens, often).
+pub const ECHOED_REPLY_CHARS: usize = 1500;
+
+/// A rejected reply as a retry sends it back: whole up to [`ECHOED_REPLY_CHARS`], else its start
+/// and how much was left out.
+pub fn echoed_reply(reply: &str) -> String {
+    let total = reply.chars().count();
+    if total <= ECHOED_REPLY_CHARS {
+        return reply.to_string();
+    }
+    let start: String = reply.chars().take(ECHOED_REPLY_CHARS).collect();
+    format!("{start}\n[... {} more characters of this reply left out]", total - ECHOED_REPLY_CHARS)
+}
+
 /// The thickness messages: the system prompt for as many materials as named, the property's
 /// few-shot pairs, then the question.
 pub fn thickness_messages(prop: &PropertyDef, caption: &str, materials: &[String], prompt_override: Option<&str>) -> Vec<Message> {
@@ -92,6 +107,17 @@ pub fn sent_text(messages: &[Message]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_long_rejected_reply_is_sent_back_cut_and_says_how_much() {
+        assert_eq!(echoed_reply("(steel: 7850 kg/m^3)"), "(steel: 7850 kg/m^3)");
+        let exact = "é".repeat(ECHOED_REPLY_CHARS);
+        assert_eq!(echoed_reply(&exact), exact, "at the limit, whole");
+        // Cut by characters, not bytes: a multi-byte character is never split.
+        let long = "é".repeat(ECHOED_REPLY_CHARS + 7);
+        let cut = echoed_reply(&long);
+        assert!(cut.starts_with(&exact) && cut.ends_with("\n[... 7 more characters of this reply left out]"), "{cut}");
+    }
     use crate::properties::testing::{density, thickness};
 
     #[test]

@@ -249,6 +249,34 @@ fn unparseable_replies_are_retried_with_the_error_fed_back() {
     }
 }
 
+/// A small local model that runs on: each request caps the reply (`max_tokens`), a retry sends
+/// back only the start of the rejected reply (the whole of it overflowed a 2048-token context),
+/// and a failure quotes only the start of each reply.
+#[test]
+fn a_runaway_reply_is_capped_and_cut_when_sent_back_or_quoted() {
+    let runaway = "plastic, ".repeat(2000);
+    let (d, server) = llm_dir("llmrunaway");
+    server.push(Scripted::ok(&runaway));
+    let r = run(&d, &server, &[]);
+    assert_eq!(r.summary()["failed"], 0, "{}", r.dump());
+    let requests = server.requests();
+    assert_eq!(requests[0].body["max_tokens"], 1024, "{}", requests[0].body);
+    let messages = requests[1].body["messages"].as_array().expect("messages").clone();
+    let echoed = messages.iter().rev().find(|m| m["role"] == "assistant").and_then(|m| m["content"].as_str()).expect("the echoed reply");
+    assert!(echoed.starts_with("plastic, plastic") && echoed.ends_with("[... 16500 more characters of this reply left out]"), "{echoed}");
+    assert!(echoed.chars().count() < 1600, "the retry sent back {} characters", echoed.chars().count());
+
+    let (d, server) = llm_dir("llmrunawayfail");
+    for _ in 0..3 {
+        server.push(Scripted::ok(&runaway));
+    }
+    let url = format!("url={}", server.url);
+    let r = d.cmd(&["graph", "run", "g.ron", "--set", &url]).env("N2P_TEST_API_KEY", SECRET).expect_code(3);
+    r.assert_stderr_has("no usable density reply after 3 tries").assert_stderr_has("... (18000 characters in all)");
+    // Three replies of 18,000 characters: what is printed holds none of them whole.
+    assert!(!r.stderr.contains(&runaway[..1000]) && r.stderr.len() < 10_000, "{} bytes printed:\n{}", r.stderr.len(), r.stderr);
+}
+
 #[test]
 fn replies_in_other_units_are_converted_and_the_notes_say_so() {
     let (d, server) = llm_dir("llmunits");
