@@ -345,12 +345,10 @@ const SHOWN_REPLY_CHARS: usize = 300;
 /// A reply as a failure quotes it: whole up to [`SHOWN_REPLY_CHARS`], else its start and how
 /// long it was.
 fn shown_reply(reply: &str) -> String {
-    let total = reply.chars().count();
-    if total <= SHOWN_REPLY_CHARS {
-        return reply.to_string();
+    match prompt::first_chars(reply, SHOWN_REPLY_CHARS) {
+        None => reply.to_string(),
+        Some((start, total)) => format!("{start}... ({total} characters in all)"),
     }
-    let start: String = reply.chars().take(SHOWN_REPLY_CHARS).collect();
-    format!("{start}... ({total} characters in all)")
 }
 
 /// ` (asked as json_schema)` for a structured form; nothing for prose.

@@ -264,7 +264,6 @@ fn outer(a: DVec3, b: DVec3) -> DMat3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use n2p_scene::geometry::Grid;
 
     #[test]
     fn a_cell_counts_the_share_of_its_depth_within_the_thickness() {
@@ -280,15 +279,7 @@ mod tests {
     #[test]
     fn a_solid_cube_of_cells_has_the_moments_of_a_cube() {
         // 10^3 inside cells of 1 cm in a grid with one outside layer around them.
-        let dims = [12, 12, 12];
-        let inside: Vec<bool> = (0..12 * 12 * 12)
-            .map(|i| {
-                let (x, y, z) = (i % 12, (i / 12) % 12, i / 144);
-                [x, y, z].iter().all(|c| (1..11).contains(c))
-            })
-            .collect();
-        let grid = Grid { min: DVec3::splat(-0.06), cell: 0.01, dims };
-        let solid = Solid::from_occupancy(grid, inside);
+        let solid = cube(0.1, 0.01);
         let field = PropertyField::single_material("density", "kg/m^3", "water", vec![[0.0, 0.0, 0.0]], vec![1000.0]);
         let m = volumetric_mass(&field, &[(1.0, 1.0)], &solid, CellDepth::Fused).expect("integrates");
         assert!((m.mass.0 - 1.0).abs() < 1e-9, "{m:?}");
@@ -305,16 +296,7 @@ mod tests {
 
     /// A cube of side `side` metres in cells of `cell`, with one outside layer around it.
     fn cube(side: f64, cell: f64) -> Solid {
-        let n = (side / cell).round() as usize;
-        let m = n + 2;
-        let inside: Vec<bool> = (0..m * m * m)
-            .map(|i| {
-                let (x, y, z) = (i % m, (i / m) % m, i / (m * m));
-                [x, y, z].iter().all(|c| (1..=n).contains(c))
-            })
-            .collect();
-        let grid = Grid { min: DVec3::splat(-0.5 * side - cell), cell, dims: [m, m, m] };
-        Solid::from_occupancy(grid, inside)
+        n2p_scene::testing::cube_of_cells((side / cell).round() as usize, cell, DVec3::splat(-0.5 * side - cell))
     }
 
     #[test]

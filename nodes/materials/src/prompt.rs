@@ -49,12 +49,16 @@ pub const ECHOED_REPLY_CHARS: usize = 1500;
 /// A rejected reply as a retry sends it back: whole up to [`ECHOED_REPLY_CHARS`], else its start
 /// and how much was left out.
 pub fn echoed_reply(reply: &str) -> String {
-    let total = reply.chars().count();
-    if total <= ECHOED_REPLY_CHARS {
-        return reply.to_string();
+    match first_chars(reply, ECHOED_REPLY_CHARS) {
+        None => reply.to_string(),
+        Some((start, total)) => format!("{start}\n[... {} more characters of this reply left out]", total - ECHOED_REPLY_CHARS),
     }
-    let start: String = reply.chars().take(ECHOED_REPLY_CHARS).collect();
-    format!("{start}\n[... {} more characters of this reply left out]", total - ECHOED_REPLY_CHARS)
+}
+
+/// `text`'s first `max` characters and how many it has in all, when it has more than `max`.
+pub fn first_chars(text: &str, max: usize) -> Option<(&str, usize)> {
+    let (cut, _) = text.char_indices().nth(max)?;
+    Some((&text[..cut], text.chars().count()))
 }
 
 /// The thickness messages: the system prompt for as many materials as named, the property's
@@ -107,6 +111,7 @@ pub fn sent_text(messages: &[Message]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::properties::testing::{density, thickness};
 
     #[test]
     fn a_long_rejected_reply_is_sent_back_cut_and_says_how_much() {
@@ -118,7 +123,6 @@ mod tests {
         let cut = echoed_reply(&long);
         assert!(cut.starts_with(&exact) && cut.ends_with("\n[... 7 more characters of this reply left out]"), "{cut}");
     }
-    use crate::properties::testing::{density, thickness};
 
     #[test]
     fn k_is_substituted_in_the_property_prompt_and_in_an_override() {

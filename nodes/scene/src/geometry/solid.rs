@@ -590,14 +590,7 @@ mod tests {
     #[test]
     fn cells_below_the_surface_mesh_span_their_depth_below_it() {
         let (n, h) = (6usize, 0.01);
-        let m = n + 2;
-        let inside: Vec<bool> = (0..m * m * m)
-            .map(|i| {
-                let (x, y, z) = (i % m, (i / m) % m, i / (m * m));
-                [x, y, z].iter().all(|c| (1..=n).contains(c))
-            })
-            .collect();
-        let solid = Solid::from_occupancy(Grid { min: DVec3::ZERO, cell: h, dims: [m, m, m] }, inside);
+        let solid = crate::testing::cube_of_cells(n, h, DVec3::ZERO);
         let spans = solid.spans_below_surface(10.0 * h);
         // The middle of a face: cell (1, 3, 3) in its first layer, (2, 3, 3) in the second.
         let at = |x: usize| spans.iter().find(|s| (s.centre - solid.grid.centre(x, 3, 3)).length() < 1e-9).copied();
