@@ -45,9 +45,13 @@ pub fn caption_field(
     }
 }
 
+/// The fallback's temperature when the graph gives none: chosen on the mass benchmark's train and
+/// val splits (0.05, 0.03 and 0.02 against the density's 0.1), for its text encoder's similarities.
+const OFFLINE_TEMPERATURE: f64 = 0.03;
+
 kind_params! {
     pub struct Params {
-        /// T; 0 takes the property's
+        /// T; 0 takes the fallback's own, 0.03 (the property's T is CLIP's, and a caption's text similarities are not CLIP's: 0.03 against the property's 0.1 took the mass benchmark's ALDE from 0.308 to 0.273 on train and 0.279 to 0.259 on val from exact depth; docs/pipelines.md, "The offline caption match's temperature")
         temperature: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0))),
     }
 }
@@ -60,7 +64,7 @@ impl CaptionMatch {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "caption_match",
-            1,
+            2,
             "OFFLINE FALLBACK, not the method: where no CLIP weights exist, one material mixture for the whole object from the text similarity of the caption to each material name (all-MiniLM-L6-v2), softmax at temperature T, at every query point. The field records that this mode ran.",
         )
         .params::<Params>()
@@ -103,7 +107,7 @@ impl NodeKind for CaptionMatch {
         texts.extend(dict.names());
         let (e, dim) = enc.encode(&texts).map_err(|e| NodeError::failed(e.to_string()))?;
         let t = p.temperature;
-        let t = if t > 0.0 { t } else { dict.temperature } as f32;
+        let t = if t > 0.0 { t } else { OFFLINE_TEMPERATURE } as f32;
         let method = format!("caption text match (offline fallback, {}; no image features: one mixture for the whole object)", m.name);
         let field = caption_field(&e[..dim], &e[dim..], dim, &dict, &cloud.positions, t, space, method);
         let best = crate::regress::material_index(&field).first().map(|&k| dict.entries[k].name.clone()).unwrap_or_default();

@@ -92,7 +92,7 @@ kind_params! {
         carve_tolerance_ns: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.05))),
         /// the final scale factor; 0: the method's own (0.6 for cuboids, the paper's c; 1 for volumetric)
         c: f64 = (ParamType::Float { min: Some(0.0), max: None }, Some(Value::Float(0.0))),
-        /// widens the mass range about its centre by this factor (the centre, the point estimate, stays): the materials' ranges alone held the truth for 67% of the benchmark's train and val objects from exact depth; 1.35, with range_min_half 0.2, holds it for 83% (docs/pipelines.md, "The mass benchmark"; the NeRF graphs widen by 1.5); 1: the materials' range alone
+        /// widens the mass range about its centre by this factor (the centre, the point estimate, stays): the materials' ranges alone held the truth for 67% of the benchmark's train and val objects from exact depth; 1.35, with range_min_half 0.2, holds it for 83% (docs/pipelines.md, "The mass benchmark"; with the offline caption match's own temperature the depth graphs widen by 1.15 and the NeRF graphs by 1.4); 1: the materials' range alone
         range_widen: f64 = (ParamType::Float { min: Some(1.0), max: Some(10.0) }, Some(Value::Float(RANGE_WIDEN))),
         /// after widening, the mass range reaches at least this share of the point estimate either side (0.2: [0.8, 1.2] times it): a material with a narrow density range says nothing of the reconstruction's own error (docs/pipelines.md, "The mass benchmark"); 0: none
         range_min_half: f64 = (ParamType::Float { min: Some(0.0), max: Some(0.9) }, Some(Value::Float(RANGE_MIN_HALF))),

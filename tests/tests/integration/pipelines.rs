@@ -185,6 +185,25 @@ fn the_offline_fallback_is_labelled_in_its_result() {
     assert!(r.stdout.contains("offline fallback") || r.stderr.contains("offline fallback"), "{}", r.dump());
     // The mug's caption names ceramic; the mixture must favour it.
     assert!(r.stdout.contains("matched `ceramic`") || r.stderr.contains("matched `ceramic`"), "{}", r.dump());
+    // At the fallback's own temperature (0.03) more sharply than at the property's (0.1, set for
+    // CLIP's similarities), which left a bottle captioned as HDPE a fifth glass.
+    let share = |out: &str| -> f64 {
+        let at = out.find("matched `ceramic` most (").map(|i| i + "matched `ceramic` most (".len());
+        at.and_then(|i| out[i..].split('%').next()).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN)
+    };
+    d.create(
+        "fallback-clip-t.ron",
+        &d.read("fallback.ron")
+            .replace(r#"kind: "caption_match", inputs"#, r#"kind: "caption_match", params: { "temperature": 0.1 }, inputs"#),
+    );
+    let at_clip_t = d
+        .cmd(&["graph", "run", "fallback-clip-t.ron", "--json"])
+        .env("ORT_DYLIB_PATH", var("ORT_DYLIB_PATH"))
+        .env("N2P_TEXT_MODEL", var("N2P_TEXT_MODEL"))
+        .ok();
+    let (own, clip_t) = (share(&format!("{}{}", r.stdout, r.stderr)), share(&format!("{}{}", at_clip_t.stdout, at_clip_t.stderr)));
+    eprintln!("ceramic's share: {own}% at the fallback's temperature, {clip_t}% at 0.1");
+    assert!(own >= 60.0 && own > clip_t + 10.0, "ceramic's share {own}% (at 0.1: {clip_t}%){}", at_clip_t.dump());
     // Without the text model the error says how to get it.
     let d2 = dir("offline-missing");
     setup(&d2, "rgbd-mass.ron");
