@@ -47,6 +47,7 @@ pub fn caption_field(
 
 /// The fallback's temperature when the graph gives none: chosen on the mass benchmark's train and
 /// val splits (0.05, 0.03 and 0.02 against the density's 0.1), for its text encoder's similarities.
+/// Density is the one property the benchmark measures; any other property takes the same.
 const OFFLINE_TEMPERATURE: f64 = 0.03;
 
 kind_params! {
