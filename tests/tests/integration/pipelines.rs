@@ -186,7 +186,7 @@ fn the_offline_fallback_is_labelled_in_its_result() {
     // The mug's caption names ceramic; the mixture must favour it.
     assert!(r.stdout.contains("matched `ceramic`") || r.stderr.contains("matched `ceramic`"), "{}", r.dump());
     // At the fallback's own temperature (0.03) more sharply than at the property's (0.1, set for
-    // CLIP's similarities), which left a bottle captioned as HDPE a fifth glass.
+    // CLIP's similarities), which gave a bottle captioned as HDPE only 43% on its best match.
     let share = |out: &str| -> f64 {
         let at = out.find("matched `ceramic` most (").map(|i| i + "matched `ceramic` most (".len());
         at.and_then(|i| out[i..].split('%').next()).and_then(|v| v.parse().ok()).unwrap_or(f64::NAN)
