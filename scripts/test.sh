@@ -6,6 +6,14 @@ cd "$(dirname "$0")/.."
 # setup.sh exports what the tests need (N2P_CLIP_VOCAB), so it is sourced.
 source scripts/setup.sh
 export CARGO_INCREMENTAL=0
+# After setup, a clean build and the tests write about 4 GiB more under target/ (the test
+# binaries link wgpu, wasmtime and the object store); on a fuller disk the linker dies of a bus error or rustc of
+# "No space left on device", far from the cause, so the shortage is said first.
+mkdir -p target
+free_kib=$(df -Pk target | awk 'NR == 2 { print $4 }')
+if [ "${free_kib:-0}" -lt $((5 * 1024 * 1024)) ]; then
+  echo "scripts/test.sh: warning: $((free_kib / 1024)) MiB free under $PWD/target; a clean build and the tests need about 5 GiB: free some space if the build fails" >&2
+fi
 # Layout rules first (seconds): no module import cycles, no oversized files.
 python3 scripts/check-layout.py --self-test
 python3 scripts/check-layout.py
@@ -16,7 +24,6 @@ python3 scripts/graph-duplication.py --quiet --max 0.15
 export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 # One build of each dependency for the binary and the tests: the test build must not compile a
 # registry crate again with other features (scripts/check-one-build.py says why).
-mkdir -p target
 cargo build --workspace --locked --message-format=json-render-diagnostics > target/build-units.json
 cargo test --workspace --locked --no-run --message-format=json-render-diagnostics > target/test-units.json
 python3 scripts/check-one-build.py target/build-units.json target/test-units.json

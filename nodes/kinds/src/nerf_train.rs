@@ -45,12 +45,14 @@ pub fn training_views(scene: &Scene) -> Result<Vec<View>, NodeError> {
         .collect()
 }
 
-/// `auto`: the learned background exactly when some view has no mask to train transparency on.
+/// `auto`: the learned background above the ground exactly when some view has no mask to train
+/// transparency on.
 fn background_mode(param: &str, scene: &Scene) -> BackgroundMode {
     match param {
         "learned" => BackgroundMode::Learned,
+        "learned_above_ground" => BackgroundMode::LearnedAboveGround,
         "random" => BackgroundMode::Random,
-        _ if scene.header.views.iter().any(|v| v.mask == MaskSource::None) => BackgroundMode::Learned,
+        _ if scene.header.views.iter().any(|v| v.mask == MaskSource::None) => BackgroundMode::LearnedAboveGround,
         _ => BackgroundMode::Random,
     }
 }
@@ -87,8 +89,8 @@ kind_params! {
         hidden: i64 = (ParamType::int_at_least(4), int(FieldConfig::default().hidden as i64)),
         /// occupancy grid resolution
         occupancy_res: i64 = (ParamType::int_at_least(8), int(TrainConfig::default().occupancy_res as i64)),
-        /// what views without masks see beyond the field's box: `learned`, an environment map trained with the field (CPU backend); `random`, random colours, so the field paints the surroundings inside its box; `auto`: `learned` when some view has no mask
-        background: String = (ParamType::Choice { options: vec!["auto".into(), "random".into(), "learned".into()] }, Some(Value::Str("auto".into()))),
+        /// what views without masks see beyond the field's box: `learned`, an environment map trained with the field (CPU backend) behind every ray; `learned_above_ground`, the map behind the rays that leave the box through its sides or top, random colours behind those that leave through its bottom (they crossed the floor, which must be geometry: with the map there, an object the floor's colour is left empty); `random`, random colours, so the field paints the surroundings inside its box; `auto`: `learned_above_ground` when some view has no mask
+        background: String = (ParamType::Choice { options: vec!["auto".into(), "random".into(), "learned".into(), "learned_above_ground".into()] }, Some(Value::Str("auto".into()))),
     }
     include { device: BackendParams }
 }
@@ -99,7 +101,7 @@ pub struct NerfTrain {
 
 impl NerfTrain {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("nerf_train", 3, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds for masked views and a learned one for the others, Adam) on a scene's views.")
+        let schema = NodeSchema::new("nerf_train", 4, "Trains an Instant-NGP / nerfacto-style radiance field (hash grid, density and colour MLPs, occupancy grid, random backgrounds for masked views and a learned one for the others, Adam) on a scene's views.")
             .params::<Params>()
             .input("scene", types::SCENE, "posed views with masks")
             .output("field", types::RADIANCE_FIELD, "weights, encoding, occupancy grid, the world-to-field transform, training cameras")

@@ -1,7 +1,8 @@
 //! `object_masks`: masks for the views a capture left without one (neither masks nor depth),
 //! from a field's rendered depth: the object's region is found in that depth as `load_scene`
-//! finds it in a sensor's (around the point the cameras look at, above the floor), or is the
-//! crop box the scene was given, and each view's mask is what of it lies in the region.
+//! finds it in a sensor's (around the point the cameras look at, above the floor), less the
+//! points most other views see through (the field's haze), or is the crop box the scene was
+//! given, and each view's mask is what of it lies in the region.
 //! A scene whose every view has a mask passes through unchanged, byte for byte, so graphs carry
 //! the node at no cost to masked scenes.
 
@@ -9,7 +10,7 @@ use glam::DVec3;
 
 use crate::artifacts::{DepthMaps, SceneArtifact, types};
 use n2p_engine::{NodeContext, NodeError, NodeKind, NodeSchema, Outputs, ParamType, Value, kind_params};
-use n2p_scene::geometry::region::{Region, find_region_in, mask_views_with, z_depth_from_distance};
+use n2p_scene::geometry::region::{Region, find_region_in_field_depth, mask_views_with, z_depth_from_distance};
 use n2p_scene::{MaskSource, Scene, ViewError, ViewMeta};
 
 kind_params! {
@@ -27,10 +28,11 @@ impl ObjectMasks {
     pub fn new() -> Self {
         let schema = NodeSchema::new(
             "object_masks",
-            3,
+            4,
             "Masks the views without one (a capture of photos alone) by the object's region in a field's depth: the scene's crop box \
-             when it was given, else found around the point the cameras look at, above the floor, as load_scene does with sensor depth. \
-             A scene whose views all have masks passes through unchanged.",
+             when it was given, else found around the point the cameras look at, above the floor, as load_scene does with sensor depth, \
+             less the points most other views see through (a field's haze in front of one view). A scene whose views all have masks \
+             passes through unchanged.",
         )
         .params::<Params>()
         .input("scene", types::SCENE, "the scene, as load_scene gives it")
@@ -80,7 +82,7 @@ impl NodeKind for ObjectMasks {
         let (region, how) = match scene.header.crop_box {
             Some(b) => (Region::from_box(DVec3::new(b[0], b[1], b[2]), DVec3::new(b[3], b[4], b[5])), "the crop box given"),
             None => {
-                let r = find_region_in(&cameras, |i| Ok(Some(z[i].clone()))).map_err(|e| {
+                let r = find_region_in_field_depth(&cameras, &z).map_err(|e| {
                     NodeError::failed_with_help(
                         format!("the object was not found in the field's depth: {e}"),
                         "give `crop_box` (world metres), or masks (docs/scenes.md); check that the field trained (its PSNR)",

@@ -9,7 +9,7 @@ use n2p_nerf_gpu::{Batch, Gpu, GpuError, GpuField, MarchParams, RenderMarch, Res
 
 use super::net::{FieldConfig, Layout};
 use super::render::{OCCUPANCY_DECAY, OCCUPANCY_THRESHOLD, Occupancy, march};
-use super::train::{BackgroundMode, Field, RayResult, StepStats, TrainConfig, View, field_ray, make_batch, reached_target, target};
+use super::train::{Field, RayResult, StepStats, TrainConfig, View, field_ray, make_batch, reached_target, target};
 use super::views::initial_occupancy;
 use n2p_scene::FieldTransform;
 
@@ -125,7 +125,7 @@ pub fn train_gpu(
     cfg: &TrainConfig,
     mut on_step: impl FnMut(&StepStats) -> bool,
 ) -> Result<(Field, Vec<StepStats>), GpuError> {
-    if cfg.background == BackgroundMode::Learned {
+    if cfg.background.learns_a_map() {
         return Err(GpuError::NotOnGpu("the learned background (views without masks)"));
     }
     let layout = Layout::new(field_cfg);

@@ -128,15 +128,34 @@ pub struct MarchConfig {
 
 /// Sample distances (step midpoints) and lengths along a unit-direction ray, in occupied cells.
 pub fn march(o: [f32; 3], d: [f32; 3], cfg: &MarchConfig, occ: &Occupancy, out: &mut Vec<(f32, f32)>) {
+    march_until(o, d, cfg, occ, f32::INFINITY, out);
+}
+
+/// The optical depth, summed from the occupancy grid's densities, past which a photo's ray
+/// ([`march_until`]) stops: the grid holds each cell's decayed maximum, which overstates the
+/// density a ray meets there, so this is far past where the field's own transmittance is
+/// negligible (e^-9 is 1e-4, where rendering stops).
+pub const GRID_OPAQUE_DEPTH: f32 = 40.0;
+
+/// As [`march`], stopping once the occupancy grid's densities along the ray (cells never
+/// measured count nothing) add up to the optical depth `opaque_at`. A photo's rays cross an
+/// opaque floor and what lies under it, which no gradient reaches; a masked view's rays stay
+/// inside the hull its mask carved and march in full.
+pub fn march_until(o: [f32; 3], d: [f32; 3], cfg: &MarchConfig, occ: &Occupancy, opaque_at: f32, out: &mut Vec<(f32, f32)>) {
     out.clear();
     let Some((b0, b1)) = ray_box(o, d) else { return };
     let (t0, t1) = (b0.max(cfg.near), b1.min(cfg.far));
     let mut t = t0 + 0.5 * cfg.step;
-    while t < t1 && out.len() < cfg.max_samples {
+    let mut optical_depth = 0.0f32;
+    while t < t1 && out.len() < cfg.max_samples && optical_depth <= opaque_at {
         let p = [o[0] + d[0] * t, o[1] + d[1] * t, o[2] + d[2] * t];
         let u = [(p[0] + 1.0) * 0.5, (p[1] + 1.0) * 0.5, (p[2] + 1.0) * 0.5];
-        if occ.is_occupied(u) {
+        if let Some(c) = occ.cell(u).filter(|&c| occ.occupied[c]) {
             out.push((t, cfg.step));
+            let density = occ.density[c];
+            if density != f32::MAX {
+                optical_depth += density * cfg.step;
+            }
         }
         t += cfg.step;
     }
@@ -270,5 +289,29 @@ mod tests {
         march([0.0, 0.0, 5.0], [0.0, 0.0, -1.0], &MarchConfig { near: 0.0, far: 100.0, step: 0.5, max_samples: 100 }, &occ, &mut s);
         assert_eq!(s.len(), 4);
         assert!((s[0].0 - 4.25).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_photos_ray_stops_where_the_grid_says_it_is_opaque() {
+        let cfg = MarchConfig { near: 0.0, far: 100.0, step: 0.1, max_samples: 100 };
+        // A column of 4 cells along z; the third from the top is dense.
+        let mut occ = Occupancy::full(4);
+        occ.density = vec![0.5; 64];
+        for c in 0..64 {
+            if c / 16 == 1 {
+                occ.density[c] = 1000.0;
+            }
+        }
+        let (mut all, mut until) = (Vec::new(), Vec::new());
+        march([0.1, 0.1, 5.0], [0.0, 0.0, -1.0], &cfg, &occ, &mut all);
+        march_until([0.1, 0.1, 5.0], [0.0, 0.0, -1.0], &cfg, &occ, GRID_OPAQUE_DEPTH, &mut until);
+        assert_eq!(all.len(), 20);
+        // Down through the top two cells (10 samples at 0.5 * 0.1 each), then one sample of the
+        // dense cell takes the depth to 100.5: that sample is the last.
+        assert_eq!(until.len(), 11);
+        assert_eq!(until[..], all[..11]);
+        // Cells never measured (the starting grid) count nothing.
+        march_until([0.1, 0.1, 5.0], [0.0, 0.0, -1.0], &cfg, &Occupancy::full(4), GRID_OPAQUE_DEPTH, &mut until);
+        assert_eq!(until.len(), 20);
     }
 }

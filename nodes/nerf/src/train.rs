@@ -13,7 +13,10 @@ use serde::{Deserialize, Serialize};
 use super::background::{EnvironmentMap, TrainedBackground};
 use super::batch::{AdamStep, BackScratch, BatchNet, GridGradient, Tape};
 use super::net::{FieldConfig, Layout, Rng, SampleCache};
-use super::render::{MarchConfig, OCCUPANCY_DECAY, OCCUPANCY_THRESHOLD, Occupancy, composite, composite_backward, march, median_depth};
+use super::render::{
+    GRID_OPAQUE_DEPTH, MarchConfig, OCCUPANCY_DECAY, OCCUPANCY_THRESHOLD, Occupancy, composite, composite_backward, march, march_until,
+    median_depth,
+};
 use super::simd::Isa;
 pub use super::views::{View, field_ray};
 use super::views::{initial_occupancy, starting_background};
@@ -48,8 +51,31 @@ pub enum BackgroundMode {
     /// Random colours too: the field must paint the surroundings inside its box.
     #[default]
     Random,
-    /// An environment map learnt with the field ([`crate::background`]).
+    /// An environment map learnt with the field ([`crate::background`]), for every ray.
     Learned,
+    /// The environment map for the rays that leave the box through its sides or top; a ray
+    /// that leaves through the bottom has crossed the ground the cameras stand over, which is
+    /// near (the floor under the object) and must be geometry, so it trains over random
+    /// colours. With the map behind every ray, a dark object on a dark floor, or a terracotta
+    /// pot on a wooden one, is explained by the map's ground colour and left empty.
+    LearnedAboveGround,
+}
+
+impl BackgroundMode {
+    /// Whether views without masks learn an environment map.
+    pub fn learns_a_map(self) -> bool {
+        matches!(self, BackgroundMode::Learned | BackgroundMode::LearnedAboveGround)
+    }
+}
+
+/// Whether a field-space ray leaves the field's box, `[-1, 1]^3`, through its bottom face
+/// (`z = -1`, the field's up axis being +z) rather than a side or the top.
+pub fn leaves_through_bottom(o: [f32; 3], d: [f32; 3]) -> bool {
+    if d[2] >= 0.0 {
+        return false;
+    }
+    let t_bottom = (-1.0 - o[2]) / d[2];
+    (0..2).all(|a| d[a] == 0.0 || (d[a].signum() - o[a]) / d[a] >= t_bottom)
 }
 
 impl Default for TrainConfig {
@@ -92,7 +118,7 @@ pub struct Field {
     pub occupancy: Occupancy,
     pub transform: FieldTransform,
     pub march: MarchConfig,
-    /// What views without masks saw beyond the box, when trained with [`BackgroundMode::Learned`].
+    /// What views without masks saw beyond the box, when trained with a mode that learns a map.
     pub background: Option<EnvironmentMap>,
 }
 
@@ -204,8 +230,8 @@ pub fn train(
     };
     let hull = field.occupancy.occupied.clone();
     let unmasked: Vec<bool> = views.iter().map(|v| v.rgba.iter().all(|p| p[3] >= 1.0)).collect();
-    let mut background = (cfg.background == BackgroundMode::Learned)
-        .then(|| TrainedBackground::new(starting_background(views, &unmasked, &field.transform)));
+    let mut background =
+        cfg.background.learns_a_map().then(|| TrainedBackground::new(starting_background(views, &unmasked, &field.transform)));
     let isa = Isa::detect();
     let n = field.layout.total;
     let (mut m, mut v) = (vec![0.0f32; n], vec![0.0f32; n]);
@@ -219,7 +245,8 @@ pub fn train(
         let batch = make_batch(step, cfg, &pixels, total_pixels);
         let net = BatchNet::new(&field.layout, &field.params, isa);
         let f = &field;
-        let env = background.as_ref().map(|b| Behind { map: &b.map, unmasked: &unmasked });
+        let above_ground = cfg.background == BackgroundMode::LearnedAboveGround;
+        let env = background.as_ref().map(|b| Behind { map: &b.map, unmasked: &unmasked, above_ground });
         let blocks: Vec<Block> = batch
             .par_chunks(RAYS_PER_BLOCK)
             .map_init(Workspace::default, |ws, rays| train_block(f, views, env, &net, rays, batch.len(), ws))
@@ -286,6 +313,8 @@ pub fn train(
 struct Behind<'a> {
     map: &'a EnvironmentMap,
     unmasked: &'a [bool],
+    /// Only rays that do not leave through the box's bottom see the map.
+    above_ground: bool,
 }
 
 /// What one block of rays contributes to a step.
@@ -359,11 +388,15 @@ fn train_block(
         let w = view.camera.intrinsics.width as usize;
         let uv = DVec2::new((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
         let (o, d) = field_ray(&field.transform, &view.camera, uv);
-        march(o, d, &field.march, &field.occupancy, &mut ws.marched);
+        // A photo's ray (a view without a mask, with a map behind it) stops once the grid
+        // says it is opaque; a masked view's ray marches the hull its mask carved in full.
+        let photo = env.is_some_and(|e| e.unmasked[vi]);
+        let opaque_at = if photo && env.is_some_and(|e| e.above_ground) { GRID_OPAQUE_DEPTH } else { f32::INFINITY };
+        march_until(o, d, &field.march, &field.occupancy, opaque_at, &mut ws.marched);
         if !ws.rays.is_empty() && ws.positions.len() + ws.marched.len() > TILE_SAMPLES {
             train_tile(field, views, env, net, batch_len, ws, &mut block);
         }
-        let learned = env.is_some_and(|e| e.unmasked[vi]);
+        let learned = env.is_some_and(|e| e.unmasked[vi] && !(e.above_ground && leaves_through_bottom(o, d)));
         ws.rays.push(TileRay {
             view: vi,
             pixel: k,
@@ -693,6 +726,63 @@ pub(crate) mod tests {
         assert_eq!(held_alpha[w + 1], 0.0);
         let c = map.color(corner);
         assert!((0..3).all(|k| (c[k] - backdrop[k]).abs() < 0.08), "the map shows {c:?} where the backdrop is {backdrop:?}");
+    }
+
+    #[test]
+    fn a_ray_leaves_through_the_bottom_only_when_it_meets_the_floor_of_the_box_first() {
+        // Straight down from inside, and steeply down from a corner of the top.
+        assert!(leaves_through_bottom([0.0, 0.0, 0.5], [0.0, 0.0, -1.0]));
+        assert!(leaves_through_bottom([0.9, 0.9, 0.9], [-0.3, -0.3, -0.9]));
+        // Level, upwards, or down so shallowly that a side comes first.
+        assert!(!leaves_through_bottom([0.0, 0.0, 0.5], [1.0, 0.0, 0.0]));
+        assert!(!leaves_through_bottom([0.0, 0.0, 0.5], [0.0, 0.6, 0.8]));
+        assert!(!leaves_through_bottom([0.0, 0.0, 0.5], [0.99, 0.0, -0.14]));
+        // Down a diagonal meeting the bottom edge: the bottom counts (ties go to the floor).
+        assert!(leaves_through_bottom([0.0, 0.0, 0.0], [0.0, 0.7071, -0.7071]));
+    }
+
+    /// Photos without masks of a dark kettlebell on a floor of its own colour: with the map
+    /// behind every ray, the map's ground colour explains the object and the field leaves it
+    /// empty (issue 31's kettlebell on slate); with the map only behind what leaves the box
+    /// through its sides or top, the rays through the object must end in the box, and it is
+    /// solid.
+    #[test]
+    fn an_object_the_colour_of_its_floor_stays_solid_when_the_map_stops_at_the_ground() {
+        use n2p_scene::synth::{Floor, Surroundings, SynthScene, Texture};
+        let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../graphs/scenes/kettlebell.ron");
+        let mut desc: SynthScene = ron::from_str(&std::fs::read_to_string(&path).expect("kettlebell.ron")).expect("desc");
+        let floor = Texture::Solid { color: (0.2, 0.2, 0.21) };
+        desc.surroundings = Some(Surroundings { floor: Some(Floor { size: 3.0, texture: floor }), backdrop: (0.95, 0.95, 0.95) });
+        let obj = Object::build(desc, path.parent().expect("dir")).expect("builds");
+        let size = 40;
+        let opts = SynthOptions { views: 17, width: size, height: size, ..Default::default() };
+        let (mut views, mut silhouettes) = (Vec::new(), Vec::new());
+        for cam in obj.rig(&opts) {
+            let r = synth_view(&obj, cam, 0);
+            silhouettes.push(r.rgba.pixels().map(|p| p.0[3] > 127).collect::<Vec<bool>>());
+            // Photos alone: the alpha the renderer knows is not given to training.
+            let rgba = r.rgba.pixels().map(|p| [p.0[0] as f32 / 255.0, p.0[1] as f32 / 255.0, p.0[2] as f32 / 255.0, 1.0]).collect();
+            views.push(View { camera: cam, rgba });
+        }
+        let held = views.remove(8);
+        let held_silhouette = silhouettes.remove(8);
+        let t = FieldTransform::from_poses(&views.iter().map(|v| v.camera.camera_to_world).collect::<Vec<_>>());
+        let base = TrainConfig { steps: 200, rays_per_step: 1024, samples_per_diagonal: 128, max_samples: 128, ..Default::default() };
+        let solid_share = |background: BackgroundMode| {
+            let (field, _) = train(&views, t, &tiny_field(), &TrainConfig { background, ..base.clone() }, |_| true);
+            let (_, opacity, _) = render_view(&field, &held.camera, [0.0; 3]);
+            let object: Vec<usize> = (0..opacity.len()).filter(|&k| held_silhouette[k]).collect();
+            object.iter().filter(|&&k| opacity[k] > 0.5).count() as f32 / object.len() as f32
+        };
+        let everywhere = solid_share(BackgroundMode::Learned);
+        let above_ground = solid_share(BackgroundMode::LearnedAboveGround);
+        eprintln!(
+            "object pixels opaque: {:.1}% with the map behind every ray, {:.1}% above the ground only",
+            everywhere * 100.0,
+            above_ground * 100.0
+        );
+        assert!(above_ground > 0.8, "the object is solid: {above_ground}");
+        assert!(above_ground > everywhere + 0.2, "{above_ground} against {everywhere}");
     }
 
     #[test]

@@ -186,8 +186,10 @@ fn photos_alone_give_the_mass_of_the_same_scene_with_masks() {
     assert!((ratio - 1.0).abs() <= 0.2, "photos alone {photos:.4} kg against {masked:.4} kg with masks");
     // The masks it found, as the export wrote them, against the true silhouettes (the masked
     // render's alpha, from the same cameras). Issue 31's goal is IoU 0.9 on 90% of views; at
-    // these 64 px the benchmark's mug on wood gives a median of 0.91 with 15 of 24 views at 0.9
-    // (scripts/benchmark-photos.sh, docs/scenes.md), so the test holds the median at 0.85.
+    // these 64 px the benchmark's mug on wood gives a median of 0.88 with 11 of 24 views at 0.9
+    // (scripts/benchmark-photos.sh, docs/scenes.md; 0.91 and 15 before the map stopped at the
+    // ground, which costs the silhouette's edge a pixel here and gains the objects the colour of
+    // their floor), and this run 0.86, so the test holds the median at 0.85.
     let mut ious = found_mask_ious(&d.root.join("out/photos"), &d.root.join("masked"));
     let good = ious.iter().filter(|&&v| v >= 0.9).count();
     eprintln!("found masks: IoU >= 0.9 on {good} of {} views: {ious:.3?}", ious.len());

@@ -8,10 +8,15 @@
 //!   paper-sized field (16 levels, 2^19 entries, 64-wide MLPs) and `nerf_train`'s defaults;
 //! - the PSNR, depth error and Chamfer distance of the CPU backend's field on 3 of its views.
 //!
+//! - photos alone of the planter on a wooden floor, the learned map behind every ray against the
+//!   map above the ground only (`photos.rs`).
+//!
 //! `N2P_NERF_BUDGET_S` caps each backend's training (default 120 s); a backend that does not
 //! reach 25 dB within it is reported as such, with a lower bound on the speed-up.
+//! `N2P_NERF_PHOTOS_ONLY=1` runs the photos-alone comparison alone.
 
 mod baseline;
+mod photos;
 
 use std::time::Instant;
 
@@ -228,6 +233,15 @@ fn quality(obj: &Object, field: &Field, held: &[(View, Vec<f32>)]) -> Value {
 }
 
 fn main() {
+    if std::env::var("N2P_NERF_PHOTOS_ONLY").is_ok() {
+        let report = json!({ "photos_alone": photos::photos_on_a_floor() });
+        if let Ok(path) = std::env::var("N2P_BENCH_JSON") {
+            if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap_or_default()) {
+                eprintln!("could not write {path}: {e}");
+            }
+        }
+        return;
+    }
     let budget: f64 = std::env::var("N2P_NERF_BUDGET_S").ok().and_then(|v| v.parse().ok()).unwrap_or(120.0);
     let threads = rayon::current_num_threads();
     println!("n2p NeRF benchmarks ({threads} CPU threads)");
@@ -354,6 +368,7 @@ fn main() {
         "cpu_vs_before": comparison,
         "same_work_samples_per_s": same_work,
         "quality": q,
+        "photos_alone": photos::photos_on_a_floor(),
     });
     if let Ok(path) = std::env::var("N2P_BENCH_JSON") {
         match std::fs::write(&path, serde_json::to_string_pretty(&report).unwrap_or_default()) {

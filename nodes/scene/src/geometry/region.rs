@@ -16,6 +16,7 @@ use glam::{DMat3, DVec2, DVec3};
 
 use crate::Camera;
 
+mod consistency;
 mod floor;
 mod footprint;
 mod mask;
@@ -280,6 +281,21 @@ pub fn find_scene_region(scene: &crate::Scene) -> Result<Region, String> {
 /// `None` for a view without one), at a cell of 1/100 of the median camera distance to the
 /// point they look at.
 pub fn find_region_in(cameras: &[Camera], mut depth_of: impl FnMut(usize) -> Result<Option<Vec<f32>>, String>) -> Result<Region, String> {
+    let depths: Vec<Option<Vec<f32>>> = (0..cameras.len()).map(&mut depth_of).collect::<Result<_, _>>()?;
+    region_of_views(cameras, &depths, false)
+}
+
+/// The region of the object in a radiance field's rendered z-depth (one map per camera, 0
+/// where the ray stayed transparent): as [`find_region_in`], but a point that most of the other
+/// views see through is left out first. A field explains what one view alone shows (an
+/// aliased floor texture, a reflection) with haze in front of that view, which lies in free
+/// space for the others; a surface is seen, or hidden behind something nearer, by every view.
+pub fn find_region_in_field_depth(cameras: &[Camera], depths: &[Vec<f32>]) -> Result<Region, String> {
+    let depths: Vec<Option<Vec<f32>>> = depths.iter().cloned().map(Some).collect();
+    region_of_views(cameras, &depths, true)
+}
+
+fn region_of_views(cameras: &[Camera], depths: &[Option<Vec<f32>>], consistent: bool) -> Result<Region, String> {
     let target = look_at_point(cameras).ok_or("the cameras' axes are parallel: give a crop box, n2p cannot tell what they look at")?;
     let mut distances: Vec<f64> = cameras.iter().map(|c| (c.center() - target).length()).collect();
     distances.sort_by(f64::total_cmp);
@@ -289,8 +305,15 @@ pub fn find_region_in(cameras: &[Camera], mut depth_of: impl FnMut(usize) -> Res
     let stride = ((pixels as f64 / 400_000.0).sqrt().ceil() as u32).max(1);
     let mut points = Vec::new();
     for (i, c) in cameras.iter().enumerate() {
-        if let Some(d) = depth_of(i)? {
-            points.extend(depth_points(c, &d, stride));
+        if let Some(d) = &depths[i] {
+            let own = depth_points(c, d, stride);
+            if consistent {
+                points.extend(
+                    own.into_iter().filter(|p| !consistency::seen_through(cameras, depths, i, *p, consistency::SEE_THROUGH_CELLS * cell)),
+                );
+            } else {
+                points.extend(own);
+            }
         }
     }
     find_region(cameras, &points, cell)
