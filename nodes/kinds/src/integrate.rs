@@ -105,7 +105,7 @@ pub struct Integrate {
 
 impl Integrate {
     pub fn new() -> Self {
-        let schema = NodeSchema::new("integrate", 11, "Mass [low, high] in kg, how it is distributed, and the geometry it measured (enclosed volume, surface area, material volume per material). `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (where masks were found from depth, the depth alone carves), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
+        let schema = NodeSchema::new("integrate", 12, "Mass [low, high] in kg, how it is distributed, and the geometry it measured (enclosed volume, surface area, material volume per material). `volumetric`: the depth maps fused into a solid voxel grid inside the carved hull (a mask found from depth carves grown by 2 pixels), density integrated over the cells within each material's thickness of the surface (each cell takes the nearest surface point's materials). `cuboids` (the paper's): density times thickness over d x d cuboids at the dense surface points, scaled down to the carved volume where they exceed it. Either is then multiplied by c.")
             .params::<Params>()
             .input("density", types::PROPERTY_FIELD, "density at the dense surface points")
             .input("thickness", types::MATERIAL_DICT, "thickness of the same materials")
@@ -209,25 +209,41 @@ fn views_of<'a>(cams: &'a [n2p_scene::Camera], masks: &'a [image::GrayImage], de
         .collect()
 }
 
-/// The masks carving uses. A mask n2p found from the field's depth (a capture without masks)
-/// is not a silhouette: it leaves out what lies behind the object's edge and inside its
-/// concavities (a cup seen from above). There carving uses depth alone: every pixel where the
-/// field is opaque may hold the object, and the depth maps carve the free space in front of
-/// what they observe (the floor included); only the pixels through which the field is empty
-/// (the learned background shows) carve as silhouettes do.
+/// The masks carving uses. A mask n2p found from depth (a capture without masks) is not quite a
+/// silhouette: a pixel on the object's edge holds the depth of what lies behind the edge, so the
+/// mask leaves it out. It carves grown by [`REGION_MASK_GROWTH`] pixels. (Before `integrate`
+/// 12 such a mask carved only where the depth was empty, as the learned background showed; a
+/// field whose floor is opaque, `nerf_train` 4, is seen at every pixel under the horizon, and
+/// the floor under the object then stayed in the solid.)
 fn masks_of(scene: &Scene, depths: &DepthMaps) -> Result<Vec<image::GrayImage>, NodeError> {
     (0..scene.len())
         .map(|i| {
             let m = scene.mask(i).map_err(failed)?;
             match (scene.header.views[i].mask, depths.distance.get(i)) {
-                (n2p_scene::MaskSource::Region, Some(d)) => Ok(image::GrayImage::from_fn(m.width(), m.height(), |x, y| {
-                    let seen = d.get((y * m.width() + x) as usize).is_some_and(|v| *v > 0.0);
-                    image::Luma([if seen || m.get_pixel(x, y).0[0] > 0 { 255 } else { 0 }])
-                })),
+                (n2p_scene::MaskSource::Region, Some(_)) => Ok(grown(&m, REGION_MASK_GROWTH)),
                 _ => Ok(m),
             }
         })
         .collect()
+}
+
+/// How many pixels a mask found from depth grows by before it carves: the edge pixel it leaves
+/// out, and one for the depth's own scatter at the edge.
+const REGION_MASK_GROWTH: i64 = 2;
+
+/// `mask` with every pixel within `by` pixels (a square) of a set one set.
+fn grown(mask: &image::GrayImage, by: i64) -> image::GrayImage {
+    let (w, h) = (mask.width() as i64, mask.height() as i64);
+    image::GrayImage::from_fn(mask.width(), mask.height(), |x, y| {
+        let (x, y) = (x as i64, y as i64);
+        let near = (-by..=by).any(|dy| {
+            (-by..=by).any(|dx| {
+                let (u, v) = (x + dx, y + dy);
+                u >= 0 && v >= 0 && u < w && v < h && mask.get_pixel(u as u32, v as u32).0[0] > 0
+            })
+        });
+        image::Luma([if near { 255 } else { 0 }])
+    })
 }
 
 /// The world-space bounding box of points.
@@ -508,5 +524,19 @@ mod tests {
         let solid = 0.4 * 0.3 * 0.2 * 905.0; // the carved volume is about the box's
         assert!(lo < 0.52 * 0.5 * 905.0 * 0.5, "not clamped: {lo}");
         assert!((lo - solid).abs() < 0.15 * solid, "{lo} vs the solid box's {solid}");
+    }
+
+    /// A mask found from depth carves grown by two pixels, square, clipped at the image's border:
+    /// the regression test for photos whose opaque floor stayed in the solid (integrate 11
+    /// carved such a view only where its depth was empty).
+    #[test]
+    fn a_found_mask_carves_grown_by_two_pixels() {
+        let mut m = image::GrayImage::new(8, 6);
+        m.put_pixel(1, 3, image::Luma([255]));
+        let g = grown(&m, REGION_MASK_GROWTH);
+        let set: Vec<(u32, u32)> = (0..6).flat_map(|y| (0..8).map(move |x| (x, y))).filter(|&(x, y)| g.get_pixel(x, y).0[0] > 0).collect();
+        let expected: Vec<(u32, u32)> = (1..6).flat_map(|y| (0..4).map(move |x| (x, y))).collect();
+        assert_eq!(set, expected);
+        assert_eq!(grown(&image::GrayImage::new(4, 4), 2).pixels().filter(|p| p.0[0] > 0).count(), 0);
     }
 }
