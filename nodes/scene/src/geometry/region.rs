@@ -281,8 +281,15 @@ pub fn find_scene_region(scene: &crate::Scene) -> Result<Region, String> {
 /// `None` for a view without one), at a cell of 1/100 of the median camera distance to the
 /// point they look at.
 pub fn find_region_in(cameras: &[Camera], mut depth_of: impl FnMut(usize) -> Result<Option<Vec<f32>>, String>) -> Result<Region, String> {
-    let depths: Vec<Option<Vec<f32>>> = (0..cameras.len()).map(&mut depth_of).collect::<Result<_, _>>()?;
-    region_of_views(cameras, &depths, false)
+    let (cell, stride) = clustering_grid(cameras)?;
+    // One view's depth at a time: a capture's maps need not all fit in memory at once.
+    let mut points = Vec::new();
+    for (i, c) in cameras.iter().enumerate() {
+        if let Some(d) = depth_of(i)? {
+            points.extend(depth_points(c, &d, stride));
+        }
+    }
+    find_region(cameras, &points, cell)
 }
 
 /// The region of the object in a radiance field's rendered z-depth (one map per camera, 0
@@ -291,32 +298,25 @@ pub fn find_region_in(cameras: &[Camera], mut depth_of: impl FnMut(usize) -> Res
 /// aliased floor texture, a reflection) with haze in front of that view, which lies in free
 /// space for the others; a surface is seen, or hidden behind something nearer, by every view.
 pub fn find_region_in_field_depth(cameras: &[Camera], depths: &[Vec<f32>]) -> Result<Region, String> {
-    let depths: Vec<Option<Vec<f32>>> = depths.iter().cloned().map(Some).collect();
-    region_of_views(cameras, &depths, true)
+    let (cell, stride) = clustering_grid(cameras)?;
+    let tolerance = consistency::SEE_THROUGH_CELLS * cell;
+    let mut points = Vec::new();
+    for (i, (c, d)) in cameras.iter().zip(depths).enumerate() {
+        points.extend(depth_points(c, d, stride).into_iter().filter(|p| !consistency::seen_through(cameras, depths, i, *p, tolerance)));
+    }
+    find_region(cameras, &points, cell)
 }
 
-fn region_of_views(cameras: &[Camera], depths: &[Option<Vec<f32>>], consistent: bool) -> Result<Region, String> {
+/// The clustering cell (1/100 of the median camera distance to the point the cameras look at)
+/// and the pixel stride that samples about 400 000 depth points in all, whatever the maps' sizes.
+fn clustering_grid(cameras: &[Camera]) -> Result<(f64, u32), String> {
     let target = look_at_point(cameras).ok_or("the cameras' axes are parallel: give a crop box, n2p cannot tell what they look at")?;
     let mut distances: Vec<f64> = cameras.iter().map(|c| (c.center() - target).length()).collect();
     distances.sort_by(f64::total_cmp);
     let cell = distances.get(distances.len() / 2).copied().unwrap_or(1.0) / 100.0;
-    // About 400 000 points in all, whatever the depth maps' sizes.
     let pixels: u64 = cameras.iter().map(|c| c.intrinsics.width as u64 * c.intrinsics.height as u64).sum();
     let stride = ((pixels as f64 / 400_000.0).sqrt().ceil() as u32).max(1);
-    let mut points = Vec::new();
-    for (i, c) in cameras.iter().enumerate() {
-        if let Some(d) = &depths[i] {
-            let own = depth_points(c, d, stride);
-            if consistent {
-                points.extend(
-                    own.into_iter().filter(|p| !consistency::seen_through(cameras, depths, i, *p, consistency::SEE_THROUGH_CELLS * cell)),
-                );
-            } else {
-                points.extend(own);
-            }
-        }
-    }
-    find_region(cameras, &points, cell)
+    Ok((cell, stride))
 }
 
 #[cfg(test)]

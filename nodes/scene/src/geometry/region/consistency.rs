@@ -14,11 +14,13 @@ pub(super) const SEE_THROUGH_CELLS: f64 = 3.0;
 /// Whether more than half of the other views that have `p` (a point of view `own`'s depth) in
 /// frame see through it: their depth there lies more than `tolerance` behind it, or their ray
 /// stayed transparent (depth 0). A view whose depth is nearer sees something in front of `p`
-/// and says nothing against it. Views without depth (`None`) are not asked.
-pub(super) fn seen_through(cameras: &[Camera], depths: &[Option<Vec<f32>>], own: usize, p: DVec3, tolerance: f64) -> bool {
+/// and says nothing against it.
+pub(super) fn seen_through(cameras: &[Camera], depths: &[Vec<f32>], own: usize, p: DVec3, tolerance: f64) -> bool {
     let (mut in_frame, mut through) = (0usize, 0usize);
     for (j, (camera, depth)) in cameras.iter().zip(depths).enumerate() {
-        let Some(depth) = depth.as_ref().filter(|_| j != own) else { continue };
+        if j == own {
+            continue;
+        }
         let local = camera.world_to_cv(p);
         let Some(uv) = camera.intrinsics.project_cv(local).filter(|uv| camera.intrinsics.contains(*uv)) else { continue };
         let k = camera.intrinsics;
@@ -44,7 +46,7 @@ mod tests {
         let cameras: Vec<Camera> =
             [-0.3, 0.0, 0.3].iter().map(|&y| Camera::look_at(k, DVec3::new(2.0, y, 0.0), DVec3::new(0.0, y, 0.0))).collect();
         // Every view's z-depth of the plane x = 0: 2 along its axis, a little more off it.
-        let depths: Vec<Option<Vec<f32>>> = cameras
+        let depths: Vec<Vec<f32>> = cameras
             .iter()
             .map(|c| {
                 let mut d = vec![0.0f32; 64 * 64];
@@ -53,7 +55,7 @@ mod tests {
                     let t = -o.x / dir.x;
                     *z = c.world_to_cv(o + dir * t).z as f32;
                 }
-                Some(d)
+                d
             })
             .collect();
         let on_wall = DVec3::new(0.0, 0.05, 0.02);
@@ -63,7 +65,7 @@ mod tests {
         // A point behind the wall is hidden from the others, not seen through.
         assert!(!seen_through(&cameras, &depths, 0, DVec3::new(-0.5, 0.05, 0.02), 0.03));
         // Where the others' rays stayed transparent, they see through whatever is there.
-        let empty: Vec<Option<Vec<f32>>> = vec![depths[0].clone(), Some(vec![0.0; 64 * 64]), Some(vec![0.0; 64 * 64])];
+        let empty: Vec<Vec<f32>> = vec![depths[0].clone(), vec![0.0; 64 * 64], vec![0.0; 64 * 64]];
         assert!(seen_through(&cameras, &empty, 0, on_wall, 0.03));
     }
 }
